@@ -39,6 +39,7 @@ class Backend:
     methods: dict[str, dict[str, Any]]  # common method -> native options
     license: str
     kind: str = "pyomo"  # "pyomo": a Pyomo solver interface; "matrix": standard form solved in-process
+    formulation: str = "paper"  # the model formulation this backend solves fastest (docs/performance.md)
 
 
 BACKENDS: dict[str, Backend] = {
@@ -62,7 +63,8 @@ BACKENDS: dict[str, Backend] = {
                 "iparam.num_threads", {"auto": {}, "ipm": {}, "simplex": {"iparam.optimizer": "free_simplex"}},
                 "commercial"),
         Backend("clarabel", ("clarabel",), "time_limit", ("tol_feas", "tol_gap_abs", "tol_gap_rel"), "max_threads",
-                {"auto": {}, "ipm": {}}, "Apache-2.0 (clarabel wheel, extra [clarabel])", kind="matrix"),
+                {"auto": {}, "ipm": {}}, "Apache-2.0 (clarabel wheel, a dependency)", kind="matrix",
+                formulation="compact"),
     )
 }
 
@@ -111,6 +113,14 @@ def _version(solver) -> str | None:
     if isinstance(v, tuple):
         return ".".join(str(p) for p in v)
     return None if v is None else str(v)
+
+
+def preferred_formulation(name: str) -> str:
+    """The formulation (mgdispatch.model.FORMULATIONS) a solver gets unless one is asked for: the
+    faster one for that backend, both having the same optimum (docs/performance.md); "paper" for
+    an unknown name (find() reports it)."""
+    b = BACKENDS.get(str(name).lower())
+    return b.formulation if b is not None else "paper"
 
 
 def find(name: str):
@@ -304,7 +314,7 @@ def standard_form(instance) -> StandardForm:
 class ClarabelSolver:
     """Clarabel (interior point, Apache-2.0) on the standard form: equality rows in the zero cone,
     one-sided rows and finite variable bounds in the non-negative cone.  ``options`` are
-    Clarabel's ``DefaultSettings`` names."""
+    Clarabel's ``DefaultSettings`` names, on top of :data:`CLARABEL_DEFAULTS`."""
 
     def __init__(self):
         self.options: dict[str, Any] = {}
@@ -336,8 +346,11 @@ class ClarabelSolver:
         from pyomo.opt import TerminationCondition as TC
 
         stats = {} if stats is None else stats
+        from pyomo.common.gc_manager import PauseGC
+
         t0 = time.perf_counter()
-        lp = standard_form(instance)
+        with PauseGC():  # the compiler allocates ~10^5 short-lived objects: cyclic GC passes cost 10-20 %
+            lp = standard_form(instance)
         stats["compile_s"] = time.perf_counter() - t0
         n = lp.A.shape[1]
         eye = sp.identity(n, format="csr")
@@ -352,20 +365,42 @@ class ClarabelSolver:
         Acl = sp.csc_matrix(sp.vstack(blocks, format="csc"))
         b = np.concatenate(rhs)
         cones = [c for c, k in ((clarabel.ZeroConeT(n_zero), n_zero), (clarabel.NonnegativeConeT(n_pos), n_pos)) if k]
-        settings = clarabel.DefaultSettings()
-        settings.verbose = bool(tee)
-        for k, v in self.options.items():
-            if not hasattr(settings, k):
-                raise ValueError(f"clarabel has no setting {k!r}")
-            setattr(settings, k, type(getattr(settings, k))(v))
-        engine = clarabel.DefaultSolver(sp.csc_matrix((n, n)), lp.c, Acl, b, cones, settings)
-        stats["setup_s"] = time.perf_counter() - t0 - stats["compile_s"]  # matrices, scaling, KKT symbolic
-        t1 = time.perf_counter()
-        sol = engine.solve()
-        stats["engine_s"] = time.perf_counter() - t1
+        stats.update(rows=int(Acl.shape[0]), columns=n, nonzeros=int(Acl.nnz))
+        stats["setup_s"] = time.perf_counter() - t0 - stats["compile_s"]
+        attempts = [{}] if "max_step_fraction" in self.options else [{}, CLARABEL_RETRY]
+        its, solver_time, engine_time = 0, 0.0, 0.0
+        for n_try, extra in enumerate(attempts):
+            settings = clarabel.DefaultSettings()
+            settings.verbose = bool(tee)
+            for k, v in {**CLARABEL_DEFAULTS, **extra, **self.options}.items():
+                if not hasattr(settings, k):
+                    raise ValueError(f"clarabel has no setting {k!r}")
+                setattr(settings, k, type(getattr(settings, k))(v))
+            t1 = time.perf_counter()
+            engine = clarabel.DefaultSolver(sp.csc_matrix((n, n)), lp.c, Acl, b, cones, settings)
+            sol = engine.solve()
+            engine_time += time.perf_counter() - t1
+            its += int(sol.iterations)
+            solver_time += float(sol.solve_time)
+            term, note, x = self._status(lp, sol, stats)
+            if term == TC.optimal or str(sol.status) not in CLARABEL_RETRY_ON:
+                break
+            log.info("clarabel stopped with %s; solving again with %s", sol.status, CLARABEL_RETRY)
+        stats.update(iterations={"ipm": its}, solver_time_s=solver_time, engine_s=engine_time, attempts=n_try + 1)
+        if n_try:
+            note += f" (second attempt, {CLARABEL_RETRY})"
+        self._x, self._columns, self._eliminated = (x if term == TC.optimal else None), lp.columns, lp.eliminated
+        return term, note
+
+    @staticmethod
+    def _status(lp: "StandardForm", sol, stats: dict[str, Any]):
+        """(termination, note, x) of one Clarabel solve."""
+        import numpy as np
+        from pyomo.opt import TerminationCondition as TC
+
         status = str(sol.status)
-        stats.update(iterations={"ipm": int(sol.iterations)}, solver_time_s=float(sol.solve_time),
-                     rows=int(Acl.shape[0]), columns=n, nonzeros=int(Acl.nnz), status=status)
+        stats["status"] = status
+        stats.pop("max_violation", None), stats.pop("rel_gap", None)
         x = np.asarray(sol.x, dtype=float)
         term = {"Solved": TC.optimal, "PrimalInfeasible": TC.infeasible, "AlmostPrimalInfeasible": TC.infeasible,
                 "DualInfeasible": TC.unbounded, "AlmostDualInfeasible": TC.unbounded,
@@ -378,8 +413,11 @@ class ClarabelSolver:
             stats.update(max_violation=viol, rel_gap=gap)
             if viol <= ALMOST_TOL and gap <= ALMOST_TOL:
                 term, note = TC.optimal, f"{note}, almost solved: violation {viol:.1e}, gap {gap:.1e}"
-        self._x, self._columns, self._eliminated = (x if term == TC.optimal else None), lp.columns, lp.eliminated
-        return term, note
+            else:
+                note = f"{note}, almost solved only: violation {viol:.1e}, relative gap {gap:.1e}"
+        elif term == TC.other:
+            note = f"{note}, clarabel status {status}"
+        return term, note, x
 
     def load(self, instance) -> None:
         """Load the primal solution of the last optimal solve into the Pyomo variables."""
@@ -390,6 +428,18 @@ class ClarabelSolver:
         for v, expr in self._eliminated:
             v.set_value(pyo.value(expr), skip_validation=True)
 
+
+#: Clarabel settings mgdispatch changes: its "auto" choice of KKT solver takes the multithreaded
+#: supernodal faer on some of these LPs, measured 7-11x slower per iteration than qdldl here; and
+#: a primal-dual gap of 1e-7 (Clarabel's default 1e-8) saves 10 of 54 iterations on the shipboard
+#: Case 0 LP, whose objective then differs from the 1e-8 solution by 8e-8 relative and from
+#: HiGHS's by 1.4e-7 (docs/performance.md).  A workbook ``tolerance`` overrides the gap.
+CLARABEL_DEFAULTS: dict[str, Any] = {"direct_solve_method": "qdldl", "tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7}
+#: When Clarabel stalls short of its tolerances (a line search that ends at step 0: measured on
+#: tiny2 with a 75 s horizon, relative gap 9e-6), it solves again with shorter steps, which
+#: converged there in 24 iterations; not done when the caller sets max_step_fraction.
+CLARABEL_RETRY: dict[str, Any] = {"max_step_fraction": 0.95}
+CLARABEL_RETRY_ON = ("AlmostSolved", "InsufficientProgress", "NumericalError")
 
 #: Clarabel's AlmostSolved is accepted as optimal when the primal point violates no row or bound by
 #: more than this (absolute, pu) and the relative primal-dual gap is below it.

@@ -141,6 +141,47 @@ def _cmd_report(args) -> int:
     return EXIT_OK
 
 
+def _cmd_synth(args) -> int:
+    from .synth import write_synth
+
+    try:
+        path = write_synth(args.out, args.buses, args.gens, horizon=args.horizon, dt_S=args.setpoint_interval,
+                           overwrite=args.force)
+    except (FileExistsError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"wrote {path} ({args.buses} buses, {args.gens} generators, {args.horizon:g} s horizon)")
+    return EXIT_OK
+
+
+def _cmd_bench(args) -> int:
+    from .backends import availability
+    from .bench import Config, bench, from_json, render_markdown, suite, to_json, write_doc
+
+    if args.from_json:  # render saved runs again (no solving), merged into one table
+        try:
+            out = from_json(*(Path(p).read_text() for p in args.from_json))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            print(f"error: --from-json: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    else:
+        try:
+            configs = ([Config.parse(c) for c in args.config] if args.config
+                       else suite(args.suite, {r["solver"] for r in availability() if r["available"]}))
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        say = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+        out = bench(args.workbook, configs, repeat=args.repeat, timeout=args.timeout, report=say)
+    section = render_markdown(out)
+    print(section)
+    if args.json:
+        Path(args.json).write_text(to_json(out))
+    if args.write_doc:
+        print(f"wrote {write_doc(args.write_doc, section)}", file=sys.stderr)
+    return EXIT_OK
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error exits with 1 (bad input), not 2 (which means solver failure here)."""
 
@@ -220,6 +261,30 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--format", choices=("lp", "mps", "gms"), help="file format (default: from the suffix of -o)")
     sp.add_argument("-o", "--output", required=True, help="file to write")
     sp.add_argument("--standard-opf", action="store_true", help="export the standard OPF snapshot instead of Case 0")
+
+    sp = add("synth", _cmd_synth, "write a synthetic zonal ship/island case of any size (for scaling studies)",
+             "mgdispatch synth big.xlsx --buses 100 --gens 20 --horizon 7.5")
+    sp.add_argument("out", help="workbook to create (.xlsx)")
+    sp.add_argument("--buses", type=int, required=True, help="number of buses (switchboards + load centres)")
+    sp.add_argument("--gens", type=int, required=True, help="number of generators, one per switchboard")
+    sp.add_argument("--horizon", type=float, default=7.5, help="horizon T [s] (default 7.5, the paper's)")
+    sp.add_argument("--setpoint-interval", type=float, default=2.5, help="dt^S [s] (default 2.5, the paper's)")
+    sp.add_argument("--force", action="store_true", help="overwrite an existing file")
+
+    sp = add("bench", _cmd_bench, "time every stage per formulation and backend (medians, peak memory, iterations)",
+             "mgdispatch bench data_xlsx/shipboard18.xlsx --repeat 5 --write-doc docs/performance.md")
+    sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
+    sp.add_argument("--repeat", type=int, default=5, help="runs per configuration; medians are reported (default 5)")
+    sp.add_argument("--suite", default="targets", choices=("quick", "targets", "methods"),
+                    help="configurations to run (default: targets); see mgdispatch/bench.py")
+    sp.add_argument("--config", action="append", metavar="SPEC",
+                    help="instead of a suite: case:scope:formulation:solver:method[:key=value;...], e.g. "
+                         "workbook:case0:compact:clarabel:ipm (repeatable)")
+    sp.add_argument("--timeout", type=float, help="give up on a configuration after this many seconds")
+    sp.add_argument("--json", help="also write every number as JSON here")
+    sp.add_argument("--write-doc", metavar="MD", help="replace the generated section of this file (docs/performance.md)")
+    sp.add_argument("--from-json", metavar="JSON", action="append",
+                    help="render a run saved with --json again instead of running (repeatable: the runs are merged)")
     return p
 
 

@@ -11,7 +11,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from .backends import SolveStatus, parse_native_options, solve
+from .backends import SolveStatus, parse_native_options, preferred_formulation, solve
 from .case import Case
 from .io import to_pyomo_data
 from .model import ModelOptions, build_model
@@ -39,18 +39,19 @@ def build_instance(case: Case, dynamics: bool = True, discretization: str | None
                    formulation: str | None = None):
     """The concrete Pyomo instance of the case (Case 0's LP, or the standard OPF), in the
     ``paper`` formulation (default) or the equivalent ``compact`` one (mgdispatch.model)."""
+    from pyomo.common.gc_manager import PauseGC
+
     kw = {k: v for k, v in (("discretization", discretization), ("formulation", formulation)) if v}
     opts = ModelOptions(dynamics=dynamics, **kw)
-    return build_model(opts).create_instance(to_pyomo_data(case, dynamics=dynamics))
+    data = to_pyomo_data(case, dynamics=dynamics)
+    with PauseGC():  # the build allocates ~10^6 small objects; cyclic GC passes over them cost ~20 %
+        return build_model(opts).create_instance(data)
 
 
 class SolutionView:
-    """A solved instance as :func:`mgdispatch.results.extract` reads it, for either formulation.
-
-    In the compact formulation the defined quantities (P_ij ..., P_e, Q_e) are Expressions, which
-    answer ``.value`` here like Vars, and ``vartheta`` is the in-order segment fill of |theta_ij|
-    that Eqs. (12)-(13) define (what the paper's segment variables hold when the relaxation is
-    exact).  Everything else is the instance's own component."""
+    """A solved instance as :func:`mgdispatch.results.extract` reads it, for either formulation:
+    in the compact formulation the defined quantities (P_ij ..., P_e, Q_e) are Expressions, which
+    answer ``.value`` here like Vars; everything else is the instance's own component."""
 
     def __init__(self, instance):
         self._inst = instance
@@ -58,10 +59,7 @@ class SolutionView:
     def __getattr__(self, name):
         import pyomo.environ as pyo
 
-        inst = self._inst
-        if name == "vartheta" and not hasattr(inst, "vartheta"):
-            return _SegmentFill(inst)
-        comp = getattr(inst, name)
+        comp = getattr(self._inst, name)
         if isinstance(comp, pyo.Expression) and comp.is_indexed():
             return _Values(comp)
         return comp
@@ -90,31 +88,21 @@ class _Values:
         return _Value(pyo.value(self._comp[idx]))
 
 
-class _SegmentFill:
-    """vartheta[e, s, k] = min(max(|theta_ij| - theta_hat_{s-1}, 0), width_s)."""
-
-    def __init__(self, inst):
-        self._inst = inst
-
-    def __getitem__(self, idx):
-        e, s, k = idx
-        m = self._inst
-        th = abs(m.theta[m.from_bus[e], k].value - m.theta[m.to_bus[e], k].value)
-        return _Value(min(max(th - m.theta_hat[e, s], 0.0), m.seg_width[e, s]))
-
-
 def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, method: str | None = None,
               discretization: str | None = None, tee: bool = False, keep_instance: bool = False,
               formulation: str | None = None, native: dict[str, Any] | None = None, progress=None) -> Dispatch:
     """Build, solve (raising SolveError unless optimal) and extract.
 
-    ``native`` solver options are added to (and override) the workbook's ``solver_options``;
-    ``progress`` (see :mod:`mgdispatch.progress`) hears of the build and solve stages."""
+    ``formulation`` defaults to the one the solver solves fastest (``backends.preferred_formulation``:
+    compact for clarabel, the paper's for the others; both have the same optimum).  ``native``
+    solver options are added to (and override) the workbook's ``solver_options``; ``progress``
+    (see :mod:`mgdispatch.progress`) hears of the build and solve stages."""
     from .progress import silent
 
     progress = progress or silent()
     what = "Case 0 LP (dynamics-aware OPF)" if dynamics else "standard OPF"
     s = case.settings
+    formulation = formulation or preferred_formulation(solver or s["solver"])
     timings: dict[str, float] = {}
     progress.start("build", what)
     t0 = time.perf_counter()

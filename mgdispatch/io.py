@@ -408,6 +408,13 @@ def cost_segments(case: Case) -> dict[str, dict[str, Any]]:
     return out
 
 
+def _per_bus_step(table, buses, S_base: float) -> dict:
+    """{(bus, k): value / S_base} from a time x bus table (one array pass, not a lookup per cell)."""
+    names = list(buses)  # a plain list: iterating a pandas Index once per time step cost 1 s at T = 75 s
+    arr = (table[names].to_numpy(dtype=float) / S_base).tolist()
+    return {(i, k): v for k, row in enumerate(arr) for i, v in zip(names, row)}
+
+
 def to_pyomo_data(case: Case, dynamics: bool = True) -> dict:
     """The ``{None: {...}}`` data dict of ``build_model(...).create_instance``.
 
@@ -429,7 +436,7 @@ def to_pyomo_data(case: Case, dynamics: bool = True) -> dict:
     Sset = list(range(1, int(s["S"]) + 1))
     Hset = list(range(1, int(s["H"]) + 1))
 
-    g_ij, b_ij, seg_width, alpha, theta_hat, loss_hat = {}, {}, {}, {}, {}, {}
+    g_ij, b_ij, seg_width, alpha, loss_icpt = {}, {}, {}, {}, {}
     tbar = theta_bar_of(case)
     for e, row in lines.iterrows():
         g, b = line_admittance(float(row["r"]), float(row["x"]))
@@ -439,8 +446,7 @@ def to_pyomo_data(case: Case, dynamics: bool = True) -> dict:
             hi, lo = sidx * w, (sidx - 1) * w
             seg_width[e, sidx] = w
             alpha[e, sidx] = g * (hi + lo)  # Eq. (9)
-            theta_hat[e, sidx] = lo  # lower breakpoint of segment s
-            loss_hat[e, sidx] = g * lo * lo  # Eq. (8) there
+            loss_icpt[e, sidx] = g * lo * lo - alpha[e, sidx] * lo  # the chord's intercept, = -g hi lo
     segs = cost_segments(case)
 
     def opt_limit(v):
@@ -456,13 +462,13 @@ def to_pyomo_data(case: Case, dynamics: bool = True) -> dict:
         "g_ij": g_ij, "b_ij": b_ij, "b_sh": {e: float(v) for e, v in lines["b_sh"].items()},
         "P_ij_max": {e: opt_limit(v) for e, v in lines["P_ij_max"].items()},
         "Q_ij_max": {e: opt_limit(v) for e, v in lines["Q_ij_max"].items()},
-        "seg_width": seg_width, "alpha": alpha, "theta_hat": theta_hat, "loss_hat": loss_hat,
+        "seg_width": seg_width, "alpha": alpha, "loss_icpt": loss_icpt,
         "theta_bar": {e: float(v) for e, v in tbar.items()},
         "bus": gens["bus"].to_dict(),
         "t": {k: float(times[k]) for k in K},
         "ts_of": {k: int(ts_of[k]) for k in K},
-        "P_d": {(i, k): float(Pd.iloc[k][i]) / S_base for k in K for i in buses.index},
-        "Q_d": {(i, k): float(Qd.iloc[k][i]) / S_base for k in K for i in buses.index},
+        "P_d": _per_bus_step(Pd, buses.index, S_base),
+        "Q_d": _per_bus_step(Qd, buses.index, S_base),
         "P_seg": {(g, h): segs[g]["widths"][h - 1] for g in gens.index for h in Hset},
         "beta": {(g, h): segs[g]["slopes"][h - 1] for g in gens.index for h in Hset},
         "C_min": {g: segs[g]["C_min"] for g in gens.index},

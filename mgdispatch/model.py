@@ -117,8 +117,8 @@ def add_params(m):
     m.Q_ij_max = pyo.Param(m.E, default=INF, doc="Eq. (6) reactive-flow limit [pu]")
     m.seg_width = pyo.Param(m.E, m.S, doc="Eq. (13) width theta_hat_s - theta_hat_{s-1} [rad]")
     m.alpha = pyo.Param(m.E, m.S, doc="Eq. (9) loss slope g (theta_hat_s + theta_hat_{s-1}) [pu/rad]")
-    m.theta_hat = pyo.Param(m.E, m.S, doc="Eq. (9) lower breakpoint theta_hat_{s-1} of loss segment s [rad]")
-    m.loss_hat = pyo.Param(m.E, m.S, doc="Eq. (8) at the lower breakpoint, g theta_hat_{s-1}^2 [pu]")
+    m.loss_icpt = pyo.Param(m.E, m.S, doc="Eq. (9) intercept of the chord of segment s, g theta_hat_{s-1}^2 - "
+                                         "alpha_s theta_hat_{s-1} = -g theta_hat_s theta_hat_{s-1} [pu]")
     m.theta_bar = pyo.Param(m.E, doc="Eq. (13) end of the loss-linearization domain theta_hat_S [rad]")
     m.E_out = pyo.Set(m.N, within=m.E, initialize=_incidence("from_bus", "E"), doc="lines (i, j) leaving bus i")
     m.E_in = pyo.Set(m.N, within=m.E, initialize=_incidence("to_bus", "E"),
@@ -236,25 +236,26 @@ def add_line_flows(m):
     so one row bounds both ends' active flow; a line without a limit has no row).
     """
 
-    def ends(m, e, k):
-        i, j = m.from_bus[e], m.to_bus[e]
-        return i, j, m.theta[i, k] - m.theta[j, k], m.dV[i, k] - m.dV[j, k]
-
+    # written out as sums of coefficient x variable (Pyomo compiles those ~3x faster than g (dV_i - dV_j))
     def p_ij_expr(m, e, k):
-        i, j, th, dv = ends(m, e, k)
-        return m.g_ij[e] * dv - m.b_ij[e] * th
+        i, j, g, b = m.from_bus[e], m.to_bus[e], m.g_ij[e], m.b_ij[e]
+        return g * m.dV[i, k] - g * m.dV[j, k] - b * m.theta[i, k] + b * m.theta[j, k]
 
-    def q_ij_expr(m, e, k):
-        i, j, th, dv = ends(m, e, k)
-        return -(1 + 2 * m.dV[i, k]) * m.b_sh[e] - m.b_ij[e] * dv - m.g_ij[e] * th
+    def p_ji_expr(m, e, k):
+        i, j, g, b = m.from_bus[e], m.to_bus[e], m.g_ij[e], m.b_ij[e]
+        return -g * m.dV[i, k] + g * m.dV[j, k] + b * m.theta[i, k] - b * m.theta[j, k]
 
-    def q_ji_expr(m, e, k):
-        i, j, th, dv = ends(m, e, k)
-        return -(1 + 2 * m.dV[j, k]) * m.b_sh[e] + m.b_ij[e] * dv + m.g_ij[e] * th
+    def q_ij_expr(m, e, k):  # -(1 + 2 dV_i) b_sh - (dV_i - dV_j) b - g theta_ij
+        i, j, g, b, sh = m.from_bus[e], m.to_bus[e], m.g_ij[e], m.b_ij[e], m.b_sh[e]
+        return -sh - (2 * sh + b) * m.dV[i, k] + b * m.dV[j, k] - g * m.theta[i, k] + g * m.theta[j, k]
+
+    def q_ji_expr(m, e, k):  # -(1 + 2 dV_j) b_sh + (dV_i - dV_j) b + g theta_ij
+        i, j, g, b, sh = m.from_bus[e], m.to_bus[e], m.g_ij[e], m.b_ij[e], m.b_sh[e]
+        return -sh + b * m.dV[i, k] - (2 * sh + b) * m.dV[j, k] + g * m.theta[i, k] - g * m.theta[j, k]
 
     if _compact(m):
         m.P_ij = pyo.Expression(m.E, m.TD, rule=p_ij_expr, doc="Eq. (3) active flow at the sending end [pu]")
-        m.P_ji = pyo.Expression(m.E, m.TD, rule=lambda m, e, k: -m.P_ij[e, k],
+        m.P_ji = pyo.Expression(m.E, m.TD, rule=p_ji_expr,
                                 doc="Eq. (3) active flow at the receiving end (i, j swapped) [pu]")
         m.Q_ij = pyo.Expression(m.E, m.TD, rule=q_ij_expr, doc="Eq. (4) reactive flow at the sending end [pu]")
         m.Q_ji = pyo.Expression(m.E, m.TD, rule=q_ji_expr,
@@ -274,7 +275,7 @@ def add_line_flows(m):
 
     m.eq_P_ij = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ij[e, k] == p_ij_expr(m, e, k),
                                doc="Eq. (3) active flow at the sending end")
-    m.eq_P_ji = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ji[e, k] == -p_ij_expr(m, e, k),
+    m.eq_P_ji = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ji[e, k] == p_ji_expr(m, e, k),
                                doc="Eq. (3) active flow at the receiving end (i, j swapped)")
     m.eq_Q_ij = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.Q_ij[e, k] == q_ij_expr(m, e, k),
                                doc="Eq. (4) reactive flow at the sending end")
@@ -291,7 +292,9 @@ def add_line_losses(m):
 
     compact: the same convex function as its epigraph, one cut per segment on
     theta_abs >= |theta_ij| (11)-(12), theta_abs <= theta_bar_ij (13):
-    P_loss >= g theta_hat_{s-1}^2 + alpha_s (theta_abs - theta_hat_{s-1}) for s in S (9)-(10).
+    P_loss >= g theta_hat_{s-1}^2 + alpha_s (theta_abs - theta_hat_{s-1}) for s in S (9)-(10), i.e.
+    P_loss - alpha_s theta_abs >= loss_icpt_s (rows are written as sums of coefficient x variable
+    throughout: Pyomo compiles them ~3x faster than nested products).
     Like the segments, the cuts bound P_loss from below only; loss_penalty keeps it on the
     function at the optimum (docs/decisions.md).
     """
@@ -303,11 +306,15 @@ def add_line_losses(m):
             m.E, m.TD, rule=lambda m, e, k: m.theta_abs[e, k] >= theta_ij(m, e, k),
             doc="Eqs. (11)-(12) theta_abs >= theta_ij")
         m.ineq_theta_abs_neg = pyo.Constraint(
-            m.E, m.TD, rule=lambda m, e, k: m.theta_abs[e, k] >= -theta_ij(m, e, k),
+            m.E, m.TD, rule=lambda m, e, k: m.theta_abs[e, k] >= m.theta[m.to_bus[e], k] - m.theta[m.from_bus[e], k],
             doc="Eqs. (11)-(12) theta_abs >= -theta_ij")
+        def cut(m, e, s, k):
+            if m.g_ij[e] == 0 and s != m.S.first():  # a lossless line: every cut is P_loss >= 0, keep one
+                return pyo.Constraint.Skip
+            return m.P_loss[e, k] - m.alpha[e, s] * m.theta_abs[e, k] >= m.loss_icpt[e, s]
+
         m.ineq_loss = pyo.Constraint(
-            m.E, m.S, m.TD,
-            rule=lambda m, e, s, k: m.P_loss[e, k] >= m.loss_hat[e, s] + m.alpha[e, s] * (m.theta_abs[e, k] - m.theta_hat[e, s]),
+            m.E, m.S, m.TD, rule=cut,
             doc="Eq. (10) piecewise-linear loss as its epigraph, one cut per segment (slopes of Eq. (9))")
         return
     m.eq_loss = pyo.Constraint(
@@ -484,4 +491,21 @@ EQUATIONS = {
     "22": ("add_generator_cost", ("cost_rate",), "piecewise-linear cost"),
     "23": ("add_generator_cost", ("eq_P_m_segments",), "P_m as the sum of segments"),
     "24": ("add_generator_variables", ("p_m",), "segment widths (bounds)"),
+}
+
+#: The compact formulation's components per equation (the same families; docs/model.md has the
+#: table, tests/test_performance.py keeps both in sync); equations not listed are stated as in EQUATIONS.
+COMPACT_EQUATIONS = {
+    **EQUATIONS,
+    "3": ("add_line_flows", ("P_ij", "P_ji"), "linearized active flow at both ends (Expressions)"),
+    "4": ("add_line_flows", ("Q_ij", "Q_ji"), "linearized reactive flow at both ends (Expressions)"),
+    "5": ("add_line_flows", ("ineq_P_ij",), "active-flow limit, one row for both ends (P_ji = -P_ij)"),
+    "6": ("add_line_flows", ("ineq_Q_ij", "ineq_Q_ji"), "reactive-flow limits (rows)"),
+    "9": ("mgdispatch.io.to_pyomo_data", ("alpha", "loss_icpt"), "loss slopes and the chords' intercepts"),
+    "10": ("add_line_losses", ("ineq_loss", "P_loss"), "piecewise-linear loss as the epigraph of one cut per segment"),
+    "11": ("add_line_losses", ("ineq_theta_abs_pos", "ineq_theta_abs_neg"), "theta_abs >= abs(theta) instead of theta+, theta-"),
+    "12": ("add_line_losses", ("ineq_theta_abs_pos", "ineq_theta_abs_neg"), "the cuts' argument is abs(theta)"),
+    "13": ("add_network_variables", ("theta_abs",), "theta_abs <= theta_bar, the domain (bounds)"),
+    "16": ("add_generator_variables", ("P_e", "Q_e"), "generator output behind X_g (Expressions)"),
+    "17": ("add_generator_output", ("ineq_P_e", "ineq_Q_e"), "generator limits (rows)"),
 }

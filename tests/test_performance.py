@@ -1,0 +1,257 @@
+"""The performance work, checked for correctness (never for speed: the speed targets live in
+``mgdispatch bench`` and docs/performance.md):
+
+* the compact formulation is the paper formulation's LP: the same optimum (1e-6 relative) on tiny2
+  and the shipboard case, every component cites its equation, docs/model.md lists them;
+* the clarabel backend (a dependency since it became the bundled workbook's solver) returns a
+  SolveStatus, loads the primal solution into the Pyomo variables and agrees with HiGHS;
+* the standard form handed to matrix backends, and the benchmark's parsing, tables and doc section.
+"""
+from __future__ import annotations
+
+import copy
+import inspect
+import json
+import re
+import subprocess
+import sys
+
+import pyomo.environ as pyo
+import pytest
+
+from conftest import ROOT, SHIP, TINY
+from mgdispatch import bench
+from mgdispatch import io as mgio
+from mgdispatch import model as mgmodel
+from mgdispatch.backends import BACKENDS, preferred_formulation, solve, standard_form
+from mgdispatch.dispatch import build_instance, solve_opf
+from mgdispatch.io import case_from_records, read_case, records_of
+from mgdispatch.model import COMPACT_EQUATIONS, EQUATIONS, ModelOptions
+
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return read_case(TINY)
+
+
+@pytest.fixture(scope="module")
+def ship():
+    return read_case(SHIP)
+
+
+# ============================================================================= compact = paper
+
+
+def test_unknown_formulation_is_refused():
+    with pytest.raises(ValueError, match="formulation"):
+        ModelOptions(formulation="dense")
+
+
+@pytest.mark.parametrize("dynamics", [True, False])
+def test_compact_is_smaller_and_cites_its_equations(tiny, dynamics):
+    paper = build_instance(tiny, dynamics=dynamics, formulation="paper")
+    compact = build_instance(tiny, dynamics=dynamics, formulation="compact")
+    assert compact.nvariables() < paper.nvariables()
+    for name in ("P_ij", "P_ji", "Q_ij", "Q_ji", "P_e", "Q_e"):  # defined quantities: Expressions
+        assert isinstance(getattr(compact, name), pyo.Expression), name
+        assert isinstance(getattr(paper, name), pyo.Var), name
+    comps = list(compact.component_objects((pyo.Constraint, pyo.Objective, pyo.Expression)))
+    bad = [(c.name, c.doc) for c in comps if not (c.doc or "").startswith("Eq")]
+    assert not bad, bad
+
+
+def compact_docs_table() -> dict[str, tuple[str, tuple[str, ...]]]:
+    """Rows ``| k | function | components | meaning |`` of the compact table in docs/model.md."""
+    text = (ROOT / "docs" / "model.md").read_text()
+    section = text.split("### The compact formulation", 1)[1].split("###", 1)[0]
+    rows = {}
+    for line in section.splitlines():
+        m = re.match(r"^\|\s*(\d+\w?)\s*\|", line)
+        if m:
+            cells = line.split("|")
+            rows[m.group(1)] = (cells[2].strip().strip("`"), tuple(re.findall(r"`(\w+)`", cells[3])))
+    return rows
+
+
+def test_docs_compact_table_matches_COMPACT_EQUATIONS():
+    table = compact_docs_table()
+    changed = {k: (f, c) for k, (f, c, m) in COMPACT_EQUATIONS.items() if EQUATIONS.get(k) != (f, c, m)}
+    assert table == changed
+    assert set(COMPACT_EQUATIONS) == set(EQUATIONS)  # every equation is stated in both formulations
+
+
+@pytest.mark.parametrize("eq", sorted(COMPACT_EQUATIONS))
+def test_each_compact_component_exists_and_cites_its_equation(tiny, eq):
+    inst = build_instance(tiny, formulation="compact")
+    func, comps, _ = COMPACT_EQUATIONS[eq]
+    src = inspect.getsource(getattr(mgio, func.rsplit(".", 1)[1]) if func.startswith("mgdispatch.io.")
+                            else getattr(mgmodel, func))
+    for c in comps:
+        comp = getattr(inst, c, None)
+        assert comp is not None, f"Eq. ({eq}): {c} is not a component of the compact model"
+        assert re.search(rf"\bm\.{c}\b|[\"']{c}[\"']", src), f"{func} neither defines nor uses {c}"
+        assert re.search(rf"\({re.escape(eq)}\)", comp.doc or ""), (c, comp.doc)
+
+
+def _objectives(case, solver, method="ipm"):
+    out = {}
+    for f in ("paper", "compact"):
+        d = solve_opf(case, solver=solver, method=method, formulation=f)
+        assert d.results.summary["lp_formulation"] == f
+        out[f] = d
+    return out
+
+
+@pytest.mark.parametrize("solver", ["highs", "clarabel"])
+def test_compact_reaches_the_paper_optimum_on_tiny2(tiny, solver):
+    """Same LP, same optimum: objectives within 1e-6 relative (measured 1e-9 with HiGHS ipm, 1e-9
+    with Clarabel); the LP cost and the P_m at the end of the horizon agree too."""
+    d = _objectives(tiny, solver)
+    a, b = (d[f].results.summary for f in ("paper", "compact"))
+    assert b["objective"] == pytest.approx(a["objective"], rel=1e-6)
+    assert b["cost_lp_usd"] == pytest.approx(a["cost_lp_usd"], rel=1e-6)
+    ga, gb = (d[f].results.gen["P_m"].groupby(level="gen").last() for f in ("paper", "compact"))
+    assert (ga - gb).abs().max() < 1e-5
+
+
+def test_compact_reaches_the_paper_optimum_on_the_shipboard_case(ship):
+    """The bundled case: objectives within 1e-6 relative (measured 3e-8 with Clarabel, 4e-8 with
+    HiGHS simplex), the loss relaxation exact in both (gap < 1e-6 MW), the same LP cost."""
+    d = _objectives(ship, "clarabel", "ipm")
+    a, b = (d[f].results.summary for f in ("paper", "compact"))
+    assert b["objective"] == pytest.approx(a["objective"], rel=1e-6)
+    assert b["cost_lp_usd"] == pytest.approx(a["cost_lp_usd"], rel=1e-6)
+    for s in (a, b):
+        assert s["loss_relaxation_gap_MW"] < 1e-6 and s["loss_domain_max_used"] < 0.999
+    # the compact results tables carry the same columns, the flows and outputs evaluated from their Expressions
+    ra, rb = d["paper"].results, d["compact"].results
+    assert list(ra.gen.columns) == list(rb.gen.columns) and list(ra.line.columns) == list(rb.line.columns)
+    assert (rb.line["P_ij"] + rb.line["P_ji"]).abs().max() < 1e-12  # Eq. (3): P_ji = -P_ij exactly
+
+
+def test_compact_keeps_a_lossless_line_to_one_cut(tiny):
+    """tiny2's line has r = 0: all S cuts would read P_loss >= 0; one is kept."""
+    inst = build_instance(tiny, formulation="compact")
+    assert len(inst.ineq_loss) == len(inst.TD)
+
+
+# ============================================================================= backends
+
+
+def test_formulation_follows_the_backend(tiny):
+    assert preferred_formulation("highs") == "paper" and preferred_formulation("HiGHS") == "paper"
+    assert preferred_formulation("clarabel") == "compact"
+    assert preferred_formulation("no-such-solver") == "paper"
+    assert {b.formulation for b in BACKENDS.values()} <= set(mgmodel.FORMULATIONS)
+    assert solve_opf(tiny).results.summary["lp_formulation"] == "paper"  # the workbook's highs
+
+
+def test_standard_form_merges_ranged_rows_and_keeps_bounds():
+    m = pyo.ConcreteModel()
+    m.x = pyo.Var(bounds=(0, 3))
+    m.y = pyo.Var(bounds=(-1, None))
+    m.z = pyo.Var()
+    m.eq = pyo.Constraint(expr=m.x + m.y == 1)
+    m.rng = pyo.Constraint(expr=pyo.inequality(0, m.x - m.z, 2))
+    m.ge = pyo.Constraint(expr=m.x >= 0.5)
+    m.obj = pyo.Objective(expr=m.x + 2 * m.y + 3, sense=pyo.maximize)
+    lp = standard_form(m)
+    assert lp.A.shape == (3, 3)  # the ranged row once
+    assert list(lp.row_lo) == [1, 0, 0.5] and list(lp.row_hi) == [1, 2, float("inf")]
+    assert list(lp.col_lo) == [0, -1, -float("inf")] and list(lp.col_hi) == [3, float("inf"), float("inf")]
+    assert lp.sense == -1 and list(lp.c) == [-1, -2, 0] and lp.c0 == -3  # the minimized objective
+
+
+def test_clarabel_solve_loads_the_solution_and_agrees_with_highs(tiny):
+    inst = build_instance(tiny, formulation="compact")
+    stats = {}
+    st = solve(inst, "clarabel", stats=stats)
+    assert st.ok and st.termination == "optimal" and st.solver == "clarabel" and st.interface == "clarabel"
+    assert st.objective == pytest.approx(pyo.value(inst.objective), rel=1e-12)  # loaded into the Pyomo vars
+    assert all(v.value is not None for v in inst.P_m.values())
+    assert stats["iterations"]["ipm"] > 0 and stats["compile_s"] >= 0 and stats["status"] == "Solved"
+    ref = solve_opf(tiny, solver="highs", method="simplex").results.summary["objective"]
+    assert st.objective == pytest.approx(ref, rel=1e-6)
+    json.dumps(st.to_dict())
+
+
+def test_clarabel_reports_an_infeasible_case_as_a_status(tiny):
+    recs = copy.deepcopy(records_of(tiny))
+    recs["loads"][0]["P_d"] = 50.0  # > 2 x 20 MW of generation
+    inst = build_instance(case_from_records(recs), formulation="compact")
+    st = solve(inst, "clarabel", raise_on_failure=False)
+    assert not st.ok and st.termination == "infeasible" and st.objective is None
+    assert "generation limits" in st.message
+    assert all(v.value is None for v in inst.P_m.values())  # nothing loaded
+
+
+def test_clarabel_retries_with_shorter_steps_when_it_stalls(tiny):
+    """tiny2 with a 75 s horizon: Clarabel's first attempt stops 'AlmostSolved' at a relative gap of
+    9e-6 (measured); the second, max_step_fraction 0.95, is optimal.  Then paper = compact (1e-6)."""
+    recs = copy.deepcopy(records_of(tiny))
+    recs["system"]["T"] = 75.0
+    case = case_from_records(recs)
+    d = solve_opf(case, solver="clarabel")
+    assert d.status.ok and d.solver_stats["attempts"] in (1, 2)
+    ref = solve_opf(case, solver="highs", method="ipm").results.summary["objective"]
+    assert d.results.summary["objective"] == pytest.approx(ref, rel=1e-6)
+
+
+def test_run_with_clarabel_uses_the_compact_formulation(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "mgdispatch", "run", str(TINY), "--case", "0", "--solver", "clarabel",
+                          "--no-simulate", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    c0 = json.loads((tmp_path / "summary.json").read_text())["cases"]["0"]
+    assert c0["status"] == "optimal" and c0["solver"] == "clarabel"
+
+
+# ============================================================================= the benchmark (no timing asserted)
+
+
+def test_bench_config_specs():
+    c = bench.Config.parse("x10:case0:compact:clarabel:ipm:tol_feas=1e-7")
+    assert (c.case, c.scope, c.formulation, c.solver, c.method, c.options) == (
+        "x10", "case0", "compact", "clarabel", "ipm", (("tol_feas", 1e-7),))
+    assert bench.Config.parse("synth-100x20:case0:paper:highs:simplex").case == "synth-100x20"
+    for bad in ("workbook:case0:paper", "workbook:week:paper:highs:ipm", "workbook:case0:dense:highs:ipm",
+                "moon:case0:paper:highs:ipm", "x10:all:paper:highs:ipm"):
+        with pytest.raises(ValueError):
+            bench.Config.parse(bad)
+    names = {c.solver for c in bench.suite("targets", {"highs"})}
+    assert names == {"highs"}  # configurations of absent solvers are left out
+
+
+def test_write_doc_replaces_only_the_generated_section(tmp_path):
+    doc = tmp_path / "performance.md"
+    doc.write_text(f"# Performance\n\nhand-written\n\n{bench.BEGIN}\nold table\n{bench.END}\n\nanalysis kept\n")
+    bench.write_doc(doc, "new table\n")
+    text = doc.read_text()
+    assert "old table" not in text and "new table" in text
+    assert text.startswith("# Performance\n\nhand-written") and text.endswith("analysis kept\n")
+    fresh = tmp_path / "new.md"
+    bench.write_doc(fresh, "t\n")
+    assert bench.BEGIN in fresh.read_text()
+
+
+def test_docs_performance_has_one_generated_section():
+    text = (ROOT / "docs" / "performance.md").read_text()
+    assert text.count(bench.BEGIN) == 1 and text.count(bench.END) == 1
+    assert "mgdispatch bench" in text.split(bench.BEGIN)[0]  # the command is named in the hand-written part
+
+
+def test_bench_command_runs_a_configuration(tmp_path):
+    """`mgdispatch bench` on tiny2, one run: the worker process reports every stage, the peak memory,
+    the iteration count and the objective; the table and targets are printed."""
+    out = tmp_path / "b.json"
+    res = subprocess.run([sys.executable, "-m", "mgdispatch", "-q", "bench", str(TINY), "--repeat", "1",
+                          "--config", "workbook:case0:paper:highs:ipm", "--json", str(out)],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert "| workbook | case0 | paper | highs / ipm |" in res.stdout and "| target |" in res.stdout
+    r = json.loads(out.read_text())["results"][0]
+    assert r["error"] is None and r["runs"] == 1 and r["peak_rss_mib"] > 50
+    assert {"read", "validate", "build", "solve", "extract", "build_solve", "total"} <= set(r["times"])
+    assert r["iterations"]["ipm"] > 0 and r["termination"] == "optimal"
+    ref = solve_opf(read_case(TINY), solver="highs", method="ipm").results.summary["objective"]
+    assert r["objective"] == pytest.approx(ref, rel=1e-9)  # the same LP and solver
