@@ -84,7 +84,7 @@ def tiny2_records() -> dict:
 
 
 #: Modelling choices of the shipboard case (docs/decisions.md), not network data.
-MODEL_SETTINGS = dict(S=10, H=10, kappa=20.0, load_scale=1.0, solver_method="ipm", agc_K_I=1.0)
+MODEL_SETTINGS = dict(S=10, H=10, kappa=20.0, load_scale=1.0, solver="clarabel", solver_method="ipm", agc_K_I=1.0)
 #: Swing-bus style AGC: the reference unit (generator 1) takes the whole AGC action (docs/decisions.md).
 AGC_RULE = [dict(gen="1", alpha=1.0), dict(gen="2", alpha=0.0), dict(gen="3", alpha=0.0), dict(gen="4", alpha=0.0)]
 MODEL_PROVENANCE = [
@@ -92,6 +92,9 @@ MODEL_PROVENANCE = [
          source="reconstructed: modelling choice, 10 loss segments per line (paper gives no value)"),
     dict(sheet="system", key="H", column="value",
          source="reconstructed: modelling choice, 10 cost segments per unit (paper gives no value)"),
+    dict(sheet="system", key="solver", column="value",
+         source="reconstructed: modelling choice, the fastest backend measured on this case, with the compact "
+                "formulation it selects (docs/performance.md; same optimum as HiGHS to 1e-6)"),
     dict(sheet="system", key="kappa", column="value",
          source="reconstructed: placeholder before calibration (paper gives no value)"),
     dict(sheet="system", key="load_scale", column="value",

@@ -110,7 +110,7 @@ def calibrate(case: Case) -> list[Calibrated]:
     return [load, agc]
 
 
-def write_settings(src: str | os.PathLike, values: dict[str, float], sources: dict[str, str],
+def write_settings(src: str | os.PathLike, values: dict[str, float | str], sources: dict[str, str],
                    out: str | os.PathLike) -> Path:
     """Copy ``src`` to ``out`` changing only the named settings' value cells and their provenance rows
     (appended when missing).  ``out`` may equal ``src`` (replaced atomically)."""
@@ -126,7 +126,7 @@ def write_settings(src: str | os.PathLike, values: dict[str, float], sources: di
         if name not in rows:
             ws.append([name, value])
         else:
-            ws.cell(rows[name], jv).value = float(value)
+            ws.cell(rows[name], jv).value = value if isinstance(value, str) else float(value)
     if "provenance" not in wb.sheetnames:
         p = wb.create_sheet("provenance")
         p.append(["sheet", "key", "column", "source"])

@@ -92,14 +92,15 @@ def ship_case():
 
 @pytest.fixture(scope="module")
 def ship_dyn(ship_case):
-    """Case 0 on the bundled shipboard case: the one expensive solve (~15 s with the workbook's
-    solver settings, HiGHS ipm), shared by every shipboard test."""
-    return solve_opf(ship_case, keep_instance=True)
+    """Case 0 on the bundled shipboard case in the paper formulation, which these tests inspect
+    (HiGHS ipm, ~13 s; the workbook's own solver, clarabel, selects the compact formulation,
+    checked against this one in tests/test_performance.py), shared by every shipboard test."""
+    return solve_opf(ship_case, solver="highs", formulation="paper", keep_instance=True)
 
 
 @pytest.fixture(scope="module")
 def ship_std(ship_case):
-    return solve_opf(ship_case, dynamics=False, keep_instance=True)
+    return solve_opf(ship_case, dynamics=False, solver="highs", formulation="paper", keep_instance=True)
 
 
 def series(inst, var, key):
