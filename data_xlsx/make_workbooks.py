@@ -102,9 +102,10 @@ MODEL_PROVENANCE = [
     dict(sheet="system", key="loss_penalty", column="value",
          source="reconstructed: blank = kappa, keeps the loss relaxation exact (docs/decisions.md)"),
     dict(sheet="system", key="theta_bar", column="value",
-         source="reconstructed: blank = per-line domain from the cable rating (docs/decisions.md)"),
+         source="reconstructed: blank = per-line domain from the flow the line can carry (docs/decisions.md)"),
     dict(sheet="system", key="theta_bar_margin", column="value",
-         source="reconstructed: modelling choice, domain = 2 x angle at rated flow (docs/decisions.md)"),
+         source="reconstructed: modelling choice, domain = 3 x the angle of max(DC-flow estimate at peak load, "
+                "10 % of rating) (docs/decisions.md)"),
     dict(sheet="agc", key="*", column="*",
          source="reconstructed: swing-bus style AGC, the reference unit 1 takes all of it (docs/decisions.md)"),
     dict(sheet="system", key="agc_K_I", column="value",
