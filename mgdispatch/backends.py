@@ -239,6 +239,10 @@ def solve(instance, name: str = DEFAULT, method: str = "auto", time_limit: float
             TC.maxTimeLimit: "the solver hit its time limit (system.time_limit)",
         }
         message = f"{backend.name} ended with termination '{term}': " + hints.get(term, "no solution loaded")
+        if info:  # what the solver itself said (a matrix backend's status and iterations)
+            message += f" ({info})"
+        if term == TC.other and backend.name == "clarabel":
+            message += "; try --solver highs (same LP, the paper formulation)"
     status = SolveStatus(ok, str(term), backend.name, _version(solver), wall, objective, message, pn, opts)
     log.info(message)
     if not ok and raise_on_failure:
@@ -369,13 +373,20 @@ class ClarabelSolver:
         stats["setup_s"] = time.perf_counter() - t0 - stats["compile_s"]
         attempts = [{}] if "max_step_fraction" in self.options else [{}, CLARABEL_RETRY]
         its, solver_time, engine_time = 0, 0.0, 0.0
+        limit, ran = self.options.get("time_limit"), 0
         for n_try, extra in enumerate(attempts):
+            if n_try and limit is not None:  # the time limit covers both attempts together
+                left = float(limit) - engine_time
+                if left <= 0:
+                    break
+                extra = {**extra, "time_limit": left}
             settings = clarabel.DefaultSettings()
             settings.verbose = bool(tee)
-            for k, v in {**CLARABEL_DEFAULTS, **extra, **self.options}.items():
+            for k, v in {**CLARABEL_DEFAULTS, **self.options, **extra}.items():
                 if not hasattr(settings, k):
                     raise ValueError(f"clarabel has no setting {k!r}")
                 setattr(settings, k, type(getattr(settings, k))(v))
+            ran += 1
             t1 = time.perf_counter()
             engine = clarabel.DefaultSolver(sp.csc_matrix((n, n)), lp.c, Acl, b, cones, settings)
             sol = engine.solve()
@@ -386,8 +397,8 @@ class ClarabelSolver:
             if term == TC.optimal or str(sol.status) not in CLARABEL_RETRY_ON:
                 break
             log.info("clarabel stopped with %s; solving again with %s", sol.status, CLARABEL_RETRY)
-        stats.update(iterations={"ipm": its}, solver_time_s=solver_time, engine_s=engine_time, attempts=n_try + 1)
-        if n_try:
+        stats.update(iterations={"ipm": its}, solver_time_s=solver_time, engine_s=engine_time, attempts=ran)
+        if ran > 1:
             note += f" (second attempt, {CLARABEL_RETRY})"
         self._x, self._columns, self._eliminated = (x if term == TC.optimal else None), lp.columns, lp.eliminated
         return term, note

@@ -90,10 +90,31 @@ class Config:
             raise ValueError(f"scope must be case0 or all, not {self.scope!r}")
         if self.formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}, not {self.formulation!r}")
-        if self.case not in ("workbook", "x10") and not self.case.startswith("synth-"):
-            raise ValueError(f"case must be workbook, x10 or synth-NxG, not {self.case!r}")
-        if self.scope == "all" and self.case != "workbook":
-            raise ValueError("scope 'all' runs the workbook's case studies only")
+        if self.case not in ("workbook", "x10"):
+            synth_size(self.case)  # raises for anything but synth-NxG
+        if self.scope == "all":
+            from .backends import preferred_formulation
+
+            if self.case != "workbook":
+                raise ValueError("scope 'all' runs the workbook's case studies only")
+            if self.formulation != preferred_formulation(self.solver) or self.options:
+                raise ValueError(
+                    f"scope 'all' runs the case studies as `mgdispatch report` does, with the solver's own "
+                    f"formulation ({preferred_formulation(self.solver)} for {self.solver}) and the workbook's "
+                    f"solver options: give formulation {preferred_formulation(self.solver)!r} and no options")
+
+
+def synth_size(case: str) -> tuple[int, int]:
+    """(buses, generators) of a ``synth-NxG`` case name (ValueError otherwise)."""
+    try:
+        head, size = case.split("-", 1)
+        n, g = (int(x) for x in size.lower().split("x"))
+        if head != "synth" or n < 1 or g < 1 or g > n:
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"case must be workbook, x10 or synth-NxG (N buses >= G >= 1 generators, e.g. "
+                         f"synth-100x20), not {case!r}") from None
+    return n, g
 
 
 def suite(name: str, available: set[str]) -> list[Config]:
@@ -276,7 +297,7 @@ def prepare_workbook(workbook: str | os.PathLike, case: str, folder: Path) -> st
     else:
         from .synth import write_synth
 
-        n, g = (int(x) for x in case.split("-", 1)[1].lower().split("x"))
+        n, g = synth_size(case)
         write_synth(path, n, g, horizon=float(base.settings["T"]), dt_S=float(base.settings["dt_S"]))
     return str(path)
 
@@ -284,7 +305,10 @@ def prepare_workbook(workbook: str | os.PathLike, case: str, folder: Path) -> st
 def run_config(workbook: str | os.PathLike, cfg: Config, repeat: int, folder: Path,
                timeout: float | None = None) -> Result:
     """One configuration in a fresh interpreter (so the peak memory is its own)."""
-    path = prepare_workbook(workbook, cfg.case, folder)
+    try:
+        path = prepare_workbook(workbook, cfg.case, folder)
+    except Exception as exc:  # noqa: BLE001 - a case that cannot be prepared is a failed row, not a lost run
+        return Result(cfg, {}, 0, float("nan"), error=f"preparing {cfg.case}: {type(exc).__name__}: {exc}")
     req = json.dumps(dict(path=path, config=asdict(cfg), repeat=repeat))
     try:
         proc = subprocess.run([sys.executable, "-m", "mgdispatch.bench", "--worker"], input=req, capture_output=True,
@@ -293,7 +317,8 @@ def run_config(workbook: str | os.PathLike, cfg: Config, repeat: int, folder: Pa
         return Result(cfg, {}, 0, float("nan"), error=f"timed out after {timeout:.0f} s")
     lines = [ln for ln in proc.stdout.strip().splitlines() if ln.startswith("{")]
     if proc.returncode != 0 or not lines:
-        return Result(cfg, {}, 0, float("nan"), error=f"worker failed (exit {proc.returncode}): {proc.stderr[-500:]}")
+        last = ([ln for ln in proc.stderr.strip().splitlines() if ln.strip()] or ["no output"])[-1]
+        return Result(cfg, {}, 0, float("nan"), error=f"worker failed (exit {proc.returncode}): {last}")
     return _medians(json.loads(lines[-1]))
 
 
@@ -398,6 +423,11 @@ def evaluate_targets(results: list[Result]) -> list[dict[str, Any]]:
     return out
 
 
+def _cell(text: str) -> str:
+    """Text safe inside one Markdown table cell (one line, no column separators)."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
 def _f(v, fmt="{:.2f}") -> str:
     if v is None or (isinstance(v, float) and v != v):
         return "-"
@@ -429,7 +459,7 @@ def render_markdown(out: dict[str, Any]) -> str:
         form = c.formulation if c.scope == "case0" else f"{r.extra.get('formulation_used') or '-'} (solver's)"
         if r.error:
             lines.append(f"| {c.case} | {c.scope} | {form} | {c.solver} / {c.method}{opts} | 0 | - | - | - | - | "
-                         f"failed: {r.error[:120]} | - | - | - | - | - | - | - | {_f(r.peak_rss_mib, '{:.0f}')} |")
+                         f"failed: {_cell(r.error)[:160]} | - | - | - | - | - | - | - | {_f(r.peak_rss_mib, '{:.0f}')} |")
             continue
         t = r.times
         solve = _f(t.get("solve"))
@@ -469,18 +499,27 @@ def render_markdown(out: dict[str, Any]) -> str:
 def write_doc(path: str | os.PathLike, section: str) -> Path:
     """Replace the generated section of ``path`` (between BEGIN and END), keeping everything else;
     a file without the markers gets the section appended."""
+    from .io import atomic_write
+
     path = Path(path)
     text = path.read_text() if path.exists() else "# Performance\n\n"
     block = f"{BEGIN}\n{section}{END}"
-    if BEGIN in text and END in text:
+    nb, ne = text.count(BEGIN), text.count(END)
+    if (nb, ne) == (1, 1) and text.index(BEGIN) < text.index(END):
         head, rest = text.split(BEGIN, 1)
         tail = rest.split(END, 1)[1]
         text = head + block + tail
-    else:
+    elif (nb, ne) == (0, 0):
         text = text.rstrip("\n") + "\n\n" + block + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-    return path
+    else:
+        raise ValueError(f"{path}: expected one {BEGIN!r} line followed by one {END!r} line around the "
+                         f"generated section (found {nb} and {ne}{', END first' if nb == ne == 1 else ''}); "
+                         "fix the markers by hand, nothing was written")
+
+    def write(tmp):
+        Path(tmp).write_text(text)
+
+    return atomic_write(path, write, suffix=".md")
 
 
 def to_json(out: dict[str, Any]) -> str:
@@ -511,7 +550,8 @@ def from_json(*texts: str) -> dict[str, Any]:
             cfg = Config(**{**c, "options": tuple(tuple(x) for x in c["options"])})
             results.append(Result(**{**d, "config": cfg}))
     out["results"] = results
-    out["repeat"] = sorted({o["repeat"] for o in outs}, reverse=True)
+    reps = {r for o in outs for r in (o["repeat"] if isinstance(o["repeat"], list) else [o["repeat"]])}
+    out["repeat"] = sorted(reps, reverse=True)
     if len(outs) > 1:
         loads = [o["environment"]["load_average"][0] for o in outs]
         out["environment"]["load_average"] = [min(loads)] + out["environment"]["load_average"][1:]

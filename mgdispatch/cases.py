@@ -66,7 +66,8 @@ class CaseResult:
         if self.key == "0":
             s = self.dispatch.results.summary
             out.update(cost_lp_usd=s["cost_usd"], objective=s["objective"], status=s["status"], solver=s["solver"],
-                       variables=s["variables"], constraints=s["constraints"], warnings=s["warnings"])
+                       variables=s["variables"], constraints=s["constraints"], warnings=s["warnings"],
+                       lp_formulation=s["lp_formulation"])
         else:
             out["opf_status"] = self.dispatch.results.summary["status"]
         return out

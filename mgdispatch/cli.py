@@ -158,7 +158,16 @@ def _cmd_bench(args) -> int:
     from .backends import availability
     from .bench import Config, bench, from_json, render_markdown, suite, to_json, write_doc
 
+    if args.repeat < 1:
+        print("error: --repeat must be at least 1", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.json and Path(args.json).exists() and not args.force:  # checked before a long run, not after
+        print(f"error: {args.json} exists; pass --force to replace it", file=sys.stderr)
+        return EXIT_BAD_INPUT
     if args.from_json:  # render saved runs again (no solving), merged into one table
+        if args.config or args.suite != "targets" or args.workbook != str(BUNDLED):
+            print("error: --from-json renders saved runs: it takes no workbook, --config or --suite", file=sys.stderr)
+            return EXIT_BAD_INPUT
         try:
             out = from_json(*(Path(p).read_text() for p in args.from_json))
         except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -176,9 +185,16 @@ def _cmd_bench(args) -> int:
     section = render_markdown(out)
     print(section)
     if args.json:
-        Path(args.json).write_text(to_json(out))
+        from .io import atomic_write
+
+        text = to_json(out)
+        atomic_write(args.json, lambda tmp: Path(tmp).write_text(text), suffix=".json")
     if args.write_doc:
-        print(f"wrote {write_doc(args.write_doc, section)}", file=sys.stderr)
+        try:
+            print(f"wrote {write_doc(args.write_doc, section)}", file=sys.stderr)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     return EXIT_OK
 
 
@@ -281,7 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="instead of a suite: case:scope:formulation:solver:method[:key=value;...], e.g. "
                          "workbook:case0:compact:clarabel:ipm (repeatable)")
     sp.add_argument("--timeout", type=float, help="give up on a configuration after this many seconds")
-    sp.add_argument("--json", help="also write every number as JSON here")
+    sp.add_argument("--json", help="also write the results as JSON here (the medians, every run's build + solve "
+                                   "and total; render again with --from-json)")
+    sp.add_argument("--force", action="store_true", help="replace an existing --json file")
     sp.add_argument("--write-doc", metavar="MD", help="replace the generated section of this file (docs/performance.md)")
     sp.add_argument("--from-json", metavar="JSON", action="append",
                     help="render a run saved with --json again instead of running (repeatable: the runs are merged)")

@@ -24,8 +24,8 @@ Options of the one model (never a second copy):
   defined quantities P_ij, P_ji, Q_ij, Q_ji (3)-(4) and P^e, Q^e (16) are Expressions (their
   limits (5), (6), (17) become rows on the expressions), and the convex piecewise-linear loss
   (10)-(13) is an epigraph above one cut per segment of |theta_ij| instead of segment variables.
-  The cost (22)-(24) keeps its segments in both: as an epigraph it doubled the interior-point
-  iterations (docs/performance.md).
+  The cost (22)-(24) keeps its segments in both: as an epigraph it took Clarabel 2.5 times the
+  interior-point iterations (docs/performance.md).
 
 No I/O, no printing, no solver calls here.
 """
@@ -179,7 +179,11 @@ def add_network_variables(m):
     if _compact(m):
         m.theta_abs = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (0.0, m.theta_bar[e]),
                               doc="Eqs. (11)-(13) |theta_ij| <= theta_bar_ij (epigraph of the absolute value) [rad]")
-        m.P_loss = pyo.Var(m.E, m.TD, doc="Eq. (10) linearized line loss, epigraph of the segments' cuts [pu]")
+        # the segments cap the loss at sum_s alpha_s width_s = g theta_bar^2 (Eqs. (9), (13)); the cuts
+        # bound it from below only, so the cap is kept as a bound: without it, and with loss_penalty = 0,
+        # the LP could burn power in the lines beyond what the paper's formulation allows
+        m.P_loss = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (None, m.g_ij[e] * m.theta_bar[e] ** 2),
+                           doc="Eqs. (10), (13) linearized line loss, epigraph of the segments' cuts, <= g theta_bar^2 [pu]")
         return
     flow_p = lambda m, e, k: _bounds(-m.P_ij_max[e], m.P_ij_max[e])  # noqa: E731
     flow_q = lambda m, e, k: _bounds(-m.Q_ij_max[e], m.Q_ij_max[e])  # noqa: E731
@@ -438,8 +442,8 @@ def add_generator_cost(m):
     objective is the cost in dollars (it does not move the optimum).
 
     Both formulations state the cost so; as its epigraph (C_hat >= C_g(P_hat_{h-1}) +
-    beta_h (P^m - P_hat_{h-1}), h in H: the same function) the compact LP took twice the
-    interior-point iterations (docs/performance.md)."""
+    beta_h (P^m - P_hat_{h-1}), h in H: the same function) Clarabel took 113 interior-point
+    iterations on the shipboard Case 0 LP instead of 45 (docs/performance.md)."""
     m.eq_P_m_segments = pyo.Constraint(
         m.G, m.TD, rule=lambda m, g, k: m.P_m[g, k] == m.P_g_min[g] + sum(m.p_m[g, h, k] for h in m.H),
         doc="Eq. (23) mechanical power as the sum of cost segments")
@@ -505,7 +509,7 @@ COMPACT_EQUATIONS = {
     "10": ("add_line_losses", ("ineq_loss", "P_loss"), "piecewise-linear loss as the epigraph of one cut per segment"),
     "11": ("add_line_losses", ("ineq_theta_abs_pos", "ineq_theta_abs_neg"), "theta_abs >= abs(theta) instead of theta+, theta-"),
     "12": ("add_line_losses", ("ineq_theta_abs_pos", "ineq_theta_abs_neg"), "the cuts' argument is abs(theta)"),
-    "13": ("add_network_variables", ("theta_abs",), "theta_abs <= theta_bar, the domain (bounds)"),
+    "13": ("add_network_variables", ("theta_abs", "P_loss"), "theta_abs <= theta_bar, the domain, and P_loss <= g theta_bar^2, the segments' cap (bounds)"),
     "16": ("add_generator_variables", ("P_e", "Q_e"), "generator output behind X_g (Expressions)"),
     "17": ("add_generator_output", ("ineq_P_e", "ineq_Q_e"), "generator limits (rows)"),
 }

@@ -49,7 +49,7 @@ def lp_only_summary(dispatch) -> dict[str, Any]:
     """Case 0 without the simulation: cost_usd is the quadratic cost of the LP's P_m."""
     s = dispatch.results.summary
     keep = ("cost_usd", "cost_lp_usd", "objective", "penalty_usd", "status", "solver", "solver_version",
-            "timings_s", "variables", "constraints", "warnings", "discretization", "loss_relaxation_gap_MW",
+            "timings_s", "variables", "constraints", "warnings", "discretization", "lp_formulation", "loss_relaxation_gap_MW",
             "loss_domain_max_used")
     out = {k: s[k] for k in keep if k in s}
     out["cost_source"] = "LP P_m trajectory (not simulated)"

@@ -242,11 +242,12 @@ def synth_records(buses: int, gens: int, horizon: float = 7.5, dt_S: float = DT_
 
     kappa = KAPPA_SHIP * sum(r["D"] for r in gen_rows) / D_SHIP
     system = dict(S_base=S_BASE, V_base=V_BASE, f_nom=F_NOM, T=float(horizon), dt_D=DT_D, dt_S=float(dt_S),
-                  S=10, H=10, kappa=kappa, load_scale=1.0, solver_method="ipm", agc_K_I=1.0)
+                  S=10, H=10, kappa=kappa, load_scale=1.0, solver="clarabel", solver_method="ipm", agc_K_I=1.0)
     prov += [dict(sheet="system", key=k, column="value", source=f"{SYNTH}: {src}") for k, src in (
         ("S_base", "10 MVA, as the shipboard case"), ("V_base", "13.8 kV MVAC, as the shipboard case"),
         ("f_nom", "60 Hz (paper Sec. II-B)"), ("T", f"{horizon:g} s horizon asked for"),
         ("dt_D", "0.05 s (paper Sec. IV)"), ("dt_S", f"{dt_S:g} s set-point interval (paper Sec. IV: 2.5 s)"),
+        ("solver", "clarabel, as the shipboard case (docs/performance.md)"),
         ("S", "10 loss segments, as the shipboard case"), ("H", "10 cost segments, as the shipboard case"),
         ("kappa", f"20 x sum(D) / 80 = {kappa:g}: the shipboard case's penalty per unit of total damping, so "
                   "restoring the frequency pays as it does there"), ("load_scale", "1.0 (not calibrated)"),

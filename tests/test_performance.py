@@ -186,16 +186,62 @@ def test_clarabel_reports_an_infeasible_case_as_a_status(tiny):
     assert all(v.value is None for v in inst.P_m.values())  # nothing loaded
 
 
-def test_clarabel_retries_with_shorter_steps_when_it_stalls(tiny):
-    """tiny2 with a 75 s horizon: Clarabel's first attempt stops 'AlmostSolved' at a relative gap of
-    9e-6 (measured); the second, max_step_fraction 0.95, is optimal.  Then paper = compact (1e-6)."""
-    recs = copy.deepcopy(records_of(tiny))
-    recs["system"]["T"] = 75.0
-    case = case_from_records(recs)
-    d = solve_opf(case, solver="clarabel")
-    assert d.status.ok and d.solver_stats["attempts"] in (1, 2)
-    ref = solve_opf(case, solver="highs", method="ipm").results.summary["objective"]
+class _StallFirst:
+    """clarabel.DefaultSolver whose first ``n`` solves report InsufficientProgress (the status of
+    a line search that ends at step 0, seen once on tiny2 with a 75 s horizon and Clarabel's default
+    gap of 1e-8) with the real point; the settings of every attempt are recorded."""
+
+    def __init__(self, real, n=1):
+        self.real, self.n, self.settings = real, n, []
+
+    def __call__(self, P, q, A, b, cones, settings):
+        self.settings.append(settings)
+        engine = self.real(P, q, A, b, cones, settings)
+        stall = len(self.settings) <= self.n
+
+        class Engine:
+            def solve(_):
+                sol = engine.solve()
+                if not stall:
+                    return sol
+                from types import SimpleNamespace
+                return SimpleNamespace(status="InsufficientProgress", x=sol.x, iterations=sol.iterations,
+                                       solve_time=sol.solve_time, obj_val=sol.obj_val)
+
+        return Engine()
+
+
+def test_clarabel_retries_with_shorter_steps_when_it_stalls(tiny, monkeypatch):
+    """A stalled first attempt is solved again with max_step_fraction 0.95 (backends.CLARABEL_RETRY);
+    the result is optimal and equals HiGHS's to 1e-6; a stall of both attempts is a failure."""
+    import clarabel
+
+    from mgdispatch.backends import CLARABEL_RETRY
+
+    stub = _StallFirst(clarabel.DefaultSolver)
+    monkeypatch.setattr(clarabel, "DefaultSolver", stub)
+    d = solve_opf(tiny, solver="clarabel")
+    assert d.status.ok and d.solver_stats["attempts"] == 2 and "second attempt" in d.status.message
+    assert [s.max_step_fraction for s in stub.settings] == [0.99, CLARABEL_RETRY["max_step_fraction"]]
+    ref = solve_opf(tiny, solver="highs", method="ipm").results.summary["objective"]
     assert d.results.summary["objective"] == pytest.approx(ref, rel=1e-6)
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", _StallFirst(stub.real, n=2))
+    inst = build_instance(tiny, formulation="compact")
+    st = solve(inst, "clarabel", raise_on_failure=False)
+    assert not st.ok and "InsufficientProgress" in st.message
+
+
+def test_clarabel_retry_shares_the_time_limit(tiny, monkeypatch):
+    """time_limit bounds both attempts together: the second gets what the first left over."""
+    import clarabel
+
+    stub = _StallFirst(clarabel.DefaultSolver)
+    monkeypatch.setattr(clarabel, "DefaultSolver", stub)
+    inst = build_instance(tiny, formulation="compact")
+    st = solve(inst, "clarabel", time_limit=60.0)
+    assert st.ok and len(stub.settings) == 2
+    assert stub.settings[0].time_limit == 60.0 and 0 < stub.settings[1].time_limit < 60.0
 
 
 def test_run_with_clarabel_uses_the_compact_formulation(tmp_path):
@@ -203,7 +249,11 @@ def test_run_with_clarabel_uses_the_compact_formulation(tmp_path):
                           "--no-simulate", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     c0 = json.loads((tmp_path / "summary.json").read_text())["cases"]["0"]
-    assert c0["status"] == "optimal" and c0["solver"] == "clarabel"
+    assert c0["status"] == "optimal" and c0["solver"] == "clarabel" and c0["lp_formulation"] == "compact"
+    res = subprocess.run([sys.executable, "-m", "mgdispatch", "run", str(TINY), "--case", "0", "--solver", "highs",
+                          "--no-simulate", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "summary.json").read_text())["cases"]["0"]["lp_formulation"] == "paper"
 
 
 # ============================================================================= the benchmark (no timing asserted)
@@ -215,11 +265,74 @@ def test_bench_config_specs():
         "x10", "case0", "compact", "clarabel", "ipm", (("tol_feas", 1e-7),))
     assert bench.Config.parse("synth-100x20:case0:paper:highs:simplex").case == "synth-100x20"
     for bad in ("workbook:case0:paper", "workbook:week:paper:highs:ipm", "workbook:case0:dense:highs:ipm",
-                "moon:case0:paper:highs:ipm", "x10:all:paper:highs:ipm"):
+                "moon:case0:paper:highs:ipm", "x10:all:paper:highs:ipm", "synth-foo:case0:paper:highs:ipm",
+                "synth-100:case0:paper:highs:ipm", "synth-4x8:case0:paper:highs:ipm",
+                "workbook:all:compact:highs:ipm", "workbook:all:paper:highs:ipm:presolve=off"):
         with pytest.raises(ValueError):
             bench.Config.parse(bad)
     names = {c.solver for c in bench.suite("targets", {"highs"})}
     assert names == {"highs"}  # configurations of absent solvers are left out
+
+
+def _result(case="workbook", error=None, **times):
+    cfg = bench.Config(case=case)
+    if error:
+        return bench.Result(cfg, {}, 0, float("nan"), error=error)
+    return bench.Result(cfg, {"build": 0.5, "solve": 1.0, "build_solve": 1.5, "total": 2.0, **times}, 3, 200.0,
+                        {"ipm": 40}, 1.25, 100, 90, "optimal")
+
+
+def _saved(results, repeat):
+    env = dict(python="3", machine="x", cpus=2, pyomo="6", highspy="1", clarabel="0.11", load_average=[1.0, 1, 1],
+               load_average_end=[1.5])
+    return bench.to_json(dict(workbook="w.xlsx", repeat=repeat, environment=env, results=results,
+                              targets=bench.evaluate_targets(results)))
+
+
+def test_table_rows_have_the_header_columns_even_for_failures():
+    """A failed row (its error holding '|' and a newline, as a worker's stderr can) keeps one line
+    and the header's number of cells."""
+    out = bench.from_json(_saved([_result(), _result(error="worker failed: a | b\nValueError: x")], 5))
+    table = [ln for ln in bench.render_markdown(out).splitlines() if ln.startswith("| workbook") or
+             ln.startswith("| case |")]
+    cells = [len(re.split(r"(?<!\\)\|", ln)) for ln in table]
+    assert len(table) == 3 and len(set(cells)) == 1, table
+    assert "ValueError: x" in table[2] and "a \\| b" in table[2]
+
+
+def test_saved_runs_merge_and_merge_again(tmp_path):
+    """--from-json a --from-json b: one table, each row with its own run count; a merged file merges again."""
+    a, b = _saved([_result()], 5), _saved([_result("x10")], 1)
+    merged = bench.from_json(a, b)
+    assert [r.config.case for r in merged["results"]] == ["workbook", "x10"] and merged["repeat"] == [5, 1]
+    text = bench.render_markdown(merged)
+    assert "several runs merged" in text and "| x10 | case0 | paper | highs / ipm | 3 |" in text
+    again = bench.from_json(bench.to_json(merged), a)
+    assert len(again["results"]) == 3 and again["repeat"] == [5, 1]
+    with pytest.raises(ValueError):
+        bench.from_json()
+
+
+def test_write_doc_refuses_broken_markers(tmp_path):
+    doc = tmp_path / "p.md"
+    for text in (f"{bench.END}\nx\n{bench.BEGIN}\n", f"{bench.BEGIN}\nonly the start\n",
+                 f"{bench.BEGIN}\n{bench.END}\n{bench.BEGIN}\n{bench.END}\n"):
+        doc.write_text(text)
+        with pytest.raises(ValueError, match="nothing was written"):
+            bench.write_doc(doc, "t\n")
+        assert doc.read_text() == text
+
+
+def test_bench_command_refuses_to_replace_a_json_file(tmp_path):
+    out = tmp_path / "b.json"
+    out.write_text("mine")
+    res = subprocess.run([sys.executable, "-m", "mgdispatch", "bench", str(TINY), "--repeat", "1", "--config",
+                          "workbook:case0:paper:highs:ipm", "--json", str(out)], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 1 and "exists" in res.stderr and out.read_text() == "mine"
+    res = subprocess.run([sys.executable, "-m", "mgdispatch", "bench", "--repeat", "0"], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 1 and "--repeat" in res.stderr
 
 
 def test_write_doc_replaces_only_the_generated_section(tmp_path):
@@ -250,8 +363,22 @@ def test_bench_command_runs_a_configuration(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "| workbook | case0 | paper | highs / ipm |" in res.stdout and "| target |" in res.stdout
     r = json.loads(out.read_text())["results"][0]
+    # > 50 MiB: the worker has imported pandas, Pyomo and highspy (each alone 30-60 MiB resident)
     assert r["error"] is None and r["runs"] == 1 and r["peak_rss_mib"] > 50
     assert {"read", "validate", "build", "solve", "extract", "build_solve", "total"} <= set(r["times"])
     assert r["iterations"]["ipm"] > 0 and r["termination"] == "optimal"
     ref = solve_opf(read_case(TINY), solver="highs", method="ipm").results.summary["objective"]
     assert r["objective"] == pytest.approx(ref, rel=1e-9)  # the same LP and solver
+
+
+def test_compact_equals_the_paper_without_loss_penalty(tiny):
+    """With loss_penalty = 0 (the paper's objective) nothing prices the relaxed losses, so the two
+    formulations are the same LP only if the compact P_loss has the paper's range: the segments
+    cap it at sum alpha_s width_s = g theta_bar^2 (Eqs. (9), (13)); on tiny2's lossless line that
+    is 0. Same optimum to 1e-6 relative, the same (zero) losses."""
+    recs = copy.deepcopy(records_of(tiny))
+    recs["system"]["loss_penalty"] = 0.0
+    case = case_from_records(recs)
+    a, b = (solve_opf(case, solver="highs", method="ipm", formulation=f) for f in ("paper", "compact"))
+    assert b.results.summary["objective"] == pytest.approx(a.results.summary["objective"], rel=1e-6)
+    assert b.results.line["P_loss"].abs().max() < 1e-9 and a.results.line["P_loss"].abs().max() < 1e-9

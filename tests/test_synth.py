@@ -9,6 +9,7 @@ from collections import defaultdict
 
 import pytest
 
+from conftest import SHIP
 from mgdispatch.cli import main
 from mgdispatch.io import line_admittance, read_case
 from mgdispatch.synth import LOAD_SHARE, STEP_SCALE, SYNTH, TABLE_I, TABLE_II, synth_case, synth_records, write_synth
@@ -66,7 +67,7 @@ def test_connected_ring_of_switchboards_and_radial_load_centres(buses, gens):
 def test_shipboard_sized_case_follows_the_shipboard_rules():
     """18 buses and 4 generators, as the bundled case: the same ratings, Table I/II units, load level
     (20 MW of 70 MW P_g_max, data_xlsx/README.md) and per-unit impedances of the same order."""
-    case, ship = synth_case(18, 4), read_case("data_xlsx/shipboard18.xlsx")
+    case, ship = synth_case(18, 4), read_case(SHIP)
     g, gs = case.generators, ship.generators
     for col in ("P_g_max", "Q_g_min", "Q_g_max", "X_g", "M", "D", "tau", "inv_R", "a", "b", "c"):
         assert list(g[col]) == pytest.approx(list(gs[col]), rel=1e-12), col
@@ -76,7 +77,9 @@ def test_shipboard_sized_case_follows_the_shipboard_rules():
     assert list(ties["r"]) == pytest.approx(list(ship.lines.iloc[:4]["r"]), rel=1e-3)  # same cables and lengths
     y = [abs(complex(*line_admittance(r, x))) for r, x in zip(case.lines["r"], case.lines["x"])]
     ys = [abs(complex(*line_admittance(r, x))) for r, x in zip(ship.lines["r"], ship.lines["x"])]
-    assert 0.3 < min(y) / min(ys) < 3 and 0.3 < max(y) / max(ys) < 3  # ~1e3-7e3 pu, short cables
+    # the same cable table and route lengths (mgdispatch.synth docstring), sized by rule rather than by hand:
+    # the extreme admittances agree within a factor 3 (measured 0.77 and 1.33; shipboard |y| 1.3e3-7.2e3 pu)
+    assert 0.3 < min(y) / min(ys) < 3 and 0.3 < max(y) / max(ys) < 3
     for s in ("S_base", "V_base", "f_nom", "T", "dt_D", "dt_S", "S", "H", "kappa"):
         assert case.settings[s] == ship.settings[s], s
     assert synth_case(100, 20).settings["kappa"] == 5 * 20.0  # scaled with sum(D): 20 generators, 5 x the damping
