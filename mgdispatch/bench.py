@@ -338,10 +338,18 @@ def environment() -> dict[str, Any]:
 
 
 def bench(workbook: str | os.PathLike, configs: list[Config], repeat: int = 5, timeout: float | None = None,
-          report=None) -> dict[str, Any]:
-    """Run every configuration (each in its own process) and return the results and the targets."""
+          report=None, save=None) -> dict[str, Any]:
+    """Run every configuration (each in its own process) and return the results and the targets.
+    ``save``, when given, receives the results so far after every configuration (so an interrupted
+    bench keeps what it measured)."""
     env0 = environment()
     results = []
+
+    def out():
+        env0["load_average_end"] = environment()["load_average"]
+        return dict(workbook=str(workbook), repeat=repeat, environment=env0, results=list(results),
+                    targets=evaluate_targets(results))
+
     with tempfile.TemporaryDirectory(prefix="mgbench-cases-") as tmp:
         for n, cfg in enumerate(configs, start=1):
             if report:
@@ -352,10 +360,9 @@ def bench(workbook: str | os.PathLike, configs: list[Config], repeat: int = 5, t
             if report:
                 what = r.error or f"build+solve {r.times.get('build_solve', float('nan')):.2f} s (median)"
                 report(f"      {what}; {time.perf_counter() - t0:.0f} s")
-    env1 = environment()
-    env0["load_average_end"] = env1["load_average"]
-    return dict(workbook=str(workbook), repeat=repeat, environment=env0, results=results,
-                targets=evaluate_targets(results))
+            if save:
+                save(out())
+    return out()
 
 
 # ----------------------------------------------------------------------------- targets and tables

@@ -154,9 +154,17 @@ def _cmd_synth(args) -> int:
     return EXIT_OK
 
 
+def _save_json(path, out) -> None:
+    from .bench import to_json
+    from .io import atomic_write
+
+    text = to_json(out)
+    atomic_write(path, lambda tmp: Path(tmp).write_text(text), suffix=".json")
+
+
 def _cmd_bench(args) -> int:
     from .backends import availability
-    from .bench import Config, bench, from_json, render_markdown, suite, to_json, write_doc
+    from .bench import Config, bench, from_json, render_markdown, suite, write_doc
 
     if args.repeat < 1:
         print("error: --repeat must be at least 1", file=sys.stderr)
@@ -181,14 +189,12 @@ def _cmd_bench(args) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
         say = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-        out = bench(args.workbook, configs, repeat=args.repeat, timeout=args.timeout, report=say)
+        out = bench(args.workbook, configs, repeat=args.repeat, timeout=args.timeout, report=say,
+                    save=(lambda partial: _save_json(args.json, partial)) if args.json else None)
     section = render_markdown(out)
     print(section)
     if args.json:
-        from .io import atomic_write
-
-        text = to_json(out)
-        atomic_write(args.json, lambda tmp: Path(tmp).write_text(text), suffix=".json")
+        _save_json(args.json, out)
     if args.write_doc:
         try:
             print(f"wrote {write_doc(args.write_doc, section)}", file=sys.stderr)
