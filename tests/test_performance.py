@@ -382,3 +382,14 @@ def test_compact_equals_the_paper_without_loss_penalty(tiny):
     a, b = (solve_opf(case, solver="highs", method="ipm", formulation=f) for f in ("paper", "compact"))
     assert b.results.summary["objective"] == pytest.approx(a.results.summary["objective"], rel=1e-6)
     assert b.results.line["P_loss"].abs().max() < 1e-9 and a.results.line["P_loss"].abs().max() < 1e-9
+
+
+def test_bench_all_scope_times_the_whole_report():
+    """Scope 'all' is `mgdispatch report` (in-process here, one run on tiny2): every stage is timed,
+    the total covers the case studies and the report files after them."""
+    raw = bench.run_worker(str(TINY), bench.Config(scope="all", formulation="paper", solver="highs"), 1)
+    t = raw["runs"][0]["times"]
+    assert {"read", "validate", "build", "solve", "case0_simulate", "case1_simulate", "case2_simulate", "plot",
+            "write", "report", "run_total", "total"} <= set(t)
+    assert t["total"] >= t["run_total"] + t["report"] > t["run_total"] > t["build_solve"] > 0
+    assert raw["runs"][0]["formulation_used"] == "paper" and set(raw["runs"][0]["costs"]) == {"0", "1", "2"}
