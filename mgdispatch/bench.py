@@ -533,19 +533,21 @@ def to_json(out: dict[str, Any]) -> str:
 def from_json(*texts: str) -> dict[str, Any]:
     """Runs saved with ``--json``, as :func:`bench` returned them (to render them again).  Several
     runs are merged into one table (for example a slow configuration run with fewer repeats): the
-    environment is the first run's, each row keeps its own number of runs, and the targets are
-    evaluated on all rows."""
+    environment is the first run's, each row keeps its own number of runs, a configuration measured
+    again in a later file replaces the earlier row (in its place), and the targets are evaluated on
+    the rows kept."""
     if not texts:
         raise ValueError("from_json needs at least one saved run")
     outs = [json.loads(t) for t in texts]
     out = outs[0]
-    results = []
+    rows: dict[Config, Result] = {}  # insertion order: a replaced row keeps its place
     for o in outs:
         for d in o["results"]:
             c = dict(d["config"])
             c.pop("label", None)
             cfg = Config(**{**c, "options": tuple(tuple(x) for x in c["options"])})
-            results.append(Result(**{**d, "config": cfg}))
+            rows[cfg] = Result(**{**d, "config": cfg})
+    results = list(rows.values())
     out["results"] = results
     reps = {r for o in outs for r in (o["repeat"] if isinstance(o["repeat"], list) else [o["repeat"]])}
     out["repeat"] = sorted(reps, reverse=True)

@@ -308,7 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--force", action="store_true", help="replace an existing --json file")
     sp.add_argument("--write-doc", metavar="MD", help="replace the generated section of this file (docs/performance.md)")
     sp.add_argument("--from-json", metavar="JSON", action="append",
-                    help="render a run saved with --json again instead of running (repeatable: the runs are merged)")
+                    help="render a run saved with --json again instead of running (repeatable: the runs are merged, a "
+                         "configuration measured again in a later file replacing the earlier row)")
     return p
 
 

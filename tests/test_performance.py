@@ -307,8 +307,10 @@ def test_saved_runs_merge_and_merge_again(tmp_path):
     assert [r.config.case for r in merged["results"]] == ["workbook", "x10"] and merged["repeat"] == [5, 1]
     text = bench.render_markdown(merged)
     assert "several runs merged" in text and "| x10 | case0 | paper | highs / ipm | 3 |" in text
-    again = bench.from_json(bench.to_json(merged), a)
-    assert len(again["results"]) == 3 and again["repeat"] == [5, 1]
+    again = bench.from_json(bench.to_json(merged), a)  # a's row measured again: replaced, not repeated
+    assert [r.config.case for r in again["results"]] == ["workbook", "x10"] and again["repeat"] == [5, 1]
+    newer = bench.from_json(a, b, _saved([_result(build_solve=0.9)], 5))
+    assert [r.times["build_solve"] for r in newer["results"]] == [0.9, 1.5]  # the later measurement, in place
     with pytest.raises(ValueError):
         bench.from_json()
 
