@@ -215,11 +215,21 @@ def _one_all(path: str, cfg: Config) -> dict[str, Any]:
 
 
 def run_worker(path: str, cfg: Config, repeat: int) -> dict[str, Any]:
-    """Run one configuration ``repeat`` times in this process; every run's numbers and the peak RSS."""
+    """Run one configuration ``repeat`` times in this process; every run's numbers and the peak RSS.
+
+    The previous run's instance (~10^6 objects in reference cycles) is collected between runs,
+    outside the timed stages, as a long-lived controller would between set-point intervals;
+    otherwise the collection lands in a random stage of the next run (measured: 0.3 s in the
+    next read, build + solve 2.7-3.9 s against 2.1-2.5 s)."""
+    import gc
+
     logging.getLogger("mgdispatch").setLevel(logging.ERROR)
     rss0 = _peak_mib()
     one = _one_all if cfg.scope == "all" else _one_case0
-    runs = [one(path, cfg) for _ in range(repeat)]
+    runs = []
+    for _ in range(repeat):
+        runs.append(one(path, cfg))
+        gc.collect()
     return dict(config=asdict(cfg), runs=runs, peak_rss_mib=_peak_mib(), rss_after_imports_mib=rss0)
 
 
