@@ -236,7 +236,7 @@ def solve(instance, name: str = DEFAULT, method: str = "auto", time_limit: float
                            "(P_g_max total vs load x load_scale x scale_P) and the line and voltage limits",
             TC.infeasibleOrUnbounded: "the LP is infeasible or unbounded: check generation limits against the load",
             TC.unbounded: "the LP is unbounded: a variable lacks a bound (report this as a bug)",
-            TC.maxTimeLimit: "the solver hit its time limit (system.time_limit)",
+            TC.maxTimeLimit: "the solver hit its time limit (system.time_limit, or a time_limit solver option)",
         }
         message = f"{backend.name} ended with termination '{term}': " + hints.get(term, "no solution loaded")
         if info:  # what the solver itself said (a matrix backend's status and iterations)

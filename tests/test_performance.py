@@ -275,7 +275,7 @@ def test_bench_config_specs():
 
 
 def _result(case="workbook", error=None, **times):
-    cfg = bench.Config(case=case)
+    cfg = bench.Config(case=case)  # rows are told apart by their configuration (from_json keeps the last)
     if error:
         return bench.Result(cfg, {}, 0, float("nan"), error=error)
     return bench.Result(cfg, {"build": 0.5, "solve": 1.0, "build_solve": 1.5, "total": 2.0, **times}, 3, 200.0,
@@ -292,9 +292,8 @@ def _saved(results, repeat):
 def test_table_rows_have_the_header_columns_even_for_failures():
     """A failed row (its error holding '|' and a newline, as a worker's stderr can) keeps one line
     and the header's number of cells."""
-    out = bench.from_json(_saved([_result(), _result(error="worker failed: a | b\nValueError: x")], 5))
-    table = [ln for ln in bench.render_markdown(out).splitlines() if ln.startswith("| workbook") or
-             ln.startswith("| case |")]
+    out = bench.from_json(_saved([_result(), _result("x10", error="worker failed: a | b\nValueError: x")], 5))
+    table = [ln for ln in bench.render_markdown(out).splitlines() if ln.startswith(("| workbook", "| x10", "| case |"))]
     cells = [len(re.split(r"(?<!\\)\|", ln)) for ln in table]
     assert len(table) == 3 and len(set(cells)) == 1, table
     assert "ValueError: x" in table[2] and "a \\| b" in table[2]
