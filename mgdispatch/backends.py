@@ -349,9 +349,9 @@ class ClarabelSolver:
         import scipy.sparse as sp
         from pyomo.opt import TerminationCondition as TC
 
-        stats = {} if stats is None else stats
         from pyomo.common.gc_manager import PauseGC
 
+        stats = {} if stats is None else stats
         t0 = time.perf_counter()
         with PauseGC():  # the compiler allocates ~10^5 short-lived objects: cyclic GC passes cost 10-20 %
             lp = standard_form(instance)
@@ -374,8 +374,8 @@ class ClarabelSolver:
         attempts = [{}] if "max_step_fraction" in self.options else [{}, CLARABEL_RETRY]
         its, solver_time, engine_time = 0, 0.0, 0.0
         limit, ran = self.options.get("time_limit"), 0
-        for n_try, extra in enumerate(attempts):
-            if n_try and limit is not None:  # the time limit covers both attempts together
+        for extra in attempts:
+            if ran and limit is not None:  # the time limit covers both attempts together
                 left = float(limit) - engine_time
                 if left <= 0:
                     break
@@ -411,7 +411,8 @@ class ClarabelSolver:
 
         status = str(sol.status)
         stats["status"] = status
-        stats.pop("max_violation", None), stats.pop("rel_gap", None)
+        for k in ("max_violation", "rel_gap"):  # left from an earlier attempt
+            stats.pop(k, None)
         x = np.asarray(sol.x, dtype=float)
         term = {"Solved": TC.optimal, "PrimalInfeasible": TC.infeasible, "AlmostPrimalInfeasible": TC.infeasible,
                 "DualInfeasible": TC.unbounded, "AlmostDualInfeasible": TC.unbounded,

@@ -69,6 +69,13 @@ class Config:
         return f"{self.case} {self.scope} {self.formulation} {self.solver}/{self.method}" + (f" [{opts}]" if opts else "")
 
     @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Config":
+        """The configuration of ``asdict(config)`` after a JSON round trip (options come back as
+        lists; a saved ``label`` is ignored)."""
+        d = {k: v for k, v in d.items() if k != "label"}
+        return cls(**{**d, "options": tuple(tuple(o) for o in d.get("options", ()))})
+
+    @classmethod
     def parse(cls, spec: str) -> "Config":
         """``case:scope:formulation:solver:method[:key=value;key=value]``, e.g.
         ``workbook:case0:compact:clarabel:ipm`` or ``x10:case0:paper:highs:ipm:run_crossover=on``."""
@@ -120,7 +127,6 @@ def synth_size(case: str) -> tuple[int, int]:
 def suite(name: str, available: set[str]) -> list[Config]:
     """The configurations of a named suite; those needing an absent solver are left out."""
     C = Config
-    clarabel = "clarabel" in available
     if name == "quick":
         out = [C(formulation="paper"), C(formulation="compact", solver="clarabel")]
     elif name == "targets":
@@ -144,7 +150,7 @@ def suite(name: str, available: set[str]) -> list[Config]:
         out += [C(formulation=f, solver="clarabel") for f in ("paper", "compact")]
     else:
         raise ValueError(f"unknown suite {name!r}: quick, targets or methods")
-    return [c for c in out if c.solver in available or (c.solver == "clarabel" and clarabel)]
+    return [c for c in out if c.solver in available]
 
 
 # ----------------------------------------------------------------------------- the worker
@@ -157,19 +163,16 @@ def _peak_mib() -> float:
 
 def _one_case0(path: str, cfg: Config) -> dict[str, Any]:
     from .dispatch import solve_opf
-    from .errors import WorkbookError
     from .io import read_case
-    from .validate import check_case
+    from .validate import validate_case
 
     t: dict[str, float] = {}
     t0 = time.perf_counter()
     case = read_case(path, validate=False)
     t["read"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    issues = check_case(case)
+    validate_case(case, path)
     t["validate"] = time.perf_counter() - t0
-    if any(i.severity == "error" for i in case.issues + issues):
-        raise WorkbookError([i for i in case.issues + issues if i.severity == "error"], path=path)
     d = solve_opf(case, solver=cfg.solver, method=cfg.method, formulation=cfg.formulation, native=dict(cfg.options))
     st = d.solver_stats
     t.update(build=d.timings_s["build"], solve=d.timings_s["solve"], extract=d.timings_s["extract"])
@@ -236,7 +239,7 @@ def run_worker(path: str, cfg: Config, repeat: int) -> dict[str, Any]:
 def _worker_main() -> int:
     """``python -m mgdispatch.bench --worker``: a JSON request on stdin, the JSON result on stdout."""
     req = json.loads(sys.stdin.read())
-    cfg = Config(**{**req["config"], "options": tuple(tuple(o) for o in req["config"]["options"])})
+    cfg = Config.from_dict(req["config"])
     try:
         out = run_worker(req["path"], cfg, int(req["repeat"]))
     except Exception as exc:  # noqa: BLE001 - reported as a failed configuration, not a crash of the bench
@@ -266,7 +269,7 @@ class Result:
 
 
 def _medians(raw: dict[str, Any]) -> Result:
-    cfg = Config(**{**raw["config"], "options": tuple(tuple(o) for o in raw["config"]["options"])})
+    cfg = Config.from_dict(raw["config"])
     runs = raw.get("runs", [])
     if not runs:
         return Result(cfg, {}, 0, raw.get("peak_rss_mib", float("nan")), error=raw.get("error", "no run"))
@@ -383,10 +386,10 @@ def evaluate_targets(results: list[Result]) -> list[dict[str, Any]]:
         rs = [r for r in rs if r is not None and key in r.times]
         return min(rs, key=lambda r: r.times[key]) if rs else None
 
-    def row(name, target, r, key, paper=None, unit="s", limit=None, ok=None):
+    def row(name, target, r, key, paper=None, unit="s", limit=None):
         val = None if r is None else r.times.get(key) if key != "peak_rss_mib" else r.peak_rss_mib
         pv = None if paper is None else paper.times.get(key) if key != "peak_rss_mib" else paper.peak_rss_mib
-        met = ok if ok is not None else (None if val is None or limit is None else val <= limit)
+        met = None if val is None or limit is None else val <= limit
         out.append(dict(target=name, limit=target, measured=val, config=None if r is None else r.config.label,
                         paper_exact=pv, paper_config=None if paper is None else paper.config.label, unit=unit, met=met))
 
@@ -400,19 +403,19 @@ def evaluate_targets(results: list[Result]) -> list[dict[str, Any]]:
     row("full `mgdispatch report` (read to the last file written)", f"<= {TARGET_ALL_S} s", b, "total", p,
         limit=TARGET_ALL_S)
     x10 = [r for r in results if r.config.case == "x10" and r.error is None]
+
+    def x10_ratio(r):
+        """build + solve of an x10 row over that of the same configuration on the workbook."""
+        if r is None:
+            return None
+        c = r.config
+        x1 = _find(results, case="workbook", scope="case0", formulation=c.formulation, solver=c.solver,
+                   method=c.method, options=c.options)
+        return None if x1 is None else r.times["build_solve"] / x1.times["build_solve"]
+
     bx = best(x10, "build_solve")
-    ratio = None
-    if bx is not None:
-        x1 = _find(results, case="workbook", scope="case0", formulation=bx.config.formulation,
-                   solver=bx.config.solver, method=bx.config.method, options=bx.config.options)
-        if x1 is not None:
-            ratio = bx.times["build_solve"] / x1.times["build_solve"]
     px = best([r for r in x10 if r.config.formulation == "paper"], "build_solve")
-    pratio = None
-    if px is not None:
-        x1 = _find(results, case="workbook", scope="case0", formulation="paper", solver=px.config.solver,
-                   method=px.config.method, options=px.config.options)
-        pratio = None if x1 is None else px.times["build_solve"] / x1.times["build_solve"]
+    ratio, pratio = x10_ratio(bx), x10_ratio(px)
     out.append(dict(target="horizon x10, build + solve / x1", limit=f"<= {TARGET_X10_RATIO:g} x",
                     measured=ratio, config=None if bx is None else bx.config.label, paper_exact=pratio,
                     paper_config=None if px is None else px.config.label, unit="x",
@@ -553,9 +556,7 @@ def from_json(*texts: str) -> dict[str, Any]:
     rows: dict[Config, Result] = {}  # insertion order: a replaced row keeps its place
     for o in outs:
         for d in o["results"]:
-            c = dict(d["config"])
-            c.pop("label", None)
-            cfg = Config(**{**c, "options": tuple(tuple(x) for x in c["options"])})
+            cfg = Config.from_dict(d["config"])
             rows[cfg] = Result(**{**d, "config": cfg})
     results = list(rows.values())
     out["results"] = results

@@ -43,8 +43,9 @@ import pandas as pd
 from . import __version__
 from .calibrate import PUBLISHED, SAVINGS_PCT
 from .case import Case
-from .errors import MgdispatchError, WorkbookError
+from .errors import MgdispatchError
 from .progress import Progress, silent
+from .validate import validate_case
 
 log = logging.getLogger(__name__)
 
@@ -612,15 +613,6 @@ def _ordinary_permissions(files: list[Path]) -> None:
         os.chmod(f, 0o666 & ~umask)
 
 
-def _validate(case: Case, workbook: Path) -> Case:
-    from .validate import check_case
-
-    case.issues = list(case.issues) + check_case(case)
-    if any(i.severity == "error" for i in case.issues):
-        raise WorkbookError(case.issues, path=str(workbook))
-    return case
-
-
 def write_files(folder: Path, case: Case, workbook: Path, summary: dict, results: dict, pngs: dict[str, bytes],
                 options: dict, timings: dict) -> tuple[dict[str, Table], list[Path]]:
     """Write every file of the report into ``folder`` (the staging folder); return the tables
@@ -670,7 +662,7 @@ def make_report(workbook: str | os.PathLike, out: str | os.PathLike | None = Non
     try:
         case = _stage(progress, timings, "read", str(workbook), lambda: read_case(workbook, validate=False))
         case = _stage(progress, timings, "validate", f"{workbook.name}: every sheet and cross-sheet check",
-                      lambda: _validate(case, workbook), lambda c: f"{len(c.warnings)} warning(s)")
+                      lambda: validate_case(case, workbook), lambda c: f"{len(c.warnings)} warning(s)")
         t0 = time.perf_counter()
         summary = run_cases(workbook, cases="all", out=None, solver=solver, method=method, tee=tee,
                             progress=progress, case=case)

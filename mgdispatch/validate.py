@@ -460,6 +460,18 @@ def check_case(case: Case) -> list[Issue]:
     return out
 
 
+def validate_case(case: Case, path=None) -> Case:
+    """The checks ``read_case(validate=True)`` runs, for a case read with ``validate=False`` (so
+    reading and checking can be timed apart): every cross-sheet check is added to ``case.issues``
+    and a WorkbookError listing them is raised if any is an error."""
+    from .errors import WorkbookError
+
+    case.issues = list(case.issues) + check_case(case)
+    if any(i.severity == "error" for i in case.issues):
+        raise WorkbookError(case.issues, path=None if path is None else str(path))
+    return case
+
+
 def validate_workbook(path) -> list[Issue]:
     """All problems of a workbook (errors and warnings), without raising for workbook faults."""
     from .errors import WorkbookError
