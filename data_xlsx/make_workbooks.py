@@ -17,7 +17,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
-from mgdispatch.io import case_from_records, write_case  # noqa: E402
+from mgdispatch.data.records import case_from_records, write_case  # noqa: E402
 
 #: Table I of the paper (M [s], D, tau [s], 1/R), per-unit on the system base.
 TABLE_I = {

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import EXIT_BAD_INPUT, EXIT_OK, MgdispatchError
+from .studies.paper import PUBLISHED_COST_USD
 
 BUNDLED = Path(__file__).resolve().parent.parent / "data_xlsx" / "shipboard18.xlsx"
 
@@ -20,7 +21,7 @@ EPILOG = """exit codes: 0 ok, 1 bad input, 2 solver failure, 3 missing backend""
 
 
 def _cmd_validate(args) -> int:
-    from .validate import validate_workbook
+    from .data.validate import validate_workbook
 
     issues = validate_workbook(args.workbook)
     errors = [i for i in issues if i.severity == "error"]
@@ -34,7 +35,7 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    from .io import read_case
+    from .data.validate import read_case
 
     case = read_case(args.workbook)
     info = case.summary()
@@ -49,7 +50,7 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_template(args) -> int:
-    from .io import write_template
+    from .data.records import write_template
 
     try:
         path = write_template(args.out, overwrite=args.force)
@@ -61,7 +62,7 @@ def _cmd_template(args) -> int:
 
 
 def _cmd_solvers(args) -> int:
-    from .backends import availability
+    from .opf.backends import availability
 
     rows = availability()
     print(f"{'solver':<8} {'available':<9} {'interface':<14} {'version':<10} license")
@@ -72,9 +73,9 @@ def _cmd_solvers(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from .backends import EXPORT_FORMATS, export
-    from .dispatch import build_instance
-    from .io import read_case
+    from .data.validate import read_case
+    from .opf.export import EXPORT_FORMATS, export
+    from .opf.solve import build_instance
 
     fmt = (args.format or Path(args.output).suffix.lstrip(".")).lower()
     if fmt not in EXPORT_FORMATS:
@@ -89,24 +90,24 @@ def _cmd_export(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .run import run_cases
+    from .studies.run import run_cases
 
     summary = run_cases(args.workbook, cases=args.case, out=args.out, solver=args.solver, method=args.method,
                         tee=args.verbose >= 2, simulate=not args.no_simulate)
-    for key, c in summary["cases"].items():
+    for key, c in summary.cases.items():
         extra = f", LP cost ${c['cost_lp_usd']:.4f}, objective {c['objective']:.4f}" if "objective" in c else ""
         nadir = f", nadir {min(c['nadir_hz'].values()):.3f} Hz" if "nadir_hz" in c else ""
         print(f"case {key}: cost ${c['cost_usd']:.4f}{extra}{nadir}")
-    if "savings_pct" in summary:
-        print(f"savings of Case 0 against Case 1: {summary['savings_pct']:.2f} %")
+    if summary.savings_pct is not None:
+        print(f"savings of Case 0 against Case 1: {summary.savings_pct:.2f} %")
     if args.out:
         print(f"wrote {Path(args.out) / 'summary.json'}")
     return EXIT_OK
 
 
 def _cmd_calibrate(args) -> int:
-    from .calibrate import calibrate, write_settings
-    from .io import read_case
+    from .data.validate import read_case
+    from .studies.calibrate import calibrate, write_settings
 
     if not args.in_place and not args.output:
         print("error: give -o OUT.xlsx, or --in-place to update WORKBOOK itself", file=sys.stderr)
@@ -126,23 +127,23 @@ def _cmd_calibrate(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from .progress import Progress
-    from .report import make_report
+    from .report.tables import cost_rows
+    from .report.write import make_report
+    from .stages import Progress
+    from .studies.paper import PUBLISHED_SAVINGS_PCT
 
     rep = make_report(args.workbook, args.out, solver=args.solver, method=args.method, tee=args.verbose >= 1,
                       progress=Progress(sys.stderr, enabled=not args.quiet))
-    costs = rep.tables["costs"]
-    for r in (dict(zip(costs.labels, row)) for row in costs.rows):
-        print(f"case {r['case']}: cost ${r['cost total [$]']:.4f} (paper ${r['paper [$]']:.3f}, "
-              f"{r['difference [%]']:+.2f} %), {r['ours is']}")
-    if "savings_pct" in rep.summary:
-        print(f"savings of Case 0 against Case 1: {rep.summary['savings_pct']:.2f} % (paper 7.04 %)")
+    for r in cost_rows(rep.case, rep.summary):
+        print(f"case {r.key}: cost ${r.cost_usd:.4f} (paper ${r.paper_usd:.3f}, {r.diff_pct:+.2f} %), {r.status}")
+    if rep.summary.savings_pct is not None:
+        print(f"savings of Case 0 against Case 1: {rep.summary.savings_pct:.2f} % (paper {PUBLISHED_SAVINGS_PCT:g} %)")
     print(f"wrote {rep.out / 'report.html'} (and report.md, summary.json, results.xlsx, figures/)")
     return EXIT_OK
 
 
 def _cmd_synth(args) -> int:
-    from .synth import write_synth
+    from .tools.synth import write_synth
 
     try:
         path = write_synth(args.out, args.buses, args.gens, horizon=args.horizon, dt_S=args.setpoint_interval,
@@ -155,16 +156,15 @@ def _cmd_synth(args) -> int:
 
 
 def _save_json(path, out) -> None:
-    from .bench import to_json
-    from .io import atomic_write
+    from ._fs import write_text
+    from .tools.bench import to_json
 
-    text = to_json(out)
-    atomic_write(path, lambda tmp: Path(tmp).write_text(text), suffix=".json")
+    write_text(path, to_json(out))
 
 
 def _cmd_bench(args) -> int:
-    from .backends import availability
-    from .bench import Config, bench, from_json, render_markdown, suite, write_doc
+    from .opf.backends import availability
+    from .tools.bench import Config, bench, from_json, render_markdown, suite, write_doc
 
     if args.repeat < 1:
         print("error: --repeat must be at least 1", file=sys.stderr)
@@ -258,7 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="Case 0's LP only: cost_usd from the LP's P_m instead of the simulation")
 
     sp = add("calibrate", _cmd_calibrate,
-             "fit load_scale (Case 2 = $1.249) and agc_K_I (Case 1 = $1.435) to the paper's costs",
+             f"fit load_scale (Case 2 = ${PUBLISHED_COST_USD['2']:g}) and agc_K_I (Case 1 = "
+             f"${PUBLISHED_COST_USD['1']:g}) to the paper's costs",
              "mgdispatch calibrate data_xlsx/shipboard18.xlsx -o calibrated.xlsx")
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx)")
     sp.add_argument("-o", "--output", help="write the calibrated copy here")
@@ -298,7 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
     sp.add_argument("--repeat", type=int, default=5, help="runs per configuration; medians are reported (default 5)")
     sp.add_argument("--suite", default="targets", choices=("quick", "targets", "methods"),
-                    help="configurations to run (default: targets); see mgdispatch/bench.py")
+                    help="configurations to run (default: targets); see mgdispatch/tools/bench.py")
     sp.add_argument("--config", action="append", metavar="SPEC",
                     help="instead of a suite: case:scope:formulation:solver:method[:key=value;...], e.g. "
                          "workbook:case0:compact:clarabel:ipm (repeatable)")

@@ -76,3 +76,11 @@ class BackendUnavailable(MgdispatchError):
     """The requested solver (or simulator) is not installed or not usable here."""
 
     exit_code = EXIT_MISSING_BACKEND
+
+
+class SimulationError(MgdispatchError, RuntimeError):
+    """A power flow or the network solve inside the simulation failed (e.g. voltage collapse).
+
+    A ``RuntimeError`` and one of the project's errors (CLI exit code: solver failure)."""
+
+    exit_code = EXIT_SOLVER_FAILURE

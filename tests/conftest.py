@@ -1,6 +1,7 @@
 """Shared fixtures: the bundled workbooks and a way to make broken copies of them."""
 from __future__ import annotations
 
+import importlib
 import shutil
 from pathlib import Path
 
@@ -54,3 +55,10 @@ def broken(tmp_path):
         return dst
 
     return make
+
+
+def resolve_function(func: str):
+    """A function named in mgdispatch.opf.model.EQUATIONS: a dotted path (model data, computed
+    before the model) or an ``add_*`` of mgdispatch.opf.model."""
+    module, name = func.rsplit(".", 1) if "." in func else ("mgdispatch.opf.model", func)
+    return getattr(importlib.import_module(module), name)

@@ -20,11 +20,13 @@ import pytest
 
 from conftest import TINY
 from mgdispatch import cli
-from mgdispatch.backends import (BACKENDS, SolveStatus, availability, export, find, parse_native_options, solve,
-                                 translate)
-from mgdispatch.dispatch import build_instance, solve_opf
+from mgdispatch.opf.backends import (BACKENDS, SolveStatus, availability, find, parse_native_options, solve,
+                                     translate)
+from mgdispatch.opf.export import export
+from mgdispatch.opf.solve import build_instance, solve_opf
 from mgdispatch.errors import EXIT_MISSING_BACKEND, EXIT_SOLVER_FAILURE, BackendUnavailable, SolveError
-from mgdispatch.io import case_from_records, read_case, records_of, write_case
+from mgdispatch.data.records import case_from_records, records_of, write_case
+from mgdispatch.data.validate import read_case
 
 
 def mgdispatch(*args, cwd=None):

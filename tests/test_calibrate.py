@@ -8,9 +8,9 @@ import openpyxl
 import pytest
 
 from conftest import ROOT, SHIP
-from mgdispatch.calibrate import calibrate, write_settings
+from mgdispatch.studies.calibrate import calibrate, write_settings
 from mgdispatch.cli import main
-from mgdispatch.io import read_case
+from mgdispatch.data.validate import read_case
 
 EXPECTED = json.loads((ROOT / "tests" / "data" / "expected" / "shipboard18.json").read_text())
 

@@ -7,8 +7,9 @@ import json
 import pytest
 
 from conftest import ROOT, SHIP, TINY
-from mgdispatch.cases import run_case_studies
-from mgdispatch.io import read_case
+from mgdispatch.data.validate import read_case
+from mgdispatch.studies import paper
+from mgdispatch.studies.run import run_cases
 
 EXPECTED = ROOT / "tests" / "data" / "expected" / "shipboard18.json"
 
@@ -26,7 +27,16 @@ def case():
 
 @pytest.fixture(scope="module")
 def studies(case):
-    return run_case_studies(case)
+    """The three case studies as summary.json holds them (the run contract)."""
+    return run_cases(SHIP, cases="all", case=case).to_json()
+
+
+def test_the_products_published_numbers_are_the_papers(expected):
+    """mgdispatch.studies.paper is the one place the product reads the published numbers from; this
+    file cites the same section independently."""
+    pub = expected["published"]
+    assert paper.PUBLISHED_COST_USD == {k: pub[f"case{k}_cost_usd"]["value"] for k in ("0", "1", "2")}
+    assert paper.PUBLISHED_SAVINGS_PCT == pub["savings_pct"]["value"]
 
 
 def test_calibrated_values_are_in_the_workbook_with_provenance(case, expected):
@@ -92,6 +102,6 @@ def test_case0_lp_cost_close_to_simulated(studies):
 
 
 def test_tiny_case_runs_end_to_end():
-    out = run_case_studies(read_case(TINY))
+    out = run_cases(TINY, cases="all").to_json()
     assert set(out["cases"]) == {"0", "1", "2"}
     assert out["cases"]["2"]["cost_usd"] < out["cases"]["1"]["cost_usd"]

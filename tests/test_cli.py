@@ -9,10 +9,10 @@ import openpyxl
 import pytest
 
 from conftest import ROOT, TINY, find_row, header_col
-from mgdispatch.backends import find
+from mgdispatch.opf.backends import find
 from mgdispatch.cli import build_parser, main
 from mgdispatch.errors import BackendUnavailable
-from mgdispatch.progress import STAGES
+from mgdispatch.stages import STAGES
 
 SUBCOMMANDS = ["validate", "info", "template", "run", "report", "solvers", "export", "calibrate"]
 

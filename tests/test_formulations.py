@@ -4,8 +4,8 @@ from __future__ import annotations
 import pytest
 
 from conftest import TINY
-from mgdispatch.dispatch import solve_opf
-from mgdispatch.io import read_case
+from mgdispatch.opf.solve import solve_opf
+from mgdispatch.data.validate import read_case
 
 
 @pytest.mark.parametrize("dynamics", [True, False], ids=["case0", "standard_opf"])

@@ -23,13 +23,13 @@ import numpy as np
 import pyomo.environ as pyo
 import pytest
 
-from conftest import ROOT, SHIP, TINY
-from mgdispatch import io as mgio
-from mgdispatch import model as mgmodel
-from mgdispatch.dispatch import build_instance, solve_opf
-from mgdispatch.io import case_from_records, cost_segments, line_admittance, read_case, records_of, theta_bar_of
-from mgdispatch.model import EQUATIONS, ModelOptions, build_model
-from mgdispatch.simulate import SimNetwork, ac_power_flow, line_flows
+from conftest import ROOT, SHIP, TINY, resolve_function
+from mgdispatch.opf.solve import build_instance, solve_opf
+from mgdispatch.data.records import case_from_records, records_of
+from mgdispatch.data.validate import read_case
+from mgdispatch.opf.params import cost_segments, line_admittance, theta_bar_of
+from mgdispatch.opf.model import EQUATIONS, ModelOptions, build_model
+from mgdispatch.sim import SimNetwork, ac_power_flow, line_flows
 
 # Paper Sec. IV: T = 7.5 s, dt^D = 0.05 s, dt^S = 2.5 s, +40 % active load at t = 2.5 s.
 T, DT_D, DT_S, T_STEP, STEP = 7.5, 0.05, 2.5, 2.5, 1.4
@@ -183,19 +183,13 @@ def test_docs_table_matches_EQUATIONS():
         assert table[eq] == (func, comps), (eq, table[eq], (func, comps))
 
 
-def _resolve(func: str):
-    if func.startswith("mgdispatch.io."):
-        return getattr(mgio, func.rsplit(".", 1)[1])
-    return getattr(mgmodel, func)
-
-
 @pytest.mark.parametrize("eq", sorted(EQUATIONS))
 def test_each_equation_component_exists_and_cites_it(tiny_case, eq):
     """The function named for each equation defines or uses its components, and each component of
     the built model carries doc "Eq. (...k...)"."""
     inst = build_instance(tiny_case)
     func, comps, _ = EQUATIONS[eq]
-    src = inspect.getsource(_resolve(func))
+    src = inspect.getsource(resolve_function(func))
     for c in comps:
         comp = getattr(inst, c, None)
         assert comp is not None, f"Eq. ({eq}): {c} is not a component of the model"

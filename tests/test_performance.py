@@ -19,14 +19,15 @@ import sys
 import pyomo.environ as pyo
 import pytest
 
-from conftest import ROOT, SHIP, TINY
-from mgdispatch import bench
-from mgdispatch import io as mgio
-from mgdispatch import model as mgmodel
-from mgdispatch.backends import BACKENDS, preferred_formulation, solve, standard_form
-from mgdispatch.dispatch import build_instance, solve_opf
-from mgdispatch.io import case_from_records, read_case, records_of
-from mgdispatch.model import COMPACT_EQUATIONS, EQUATIONS, ModelOptions
+from conftest import ROOT, SHIP, TINY, resolve_function
+from mgdispatch.tools import bench
+from mgdispatch.opf import model as mgmodel
+from mgdispatch.opf.backends import BACKENDS, preferred_formulation, solve
+from mgdispatch.opf.clarabel import standard_form
+from mgdispatch.opf.solve import build_instance, solve_opf
+from mgdispatch.data.records import case_from_records, records_of
+from mgdispatch.data.validate import read_case
+from mgdispatch.opf.model import COMPACT_EQUATIONS, EQUATIONS, ModelOptions
 
 
 
@@ -85,8 +86,7 @@ def test_docs_compact_table_matches_COMPACT_EQUATIONS():
 def test_each_compact_component_exists_and_cites_its_equation(tiny, eq):
     inst = build_instance(tiny, formulation="compact")
     func, comps, _ = COMPACT_EQUATIONS[eq]
-    src = inspect.getsource(getattr(mgio, func.rsplit(".", 1)[1]) if func.startswith("mgdispatch.io.")
-                            else getattr(mgmodel, func))
+    src = inspect.getsource(resolve_function(func))
     for c in comps:
         comp = getattr(inst, c, None)
         assert comp is not None, f"Eq. ({eq}): {c} is not a component of the compact model"
@@ -216,7 +216,7 @@ def test_clarabel_retries_with_shorter_steps_when_it_stalls(tiny, monkeypatch):
     the result is optimal and equals HiGHS's to 1e-6; a stall of both attempts is a failure."""
     import clarabel
 
-    from mgdispatch.backends import CLARABEL_RETRY
+    from mgdispatch.opf.clarabel import CLARABEL_RETRY
 
     stub = _StallFirst(clarabel.DefaultSolver)
     monkeypatch.setattr(clarabel, "DefaultSolver", stub)

@@ -27,15 +27,18 @@ import pandas as pd
 import pytest
 
 from conftest import ROOT, SHIP, TINY
-from mgdispatch import __version__, report
-from mgdispatch.io import read_case
-from mgdispatch.progress import STAGES, Progress
-from mgdispatch.run import run_cases
+from mgdispatch import __version__, _fs
+from mgdispatch.report import figures, tables
+from mgdispatch.report import write as report
+from mgdispatch.data.validate import read_case
+from mgdispatch.stages import STAGES, Progress
+from mgdispatch.studies.run import run_cases
 
 FIGURES = ["fig2a_frequency_case0.png", "fig2b_frequency_case1.png", "fig2c_frequency_case2.png",
            "fig3_case0_power_setpoints.png", "fig4_case_comparison.png"]
-PUBLISHED = {"0": 1.334, "1": 1.435, "2": 1.249}  # paper Sec. IV-B, operation costs in $
-PUBLISHED_SAVINGS = 7.04  # paper Sec. IV-B, % of Case 1's cost
+_PUB = json.loads((ROOT / "tests" / "data" / "expected" / "shipboard18.json").read_text())["published"]
+PUBLISHED = {k: _PUB[f"case{k}_cost_usd"]["value"] for k in "012"}  # paper Sec. IV-B, operation costs in $
+PUBLISHED_SAVINGS = _PUB["savings_pct"]["value"]  # paper Sec. IV-B, % of Case 1's cost
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
@@ -151,11 +154,11 @@ def test_progress_shows_every_stage_in_order(ship):
     text = progress.stream.getvalue()
     finished = [stage for event, stage, *_ in progress.events if event == "done"]
     first = list(dict.fromkeys(finished))
-    assert first == list(STAGES)  # read, validate, build, solve, simulate, plot, write
-    # reported live: two LPs built and solved (standard OPF, Case 0), three cases simulated
-    assert [finished.count(s) for s in STAGES] == [1, 1, 2, 2, 3, 1, 1]
+    assert first == list(STAGES)  # read, validate, build, solve, extract, simulate, plot, write
+    # reported live: two LPs built, solved and extracted (standard OPF, Case 0), three cases simulated
+    assert [finished.count(s) for s in STAGES] == [1, 1, 2, 2, 2, 3, 1, 1]
     for i, stage in enumerate(STAGES, 1):
-        assert f"[{i}/7] {stage}" in text
+        assert f"[{i}/{len(STAGES)}] {stage}" in text
 
 
 def test_summary_json_is_the_case_results(ship):
@@ -209,7 +212,7 @@ def independent_interval_costs(case, cr) -> list[float]:
 def test_costs_per_interval_add_up_and_match_an_independent_sum(ship):
     rep, case, *_ = ship
     for k, cr in rep.results.items():
-        spans = report.interval_costs(case, cr)
+        spans = tables.interval_costs(case, cr)
         assert [(a, b) for a, b, _ in spans] == [(0.0, 2.5), (2.5, 5.0), (5.0, 7.5)]  # paper Sec. IV: T^S
         assert [c for *_, c in spans] == pytest.approx(independent_interval_costs(case, cr), rel=1e-12)
         assert sum(c for *_, c in spans) == pytest.approx(cr.cost_usd, rel=1e-12)
@@ -358,7 +361,7 @@ def test_frequency_figures_have_one_line_per_generator(ship):
     rep, case, *_ = ship
     gens = list(case.generators.index)
     for k, cr in rep.results.items():
-        fig = report.fig_frequency(case, cr)
+        fig = figures.fig_frequency(case, cr)
         (ax,) = fig.axes
         assert ax.get_xlabel() == "time t [s]" and ax.get_ylabel() == "frequency f [Hz]"
         assert ax.get_title().startswith(f"Fig. 2{'abc'[int(k)]}: Case {k}")
@@ -372,7 +375,7 @@ def test_setpoint_figure_has_lp_power_setpoints_and_simulation_per_generator(shi
     rep, case, *_ = ship
     gens = list(case.generators.index)
     cr0 = rep.results["0"]
-    fig = report.fig_setpoints(case, cr0)
+    fig = figures.fig_setpoints(case, cr0)
     axes = [ax for ax in fig.axes if ax.get_visible()]
     assert len(axes) == len(gens) == 4  # Fig. 3 (a)-(d): the shipboard case has 4 generators
     lp = cr0.dispatch.results.gen
@@ -390,7 +393,7 @@ def test_setpoint_figure_has_lp_power_setpoints_and_simulation_per_generator(shi
 
 def test_comparison_figure_shows_cost_and_nadir_of_the_three_cases(ship):
     rep, *_ = ship
-    fig = report.fig_comparison(rep.summary)
+    fig = figures.fig_comparison(rep.summary)
     cost, nadir = fig.axes
     assert cost.get_ylabel() == "operation cost [$]" and nadir.get_ylabel() == "largest drop below 60 Hz [mHz]"
     assert legend_texts(cost) == ["ours (simulated)", "paper (Sec. IV-B)"]
@@ -407,16 +410,17 @@ def test_figures_use_the_object_api_not_pyplot(ship):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     rep, case, *_ = ship
-    for fig in report.build_figures(case, rep.summary, rep.results).values():
+    for fig in figures.build_figures(case, rep.summary).values():
         assert isinstance(fig.canvas, FigureCanvasAgg)
-    assert "pyplot" not in Path(report.__file__).read_text()  # no global figure state anywhere in report.py
+    for module in (figures, tables, report):  # no global figure state anywhere in the report
+        assert "pyplot" not in Path(module.__file__).read_text()
 
 
 # ----------------------------------------------------------------------------- atomic write
 
 
 def _staging_leftovers(parent: Path) -> list[str]:
-    return [p.name for p in parent.iterdir() if report.TMP_TAG in p.name or report.OLD_TAG in p.name]
+    return [p.name for p in parent.iterdir() if _fs.TMP_TAG in p.name or _fs.OLD_TAG in p.name]
 
 
 @pytest.fixture
@@ -433,12 +437,12 @@ def _raise(exc):
     return f
 
 
-@pytest.mark.parametrize("where, exc", [("fig_setpoints", RuntimeError("injected plot failure")),
-                                        ("render_html", KeyboardInterrupt()),
-                                        ("input_sheets", OSError(28, "No space left on device"))])
-def test_a_failure_mid_report_keeps_the_previous_report(previous, monkeypatch, where, exc):
+@pytest.mark.parametrize("module, where, exc", [(figures, "fig_setpoints", RuntimeError("injected plot failure")),
+                                                (report, "render_html", KeyboardInterrupt()),
+                                                (report, "input_sheets", OSError(28, "No space left on device"))])
+def test_a_failure_mid_report_keeps_the_previous_report(previous, monkeypatch, module, where, exc):
     target, before = previous
-    monkeypatch.setattr(report, where, _raise(exc))
+    monkeypatch.setattr(module, where, _raise(exc))
     with pytest.raises(type(exc)):
         report.make_report(TINY, target)
     assert snapshot(target) == before
@@ -450,7 +454,7 @@ def test_a_failed_final_rename_puts_the_previous_report_back(previous, monkeypat
     real = os.rename
 
     def rename(src, dst):
-        if report.TMP_TAG in Path(src).name:  # the new report moving in
+        if _fs.TMP_TAG in Path(src).name:  # the new report moving in
             raise OSError(13, "Permission denied (injected)")
         return real(src, dst)
 

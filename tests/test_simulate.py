@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from mgdispatch.simulate import (AGCSettings, LoadProfile, SetpointSchedule, SimMachines,
+from mgdispatch.sim import (AGCSettings, LoadProfile, SetpointSchedule, SimMachines,
                                  SimNetwork, SimulationError, ac_power_flow, initialize,
                                  line_flows, simulate)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mgdispatch.simulate import LoadProfile, initialize, simulate
+from mgdispatch.sim import LoadProfile, initialize, simulate
 
 andes = pytest.importorskip("andes")
 
@@ -90,7 +90,7 @@ def andes_trajectories(ss, machines):
 
 
 def four_bus_two_machines():
-    from mgdispatch.simulate import SimMachines, SimNetwork
+    from mgdispatch.sim import SimMachines, SimNetwork
     net = SimNetwork(["1", "2", "3", "4"], [0, 1, 2, 0, 1], [1, 2, 3, 3, 3],
                      [0.01, 0.015, 0.02, 0.012, 0.01], [0.05, 0.06, 0.08, 0.06, 0.05],
                      [0.005, 0.005, 0.004, 0.006, 0.005])
@@ -128,10 +128,10 @@ def test_shipboard_primary_matches_andes():
     all active loads x1.4 at t = 2.5 s) against the same system in ANDES at a 5 ms step:
     every generator's frequency within 5 mHz over the whole horizon (the issue's tolerance);
     seen: 0.27-0.51 mHz, P_m within 1.6e-4 pu (docs/validation_andes.md)."""
-    from mgdispatch import simdata
-    from mgdispatch.cases import case2
-    from mgdispatch.dispatch import solve_opf
-    from mgdispatch.io import read_case
+    from mgdispatch.sim import from_case as simdata
+    from mgdispatch.studies.paper_cases import case2
+    from mgdispatch.opf.solve import solve_opf
+    from mgdispatch.data.validate import read_case
 
     case = read_case(Path(__file__).resolve().parent.parent / "data_xlsx" / "shipboard18.xlsx")
     T, f_nom = float(case.settings["T"]), float(case.settings["f_nom"])

@@ -11,9 +11,10 @@ import pytest
 
 from conftest import SHIP
 from mgdispatch.cli import main
-from mgdispatch.io import line_admittance, read_case
-from mgdispatch.synth import LOAD_SHARE, STEP_SCALE, SYNTH, TABLE_I, TABLE_II, synth_case, synth_records, write_synth
-from mgdispatch.validate import validate_workbook
+from mgdispatch.data.validate import read_case
+from mgdispatch.opf.params import line_admittance
+from mgdispatch.tools.synth import LOAD_SHARE, STEP_SCALE, SYNTH, TABLE_I, TABLE_II, synth_case, synth_records, write_synth
+from mgdispatch.data.validate import validate_workbook
 
 SIZES = [(18, 4), (40, 8), (7, 3), (3, 2), (4, 1), (100, 20)]
 
@@ -163,7 +164,7 @@ def test_100_bus_20_generator_case_solves():
     compact formulation): optimal with Clarabel (measured ~100 s here; HiGHS ipm did not finish
     the paper formulation in 600 s, docs/performance.md), losses exact, frequency restored."""
     pytest.importorskip("clarabel")
-    from mgdispatch.dispatch import solve_opf
+    from mgdispatch.opf.solve import solve_opf
 
     d = solve_opf(synth_case(100, 20), solver="clarabel")
     s = d.results.summary

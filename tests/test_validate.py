@@ -9,8 +9,8 @@ import pytest
 from conftest import SHIP, TINY, find_row, header_col
 from mgdispatch.cli import main
 from mgdispatch.errors import WorkbookError
-from mgdispatch.io import read_case
-from mgdispatch.validate import validate_workbook
+from mgdispatch.data.validate import read_case
+from mgdispatch.data.validate import validate_workbook
 
 
 def errors_of(path):
@@ -30,7 +30,7 @@ def set_cell(sheet, key_col, key, col, value):
 
 def setting_cell(name):
     """B<row> of a setting as written by write_case (schema order, header in row 1)."""
-    from mgdispatch.schema import SHEETS
+    from mgdispatch.data.schema import SHEETS
 
     return f"system!B{2 + SHEETS['system'].column_names.index(name)}"
 

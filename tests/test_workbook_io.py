@@ -13,8 +13,12 @@ from hypothesis import strategies as st
 from conftest import ROOT, SHIP, TINY
 from mgdispatch.cli import main
 from mgdispatch.errors import MgdispatchError
-from mgdispatch.io import case_from_records, read_case, records_of, write_case, write_template
-from mgdispatch.schema import PYOMO_RESERVED, SCHEMA_SHEET, SHEETS, all_column_names, render_markdown
+from mgdispatch.data.records import case_from_records, records_of, write_case, write_template
+from mgdispatch.data.parse import parse
+from mgdispatch.errors import WorkbookError
+from mgdispatch.data.validate import read_case
+from mgdispatch.data.xlsx import read_raw
+from mgdispatch.data.schema import PYOMO_RESERVED, SCHEMA_SHEET, SHEETS, all_column_names, render_markdown
 
 
 def test_schema_names_avoid_pyomo_reserved_names():
@@ -49,10 +53,19 @@ def test_template_lists_every_column(tmp_path):
             assert [c.value for c in wb[s.name][1]] == s.column_names
 
 
+def _parsed(path):
+    """The Case typed from a workbook without the checks (a template's empty tables do not validate)."""
+    case, _ = parse(read_raw(path))
+    return case
+
+
 def test_template_read_write_read_round_trips(tmp_path):
-    case = read_case(write_template(tmp_path / "t.xlsx"), validate=False)
+    template = write_template(tmp_path / "t.xlsx")
+    with pytest.raises(WorkbookError, match="no rows"):  # read_case returns only valid cases
+        read_case(template)
+    case = _parsed(template)
     write_case(case, tmp_path / "t2.xlsx")
-    again = read_case(tmp_path / "t2.xlsx", validate=False)
+    again = _parsed(tmp_path / "t2.xlsx")
     assert again.settings == case.settings
     for k in case.tables:
         assert list(again.tables[k].columns) == list(case.tables[k].columns)
@@ -155,7 +168,7 @@ def test_shipboard_uses_tables_I_and_II_verbatim():
 
 
 def test_results_to_dir_writes_every_table(tmp_path):
-    from mgdispatch.dispatch import solve_opf
+    from mgdispatch.opf.solve import solve_opf
 
     res = solve_opf(read_case(TINY), dynamics=False).results
     out = res.to_dir(tmp_path / "res")

@@ -19,16 +19,15 @@ from pathlib import Path
 
 from scipy.optimize import brentq
 
-from .case import Case
-from .cases import case1, case2
-from .dispatch import solve_opf
-from .errors import MgdispatchError
+from .._fs import atomic_write
+from ..data.case import Case
+from ..errors import MgdispatchError
+from ..opf.solve import solve_opf
+from .paper import PUBLISHED_COST_USD, SOURCE
+from .paper_cases import case1, case2
 
 log = logging.getLogger(__name__)
 
-#: Published costs, paper Sec. IV-B.
-PUBLISHED = {"0": 1.334, "1": 1.435, "2": 1.249}
-SAVINGS_PCT = 7.04
 
 
 @dataclass
@@ -46,7 +45,7 @@ class Calibrated:
     @property
     def source(self) -> str:
         case = {"load_scale": "2", "agc_K_I": "1"}[self.setting]
-        return (f"calibrated: simulated Case {case} cost = ${self.target_usd:.3f} (paper Sec. IV-B); "
+        return (f"calibrated: simulated Case {case} cost = ${self.target_usd:.3f} ({SOURCE}); "
                 f"achieved ${self.achieved_usd:.5f}")
 
 
@@ -66,7 +65,7 @@ def _root(f, lo: float, hi: float, what: str, grow: float = 2.0, tries: int = 6)
     return brentq(f, lo, hi, xtol=1e-7, rtol=1e-9)
 
 
-def calibrate_load_scale(case: Case, target: float = PUBLISHED["2"]) -> Calibrated:
+def calibrate_load_scale(case: Case, target: float = PUBLISHED_COST_USD["2"]) -> Calibrated:
     """``load_scale`` such that the simulated Case 2 cost is ``target``."""
     work = case.copy()
     n = {"evals": 0}
@@ -83,7 +82,7 @@ def calibrate_load_scale(case: Case, target: float = PUBLISHED["2"]) -> Calibrat
     return Calibrated("load_scale", scale, target, case2(work).cost_usd, n["evals"])
 
 
-def calibrate_agc_gain(case: Case, target: float = PUBLISHED["1"]) -> Calibrated:
+def calibrate_agc_gain(case: Case, target: float = PUBLISHED_COST_USD["1"]) -> Calibrated:
     """``agc_K_I`` such that the simulated Case 1 cost is ``target`` (participation from the agc sheet)."""
     work = case.copy()
     opf = solve_opf(work, dynamics=False)
@@ -143,25 +142,4 @@ def write_settings(src: str | os.PathLike, values: dict[str, float | str], sourc
             rec = [None] * len(ph)
             rec[js - 1], rec[jk - 1], rec[jc - 1], rec[jsrc - 1] = "system", name, "value", source
             p.append(rec)
-    from .io import atomic_write
-
     return atomic_write(out, wb.save, suffix=".xlsx")
-
-
-def kappa_sweep(case: Case, kappas=(5.0, 10.0, 20.0, 50.0, 100.0, 1000.0)) -> list[dict]:
-    """Case 0's simulated cost, nadir and final deviation for several kappa (docs/validation.md).
-
-    The loss penalty follows the workbook (blank = kappa)."""
-    from .cases import case0
-
-    rows = []
-    for k in kappas:
-        work = case.copy()
-        work.settings["kappa"] = float(k)
-        r = case0(work)
-        rows.append(dict(kappa=k, cost_usd=r.cost_usd, cost_lp_usd=r.dispatch.results.summary["cost_usd"],
-                         nadir_hz=float(r.metrics["nadir_hz"].min()),
-                         df_T_mhz=float(r.metrics["df_T_mhz"].abs().max()),
-                         loss_gap_kW=1e3 * r.dispatch.results.summary.get("loss_relaxation_gap_MW", 0.0),
-                         solve_s=r.dispatch.timings_s["solve"]))
-    return rows

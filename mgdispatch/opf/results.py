@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .params import quadratic_cost_rate
+
 UNITS = {
     "P_m": "pu", "P_e": "pu", "Q_e": "pu", "P_r": "pu", "dw": "pu of omega_s", "delta": "rad",
     "P_m_MW": "MW", "f_Hz": "Hz", "cost": "$/h (Table II quadratic of P_m)", "cost_rate": "$/h (linearized, Eq. 22)",
@@ -36,7 +38,7 @@ class Results:
 
     def to_excel(self, path: str | os.PathLike, extra: dict[str, pd.DataFrame] | None = None) -> Path:
         """``res_gen``, ``res_bus``, ``res_line``, ``res_summary`` and ``res_units`` sheets (atomic write)."""
-        from .io import atomic_write
+        from .._fs import atomic_write
 
         def write(tmp):
             with pd.ExcelWriter(tmp, engine="openpyxl") as xw:
@@ -62,6 +64,15 @@ class Results:
         return folder
 
 
+def _value(x) -> float:
+    """The value of a Var or an Expression (the compact formulation's defined quantities); NaN
+    for a variable the solver left without a value."""
+    import pyomo.environ as pyo
+
+    v = pyo.value(x, exception=False)
+    return math.nan if v is None else float(v)
+
+
 def _table(inst, index_set, names: list[str]) -> pd.DataFrame:
     keys = list(index_set)
     ks = list(inst.TD)
@@ -70,7 +81,7 @@ def _table(inst, index_set, names: list[str]) -> pd.DataFrame:
     data = {}
     for n in names:
         comp = getattr(inst, n)
-        data[n] = [float(comp[a, k].value) if comp[a, k].value is not None else math.nan for a in keys for k in ks]
+        data[n] = [_value(comp[a, k]) for a in keys for k in ks]
     return pd.DataFrame(data, index=idx)
 
 
@@ -78,15 +89,8 @@ def _level(s) -> str:
     return {"G": "gen", "N": "bus", "E": "line"}[s.local_name]
 
 
-def quadratic_cost_rate(case, P_m_pu: np.ndarray, gens: list[str]) -> np.ndarray:
-    """C_g(P) = a P^2 + b P + c with P in MW, in $/h (Table II); P_m_pu is (..., gen)."""
-    G = case.generators.loc[gens]
-    P = np.asarray(P_m_pu) * case.settings["S_base"]
-    return G["a"].to_numpy() * P**2 + G["b"].to_numpy() * P + G["c"].to_numpy()
-
-
 def extract(inst, case) -> Results:
-    """Results tables of a solved instance (see UNITS)."""
+    """Results tables of a solved instance of either formulation (see UNITS)."""
     import pyomo.environ as pyo
 
     S_base = float(pyo.value(inst.S_base))

@@ -23,7 +23,7 @@ reconstructed with (data_xlsx/shipboard18_data.py, data_xlsx/README.md):
   ``horizon`` seconds, with the paper's event: every active load +40 % at t = 2.5 s.
 
 Every value gets a provenance row starting ``reconstructed: synthetic``.  The records go through
-:func:`mgdispatch.io.case_from_records`, i.e. the reader and every check of ``mgdispatch validate``.
+:func:`mgdispatch.data.records.case_from_records`, i.e. the reader and every check of ``mgdispatch validate``.
 """
 from __future__ import annotations
 
@@ -32,8 +32,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from .case import Case
-from .io import case_from_records, write_case
+from ..data.case import Case
+from ..data.records import case_from_records, write_case
 
 SYNTH = "reconstructed: synthetic"
 

@@ -8,14 +8,14 @@ it includes the interpreter and the imports), the solver's iteration counts and 
 Scopes:
 
 * ``case0``: read, validate, build the Case 0 instance, solve, extract the results tables
-  (:func:`mgdispatch.dispatch.solve_opf`); the solve is split into compiling the matrices (matrix
+  (:func:`mgdispatch.opf.solve.solve_opf`); the solve is split into compiling the matrices (matrix
   backends only), the solver's own time and the rest (model transfer, loading the solution);
-* ``all``: the full ``mgdispatch report`` (:func:`mgdispatch.report.make_report`): read,
-  validate, the three case studies as :func:`mgdispatch.run.run_cases` runs them (standard OPF,
+* ``all``: the full ``mgdispatch report`` (:func:`mgdispatch.report.write.make_report`): read,
+  validate, the three case studies as :func:`mgdispatch.studies.run.run_cases` runs them (standard OPF,
   Case 0 LP, the three simulations), then the figures and files.
 
 Cases: ``workbook`` (the one given), ``x10`` (its horizon ten times longer, same dt^D and dt^S:
-75 s and 30 set-point intervals for the shipboard case) and ``synth-NxG`` (``mgdispatch.synth``
+75 s and 30 set-point intervals for the shipboard case) and ``synth-NxG`` (``mgdispatch.tools.synth``
 at the workbook's horizon).  Both are written to a temporary workbook first, so read and
 validate are timed on a real file.
 
@@ -79,7 +79,7 @@ class Config:
     def parse(cls, spec: str) -> "Config":
         """``case:scope:formulation:solver:method[:key=value;key=value]``, e.g.
         ``workbook:case0:compact:clarabel:ipm`` or ``x10:case0:paper:highs:ipm:run_crossover=on``."""
-        from .backends import parse_native_options
+        from ..opf.backends import parse_native_options
 
         parts = spec.split(":", 5)
         if len(parts) < 5:
@@ -91,7 +91,7 @@ class Config:
         return c
 
     def check(self) -> None:
-        from .model import FORMULATIONS
+        from ..opf.model import FORMULATIONS
 
         if self.scope not in ("case0", "all"):
             raise ValueError(f"scope must be case0 or all, not {self.scope!r}")
@@ -100,7 +100,7 @@ class Config:
         if self.case not in ("workbook", "x10"):
             synth_size(self.case)  # raises for anything but synth-NxG
         if self.scope == "all":
-            from .backends import preferred_formulation
+            from ..opf.backends import preferred_formulation
 
             if self.case != "workbook":
                 raise ValueError("scope 'all' runs the workbook's case studies only")
@@ -162,20 +162,16 @@ def _peak_mib() -> float:
 
 
 def _one_case0(path: str, cfg: Config) -> dict[str, Any]:
-    from .dispatch import solve_opf
-    from .io import read_case
-    from .validate import validate_case
+    from ..data.validate import read_case
+    from ..opf.solve import solve_opf
+    from ..stages import Stages
 
-    t: dict[str, float] = {}
-    t0 = time.perf_counter()
-    case = read_case(path, validate=False)
-    t["read"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    validate_case(case, path)
-    t["validate"] = time.perf_counter() - t0
-    d = solve_opf(case, solver=cfg.solver, method=cfg.method, formulation=cfg.formulation, native=dict(cfg.options))
+    stages = Stages()
+    case = read_case(path, stages=stages)
+    d = solve_opf(case, solver=cfg.solver, method=cfg.method, formulation=cfg.formulation, native=dict(cfg.options),
+                  stages=stages)
     st = d.solver_stats
-    t.update(build=d.timings_s["build"], solve=d.timings_s["solve"], extract=d.timings_s["extract"])
+    t = dict(stages.timings_s)
     if "compile_s" in st:
         t["solve_compile"] = st["compile_s"]
     if "solver_time_s" in st:
@@ -191,30 +187,25 @@ def _one_case0(path: str, cfg: Config) -> dict[str, Any]:
 def _one_all(path: str, cfg: Config) -> dict[str, Any]:
     """The full ``mgdispatch report``: read, validate, the three case studies (as ``mgdispatch run
     --case all``), the figures and the files, into a temporary folder."""
-    from .report import make_report
+    from ..report.write import make_report
 
-    t: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="mgbench-") as tmp:
         t0 = time.perf_counter()
         rep = make_report(path, Path(tmp) / "report", solver=cfg.solver, method=cfg.method)
         wall = time.perf_counter() - t0
-    summary, results, rt = rep.summary, rep.results, rep.timings_s
-    t.update(read=rt["read"], validate=rt["validate"], plot=rt.get("plot", 0.0), write=rt.get("write", 0.0))
-    t["run_total"] = rt["read"] + rt["validate"] + rt["run_cases"]
+    t = dict(rep.timings_s)  # the report's stages (mgdispatch.stages): read, validate, <subject>_<stage>, plot, write
     t["report"] = t["plot"] + t["write"]
-    ts = summary["timings_s"]
-    t.update({k: v for k, v in ts.items() if k != "write"})
-    if "case0_build" in ts:
-        t["build"] = ts["case0_build"]
-        t["solve"] = ts["case0_solve"]
-        t["build_solve"] = ts["case0_build"] + ts["case0_solve"]
     t["total"] = wall
-    d0 = results["0"].dispatch
-    return dict(times=t, iterations=d0.solver_stats.get("iterations", {}), objective=summary["cases"]["0"]["objective"],
-                variables=summary["cases"]["0"]["variables"], constraints=summary["cases"]["0"]["constraints"],
-                termination=summary["cases"]["0"]["status"], message=d0.status.message,
+    t["run_total"] = wall - t["report"]  # read to the last simulation
+    t["build"], t["solve"] = t["case0_build"], t["case0_solve"]
+    t["build_solve"] = t["build"] + t["solve"]
+    cases = rep.summary.cases
+    d0 = rep.results["0"].dispatch
+    return dict(times=t, iterations=d0.solver_stats.get("iterations", {}), objective=cases["0"]["objective"],
+                variables=cases["0"]["variables"], constraints=cases["0"]["constraints"],
+                termination=cases["0"]["status"], message=d0.status.message,
                 formulation_used=d0.results.summary.get("lp_formulation"),
-                costs={k: c["cost_usd"] for k, c in summary["cases"].items()})
+                costs={k: c["cost_usd"] for k, c in cases.items()})
 
 
 def run_worker(path: str, cfg: Config, repeat: int) -> dict[str, Any]:
@@ -237,7 +228,7 @@ def run_worker(path: str, cfg: Config, repeat: int) -> dict[str, Any]:
 
 
 def _worker_main() -> int:
-    """``python -m mgdispatch.bench --worker``: a JSON request on stdin, the JSON result on stdout."""
+    """``python -m mgdispatch.tools.bench --worker``: a JSON request on stdin, the JSON result on stdout."""
     req = json.loads(sys.stdin.read())
     cfg = Config.from_dict(req["config"])
     try:
@@ -284,7 +275,8 @@ def _medians(raw: dict[str, Any]) -> Result:
 
 def prepare_workbook(workbook: str | os.PathLike, case: str, folder: Path) -> str:
     """The workbook a configuration reads: the given one, its x10-horizon copy, or a synthetic case."""
-    from .io import read_case, records_of, case_from_records, write_case
+    from ..data.records import case_from_records, records_of, write_case
+    from ..data.validate import read_case
 
     if case == "workbook":
         return str(workbook)
@@ -313,7 +305,7 @@ def run_config(workbook: str | os.PathLike, cfg: Config, repeat: int, folder: Pa
         return Result(cfg, {}, 0, float("nan"), error=f"preparing {cfg.case}: {type(exc).__name__}: {exc}")
     req = json.dumps(dict(path=path, config=asdict(cfg), repeat=repeat))
     try:
-        proc = subprocess.run([sys.executable, "-m", "mgdispatch.bench", "--worker"], input=req, capture_output=True,
+        proc = subprocess.run([sys.executable, "-m", "mgdispatch.tools.bench", "--worker"], input=req, capture_output=True,
                               text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return Result(cfg, {}, 0, float("nan"), error=f"timed out after {timeout:.0f} s")
@@ -325,13 +317,7 @@ def run_config(workbook: str | os.PathLike, cfg: Config, repeat: int, folder: Pa
 
 
 def environment() -> dict[str, Any]:
-    from importlib import metadata
-
-    def version(dist):
-        try:
-            return metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            return None
+    from ..versions import version
 
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     return dict(python=platform.python_version(), machine=platform.machine(), cpus=os.cpu_count(),
@@ -509,7 +495,7 @@ def render_markdown(out: dict[str, Any]) -> str:
 def write_doc(path: str | os.PathLike, section: str) -> Path:
     """Replace the generated section of ``path`` (between BEGIN and END), keeping everything else;
     a file without the markers gets the section appended."""
-    from .io import atomic_write
+    from .._fs import write_text
 
     path = Path(path)
     text = path.read_text() if path.exists() else "# Performance\n\n"
@@ -526,10 +512,7 @@ def write_doc(path: str | os.PathLike, section: str) -> Path:
                          f"generated section (found {nb} and {ne}{', END first' if nb == ne == 1 else ''}); "
                          "fix the markers by hand, nothing was written")
 
-    def write(tmp):
-        Path(tmp).write_text(text)
-
-    return atomic_write(path, write, suffix=".md")
+    return write_text(path, text)
 
 
 def to_json(out: dict[str, Any]) -> str:

@@ -1,14 +1,16 @@
 """A Case as the simulator's inputs (per-unit arrays), and the t0 operating point from an LP.
 
-Kept apart from :mod:`mgdispatch.simulate`, which knows nothing of workbooks or Pyomo.
+Kept apart from the rest of :mod:`mgdispatch.sim`, which knows nothing of workbooks or Pyomo.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .case import Case
-from .profiles import bus_loads, event_times
-from .simulate import AGCSettings, InitialState, LoadProfile, SimMachines, SimNetwork, initialize
+from ..data.case import Case
+from ..data.profiles import bus_loads, event_times
+from .control import AGCSettings
+from .machines import InitialState, SimMachines, initialize
+from .network import LoadProfile, SimNetwork
 
 
 def network(case: Case) -> SimNetwork:

@@ -9,9 +9,9 @@ the solution.  The result is a :class:`SolveStatus`; a failed solve is a status
 unexplained traceback.
 
 Two kinds of backend sit behind the same ``solve``: ``pyomo`` ones go through a Pyomo
-solver interface; ``matrix`` ones (``clarabel``) take the instance's matrices from Pyomo's
-``LinearStandardFormCompiler`` (:func:`standard_form`), solve in-process and load the
-primal solution back into the Pyomo variables.
+solver interface; ``matrix`` ones (``clarabel``, :mod:`mgdispatch.opf.clarabel`) take the
+instance's matrices from Pyomo's standard-form compiler, solve in-process and load the primal
+solution back into the Pyomo variables.
 """
 from __future__ import annotations
 
@@ -19,10 +19,10 @@ import logging
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
-from .errors import BackendUnavailable, SolveError
+from ..errors import BackendUnavailable, SolveError
+from .clarabel import ClarabelSolver
 
 log = logging.getLogger(__name__)
 
@@ -116,7 +116,7 @@ def _version(solver) -> str | None:
 
 
 def preferred_formulation(name: str) -> str:
-    """The formulation (mgdispatch.model.FORMULATIONS) a solver gets unless one is asked for: the
+    """The formulation (mgdispatch.opf.model.FORMULATIONS) a solver gets unless one is asked for: the
     faster one for that backend, both having the same optimum (docs/performance.md); "paper" for
     an unknown name (find() reports it)."""
     b = BACKENDS.get(str(name).lower())
@@ -263,227 +263,5 @@ def _highs_stats(solver) -> dict[str, Any]:
         return {}
 
 
-# ----------------------------------------------------------------------------- matrix backends
-
-
-@dataclass
-class StandardForm:
-    """The LP ``min c x + c0`` s.t. ``row_lo <= A x <= row_hi``, ``col_lo <= x <= col_hi`` of a
-    built instance, with ``columns`` the Pyomo variables of x (ranged rows appear once)."""
-
-    A: Any  # scipy.sparse.csr_array, rows x columns
-    row_lo: Any
-    row_hi: Any
-    col_lo: Any
-    col_hi: Any
-    c: Any
-    c0: float
-    sense: int  # 1 minimize, -1 maximize (c and c0 are of the minimized objective)
-    columns: list
-    eliminated: list
-
-
-def standard_form(instance) -> StandardForm:
-    """The matrices of a linear instance from Pyomo's ``LinearStandardFormCompiler``
-    (``mixed_form=True``: each row keeps its sense; the two halves of a ranged row are merged)."""
-    import numpy as np
-    import pyomo.environ as pyo
-    import scipy.sparse as sp
-    from pyomo.repn.plugins.standard_form import LinearStandardFormCompiler
-
-    r = LinearStandardFormCompiler().write(instance, mixed_form=True, set_sense=None)
-    A = sp.csr_array(r.A)
-    rhs = np.asarray(r.rhs, dtype=float)
-    kind = np.fromiter((row.bound_type for row in r.rows), dtype=np.int8, count=len(r.rows))
-    lo = np.where(kind == 1, -np.inf, rhs)
-    hi = np.where(kind == -1, np.inf, rhs)
-    # a ranged row is two consecutive rows of the same constraint (<= then >=): keep one
-    keep = np.ones(len(r.rows), dtype=bool)
-    for n in range(1, len(r.rows)):
-        if kind[n] == -1 and kind[n - 1] == 1 and r.rows[n].constraint is r.rows[n - 1].constraint:
-            lo[n - 1] = lo[n]
-            keep[n] = False
-    if not keep.all():
-        A, lo, hi = A[keep], lo[keep], hi[keep]
-    cols = list(r.columns)
-    col_lo = np.array([-np.inf if v.lb is None else v.lb for v in cols], dtype=float)
-    col_hi = np.array([np.inf if v.ub is None else v.ub for v in cols], dtype=float)
-    obj = r.objectives[0] if r.objectives else None
-    sense = -1 if obj is not None and obj.sense == pyo.maximize else 1
-    c = np.asarray(r.c.toarray()).ravel() if r.c.shape[0] else np.zeros(len(cols))
-    c0 = float(r.c_offset[0]) if len(r.c_offset) else 0.0
-    return StandardForm(A, lo, hi, col_lo, col_hi, sense * c, sense * c0, sense, cols, list(r.eliminated_vars))
-
-
-class ClarabelSolver:
-    """Clarabel (interior point, Apache-2.0) on the standard form: equality rows in the zero cone,
-    one-sided rows and finite variable bounds in the non-negative cone.  ``options`` are
-    Clarabel's ``DefaultSettings`` names, on top of :data:`CLARABEL_DEFAULTS`."""
-
-    def __init__(self):
-        self.options: dict[str, Any] = {}
-        self._x = None
-        self._columns: list = []
-        self._eliminated: list = []
-
-    @staticmethod
-    def available() -> bool:
-        try:
-            import clarabel  # noqa: F401
-        except Exception:  # noqa: BLE001
-            return False
-        return True
-
-    @staticmethod
-    def version() -> str | None:
-        try:
-            import clarabel
-        except Exception:  # noqa: BLE001
-            return None
-        return getattr(clarabel, "__version__", None)
-
-    def solve(self, instance, tee: bool = False, stats: dict[str, Any] | None = None):
-        """(Pyomo TerminationCondition, short note); the solution is kept for :meth:`load`."""
-        import clarabel
-        import numpy as np
-        import scipy.sparse as sp
-        from pyomo.opt import TerminationCondition as TC
-
-        from pyomo.common.gc_manager import PauseGC
-
-        stats = {} if stats is None else stats
-        t0 = time.perf_counter()
-        with PauseGC():  # the compiler allocates ~10^5 short-lived objects: cyclic GC passes cost 10-20 %
-            lp = standard_form(instance)
-        stats["compile_s"] = time.perf_counter() - t0
-        n = lp.A.shape[1]
-        eye = sp.identity(n, format="csr")
-        A, lo, hi = lp.A, lp.row_lo, lp.row_hi
-        fixed_col = lp.col_lo == lp.col_hi
-        eq, up, dn = lo == hi, np.isfinite(hi) & (lo != hi), np.isfinite(lo) & (lo != hi)
-        cu, cl = np.isfinite(lp.col_hi) & ~fixed_col, np.isfinite(lp.col_lo) & ~fixed_col
-        blocks = [A[eq], eye[fixed_col], A[up], -A[dn], eye[cu], -eye[cl]]
-        rhs = [hi[eq], lp.col_hi[fixed_col], hi[up], -lo[dn], lp.col_hi[cu], -lp.col_lo[cl]]
-        n_zero = int(eq.sum() + fixed_col.sum())
-        n_pos = int(up.sum() + dn.sum() + cu.sum() + cl.sum())
-        Acl = sp.csc_matrix(sp.vstack(blocks, format="csc"))
-        b = np.concatenate(rhs)
-        cones = [c for c, k in ((clarabel.ZeroConeT(n_zero), n_zero), (clarabel.NonnegativeConeT(n_pos), n_pos)) if k]
-        stats.update(rows=int(Acl.shape[0]), columns=n, nonzeros=int(Acl.nnz))
-        stats["setup_s"] = time.perf_counter() - t0 - stats["compile_s"]
-        attempts = [{}] if "max_step_fraction" in self.options else [{}, CLARABEL_RETRY]
-        its, solver_time, engine_time = 0, 0.0, 0.0
-        limit, ran = self.options.get("time_limit"), 0
-        for extra in attempts:
-            if ran and limit is not None:  # the time limit covers both attempts together
-                left = float(limit) - engine_time
-                if left <= 0:
-                    break
-                extra = {**extra, "time_limit": left}
-            settings = clarabel.DefaultSettings()
-            settings.verbose = bool(tee)
-            for k, v in {**CLARABEL_DEFAULTS, **self.options, **extra}.items():
-                if not hasattr(settings, k):
-                    raise ValueError(f"clarabel has no setting {k!r}")
-                setattr(settings, k, type(getattr(settings, k))(v))
-            ran += 1
-            t1 = time.perf_counter()
-            engine = clarabel.DefaultSolver(sp.csc_matrix((n, n)), lp.c, Acl, b, cones, settings)
-            sol = engine.solve()
-            engine_time += time.perf_counter() - t1
-            its += int(sol.iterations)
-            solver_time += float(sol.solve_time)
-            term, note, x = self._status(lp, sol, stats)
-            if term == TC.optimal or str(sol.status) not in CLARABEL_RETRY_ON:
-                break
-            log.info("clarabel stopped with %s; solving again with %s", sol.status, CLARABEL_RETRY)
-        stats.update(iterations={"ipm": its}, solver_time_s=solver_time, engine_s=engine_time, attempts=ran)
-        if ran > 1:
-            note += f" (second attempt, {CLARABEL_RETRY})"
-        self._x, self._columns, self._eliminated = (x if term == TC.optimal else None), lp.columns, lp.eliminated
-        return term, note
-
-    @staticmethod
-    def _status(lp: "StandardForm", sol, stats: dict[str, Any]):
-        """(termination, note, x) of one Clarabel solve."""
-        import numpy as np
-        from pyomo.opt import TerminationCondition as TC
-
-        status = str(sol.status)
-        stats["status"] = status
-        for k in ("max_violation", "rel_gap"):  # left from an earlier attempt
-            stats.pop(k, None)
-        x = np.asarray(sol.x, dtype=float)
-        term = {"Solved": TC.optimal, "PrimalInfeasible": TC.infeasible, "AlmostPrimalInfeasible": TC.infeasible,
-                "DualInfeasible": TC.unbounded, "AlmostDualInfeasible": TC.unbounded,
-                "MaxIterations": TC.maxIterations, "MaxTime": TC.maxTimeLimit}.get(status, TC.other)
-        note = f"{sol.iterations} iterations"
-        if status == "AlmostSolved":
-            # Clarabel met its reduced tolerances only: accept when the point is feasible and the gap small
-            viol = _violation(lp, x)
-            gap = abs(sol.obj_val - sol.obj_val_dual) / max(1.0, abs(sol.obj_val))
-            stats.update(max_violation=viol, rel_gap=gap)
-            if viol <= ALMOST_TOL and gap <= ALMOST_TOL:
-                term, note = TC.optimal, f"{note}, almost solved: violation {viol:.1e}, gap {gap:.1e}"
-            else:
-                note = f"{note}, almost solved only: violation {viol:.1e}, relative gap {gap:.1e}"
-        elif term == TC.other:
-            note = f"{note}, clarabel status {status}"
-        return term, note, x
-
-    def load(self, instance) -> None:
-        """Load the primal solution of the last optimal solve into the Pyomo variables."""
-        import pyomo.environ as pyo
-
-        for v, val in zip(self._columns, self._x.tolist()):
-            v.set_value(val, skip_validation=True)
-        for v, expr in self._eliminated:
-            v.set_value(pyo.value(expr), skip_validation=True)
-
-
-#: Clarabel settings mgdispatch changes: its "auto" choice of KKT solver takes the multithreaded
-#: supernodal faer on some of these LPs, measured 7-11x slower per iteration than qdldl here; and
-#: a primal-dual gap of 1e-7 (Clarabel's default 1e-8) saves 10 of 54 iterations on the shipboard
-#: Case 0 LP, whose objective then differs from the 1e-8 solution by 8e-8 relative and from
-#: HiGHS's by 1.4e-7 (docs/performance.md).  A workbook ``tolerance`` overrides the gap.
-CLARABEL_DEFAULTS: dict[str, Any] = {"direct_solve_method": "qdldl", "tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7}
-#: When Clarabel stalls short of its tolerances (a line search that ends at step 0: measured on
-#: tiny2 with a 75 s horizon, relative gap 9e-6), it solves again with shorter steps, which
-#: converged there in 24 iterations; not done when the caller sets max_step_fraction.
-CLARABEL_RETRY: dict[str, Any] = {"max_step_fraction": 0.95}
-CLARABEL_RETRY_ON = ("AlmostSolved", "InsufficientProgress", "NumericalError")
-
-#: Clarabel's AlmostSolved is accepted as optimal when the primal point violates no row or bound by
-#: more than this (absolute, pu) and the relative primal-dual gap is below it.
-ALMOST_TOL = 1e-6
-
-
-def _violation(lp: StandardForm, x) -> float:
-    import numpy as np
-
-    ax = lp.A @ x
-    parts = [np.maximum(lp.row_lo - ax, 0.0), np.maximum(ax - lp.row_hi, 0.0),
-             np.maximum(lp.col_lo - x, 0.0), np.maximum(x - lp.col_hi, 0.0)]
-    return float(max((p.max() for p in parts if p.size), default=0.0))
-
-
+#: In-process solvers of the ``matrix`` backends, by interface name.
 MATRIX_SOLVERS = {"clarabel": ClarabelSolver}
-
-
-# ----------------------------------------------------------------------------- exports
-
-EXPORT_FORMATS = {"lp": "cpxlp", "mps": "mps", "gms": "gams"}
-
-
-def export(instance, path: str | Path, fmt: str | None = None) -> Path:
-    """Write the built instance as LP, MPS or GAMS (.gms, as in the paper's GAMS implementation)."""
-    path = Path(path)
-    fmt = (fmt or path.suffix.lstrip(".")).lower()
-    if fmt not in EXPORT_FORMATS:
-        raise ValueError(f"unknown export format {fmt!r}; use one of {', '.join(EXPORT_FORMATS)}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    io_options = {"symbolic_solver_labels": True}
-    if fmt == "gms":
-        io_options = {"symbolic_solver_labels": True, "solver": "cplex"}
-    instance.write(str(path), format=EXPORT_FORMATS[fmt], io_options=io_options)
-    return path

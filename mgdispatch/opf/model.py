@@ -4,7 +4,7 @@
 ``add_*`` function states one family, cites its equation numbers, and every
 component carries ``doc="Eq. (k) ..."``.  Rules only read Params: the per-unit
 conversion, segment breakpoints and the slopes alpha (Eq. 9) and beta (Eq. 22)
-are computed before the model, in :func:`mgdispatch.io.to_pyomo_data`.
+are computed before the model, in :func:`mgdispatch.opf.params.to_pyomo_data`.
 
 Options of the one model (never a second copy):
 
@@ -476,7 +476,7 @@ EQUATIONS = {
     "5": ("add_network_variables", ("P_ij", "P_ji"), "active-flow limits (bounds)"),
     "6": ("add_network_variables", ("Q_ij", "Q_ji"), "reactive-flow limits (bounds)"),
     "7": ("add_network_variables", ("dV",), "voltage limits (bounds)"),
-    "9": ("mgdispatch.io.to_pyomo_data", ("alpha",), "loss slopes, computed before the model"),
+    "9": ("mgdispatch.opf.params.to_pyomo_data", ("alpha",), "loss slopes, computed before the model"),
     "10": ("add_line_losses", ("eq_loss",), "piecewise-linear loss"),
     "11": ("add_line_losses", ("eq_theta_split", "theta_pos", "theta_neg"), "theta = theta+ - theta-"),
     "12": ("add_line_losses", ("eq_loss_segments",), "segments add up to |theta|"),
@@ -505,7 +505,7 @@ COMPACT_EQUATIONS = {
     "4": ("add_line_flows", ("Q_ij", "Q_ji"), "linearized reactive flow at both ends (Expressions)"),
     "5": ("add_line_flows", ("ineq_P_ij",), "active-flow limit, one row for both ends (P_ji = -P_ij)"),
     "6": ("add_line_flows", ("ineq_Q_ij", "ineq_Q_ji"), "reactive-flow limits (rows)"),
-    "9": ("mgdispatch.io.to_pyomo_data", ("alpha", "loss_icpt"), "loss slopes and the chords' intercepts"),
+    "9": ("mgdispatch.opf.params.to_pyomo_data", ("alpha", "loss_icpt"), "loss slopes and the chords' intercepts"),
     "10": ("add_line_losses", ("ineq_loss", "P_loss"), "piecewise-linear loss as the epigraph of one cut per segment"),
     "11": ("add_line_losses", ("ineq_theta_abs_pos", "ineq_theta_abs_neg"), "theta_abs >= abs(theta) instead of theta+, theta-"),
     "12": ("add_line_losses", ("ineq_theta_abs_pos", "ineq_theta_abs_neg"), "the cuts' argument is abs(theta)"),

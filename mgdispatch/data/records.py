@@ -1,0 +1,57 @@
+"""A Case as plain records and back: ``{"system": {name: value}, sheet: [row dicts]}``.
+
+Records are how code builds cases (the synthetic cases, tests, the bundled workbooks' script):
+:func:`case_from_records` lays them out as a workbook and reads it back through the same reader
+and checks a file from an engineer goes through; :func:`write_case` and :func:`write_template`
+write workbooks.
+"""
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+from typing import Any
+
+from .case import Case
+from .schema import SHEETS
+from .validate import read_case
+from .xlsx import cell_value, build_workbook, save_workbook
+
+
+def records_of(case: Case) -> dict[str, Any]:
+    """The case as plain records: ``{"system": {name: value}, sheet: [row dicts]}``."""
+    out: dict[str, Any] = {"system": dict(case.settings)}
+    for sheet in SHEETS.values():
+        if sheet.kind != "table":
+            continue
+        df = case.tables.get(sheet.name)
+        rows = []
+        if df is not None:
+            for key, row in df.iterrows():
+                rec = {c: cell_value(row.get(c)) for c in sheet.column_names if c != sheet.key}
+                if sheet.key:
+                    rec[sheet.key] = key
+                rows.append(rec)
+        out[sheet.name] = rows
+    return out
+
+
+
+def case_from_records(records: dict[str, Any], name: str = "<records>") -> Case:
+    """Build a Case from plain records through the same reader and checks a workbook goes through
+    (raises WorkbookError listing every problem)."""
+    buf = io.BytesIO()
+    build_workbook(records).save(buf)
+    return read_case(buf.getvalue(), name=name)
+
+
+def write_case(case: Case, path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """Write ``case`` as a workbook in the schema's layout (atomically; never over an existing
+    file unless ``overwrite``)."""
+    return save_workbook(build_workbook(records_of(case)), path, overwrite)
+
+
+def write_template(path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """An empty workbook: every sheet with its header (the system sheet with defaults) and a
+    ``_schema`` sheet documenting every column, unit, default and bound."""
+    return save_workbook(build_workbook({}, schema_sheet=True), path, overwrite)

@@ -1,0 +1,259 @@
+"""The one way into a Case: read, parse, check; and the checks that look across sheets.
+
+:func:`read_case` returns a valid :class:`~mgdispatch.data.case.Case` or raises
+:class:`~mgdispatch.errors.WorkbookError` listing every problem (errors and warnings, each at its
+Excel cell).  The small ``check_*`` functions each look at one rule across sheets (references,
+limits, connectivity, time grid ...); a value that failed to parse is None/NaN there and each
+check skips it, so one bad cell does not hide the other problems of its row.
+"""
+from __future__ import annotations
+
+import math
+import os
+from collections import defaultdict
+from typing import Callable
+
+from ..errors import Issue, WorkbookError
+from ..stages import Stages
+from .case import Case
+from .parse import _did_you_mean, parse
+from .schema import SHEETS
+from .xlsx import read_raw
+
+
+def read_case(source: str | os.PathLike | bytes, name: str | None = None, stages: Stages | None = None) -> Case:
+    """Read a workbook (a path, or its bytes labelled ``name``) into a valid :class:`Case`.
+
+    Every sheet is parsed and every check of :data:`CHECKS` runs; a :class:`WorkbookError` listing
+    all issues is raised if any is an error, and the warnings are kept on ``case.warnings``.
+    ``stages`` times and announces the two stages, ``read`` (the file) and ``validate``."""
+    stages = stages if stages is not None else Stages()
+    label = name or (str(source) if not isinstance(source, (bytes, bytearray)) else "<workbook>")
+    with stages("read", label):
+        raw = read_raw(source, name=name)
+    with stages("validate", f"{os.path.basename(label)}: every sheet and cross-sheet check") as st:
+        case, issues = parse(raw)
+        case.issues = issues + check_case(case)
+        if any(i.severity == "error" for i in case.issues):
+            raise WorkbookError(case.issues, path=raw.path)
+        st.detail = f"{len(case.warnings)} warning(s)"
+    return case
+
+
+def validate_workbook(source) -> list[Issue]:
+    """All problems of a workbook (errors and warnings), returned instead of raised."""
+    try:
+        return list(read_case(source).warnings)
+    except WorkbookError as exc:
+        return exc.issues
+
+
+# ----------------------------------------------------------------------------- cross-sheet checks
+
+
+def _given(*values) -> bool:
+    return all(v is not None and not (isinstance(v, float) and math.isnan(v)) for v in values)
+
+
+def _rows_of(case: Case, sheet: str) -> dict[str, int]:
+    return case.locator.rows.get(sheet, {})
+
+
+def check_foreign_keys(case: Case) -> list[Issue]:
+    """Every foreign-key column names an existing row of the referenced sheet."""
+    out = []
+    for spec in SHEETS.values():
+        if spec.kind != "table":
+            continue
+        df = case.tables[spec.name]
+        for c in spec.columns:
+            if not c.fk:
+                continue
+            targets = list(case.tables[c.fk].index)
+            for key, v in df[c.name].items() if c.name != spec.key else zip(df.index, df.index):
+                if not _given(v) or (c.wildcard and v == "*"):
+                    continue
+                if v not in targets:
+                    cell = case.locator.cell(spec.name, key, c.name)
+                    what = SHEETS[c.fk].key
+                    out.append(Issue(spec.name, cell, f"{c.name} {v!r} is not a {what} of sheet {c.fk!r}"
+                                                      f"{_did_you_mean(str(v), [str(t) for t in targets])}"))
+    # settings referencing tables
+    sysspec = SHEETS["system"]
+    for c in sysspec.columns:
+        v = case.settings.get(c.name)
+        if c.fk and v:
+            if v not in case.tables[c.fk].index:
+                out.append(Issue("system", case.locator.cell("system", c.name, "value"),
+                                 f"{c.name} {v!r} is not a {SHEETS[c.fk].key} of sheet {c.fk!r}"))
+    return out
+
+
+def _pair_check(case: Case, sheet: str, lo: str, hi: str) -> list[Issue]:
+    out = []
+    df = case.tables[sheet]
+    for key, row in df.iterrows():
+        if _given(row[lo], row[hi]) and row[lo] > row[hi]:
+            out.append(Issue(sheet, case.locator.cell(sheet, key, lo),
+                             f"{lo} = {row[lo]:g} is greater than {hi} = {row[hi]:g} for {SHEETS[sheet].key} {key!r}"))
+    return out
+
+
+def check_limits(case: Case) -> list[Issue]:
+    """Lower limits do not exceed upper limits."""
+    return (_pair_check(case, "generators", "P_g_min", "P_g_max")
+            + _pair_check(case, "generators", "Q_g_min", "Q_g_max")
+            + _pair_check(case, "buses", "V_min", "V_max"))
+
+
+def check_lines(case: Case) -> list[Issue]:
+    """A line joins two different buses."""
+    out = []
+    for key, row in case.tables["lines"].iterrows():
+        if _given(row["from_bus"]) and row["from_bus"] == row["to_bus"]:
+            out.append(Issue("lines", case.locator.cell("lines", key, "to_bus"),
+                             f"line {key!r} starts and ends at bus {row['from_bus']!r}"))
+    return out
+
+
+def check_connected(case: Case) -> list[Issue]:
+    """All buses form one island (a single bus with no lines is a copper-plate case)."""
+    buses = list(case.buses.index)
+    if len(buses) <= 1:
+        return []
+    adj: dict[str, set[str]] = defaultdict(set)
+    for _, row in case.lines.iterrows():
+        f, t = row["from_bus"], row["to_bus"]
+        if f in case.buses.index and t in case.buses.index:
+            adj[f].add(t)
+            adj[t].add(f)
+    seen = {buses[0]}
+    stack = [buses[0]]
+    while stack:
+        b = stack.pop()
+        for n in adj[b] - seen:
+            seen.add(n)
+            stack.append(n)
+    cut = [b for b in buses if b not in seen]
+    if not cut:
+        return []
+    shown = ", ".join(repr(b) for b in cut[:10]) + (" ..." if len(cut) > 10 else "")
+    rows = _rows_of(case, "buses")
+    cell = f"{rows[cut[0]]}:{rows[cut[0]]}" if cut[0] in rows else None
+    return [Issue("buses", cell, f"the network is not connected: {len(cut)} bus(es) cannot be reached from bus "
+                                 f"{buses[0]!r} through the lines: {shown}")]
+
+
+def check_generators(case: Case) -> list[Issue]:
+    """At least one generator and one bus (the system cannot be balanced otherwise)."""
+    out = []
+    for sheet in ("buses", "generators"):
+        spec = SHEETS[sheet]
+        if len(case.tables[sheet]) < spec.min_rows:
+            out.append(Issue(sheet, None, f"sheet {sheet!r} has no rows: at least {spec.min_rows} "
+                                          f"{spec.key} is needed"))
+    return out
+
+
+def _multiple(a: float, b: float) -> bool:
+    n = a / b
+    return abs(n - round(n)) < 1e-9 * max(1.0, abs(n)) and round(n) >= 1
+
+
+def check_time_grid(case: Case) -> list[Issue]:
+    """dt^S is a multiple of dt^D and T a multiple of dt^S (Sec. III)."""
+    s = case.settings
+    T, dD, dS = s.get("T"), s.get("dt_D"), s.get("dt_S")
+    if None in (T, dD, dS):
+        return []
+    cell = lambda k: case.locator.cell("system", k, "value")  # noqa: E731
+    out = []
+    if not _multiple(dS, dD):
+        out.append(Issue("system", cell("dt_S"), f"dt_S = {dS:g} s is not a whole multiple of dt_D = {dD:g} s"))
+    if not _multiple(T, dS):
+        out.append(Issue("system", cell("T"), f"T = {T:g} s is not a whole multiple of dt_S = {dS:g} s"))
+    return out
+
+
+def check_events(case: Case) -> list[Issue]:
+    """Events lie inside the horizon, on the fast grid."""
+    s = case.settings
+    T, dD = s.get("T"), s.get("dt_D")
+    if T is None or dD is None:
+        return []
+    out = []
+    for key, row in case.tables["events"].iterrows():
+        t = row["t"]
+        cell = case.locator.cell("events", key, "t")
+        if not _given(t):
+            continue
+        if t >= T:
+            out.append(Issue("events", cell, f"event {key!r} at t = {t:g} s is outside the horizon [0, {T:g}) s"))
+        elif abs(t / dD - round(t / dD)) > 1e-9 * max(1.0, t / dD):
+            out.append(Issue("events", cell, f"event {key!r} at t = {t:g} s is not on the fast grid "
+                                             f"(a multiple of dt_D = {dD:g} s)"))
+    return out
+
+
+def check_agc(case: Case) -> list[Issue]:
+    """Participation factors sum to 1 (when the agc sheet has rows)."""
+    df = case.tables["agc"]
+    if not len(df):
+        return []
+    if df["alpha"].isna().any():
+        return []
+    total = float(df["alpha"].sum())
+    if abs(total - 1.0) > 1e-6:
+        rows = _rows_of(case, "agc")
+        last = max(rows.values()) if rows else None
+        letter = case.locator.letters.get("agc", {}).get("alpha")
+        cell = f"{letter}2:{letter}{last}" if letter and last else None
+        return [Issue("agc", cell, f"participation factors alpha sum to {total:g}, not 1")]
+    return []
+
+
+def check_provenance(case: Case) -> list[Issue]:
+    """Provenance rows name existing sheets, keys and columns (warnings: provenance is documentation)."""
+    out = []
+    df = case.tables.get("provenance")
+    if df is None or not len(df):
+        return out
+    rows = _rows_of(case, "provenance")
+    for i, (_, row) in enumerate(df.iterrows()):
+        cell = f"{rows[str(i)]}:{rows[str(i)]}" if str(i) in rows else None
+        sheet, key, col = row["sheet"], row["key"], row["column"]
+        if sheet not in SHEETS or sheet == "provenance":
+            out.append(Issue("provenance", cell, f"unknown sheet {sheet!r}", "warning"))
+            continue
+        spec = SHEETS[sheet]
+        if spec.kind == "settings":
+            if key != "*" and key not in spec.column_names:
+                out.append(Issue("provenance", cell, f"unknown setting {key!r}", "warning"))
+            continue
+        if key != "*" and spec.key and key not in case.tables[sheet].index:
+            out.append(Issue("provenance", cell, f"sheet {sheet!r} has no row {key!r}", "warning"))
+        if col != "*" and col not in spec.column_names:
+            out.append(Issue("provenance", cell, f"sheet {sheet!r} has no column {col!r}", "warning"))
+    return out
+
+
+CHECKS: tuple[Callable[[Case], list[Issue]], ...] = (
+    check_generators,
+    check_foreign_keys,
+    check_limits,
+    check_lines,
+    check_connected,
+    check_time_grid,
+    check_events,
+    check_agc,
+    check_provenance,
+)
+
+
+def check_case(case: Case) -> list[Issue]:
+    """Run every cross-sheet check; return all issues."""
+    out: list[Issue] = []
+    for check in CHECKS:
+        out += check(case)
+    return out
+

@@ -1,0 +1,197 @@
+"""Case -> model data: the one place where workbook values become the LP's Params.
+
+Per-unit conversion (powers MW -> pu on S_base), the line admittances, the loads on the fast grid,
+Eq. (9)'s loss segments and slopes (:func:`loss_segments`), Eq. (22)'s cost segments and slopes
+(:func:`cost_segments`), the loss domain theta_bar and the DC-flow estimate it is sized from, and
+Table II's quadratic cost itself (:func:`quadratic_cost`), which the results and the studies use
+too.  :func:`to_pyomo_data` assembles the ``{None: {...}}`` dict of ``create_instance``.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..data.case import Case
+from ..data.profiles import bus_loads, fast_times, slow_of_fast
+
+
+def quadratic_cost(a, b, c, P_MW):
+    """Table II's cost rate C_g(P) = a P^2 + b P + c in $/h, P in MW (numbers or arrays)."""
+    return a * P_MW**2 + b * P_MW + c
+
+
+def quadratic_cost_rate(case: Case, P_m_pu, gens: list[str]) -> np.ndarray:
+    """C_g(P_m) in $/h of every generator of ``gens``; ``P_m_pu`` is (..., gen) in per-unit."""
+    G = case.generators.loc[gens]
+    return quadratic_cost(G["a"].to_numpy(), G["b"].to_numpy(), G["c"].to_numpy(),
+                          np.asarray(P_m_pu) * case.settings["S_base"])
+
+
+def line_admittance(r: float, x: float) -> tuple[float, float]:
+    """g_ij + j b_ij = 1 / (r + j x)."""
+    z2 = r * r + x * x
+    return r / z2, -x / z2
+
+
+def dc_flow_estimate(case: Case) -> dict[str, float]:
+    """|P_ij| in pu from a lossless DC power flow at the horizon's peak load, generation shared
+    in proportion to P_g_max (an estimate of the flow level, used to size the loss domain)."""
+    S_base = case.settings["S_base"]
+    buses = list(case.buses.index)
+    if not len(case.lines):
+        return {}
+    Pd, _ = bus_loads(case, fast_times(case))
+    peak = Pd.sum(axis=1).idxmax()
+    load = Pd.loc[peak].to_numpy() / S_base
+    gens = case.generators
+    share = gens["P_g_max"] / gens["P_g_max"].sum()
+    inj = -load
+    for g, row in gens.iterrows():
+        inj[buses.index(row["bus"])] += share[g] * load.sum()
+    n = len(buses)
+    B = np.zeros((n, n))
+    ends = []
+    for e, row in case.lines.iterrows():
+        i, j = buses.index(row["from_bus"]), buses.index(row["to_bus"])
+        y = 1.0 / row["x"]
+        B[i, i] += y
+        B[j, j] += y
+        B[i, j] -= y
+        B[j, i] -= y
+        ends.append((e, i, j, y))
+    theta = np.zeros(n)
+    theta[1:] = np.linalg.solve(B[1:, 1:], inj[1:])
+    return {e: abs(y * (theta[i] - theta[j])) for e, i, j, y in ends}
+
+
+def theta_bar_of(case: Case) -> dict[str, float]:
+    """theta_bar_ij per line (docs/decisions.md).
+
+    A number in ``theta_bar`` applies to every line, as in the paper.  Blank sizes the
+    domain to the flows the case can carry: margin x max(|P_ij| of a DC flow estimate at peak
+    load, 10 % of the rating) / |b_ij| -- the smallest domain that does not bind, because a
+    wider one lets the LP raise its modelled losses above g theta^2 and burn power as a
+    controllable load (the relaxation of Eqs. (10)-(12) is exact only while losses are costly).
+    The solve wrapper checks at the solution that no domain binds.
+    """
+    s = case.settings
+    if s.get("theta_bar") is not None:
+        return {e: float(s["theta_bar"]) for e in case.lines.index}
+    flows = dc_flow_estimate(case)
+    out = {}
+    for e, row in case.lines.iterrows():
+        _, b = line_admittance(row["r"], row["x"])
+        rating = row["P_ij_max"] / s["S_base"] if row["P_ij_max"] is not None and math.isfinite(row["P_ij_max"]) else 0.0
+        level = max(flows.get(e, 0.0), 0.1 * rating)
+        out[e] = float(s["theta_bar_margin"]) * level / abs(b) if level > 0 else 0.2
+    return out
+
+
+def cost_segments(case: Case) -> dict[str, dict[str, Any]]:
+    """Breakpoints and slopes of Eqs. (22)-(24) per generator, in per-unit P and $/h."""
+    S_base = case.settings["S_base"]
+    H = int(case.settings["H"])
+    out = {}
+    for g, row in case.generators.iterrows():
+        lo, hi = float(row["P_g_min"]) / S_base, float(row["P_g_max"]) / S_base
+        a, b, c = float(row["a"]), float(row["b"]), float(row["c"])
+
+        def cost(p):
+            return quadratic_cost(a, b, c, p * S_base)
+
+        pts = [lo + (hi - lo) * h / H for h in range(H + 1)]
+        widths = [pts[h] - pts[h - 1] for h in range(1, H + 1)]
+        slopes = [(cost(pts[h]) - cost(pts[h - 1])) / widths[h - 1] if widths[h - 1] > 0 else 0.0
+                  for h in range(1, H + 1)]
+        out[g] = {"breakpoints": pts, "widths": widths, "slopes": slopes, "C_min": cost(lo)}
+    return out
+
+
+def loss_segments(case: Case) -> dict[str, dict[str, list[float]]]:
+    """Breakpoints, widths, slopes and chord intercepts of Eqs. (9)-(13) per line: [0, theta_bar_ij]
+    cut into S equal segments theta_hat_{s-1}..theta_hat_s, slope (9)
+    alpha_s = g (theta_hat_s + theta_hat_{s-1}) of the chord of g theta^2, and the chord's
+    intercept g theta_hat_{s-1}^2 - alpha_s theta_hat_{s-1} = -g theta_hat_s theta_hat_{s-1}
+    (the compact formulation's cuts)."""
+    S = int(case.settings["S"])
+    tbar = theta_bar_of(case)
+    out = {}
+    for e, row in case.lines.iterrows():
+        g, _ = line_admittance(float(row["r"]), float(row["x"]))
+        w = float(tbar[e]) / S
+        pts = [s * w for s in range(S + 1)]
+        slopes = [g * (pts[s] + pts[s - 1]) for s in range(1, S + 1)]  # Eq. (9)
+        icpts = [g * pts[s - 1] * pts[s - 1] - slopes[s - 1] * pts[s - 1] for s in range(1, S + 1)]
+        out[e] = {"breakpoints": pts, "widths": [w] * S, "slopes": slopes, "intercepts": icpts,
+                  "theta_bar": float(tbar[e])}
+    return out
+
+
+def _per_bus_step(table, buses, S_base: float) -> dict:
+    """{(bus, k): value / S_base} from a time x bus table (one array pass, not a lookup per cell)."""
+    names = list(buses)  # a plain list: iterating a pandas Index once per time step cost 1 s at T = 75 s
+    arr = (table[names].to_numpy(dtype=float) / S_base).tolist()
+    return {(i, k): v for k, row in enumerate(arr) for i, v in zip(names, row)}
+
+
+def to_pyomo_data(case: Case, dynamics: bool = True) -> dict:
+    """The ``{None: {...}}`` data dict of ``build_model(...).create_instance``.
+
+    The one place where workbook units become model units: powers MW -> pu, loads
+    aggregated per bus on the fast grid with load_scale and events, line admittances,
+    the loss segments and slopes of Eq. (9), the cost segments and slopes of Eq. (22).
+    With ``dynamics=False`` (the standard OPF) T^D and T^S hold the single step t0.
+    """
+    s = case.settings
+    S_base = float(s["S_base"])
+    buses, lines, gens = case.buses, case.lines, case.generators
+    times = fast_times(case) if dynamics else fast_times(case)[:1]
+    ts_of = slow_of_fast(case)[: len(times)]
+    n_slow = case.n_slow if dynamics else 1
+    K = list(range(len(times)))
+    Pd, Qd = bus_loads(case, times)
+    Sset = list(range(1, int(s["S"]) + 1))
+    Hset = list(range(1, int(s["H"]) + 1))
+
+    g_ij, b_ij, seg_width, alpha, loss_icpt = {}, {}, {}, {}, {}
+    lsegs = loss_segments(case)
+    for e, row in lines.iterrows():
+        g_ij[e], b_ij[e] = line_admittance(float(row["r"]), float(row["x"]))
+        for sidx in Sset:
+            seg_width[e, sidx] = lsegs[e]["widths"][sidx - 1]
+            alpha[e, sidx] = lsegs[e]["slopes"][sidx - 1]
+            loss_icpt[e, sidx] = lsegs[e]["intercepts"][sidx - 1]
+    segs = cost_segments(case)
+
+    def opt_limit(v):
+        return float(v) / S_base if v is not None and math.isfinite(v) else float("inf")
+
+    d: dict[str, Any] = {
+        "N": list(buses.index), "E": list(lines.index), "G": list(gens.index),
+        "S": Sset, "H": Hset, "TD": K, "TS": list(range(n_slow)),
+        "S_base": S_base, "omega_s": 2 * math.pi * float(s["f_nom"]), "dt_D": float(s["dt_D"]),
+        "kappa": float(s["kappa"]), "loss_penalty": float(s["kappa"] if s.get("loss_penalty") is None else s["loss_penalty"]), "ref_gen": case.ref_gen,
+        "V_min": buses["V_min"].to_dict(), "V_max": buses["V_max"].to_dict(),
+        "from_bus": lines["from_bus"].to_dict(), "to_bus": lines["to_bus"].to_dict(),
+        "g_ij": g_ij, "b_ij": b_ij, "b_sh": {e: float(v) for e, v in lines["b_sh"].items()},
+        "P_ij_max": {e: opt_limit(v) for e, v in lines["P_ij_max"].items()},
+        "Q_ij_max": {e: opt_limit(v) for e, v in lines["Q_ij_max"].items()},
+        "seg_width": seg_width, "alpha": alpha, "loss_icpt": loss_icpt,
+        "theta_bar": {e: lsegs[e]["theta_bar"] for e in lines.index},
+        "bus": gens["bus"].to_dict(),
+        "t": {k: float(times[k]) for k in K},
+        "ts_of": {k: int(ts_of[k]) for k in K},
+        "P_d": _per_bus_step(Pd, buses.index, S_base),
+        "Q_d": _per_bus_step(Qd, buses.index, S_base),
+        "P_seg": {(g, h): segs[g]["widths"][h - 1] for g in gens.index for h in Hset},
+        "beta": {(g, h): segs[g]["slopes"][h - 1] for g in gens.index for h in Hset},
+        "C_min": {g: segs[g]["C_min"] for g in gens.index},
+    }
+    for col in ("P_g_min", "P_g_max", "Q_g_min", "Q_g_max"):
+        d[col] = {g: float(v) / S_base for g, v in gens[col].items()}
+    for col in ("X_g", "M", "D", "tau", "inv_R", "a", "b", "c"):
+        d[col] = {g: float(v) for g, v in gens[col].items()}
+    return {None: {k: (v if isinstance(v, dict) else {None: v}) if k not in ("N", "E", "G", "S", "H", "TD", "TS")
+                   else {None: v} for k, v in d.items()}}

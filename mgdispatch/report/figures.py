@@ -1,0 +1,139 @@
+"""The report's figures: the paper's Fig. 2a-c and Fig. 3, and a comparison of the cases.
+
+matplotlib's object API only (``Figure`` + ``FigureCanvasAgg``: no global figure state, no display).
+A new figure is a function here returning a Figure, listed in :func:`build_figures`, with a
+caption in :data:`FIGURE_CAPTIONS` and a place in a section of ``render.SECTIONS``.
+"""
+from __future__ import annotations
+
+import io
+import math
+from typing import Any
+
+import numpy as np
+
+from ..data.case import Case
+from ..studies.paper import CASE_NAMES, PUBLISHED_COST_USD
+from ..studies.run import RunSummary
+
+CASE_LETTER = {"0": "a", "1": "b", "2": "c"}
+
+
+def _new_figure(width: float, height: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def fig_frequency(case: Case, cr, ylim: tuple[float, float] | None = None):
+    """The paper's Fig. 2 (a-c): every generator's frequency in one case (fine simulation)."""
+    fig = _new_figure(8.5, 4.2)
+    ax = fig.add_subplot()
+    sim = cr.sim
+    for j, g in enumerate(sim.gen_ids):
+        ax.plot(sim.t, sim.f_hz[:, j], lw=1.6, label=f"generator {g}")
+    f_nom = float(case.settings["f_nom"])
+    ax.axhline(f_nom, color="0.4", lw=0.9, ls=":", label=f"nominal {f_nom:g} Hz")
+    ax.set(xlabel="time t [s]", ylabel="frequency f [Hz]", xlim=(float(sim.t[0]), float(sim.t[-1])),
+           title=f"Fig. 2{CASE_LETTER.get(cr.key, '')}: Case {cr.key}, {CASE_NAMES[cr.key]}")
+    if ylim:
+        ax.set_ylim(*ylim)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", ncols=2, fontsize=9)
+    return fig
+
+
+def fig_setpoints(case: Case, cr0):
+    """The paper's Fig. 3 (a-d): per generator, Case 0's P_m and set-points P_r from the LP
+    (solid and dashed black) with the simulated P_m overlaid (dashed red), in MW."""
+    gens = list(case.generators.index)
+    S_base = float(case.settings["S_base"])
+    ncols = 2 if len(gens) > 1 else 1
+    nrows = math.ceil(len(gens) / ncols)
+    fig = _new_figure(10, 3.3 * nrows + 0.4)
+    lp = cr0.dispatch.results.gen
+    sim = cr0.sim
+    axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False).ravel()
+    for j, g in enumerate(gens):
+        ax = axes[j]
+        rows = lp.xs(g, level="gen")
+        t = rows.index.to_numpy(dtype=float)
+        ax.plot(t, rows["P_m"].to_numpy() * S_base, color="black", lw=1.6, label="P_m, LP")
+        ax.step(t, rows["P_r"].to_numpy() * S_base, where="post", color="black", ls="--", lw=1.2,
+                label="set-point P_r, LP")
+        ax.plot(sim.t, sim.P_m[:, sim.gen_ids.index(g)] * S_base, color="tab:red", ls="--", lw=1.4,
+                label="P_m, simulation")
+        ax.set(title=f"({chr(ord('a') + j)}) generator {g}", xlabel="time t [s]", ylabel="power [MW]",
+               xlim=(0.0, float(case.settings["T"])))
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    for ax in axes[len(gens):]:
+        ax.set_visible(False)
+    fig.suptitle("Fig. 3: Case 0 mechanical power and set-points")
+    return fig
+
+
+def fig_comparison(summary: RunSummary):
+    """The three cases side by side: cost (ours and the paper's) and the largest frequency drop."""
+    keys = list(summary.cases)
+    fig = _new_figure(10, 4.0)
+    ax_cost, ax_nadir = fig.subplots(1, 2)
+    x = np.arange(len(keys))
+    ours = [summary.cases[k]["cost_usd"] for k in keys]
+    paper = [PUBLISHED_COST_USD.get(k, np.nan) for k in keys]
+    b1 = ax_cost.bar(x - 0.2, ours, 0.4, label="ours (simulated)", color="tab:blue")
+    b2 = ax_cost.bar(x + 0.2, paper, 0.4, label="paper (Sec. IV-B)", color="0.65")
+    ax_cost.bar_label(b1, fmt="%.3f", fontsize=8)
+    ax_cost.bar_label(b2, fmt="%.3f", fontsize=8)
+    ax_cost.set(xticks=x, xticklabels=[f"Case {k}" for k in keys], ylabel="operation cost [$]",
+                title="(a) operation cost over the horizon", ylim=(0, 1.25 * np.nanmax(ours + paper)))
+    ax_cost.legend(loc="upper left", ncols=2, fontsize=9)
+    f_nom = float(summary.case_info["f_nom_Hz"])
+    drop = [1e3 * (f_nom - min(summary.cases[k]["nadir_hz"].values())) for k in keys]
+    b3 = ax_nadir.bar(x, drop, 0.5, color=["tab:green", "tab:orange", "tab:purple"][:len(keys)])
+    ax_nadir.bar_label(b3, fmt="%.0f", fontsize=8)
+    ax_nadir.set(ylim=(0, 1.2 * max(drop + [1e-3])), xticks=x, xticklabels=[f"Case {k}" for k in keys],
+                 ylabel=f"largest drop below {f_nom:g} Hz [mHz]", title="(b) deepest frequency nadir of any generator")
+    for ax in (ax_cost, ax_nadir):
+        ax.grid(True, axis="y", alpha=0.3)
+    fig.suptitle("Case comparison: " + "; ".join(f"{k} = {CASE_NAMES[k]}" for k in keys), fontsize=9)
+    return fig
+
+
+def build_figures(case: Case, summary: RunSummary) -> dict[str, Any]:
+    """File name -> Figure, in report order; Fig. 2a-c share their frequency axis."""
+    results = summary.results
+    lo = min(min(c["nadir_hz"].values()) for c in summary.cases.values())
+    hi = max(float(np.max(r.sim.f_hz)) for r in results.values())
+    pad = 0.06 * max(hi - lo, 1e-3)
+    ylim = (lo - pad, hi + pad)
+    figs: dict[str, Any] = {}
+    for k, r in results.items():
+        figs[f"fig2{CASE_LETTER[k]}_frequency_case{k}.png"] = fig_frequency(case, r, ylim)
+    if "0" in results:
+        figs["fig3_case0_power_setpoints.png"] = fig_setpoints(case, results["0"])
+    figs["fig4_case_comparison.png"] = fig_comparison(summary)
+    return figs
+
+
+def figure_png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    return buf.getvalue()
+
+
+FIGURE_CAPTIONS = {
+    "fig2a": "Fig. 2a: generator frequencies, Case 0 (dynamics-aware OPF).",
+    "fig2b": "Fig. 2b: generator frequencies, Case 1 (standard OPF, primary control and AGC).",
+    "fig2c": "Fig. 2c: generator frequencies, Case 2 (standard OPF, primary control only).",
+    "fig3": "Fig. 3: Case 0 per generator: P_m (solid black) and set-points P_r (dashed black) from the LP, "
+            "simulated P_m (dashed red).",
+    "fig4": "Case comparison: cost (ours and the paper's) and the deepest frequency nadir.",
+}
+
+
+def caption(name: str) -> str:
+    return FIGURE_CAPTIONS.get(name.split("_", 1)[0], name)

@@ -1,0 +1,279 @@
+"""Nonlinear time-domain simulation of an islanded microgrid.
+
+Classical machines (constant EMF behind ``j X_g``), first-order governors, optional AGC, and
+the full nonlinear AC network of the paper's Eqs. (1)-(2) with constant-power loads.  This
+replaces the paper's PSAT simulation; it is independent of Pyomo (numpy/scipy only).
+
+Conventions (docs/model.md, ARCHITECTURE section 4): per-unit on the system base, angles in
+radians, ``dw`` is the speed deviation in per-unit of synchronous speed and
+``d(delta)/dt = omega_s * dw`` with ``omega_s = 2*pi*f_nom``.  ``M`` [s] (= 2H), ``D`` [pu],
+``tau`` [s] and ``inv_R`` (= 1/R) [pu] are on the system base.
+
+Per generator ``g`` (paper Eqs. (18)-(20), with Eq. (18) scaled by ``omega_s``)::
+
+    d delta_g/dt = omega_s * dw_g                         (18)
+    M_g d dw_g/dt = P_m,g - P_e,g - D_g dw_g               (19)
+    tau_g d P_m,g/dt = P_r,g - P_m,g - inv_R_g dw_g        (20)
+
+``P_e,g = Re(E_g conj(I_g))`` with ``I_g = (E_g - V_bus(g)) / (j X_g)``; the bus voltages solve
+the network equations at every right-hand-side evaluation (Newton, warm-started).
+
+Decisions (also in the docstrings below):
+
+- Generators sharing a bus take their own ``P_e_target`` (the slack generator takes the
+  loss mismatch); the bus reactive generation is split equally unless ``q_share`` weights
+  are given.
+- At a restart instant (load event, set-point boundary, AGC sample) the output holds two
+  rows: the left limit, then the right value; :meth:`SimResult.on_grid` returns the right
+  value, like :meth:`LoadProfile.at` ("an event at t applies for t >= t_event").
+- AGC anti-windup is conditional integration on the shared integrator ``z``: it stops moving
+  up only when EVERY participating unit is at ``P_max`` (``z >= z_hi``), down only when every
+  one is at ``P_min``; while some unit still has headroom ``z`` keeps integrating, so the
+  others pick up the saturated unit's share.
+- The network is solved in a frame rotating with the centre-of-inertia angle (the equations
+  are invariant under a common rotation), which keeps the warm start and the reused
+  Jacobian good while all angles drift with the frequency.
+
+Public API: :class:`SimNetwork`, :class:`SimMachines`, :class:`LoadProfile`,
+:class:`AGCSettings`, :class:`SetpointSchedule`, :func:`ac_power_flow`, :func:`line_flows`,
+:func:`initialize`, :func:`simulate`, :class:`SimResult`, :class:`SimulationError`.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..errors import SimulationError
+from ._arrays import TIME_TOL, vec as _vec
+from .control import AGCSettings, SetpointLaw, SetpointSchedule
+from .machines import InitialState, SimMachines
+from .network import LoadProfile, NetworkSolver, SimNetwork
+
+logger = logging.getLogger(__name__)
+
+MODES = ("dynopf", "primary", "agc")
+
+
+_SERIES = ("dw", "f_hz", "P_m", "P_e", "Q_e", "delta", "P_r", "V", "theta", "z", "dw_coi")
+
+
+@dataclass
+class SimResult:
+    """Trajectories; rows are the instants ``t`` (1-D, non-decreasing).
+
+    ``t`` holds a uniform grid (spacing ``output_dt``) plus every restart instant (load events,
+    set-point boundaries, AGC samples) TWICE: first the left limit (end of the previous
+    segment), then the right value (start of the next).  Per generator (time x gen): ``dw``,
+    ``f_hz`` (= f_nom (1 + dw)), ``P_m``, ``P_e``, ``Q_e`` (terminal), ``delta``, ``P_r``; per bus
+    (time x bus): ``V`` (magnitude), ``theta`` (angle, unwrapped in time; like ``delta`` it
+    drifts with the system frequency); 1-D: ``z`` (AGC integrator, 0 without
+    AGC), ``dw_coi`` (= sum(M dw)/sum(M))."""
+
+    t: np.ndarray
+    dw: np.ndarray
+    f_hz: np.ndarray
+    P_m: np.ndarray
+    P_e: np.ndarray
+    Q_e: np.ndarray
+    delta: np.ndarray
+    P_r: np.ndarray
+    V: np.ndarray
+    theta: np.ndarray
+    z: np.ndarray
+    dw_coi: np.ndarray
+    gen_ids: list
+    bus_ids: list
+    mode: str = ""
+    f_nom: float = 60.0
+    restart_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rhs_evals: int = 0
+    net_iterations: int = 0
+    wall_time: float = 0.0
+
+    def on_grid(self, times) -> "SimResult":
+        """Values at the given instants.  At a restart instant (within ``TIME_TOL``) the
+        RIGHT-hand value is used (loads and set-points in force from that instant on, as in
+        :meth:`LoadProfile.at`); between stored samples values are linearly interpolated, which
+        right after a step is only ~1e-5 pu accurate at 10 ms spacing: for exact values at
+        off-grid instants pass them to :func:`simulate` as ``output_times``.  The LP's fast grid
+        (multiples of 0.05 s) lies on the default 0.01 s grid, so it is sampled exactly."""
+        q = np.atleast_1d(np.asarray(times, dtype=float))
+        t = self.t
+        if q.size and (q.min() < t[0] - TIME_TOL or q.max() > t[-1] + TIME_TOL):
+            raise ValueError(f"on_grid: times outside [{t[0]}, {t[-1]}]")
+        i = np.clip(np.searchsorted(t, q + TIME_TOL, side="right") - 1, 0, t.size - 1)
+        j = np.minimum(i + 1, t.size - 1)
+        exact = np.abs(t[i] - q) <= TIME_TOL
+        span = np.where(exact | (j == i), 1.0, t[j] - t[i])
+        w = np.where(exact, 0.0, (q - t[i]) / span)
+        out = {}
+        for name in _SERIES:
+            a = getattr(self, name)
+            wk = w.reshape((-1,) + (1,) * (a.ndim - 1))
+            out[name] = a[i] + wk * (a[j] - a[i])
+        return SimResult(t=q, gen_ids=self.gen_ids, bus_ids=self.bus_ids, mode=self.mode,
+                         f_nom=self.f_nom, restart_times=self.restart_times,
+                         rhs_evals=self.rhs_evals, net_iterations=self.net_iterations,
+                         wall_time=self.wall_time, **out)
+
+
+
+
+def _breakpoints(loads, setpoints, agc, mode, t_end):
+    """Restart instants in (0, t_end): load events, set-point boundaries, AGC samples."""
+    pts = [te for te, _, _ in loads.events]
+    if setpoints is not None and mode in ("dynopf", "agc"):
+        pts += list(setpoints.times[1:])
+    if mode == "agc" and agc.T_sample > 0:
+        pts += list(np.arange(1, int(np.floor(t_end / agc.T_sample + TIME_TOL)) + 1) * agc.T_sample)
+    pts = sorted(p for p in pts if TIME_TOL < p < t_end - TIME_TOL)
+    merged = []
+    for p in pts:
+        if not merged or p - merged[-1] > TIME_TOL:
+            merged.append(float(p))
+    return merged
+
+
+def _output_grid(t_end, output_dt, output_times):
+    k = np.arange(int(np.floor(t_end / output_dt + 1e-9)) + 1)
+    grid = np.append(k * output_dt, t_end)
+    if output_times is not None:
+        grid = np.concatenate([grid, _vec(output_times)])
+    return np.unique(grid[(grid >= 0) & (grid <= t_end)])
+
+
+def _check_inputs(net, machines, loads, init, mode, setpoints, agc, t_end):
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if mode == "dynopf" and setpoints is None:
+        raise ValueError("mode 'dynopf' needs a SetpointSchedule")
+    if mode == "agc" and agc is None:
+        raise ValueError("mode 'agc' needs AGCSettings")
+    if t_end <= 0:
+        raise ValueError("t_end must be > 0")
+    ng = machines.n_gen
+    if setpoints is not None and setpoints.P_r.shape[1] != ng:
+        raise ValueError(f"SetpointSchedule.P_r needs {ng} columns")
+    if agc is not None and agc.alpha.size != ng:
+        raise ValueError(f"AGCSettings.alpha needs {ng} entries")
+    if loads.P0.size != net.n_bus or init.V.size != net.n_bus:
+        raise ValueError("loads / initial state do not match the network size")
+    if (np.max(np.abs(loads.P0 - init.loads_P0)) > 1e-9
+            or np.max(np.abs(loads.Q0 - init.loads_Q0)) > 1e-9):
+        logger.warning("LoadProfile.P0/Q0 differ from the loads of the initial state: "
+                       "the start is not an equilibrium")
+
+
+def _make_rhs(solver, machines, law, E_mag, omega_s, counter):
+    """Right-hand side of Eqs. (18)-(20) (+ AGC integrator) on one segment."""
+    ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
+    M, D, tau, inv_R = machines.M, machines.D, machines.tau, machines.inv_R
+    wM = M / M.sum()
+
+    def rhs(t, y):
+        counter[0] += 1
+        delta, dw, Pm = y[:ng], y[ng:2 * ng], y[2 * ng:3 * ng]
+        E = E_mag * np.exp(1j * delta)
+        V = solver.solve(E, t, wM @ delta)
+        Pe = (E * np.conj((E - V[bus]) * yg)).real
+        out = np.empty_like(y)
+        if law.continuous:
+            Pr, out[3 * ng] = law.continuous_rate(dw, y[3 * ng])
+        else:
+            Pr = law.Pr
+        out[:ng] = omega_s * dw                      # (18)
+        out[ng:2 * ng] = (Pm - Pe - D * dw) / M      # (19)
+        out[2 * ng:3 * ng] = (Pr - Pm - inv_R * dw) / tau   # (20)
+        return out
+
+    return rhs
+
+
+def _record(solver, machines, law, E_mag, Y):
+    """Algebraic outputs for the states in columns of ``Y`` (one segment)."""
+    ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
+    wM = machines.M / machines.M.sum()
+    rows = {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z")}
+    for y in Y.T:
+        E = E_mag * np.exp(1j * y[:ng])
+        V = solver.solve(E, phi=wM @ y[:ng])
+        I_g = (E - V[bus]) * yg
+        rows["P_e"].append((E * np.conj(I_g)).real)
+        rows["Q_e"].append((V[bus] * np.conj(I_g)).imag)
+        if law.continuous:
+            Pr, _ = law.continuous_rate(y[ng:2 * ng], y[3 * ng])
+            rows["z"].append(y[3 * ng])
+        else:
+            Pr = law.Pr
+            rows["z"].append(law.z)
+        rows["P_r"].append(Pr)
+        rows["Vc"].append(V)
+    return rows
+
+
+def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: InitialState,
+             mode: str, setpoints: SetpointSchedule | None = None, agc: AGCSettings | None = None,
+             t_end: float = 7.5, rtol: float = 1e-8, atol: float = 1e-10,
+             max_step: float = 0.01, method: str = "RK45", output_dt: float = 0.01, *,
+             f_nom: float = 60.0, output_times=None, net_tol: float = 1e-11) -> SimResult:
+    """Time-domain simulation of Eqs. (18)-(20) on the nonlinear network of Eqs. (1)-(2).
+
+    ``mode``: ``"dynopf"`` (P_r from ``setpoints``, piecewise constant), ``"primary"`` (P_r
+    constant: ``setpoints.P_r[0]`` or ``init.P_r0``), ``"agc"`` (P_r = P_base + alpha*u, see
+    :class:`SetpointLaw`; P_base = ``init.P_r0``, or the schedule if ``setpoints`` is given).
+    ``solve_ivp`` is restarted at every load event, set-point boundary and AGC sample, so no
+    step crosses a discontinuity.  ``output_times`` adds instants to the output grid.
+    Raises :class:`SimulationError` if the network solve fails (voltage collapse) or the
+    integrator fails."""
+    wall0 = time.perf_counter()
+    _check_inputs(net, machines, loads, init, mode, setpoints, agc, t_end)
+    omega_s = 2.0 * np.pi * f_nom
+    ng = machines.n_gen
+    law = SetpointLaw(mode, machines, init, setpoints, agc)
+    bps = _breakpoints(loads, setpoints, agc, mode, t_end)
+    edges = [0.0] + bps + [float(t_end)]
+    grid = _output_grid(t_end, output_dt, output_times)
+    phi0 = float(machines.M @ init.delta / machines.M.sum())
+    solver = NetworkSolver(net, machines, init.V, phi0, tol=net_tol)
+    out_solver = NetworkSolver(net, machines, init.V, phi0, tol=net_tol)
+    y = np.concatenate([init.delta, init.dw, init.P_m] + ([[law.z]] if law.continuous else []))
+    E_mag = init.E_mag
+    counter = [0]
+    ts, states, rec = [], [], {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z")}
+    for a, b in zip(edges[:-1], edges[1:]):
+        P, Q = loads.at(a)
+        solver.set_load(P, Q)
+        out_solver.set_load(P, Q)
+        law.begin_segment(a, y[ng:2 * ng])
+        inner = grid[(grid > a + TIME_TOL) & (grid < b - TIME_TOL)]
+        t_eval = np.concatenate([[a], inner, [b]])
+        rhs = _make_rhs(solver, machines, law, E_mag, omega_s, counter)
+        sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
+                        max_step=max_step)
+        if sol.status != 0:
+            raise SimulationError(f"integration failed on [{a}, {b}] s: {sol.message}")
+        y = sol.y[:, -1].copy()
+        ts.append(t_eval)
+        states.append(sol.y)
+        for k, v in _record(out_solver, machines, law, E_mag, sol.y).items():
+            rec[k].extend(v)
+        logger.debug("segment [%g, %g] s: %d rhs evaluations", a, b, sol.nfev)
+    Yall = np.concatenate(states, axis=1).T
+    dw = Yall[:, ng:2 * ng]
+    Vc = np.array(rec["Vc"])
+    res = SimResult(
+        t=np.concatenate(ts), dw=dw, f_hz=f_nom * (1.0 + dw), P_m=Yall[:, 2 * ng:3 * ng],
+        P_e=np.array(rec["P_e"]), Q_e=np.array(rec["Q_e"]), delta=Yall[:, :ng],
+        P_r=np.array(rec["P_r"]), V=np.abs(Vc), theta=np.unwrap(np.angle(Vc), axis=0),
+        z=np.array(rec["z"]),
+        dw_coi=dw @ (machines.M / machines.M.sum()), gen_ids=list(machines.gen_ids),
+        bus_ids=list(net.bus_ids), mode=mode, f_nom=f_nom, restart_times=np.array(bps),
+        rhs_evals=counter[0], net_iterations=solver.iterations,
+        wall_time=time.perf_counter() - wall0)
+    logger.info("simulate(%s): %d segments, %d rhs evaluations, %.3f s", mode, len(edges) - 1,
+                counter[0], res.wall_time)
+    return res

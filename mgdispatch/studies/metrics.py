@@ -1,0 +1,69 @@
+"""Measures of a simulated case: its operation cost, frequency metrics, and the LP against it.
+
+Functions of a Case and a simulation result (and, for :func:`lp_vs_simulation`, the LP behind
+it); every study reads them, and the report shows them.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..data.case import Case
+from ..data.profiles import event_times
+from ..opf.params import quadratic_cost_rate
+from ..sim import SimResult
+
+
+def trajectory_cost(case: Case, P_m_pu: np.ndarray) -> float:
+    """sum_k sum_g C_g(P_m[k, g]) dt^D / 3600 in $, P_m on the fast grid (time x gen, pu)."""
+    rate = quadratic_cost_rate(case, P_m_pu, list(case.generators.index))
+    return float(rate.sum() * case.settings["dt_D"] / 3600.0)
+
+
+def frequency_metrics(case: Case, sim: SimResult) -> pd.DataFrame:
+    """Per generator: nadir (Hz) and its time, largest |RoCoF| (Hz/s), deviation at T (mHz),
+    settling time (s after the first event) into +- settle_band (NaN if it never settles)."""
+    f_nom = case.settings["f_nom"]
+    band = case.settings["settle_band"] * 1e-3
+    M = case.generators["M"].to_numpy()
+    D = case.generators["D"].to_numpy()
+    # d(dw)/dt from the swing equation (19): exact at every stored instant, including right after a step
+    rocof = f_nom * (sim.P_m - sim.P_e - D * sim.dw) / M
+    events = event_times(case)
+    t_event = events[0] if events else 0.0
+    rows = {}
+    for j, g in enumerate(case.generators.index):
+        f = sim.f_hz[:, j]
+        i = int(np.argmin(f))
+        outside = np.abs(f - f_nom) > band
+        if outside[-1]:
+            settle = np.nan
+        elif outside.any():
+            settle = float(sim.t[np.nonzero(outside)[0][-1]] - t_event)
+        else:
+            settle = 0.0
+        rows[g] = dict(nadir_hz=float(f[i]), nadir_t_s=float(sim.t[i]), rocof_max_hz_s=float(np.max(np.abs(rocof[:, j]))),
+                       df_T_mhz=float((f[-1] - f_nom) * 1e3), settling_s=settle)
+    return pd.DataFrame.from_dict(rows, orient="index").rename_axis("gen")
+
+
+def lp_vs_simulation(case: Case, c0) -> dict[str, Any]:
+    """Case 0's P_m from the LP against the simulation (the paper's Fig. 3 claim): steady-state
+    difference at T per generator (%), and the largest transient difference (MW, when)."""
+    gens = list(case.generators.index)
+    S_base = case.settings["S_base"]
+    lp = c0.dispatch.results.gen["P_m"].unstack("gen")[gens].to_numpy() * S_base
+    sim = c0.grid.P_m * S_base
+    diff = lp - sim
+    k, j = np.unravel_index(np.argmax(np.abs(diff)), diff.shape)
+    return {
+        "steady_state_P_m_diff_pct": {g: float(100 * diff[-1, i] / sim[-1, i]) if sim[-1, i] else 0.0
+                                      for i, g in enumerate(gens)},
+        "steady_state_P_m_lp_MW": {g: float(lp[-1, i]) for i, g in enumerate(gens)},
+        "steady_state_P_m_sim_MW": {g: float(sim[-1, i]) for i, g in enumerate(gens)},
+        "max_transient_diff_MW": float(abs(diff[k, j])),
+        "max_transient_diff_gen": gens[j],
+        "max_transient_diff_t_s": float(c0.grid.t[k]),
+    }

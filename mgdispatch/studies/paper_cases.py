@@ -1,0 +1,137 @@
+"""The paper's three case studies (Section IV), each checked in the nonlinear simulation.
+
+* Case 0: the dynamics-aware OPF (Case 0 LP); its set-points P_r, piecewise constant over
+  T^S, drive the simulation (``dynopf`` mode).
+* Case 1: the standard OPF's set-points, primary governor control and an AGC (``agc`` mode).
+* Case 2: the standard OPF's set-points and primary control only (``primary`` mode).
+
+The cost of a case is ``sum_k sum_g C_g(P_m,g(t_k)) dt^D / 3600`` with Table II's quadratic
+cost and the simulated P_m in MW on the fast grid T^D; for Case 0 the LP-predicted cost is
+reported beside it.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..data.case import Case
+from ..data.profiles import fast_times
+from ..opf.solve import Dispatch, solve_opf
+from ..sim import SetpointSchedule, SimResult, simulate
+from ..sim.from_case import agc_settings, initial_state, load_profile, machines, network
+from ..stages import Stages
+from .metrics import frequency_metrics, trajectory_cost
+from .paper import CASE_KEYS, CASE_MODES, CASE_NAMES
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class CaseResult:
+    """One case study: the simulation, its cost and frequency metrics, and the LP behind it."""
+
+    key: str
+    sim: SimResult
+    grid: SimResult
+    cost_usd: float
+    metrics: pd.DataFrame
+    dispatch: Dispatch
+    setpoints: SetpointSchedule | None = None
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return CASE_NAMES[self.key]
+
+    def summary(self) -> dict[str, Any]:
+        m = self.metrics
+        out: dict[str, Any] = {
+            "name": self.name,
+            "mode": CASE_MODES[self.key],
+            "cost_usd": self.cost_usd,
+            "nadir_hz": m["nadir_hz"].to_dict(),
+            "nadir_t_s": m["nadir_t_s"].to_dict(),
+            "rocof_max_hz_s": m["rocof_max_hz_s"].to_dict(),
+            "df_T_mhz": m["df_T_mhz"].to_dict(),
+            "settling_s": {g: (None if np.isnan(v) else v) for g, v in m["settling_s"].items()},
+            "timings_s": self.timings_s,
+        }
+        if self.key == "0":
+            s = self.dispatch.results.summary
+            out.update(cost_lp_usd=s["cost_usd"], objective=s["objective"], status=s["status"], solver=s["solver"],
+                       variables=s["variables"], constraints=s["constraints"], warnings=s["warnings"],
+                       lp_formulation=s["lp_formulation"])
+        else:
+            out["opf_status"] = self.dispatch.results.summary["status"]
+        return out
+
+
+def _simulate(case: Case, key: str, dispatch: Dispatch, schedule_from_lp: bool,
+              stages: Stages | None = None) -> CaseResult:
+    stages = stages if stages is not None else Stages()
+    mode = CASE_MODES[key]
+    with stages("simulate", f"Case {key}: {CASE_NAMES[key]} ({mode} mode)") as st:
+        net, mach = network(case), machines(case)
+        init = initial_state(case, dispatch.results, net, mach)
+        gens = list(case.generators.index)
+        slack = gens.index(case.ref_gen)
+        setpoints = None
+        if schedule_from_lp:
+            P_r = dispatch.results.gen["P_r"].unstack("gen")[gens]
+            per = int(round(case.settings["dt_S"] / case.settings["dt_D"]))
+            P_r = P_r.to_numpy()[::per].copy()
+            # the reference unit absorbs the AC-vs-linearized loss difference at t0 in every interval
+            P_r[:, slack] += init.slack_mismatch
+            times = np.arange(len(P_r)) * case.settings["dt_S"]
+            setpoints = SetpointSchedule(times=times, P_r=P_r)
+        grid_t = fast_times(case)
+        sim = simulate(net, mach, load_profile(case), init, mode, setpoints=setpoints,
+                       agc=agc_settings(case) if mode == "agc" else None, t_end=float(case.settings["T"]),
+                       f_nom=float(case.settings["f_nom"]), output_times=grid_t)
+        grid = sim.on_grid(grid_t)
+        cost = trajectory_cost(case, grid.P_m)
+        st.detail = f"Case {key}: ${cost:.4f}"
+    timings = {**(dispatch.timings_s if schedule_from_lp else {}), "simulate": st.seconds}
+    return CaseResult(key, sim, grid, cost, frequency_metrics(case, sim), dispatch, setpoints, timings)
+
+
+def case0(case: Case, dispatch: Dispatch | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:
+    """Case 0: the dynamics-aware OPF's set-points applied in the simulation."""
+    dispatch = dispatch or solve_opf(case, stages=stages, **solve_kw)
+    return _simulate(case, "0", dispatch, schedule_from_lp=True, stages=stages)
+
+
+def case1(case: Case, opf: Dispatch | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:
+    """Case 1: standard OPF set-points, primary control and the workbook's AGC."""
+    opf = opf or solve_opf(case, dynamics=False, stages=stages, **solve_kw)
+    return _simulate(case, "1", opf, schedule_from_lp=False, stages=stages)
+
+
+def case2(case: Case, opf: Dispatch | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:
+    """Case 2: standard OPF set-points and primary control only."""
+    opf = opf or solve_opf(case, dynamics=False, stages=stages, **solve_kw)
+    return _simulate(case, "2", opf, schedule_from_lp=False, stages=stages)
+
+
+def run_case_studies(case: Case, keys=CASE_KEYS, solver=None, method=None, tee: bool = False,
+                     stages: Stages | None = None) -> dict[str, CaseResult]:
+    """Run the requested cases (sharing one standard OPF between Cases 1 and 2).  ``stages``
+    (see :mod:`mgdispatch.stages`) times and announces every build, solve and simulation, under
+    the subjects ``opf`` (the standard OPF) and ``case0``, ``case1``, ``case2``."""
+    stages = stages if stages is not None else Stages()
+    kw = dict(solver=solver, method=method, tee=tee)
+    results: dict[str, CaseResult] = {}
+    opf = None
+    if any(k in keys for k in ("1", "2")):
+        opf = solve_opf(case, dynamics=False, stages=stages.sub("opf"), **kw)
+    for k in keys:
+        st = stages.sub(f"case{k}")
+        if k == "0":
+            results[k] = case0(case, stages=st, **kw)
+        else:
+            results[k] = (case1 if k == "1" else case2)(case, opf=opf, stages=st)
+    return results

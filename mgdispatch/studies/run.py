@@ -1,0 +1,146 @@
+"""``mgdispatch run``: read, validate, solve the requested case studies, write summary.json.
+
+:func:`run_cases` returns a :class:`RunSummary`; :meth:`RunSummary.to_json` is the
+machine-readable contract of a run (summary.json): for each case ``cases.<k>`` holds
+``cost_usd`` (Table II quadratic cost of the simulated P_m trajectory), the frequency metrics
+per generator (``nadir_hz``, ``nadir_t_s``, ``rocof_max_hz_s``, ``df_T_mhz``, ``settling_s``)
+and, for Case 0, ``cost_lp_usd`` (the same cost of the LP's P_m), ``objective`` (the LP
+objective), ``status``, ``solver`` and the model size; ``savings_pct`` and
+``lp_vs_simulation`` compare the cases; ``timings_s`` at the top level holds the per-stage
+times (the schema of :mod:`mgdispatch.stages`).  With ``simulate=False`` only Case 0's LP is
+solved and ``cost_usd`` is its LP cost.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from .. import __version__
+from .._fs import write_json
+from ..data.case import Case
+from ..data.validate import read_case
+from ..errors import Issue, WorkbookError
+from ..opf.results import Results
+from ..opf.solve import solve_opf
+from ..stages import Stages
+from .metrics import lp_vs_simulation
+from .paper import CASE_KEYS
+from .paper_cases import CaseResult, run_case_studies
+
+
+@dataclass
+class RunSummary:
+    """What a run found: per case its summary (the JSON contract of one case), the savings of
+    Case 0 against Case 1, Case 0's LP against its simulation, the stage timings, and (not in
+    the JSON) the full results behind them."""
+
+    workbook: str
+    case_info: dict[str, Any]
+    cases: dict[str, dict[str, Any]]
+    timings_s: dict[str, float]
+    savings_pct: float | None = None
+    lp_vs_simulation: dict[str, Any] | None = None
+    results: dict[str, CaseResult] = field(default_factory=dict, repr=False)
+    lp_results: Results | None = field(default=None, repr=False)  # Case 0's LP (or the first case's OPF)
+    version: str = __version__
+
+    def to_json(self) -> dict[str, Any]:
+        """The contents of summary.json."""
+        out: dict[str, Any] = {"workbook": self.workbook, "mgdispatch": self.version, "cases": self.cases,
+                               "case_info": self.case_info, "timings_s": self.timings_s}
+        if self.savings_pct is not None:
+            out["savings_pct"] = self.savings_pct
+        if self.lp_vs_simulation is not None:
+            out["lp_vs_simulation"] = self.lp_vs_simulation
+        return out
+
+
+def _case_keys(spec: str) -> list[str]:
+    spec = str(spec).strip().lower()
+    if spec == "all":
+        return list(CASE_KEYS)
+    keys = [k.strip() for k in spec.split(",") if k.strip()]
+    bad = [k for k in keys if k not in CASE_KEYS]
+    if bad or not keys:
+        raise ValueError(f"--case must be 0, 1, 2, a comma list of them, or all (got {spec!r})")
+    return keys
+
+
+def lp_only_summary(dispatch) -> dict[str, Any]:
+    """Case 0 without the simulation: cost_usd is the quadratic cost of the LP's P_m."""
+    s = dispatch.results.summary
+    keep = ("cost_usd", "cost_lp_usd", "objective", "penalty_usd", "status", "solver", "solver_version",
+            "timings_s", "variables", "constraints", "warnings", "discretization", "lp_formulation", "loss_relaxation_gap_MW",
+            "loss_domain_max_used")
+    out = {k: s[k] for k in keep if k in s}
+    out["cost_source"] = "LP P_m trajectory (not simulated)"
+    return out
+
+
+def run_cases(workbook: str | os.PathLike, cases: str = "0", out: str | os.PathLike | None = None,
+              solver: str | None = None, method: str | None = None, tee: bool = False,
+              simulate: bool = True, stages: Stages | None = None, case: Case | None = None) -> RunSummary:
+    """Run the case studies named by ``cases`` and return (and, with ``out``, write) the summary.
+
+    Each case is simulated (cost_usd from the simulated P_m); with ``simulate=False`` only Case 0's
+    LP is solved and cost_usd is the quadratic cost of its P_m trajectory.  A ``case`` already
+    read from ``workbook`` is used as it is; ``stages`` times and announces each stage.
+    """
+    try:
+        keys = _case_keys(cases)
+    except ValueError as exc:
+        raise WorkbookError([Issue(None, None, str(exc))]) from None
+    if not simulate and keys != ["0"]:
+        raise WorkbookError([Issue(None, None, "--no-simulate runs Case 0's LP only; use --case 0")])
+    stages = stages if stages is not None else Stages()
+    case = case if case is not None else read_case(workbook, stages=stages)
+    summary = RunSummary(str(workbook), case.summary(), {}, {})
+    if not simulate:
+        d = solve_opf(case, solver=solver, method=method, tee=tee, stages=stages.sub("case0"))
+        summary.cases["0"] = lp_only_summary(d)
+        summary.lp_results = d.results
+    else:
+        results = run_case_studies(case, keys, solver=solver, method=method, tee=tee, stages=stages)
+        summary.results = results
+        summary.cases = {k: r.summary() for k, r in results.items()}
+        if "0" in results and "1" in results:
+            c0, c1 = results["0"].cost_usd, results["1"].cost_usd
+            summary.savings_pct = 100.0 * (c1 - c0) / c1
+        if "0" in results:
+            summary.lp_vs_simulation = lp_vs_simulation(case, results["0"])
+        summary.lp_results = results[keys[0]].dispatch.results
+    summary.timings_s = dict(stages.timings_s)  # the run's stages (a caller's later stages are not the run's)
+    if out:
+        write_run(summary, Path(out))
+    return summary
+
+
+def write_run(summary: RunSummary, out: Path, extra: dict[str, pd.DataFrame] | None = None,
+              stages: Stages | None = None) -> list[Path]:
+    """``out/results.xlsx`` (the LP's res_* tables, each case's trajectories and ``extra`` sheets)
+    and ``out/summary.json``, whose ``timings_s["write"]`` is the time of results.xlsx (timed by
+    ``stages``; default: silently, into the summary's timings)."""
+    stages = stages if stages is not None else Stages(timings_s=summary.timings_s)
+    with stages("write", str(out / "results.xlsx")):
+        sheets = {**(extra or {}), **trajectory_sheets(summary.results)}
+        summary.lp_results.to_excel(out / "results.xlsx", extra=sheets)
+    write_json(out / "summary.json", summary.to_json())
+    return [out / "results.xlsx", out / "summary.json"]
+
+
+def trajectory_sheets(results: dict[str, CaseResult]) -> dict[str, pd.DataFrame]:
+    """``sim_case<k>``: each case's simulated trajectories on the fast grid (t x gen columns)."""
+    sheets = {}
+    for k, r in results.items():
+        g = r.grid
+        cols = {}
+        for name in ("f_hz", "P_m", "P_e", "P_r"):
+            arr = getattr(g, name)
+            for j, gen in enumerate(g.gen_ids):
+                cols[f"{name}[{gen}]"] = arr[:, j]
+        sheets[f"sim_case{k}"] = pd.DataFrame(cols, index=pd.Index(g.t, name="t"))
+    return sheets

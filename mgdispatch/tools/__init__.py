@@ -1,0 +1,1 @@
+"""Developer tools, off the runtime path: ``bench`` (stage timings) and ``synth`` (synthetic cases)."""
