@@ -112,7 +112,7 @@ MODEL_PROVENANCE = [
          source="reconstructed: placeholder until `mgdispatch calibrate` (paper gives no AGC parameters)"),
     dict(sheet="system", key="agc_K_P", column="value", source="reconstructed: pure integral AGC (docs/decisions.md)"),
     dict(sheet="system", key="agc_beta", column="value",
-         source="reconstructed: blank = sum(D + 1/R), the standard bias (SIMULATION.md)"),
+         source="reconstructed: blank = sum(D + 1/R), the standard bias (docs/simulation.md)"),
     dict(sheet="system", key="agc_T_sample", column="value",
          source="reconstructed: continuous integrator (docs/decisions.md)"),
 ]

@@ -4,7 +4,7 @@ This is a documented RECONSTRUCTION, NOT the data of Baldwin & Lewis,
 "Distribution load flow methods for shipboard power systems", IEEE Trans. Ind.
 Appl. 40(5), 2004 (ref. [19] of the paper), which were not available.
 Only Tables I and II and the Sec. IV scenario values are taken from the paper
-(/work/shared/reference/dynamics_aware_opf_paper.md).  Everything else is
+("Dynamics-aware Optimal Operation of Microgrids in Islanded Mode").  Everything else is
 reconstructed from the cited cable data and stated rules; see README.md.
 
 Per-unit values are COMPUTED below from ohm/km (or uF/km) data and lengths;

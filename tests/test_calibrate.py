@@ -7,7 +7,7 @@ import shutil
 import openpyxl
 import pytest
 
-from conftest import ROOT, SHIP
+from conftest import ROOT, SHIP, TINY
 from mgdispatch.studies.calibrate import calibrate, write_settings
 from mgdispatch.cli import main
 from mgdispatch.data.validate import read_case
@@ -52,3 +52,20 @@ def test_cli_refuses_to_overwrite_without_consent(tmp_path, capsys):
     other.write_bytes(b"x")
     assert main(["calibrate", str(dst), "-o", str(other)]) == 1
     assert other.read_bytes() == b"x" and dst.read_bytes() == before
+
+
+def test_kappa_sweep_trades_cost_for_frequency():
+    """docs/validation.md's kappa sweep on tiny2 (two points): a larger penalty on |dw| (Eq. (21a))
+    buys a shallower nadir and a smaller final deviation at a higher fuel cost, and each row is
+    the Case 0 study run with that kappa (the same numbers as case0 on a copy with kappa set)."""
+    from mgdispatch.studies.kappa_sweep import kappa_sweep
+    from mgdispatch.studies.paper_cases import case0
+
+    tiny = read_case(TINY)
+    lo, hi = kappa_sweep(tiny, (5.0, 1000.0))
+    assert (lo["kappa"], hi["kappa"]) == (5.0, 1000.0)
+    assert hi["cost_usd"] > lo["cost_usd"] and hi["nadir_hz"] > lo["nadir_hz"]
+    assert abs(hi["df_T_mhz"]) <= abs(lo["df_T_mhz"])
+    work = tiny.copy()
+    work.settings["kappa"] = 1000.0
+    assert hi["cost_usd"] == pytest.approx(case0(work).cost_usd, rel=1e-9)

@@ -37,3 +37,14 @@ def test_top_level_layout():
 def test_python_dash_m_works():
     out = subprocess.run([sys.executable, "-m", "mgdispatch", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "validate" in out.stdout
+
+
+def test_readme_python_example_imports_work():
+    """The names the README's Python example imports exist (the example itself runs the shipboard
+    case; its functions are tested elsewhere)."""
+    text = (ROOT / "README.md").read_text()
+    block = re.findall(r"```python\n(.+?)\n```", text, flags=re.S)[0]
+    imports = [ln for ln in block.splitlines() if ln.startswith("from mgdispatch import")]
+    assert imports
+    for ln in imports:
+        exec(ln, {})

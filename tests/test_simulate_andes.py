@@ -1,7 +1,7 @@
-"""Cross-check of mgdispatch.simulate against ANDES (optional; skipped without ``andes``).
+"""Cross-check of mgdispatch.sim against ANDES (optional; skipped without ``andes``).
 
 ANDES is GPL-3: it is only *called* here, never copied or vendored.  The mapping follows
-docs in /work/shared/design/SIMULATION.md: GENCLS (M, D, xd1 = X_g on Sn = system base),
+docs/simulation.md: GENCLS (M, D, xd1 = X_g on Sn = system base),
 TGOV1N (T1 = tau, T2 = T3, Dt = 0, wide VMAX/VMIN, R = 1/inv_R on Tn = system base),
 PQ loads at constant power in the time domain (p2p = q2q = 1), load steps as Alter on
 Ppf/Qpf with method '*', a small fixed step.
@@ -116,7 +116,7 @@ def test_frequency_matches_andes_within_5_mhz():
     # samples would itself be off by ~1 mHz right after the step)
     res = simulate(net, mach, loads, init, "primary", t_end=7.5, output_times=t).on_grid(t)
     assert res.f_hz.min() < 59.9                           # the step moves frequency (> 0.1 Hz)
-    # asked: 5 mHz (seen here: 0.43 mHz at 5 ms, 0.31 mHz at 1-2 ms; SIMULATION.md: ~2.5 mHz
+    # asked: 5 mHz (seen here: 0.43 mHz at 5 ms, 0.31 mHz at 1-2 ms; the design notes saw ~2.5 mHz
     # at 5 ms on 18 buses)
     assert np.max(np.abs(res.f_hz - f_andes)) < 5e-3
     # mechanical power: same model, so it agrees to the same relative accuracy (1e-3 pu)

@@ -12,7 +12,7 @@ Params they become and of the result columns they reappear in.
 
 Units follow the MATPOWER habit power engineers know: powers in the workbook are
 in MW / MVAr, impedances and voltages in per-unit of the system base, and
-Table I's M, D, 1/R in per-unit on the system base (ARCHITECTURE.md section 4).
+Table I's M, D, 1/R in per-unit on the system base (docs/model.md).
 The conversion of powers to per-unit happens in one place,
 :func:`mgdispatch.opf.params.to_pyomo_data`.
 """
@@ -93,12 +93,6 @@ class Sheet:
     required: bool = True
     min_rows: int = 0
     paper_set: str | None = None
-
-    def column(self, name: str) -> Column:
-        for c in self.columns:
-            if c.name == name:
-                return c
-        raise KeyError(f"sheet {self.name!r} has no column {name!r}")
 
     @property
     def column_names(self) -> list[str]:

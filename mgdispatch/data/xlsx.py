@@ -35,7 +35,6 @@ class RawSheet:
     rows: list[tuple[int, dict[str, Any]]]  # (Excel row, {column name: value})
     uncached_formulas: set[tuple[int, int]] = field(default_factory=set)  # (row, column index)
     duplicate_headers: list[tuple[str, int]] = field(default_factory=list)
-    max_column: int = 0
 
 
 @dataclass
@@ -150,8 +149,7 @@ def read_raw(source: str | os.PathLike | bytes, name: str | None = None) -> RawW
                     if v is None:
                         blanks.append((i, j))
                 body.append((i, rec))
-            sheet = RawSheet(ws.title, header, body, duplicate_headers=dups,
-                             max_column=max((len(r) for r in rows), default=0))
+            sheet = RawSheet(ws.title, header, body, duplicate_headers=dups)
             if blanks:
                 if formulas is None:
                     formulas = _open(path, data, data_only=False)

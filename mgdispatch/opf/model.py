@@ -176,26 +176,27 @@ def add_network_variables(m):
     m.theta = pyo.Var(m.N, m.TD, doc="bus voltage angle theta_i [rad]")
     m.dV = pyo.Var(m.N, m.TD, bounds=lambda m, i, k: (m.V_min[i] - 1.0, m.V_max[i] - 1.0),
                    doc="Eq. (7) voltage magnitude deviation dV_i, V_min - 1 <= dV <= V_max - 1 [pu]")
-    if _compact(m):
-        m.theta_abs = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (0.0, m.theta_bar[e]),
-                              doc="Eqs. (11)-(13) |theta_ij| <= theta_bar_ij (epigraph of the absolute value) [rad]")
-        # the segments cap the loss at sum_s alpha_s width_s = g theta_bar^2 (Eqs. (9), (13)); the cuts
-        # bound it from below only, so the cap is kept as a bound: without it, and with loss_penalty = 0,
-        # the LP could burn power in the lines beyond what the paper's formulation allows
-        m.P_loss = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (None, m.g_ij[e] * m.theta_bar[e] ** 2),
-                           doc="Eqs. (10), (13) linearized line loss, epigraph of the segments' cuts, <= g theta_bar^2 [pu]")
+    if not _compact(m):
+        flow_p = lambda m, e, k: _bounds(-m.P_ij_max[e], m.P_ij_max[e])  # noqa: E731
+        flow_q = lambda m, e, k: _bounds(-m.Q_ij_max[e], m.Q_ij_max[e])  # noqa: E731
+        m.P_ij = pyo.Var(m.E, m.TD, bounds=flow_p, doc="Eq. (5) active flow at the sending end [pu]")
+        m.P_ji = pyo.Var(m.E, m.TD, bounds=flow_p, doc="Eq. (5) active flow at the receiving end [pu]")
+        m.Q_ij = pyo.Var(m.E, m.TD, bounds=flow_q, doc="Eq. (6) reactive flow at the sending end [pu]")
+        m.Q_ji = pyo.Var(m.E, m.TD, bounds=flow_q, doc="Eq. (6) reactive flow at the receiving end [pu]")
+        m.theta_pos = pyo.Var(m.E, m.TD, within=pyo.NonNegativeReals, doc="Eq. (11) theta_ij^+ >= 0 [rad]")
+        m.theta_neg = pyo.Var(m.E, m.TD, within=pyo.NonNegativeReals, doc="Eq. (11) theta_ij^- >= 0 [rad]")
+        m.vartheta = pyo.Var(m.E, m.S, m.TD, bounds=lambda m, e, s, k: (0.0, m.seg_width[e, s]),
+                             doc="Eq. (13) loss-segment variable 0 <= vartheta_ij,s <= width [rad]")
+        m.P_loss = pyo.Var(m.E, m.TD, doc="Eq. (10) linearized line loss [pu]")
         return
-    flow_p = lambda m, e, k: _bounds(-m.P_ij_max[e], m.P_ij_max[e])  # noqa: E731
-    flow_q = lambda m, e, k: _bounds(-m.Q_ij_max[e], m.Q_ij_max[e])  # noqa: E731
-    m.P_ij = pyo.Var(m.E, m.TD, bounds=flow_p, doc="Eq. (5) active flow at the sending end [pu]")
-    m.P_ji = pyo.Var(m.E, m.TD, bounds=flow_p, doc="Eq. (5) active flow at the receiving end [pu]")
-    m.Q_ij = pyo.Var(m.E, m.TD, bounds=flow_q, doc="Eq. (6) reactive flow at the sending end [pu]")
-    m.Q_ji = pyo.Var(m.E, m.TD, bounds=flow_q, doc="Eq. (6) reactive flow at the receiving end [pu]")
-    m.theta_pos = pyo.Var(m.E, m.TD, within=pyo.NonNegativeReals, doc="Eq. (11) theta_ij^+ >= 0 [rad]")
-    m.theta_neg = pyo.Var(m.E, m.TD, within=pyo.NonNegativeReals, doc="Eq. (11) theta_ij^- >= 0 [rad]")
-    m.vartheta = pyo.Var(m.E, m.S, m.TD, bounds=lambda m, e, s, k: (0.0, m.seg_width[e, s]),
-                         doc="Eq. (13) loss-segment variable 0 <= vartheta_ij,s <= width [rad]")
-    m.P_loss = pyo.Var(m.E, m.TD, doc="Eq. (10) linearized line loss [pu]")
+
+    m.theta_abs = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (0.0, m.theta_bar[e]),
+                          doc="Eqs. (11)-(13) |theta_ij| <= theta_bar_ij (epigraph of the absolute value) [rad]")
+    # the segments cap the loss at sum_s alpha_s width_s = g theta_bar^2 (Eqs. (9), (13)); the cuts
+    # bound it from below only, so the cap is kept as a bound: without it, and with loss_penalty = 0,
+    # the LP could burn power in the lines beyond what the paper's formulation allows
+    m.P_loss = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (None, m.g_ij[e] * m.theta_bar[e] ** 2),
+                       doc="Eqs. (10), (13) linearized line loss, epigraph of the segments' cuts, <= g theta_bar^2 [pu]")
 
 
 def add_generator_variables(m):
@@ -257,34 +258,34 @@ def add_line_flows(m):
         i, j, g, b, sh = m.from_bus[e], m.to_bus[e], m.g_ij[e], m.b_ij[e], m.b_sh[e]
         return -sh + b * m.dV[i, k] - (2 * sh + b) * m.dV[j, k] + g * m.theta[i, k] - g * m.theta[j, k]
 
-    if _compact(m):
-        m.P_ij = pyo.Expression(m.E, m.TD, rule=p_ij_expr, doc="Eq. (3) active flow at the sending end [pu]")
-        m.P_ji = pyo.Expression(m.E, m.TD, rule=p_ji_expr,
-                                doc="Eq. (3) active flow at the receiving end (i, j swapped) [pu]")
-        m.Q_ij = pyo.Expression(m.E, m.TD, rule=q_ij_expr, doc="Eq. (4) reactive flow at the sending end [pu]")
-        m.Q_ji = pyo.Expression(m.E, m.TD, rule=q_ji_expr,
-                                doc="Eq. (4) reactive flow at the receiving end (i, j swapped) [pu]")
-
-        def limit(flow: str, cap: str):
-            def rule(m, e, k):
-                c = getattr(m, cap)[e]
-                return pyo.Constraint.Skip if c == INF else (-c, getattr(m, flow)[e, k], c)
-            return rule
-
-        m.ineq_P_ij = pyo.Constraint(m.E, m.TD, rule=limit("P_ij", "P_ij_max"),
-                                     doc="Eq. (5) |P_ij| = |P_ji| <= P_ij_max (Eq. (3): P_ji = -P_ij)")
-        m.ineq_Q_ij = pyo.Constraint(m.E, m.TD, rule=limit("Q_ij", "Q_ij_max"), doc="Eq. (6) |Q_ij| <= Q_ij_max")
-        m.ineq_Q_ji = pyo.Constraint(m.E, m.TD, rule=limit("Q_ji", "Q_ij_max"), doc="Eq. (6) |Q_ji| <= Q_ij_max")
+    if not _compact(m):
+        m.eq_P_ij = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ij[e, k] == p_ij_expr(m, e, k),
+                                   doc="Eq. (3) active flow at the sending end")
+        m.eq_P_ji = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ji[e, k] == p_ji_expr(m, e, k),
+                                   doc="Eq. (3) active flow at the receiving end (i, j swapped)")
+        m.eq_Q_ij = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.Q_ij[e, k] == q_ij_expr(m, e, k),
+                                   doc="Eq. (4) reactive flow at the sending end")
+        m.eq_Q_ji = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.Q_ji[e, k] == q_ji_expr(m, e, k),
+                                   doc="Eq. (4) reactive flow at the receiving end (i, j swapped)")
         return
 
-    m.eq_P_ij = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ij[e, k] == p_ij_expr(m, e, k),
-                               doc="Eq. (3) active flow at the sending end")
-    m.eq_P_ji = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ji[e, k] == p_ji_expr(m, e, k),
-                               doc="Eq. (3) active flow at the receiving end (i, j swapped)")
-    m.eq_Q_ij = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.Q_ij[e, k] == q_ij_expr(m, e, k),
-                               doc="Eq. (4) reactive flow at the sending end")
-    m.eq_Q_ji = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.Q_ji[e, k] == q_ji_expr(m, e, k),
-                               doc="Eq. (4) reactive flow at the receiving end (i, j swapped)")
+    m.P_ij = pyo.Expression(m.E, m.TD, rule=p_ij_expr, doc="Eq. (3) active flow at the sending end [pu]")
+    m.P_ji = pyo.Expression(m.E, m.TD, rule=p_ji_expr,
+                            doc="Eq. (3) active flow at the receiving end (i, j swapped) [pu]")
+    m.Q_ij = pyo.Expression(m.E, m.TD, rule=q_ij_expr, doc="Eq. (4) reactive flow at the sending end [pu]")
+    m.Q_ji = pyo.Expression(m.E, m.TD, rule=q_ji_expr,
+                            doc="Eq. (4) reactive flow at the receiving end (i, j swapped) [pu]")
+
+    def limit(flow: str, cap: str):
+        def rule(m, e, k):
+            c = getattr(m, cap)[e]
+            return pyo.Constraint.Skip if c == INF else (-c, getattr(m, flow)[e, k], c)
+        return rule
+
+    m.ineq_P_ij = pyo.Constraint(m.E, m.TD, rule=limit("P_ij", "P_ij_max"),
+                                 doc="Eq. (5) |P_ij| = |P_ji| <= P_ij_max (Eq. (3): P_ji = -P_ij)")
+    m.ineq_Q_ij = pyo.Constraint(m.E, m.TD, rule=limit("Q_ij", "Q_ij_max"), doc="Eq. (6) |Q_ij| <= Q_ij_max")
+    m.ineq_Q_ji = pyo.Constraint(m.E, m.TD, rule=limit("Q_ji", "Q_ij_max"), doc="Eq. (6) |Q_ji| <= Q_ij_max")
 
 
 def add_line_losses(m):
@@ -302,35 +303,36 @@ def add_line_losses(m):
     Like the segments, the cuts bound P_loss from below only; loss_penalty keeps it on the
     function at the optimum (docs/decisions.md).
     """
-    if _compact(m):
-        def theta_ij(m, e, k):
-            return m.theta[m.from_bus[e], k] - m.theta[m.to_bus[e], k]
-
-        m.ineq_theta_abs_pos = pyo.Constraint(
-            m.E, m.TD, rule=lambda m, e, k: m.theta_abs[e, k] >= theta_ij(m, e, k),
-            doc="Eqs. (11)-(12) theta_abs >= theta_ij")
-        m.ineq_theta_abs_neg = pyo.Constraint(
-            m.E, m.TD, rule=lambda m, e, k: m.theta_abs[e, k] >= m.theta[m.to_bus[e], k] - m.theta[m.from_bus[e], k],
-            doc="Eqs. (11)-(12) theta_abs >= -theta_ij")
-        def cut(m, e, s, k):
-            if m.g_ij[e] == 0 and s != m.S.first():  # a lossless line: every cut is P_loss >= 0, keep one
-                return pyo.Constraint.Skip
-            return m.P_loss[e, k] - m.alpha[e, s] * m.theta_abs[e, k] >= m.loss_icpt[e, s]
-
-        m.ineq_loss = pyo.Constraint(
-            m.E, m.S, m.TD, rule=cut,
-            doc="Eq. (10) piecewise-linear loss as its epigraph, one cut per segment (slopes of Eq. (9))")
+    if not _compact(m):
+        m.eq_loss = pyo.Constraint(
+            m.E, m.TD, rule=lambda m, e, k: m.P_loss[e, k] == sum(m.alpha[e, s] * m.vartheta[e, s, k] for s in m.S),
+            doc="Eq. (10) piecewise-linear loss (slopes of Eq. (9))")
+        m.eq_theta_split = pyo.Constraint(
+            m.E, m.TD,
+            rule=lambda m, e, k: m.theta[m.from_bus[e], k] - m.theta[m.to_bus[e], k] == m.theta_pos[e, k] - m.theta_neg[e, k],
+            doc="Eq. (11) theta_ij = theta^+ - theta^-")
+        m.eq_loss_segments = pyo.Constraint(
+            m.E, m.TD, rule=lambda m, e, k: sum(m.vartheta[e, s, k] for s in m.S) == m.theta_pos[e, k] + m.theta_neg[e, k],
+            doc="Eq. (12) segments add up to |theta_ij|")
         return
-    m.eq_loss = pyo.Constraint(
-        m.E, m.TD, rule=lambda m, e, k: m.P_loss[e, k] == sum(m.alpha[e, s] * m.vartheta[e, s, k] for s in m.S),
-        doc="Eq. (10) piecewise-linear loss (slopes of Eq. (9))")
-    m.eq_theta_split = pyo.Constraint(
-        m.E, m.TD,
-        rule=lambda m, e, k: m.theta[m.from_bus[e], k] - m.theta[m.to_bus[e], k] == m.theta_pos[e, k] - m.theta_neg[e, k],
-        doc="Eq. (11) theta_ij = theta^+ - theta^-")
-    m.eq_loss_segments = pyo.Constraint(
-        m.E, m.TD, rule=lambda m, e, k: sum(m.vartheta[e, s, k] for s in m.S) == m.theta_pos[e, k] + m.theta_neg[e, k],
-        doc="Eq. (12) segments add up to |theta_ij|")
+
+    def theta_ij(m, e, k):
+        return m.theta[m.from_bus[e], k] - m.theta[m.to_bus[e], k]
+
+    m.ineq_theta_abs_pos = pyo.Constraint(
+        m.E, m.TD, rule=lambda m, e, k: m.theta_abs[e, k] >= theta_ij(m, e, k),
+        doc="Eqs. (11)-(12) theta_abs >= theta_ij")
+    m.ineq_theta_abs_neg = pyo.Constraint(
+        m.E, m.TD, rule=lambda m, e, k: m.theta_abs[e, k] >= m.theta[m.to_bus[e], k] - m.theta[m.from_bus[e], k],
+        doc="Eqs. (11)-(12) theta_abs >= -theta_ij")
+    def cut(m, e, s, k):
+        if m.g_ij[e] == 0 and s != m.S.first():  # a lossless line: every cut is P_loss >= 0, keep one
+            return pyo.Constraint.Skip
+        return m.P_loss[e, k] - m.alpha[e, s] * m.theta_abs[e, k] >= m.loss_icpt[e, s]
+
+    m.ineq_loss = pyo.Constraint(
+        m.E, m.S, m.TD, rule=cut,
+        doc="Eq. (10) piecewise-linear loss as its epigraph, one cut per segment (slopes of Eq. (9))")
 
 
 def add_nodal_balances(m):
@@ -358,33 +360,45 @@ def add_generator_output(m):
 
     compact: P^e and Q^e are the Expressions (16) (declared in :func:`add_generator_variables`);
     here their limits (17) are rows on delta - theta_i and dE - dV_i."""
-    if _compact(m):
-        m.ineq_P_e = pyo.Constraint(
-            m.G, m.TD, rule=lambda m, g, k: (m.P_g_min[g] * m.X_g[g], m.delta[g, k] - m.theta[m.bus[g], k],
-                                             m.P_g_max[g] * m.X_g[g]),
-            doc="Eq. (17) P_min <= P^e <= P_max, times X_g (Eq. (16))")
-        m.ineq_Q_e = pyo.Constraint(
-            m.G, m.TD, rule=lambda m, g, k: (m.Q_g_min[g] * m.X_g[g], m.dE[g] - m.dV[m.bus[g], k],
-                                             m.Q_g_max[g] * m.X_g[g]),
-            doc="Eq. (17) Q_min <= Q^e <= Q_max, times X_g (Eq. (16))")
+    if not _compact(m):
+        m.eq_P_e = pyo.Constraint(
+            m.G, m.TD, rule=lambda m, g, k: m.X_g[g] * m.P_e[g, k] == m.delta[g, k] - m.theta[m.bus[g], k],
+            doc="Eq. (16) active output behind X_g")
+        m.eq_Q_e = pyo.Constraint(
+            m.G, m.TD, rule=lambda m, g, k: m.X_g[g] * m.Q_e[g, k] == m.dE[g] - m.dV[m.bus[g], k],
+            doc="Eq. (16) reactive output behind X_g")
         return
-    m.eq_P_e = pyo.Constraint(
-        m.G, m.TD, rule=lambda m, g, k: m.X_g[g] * m.P_e[g, k] == m.delta[g, k] - m.theta[m.bus[g], k],
-        doc="Eq. (16) active output behind X_g")
-    m.eq_Q_e = pyo.Constraint(
-        m.G, m.TD, rule=lambda m, g, k: m.X_g[g] * m.Q_e[g, k] == m.dE[g] - m.dV[m.bus[g], k],
-        doc="Eq. (16) reactive output behind X_g")
+
+    m.ineq_P_e = pyo.Constraint(
+        m.G, m.TD, rule=lambda m, g, k: (m.P_g_min[g] * m.X_g[g], m.delta[g, k] - m.theta[m.bus[g], k],
+                                         m.P_g_max[g] * m.X_g[g]),
+        doc="Eq. (17) P_min <= P^e <= P_max, times X_g (Eq. (16))")
+    m.ineq_Q_e = pyo.Constraint(
+        m.G, m.TD, rule=lambda m, g, k: (m.Q_g_min[g] * m.X_g[g], m.dE[g] - m.dV[m.bus[g], k],
+                                         m.Q_g_max[g] * m.X_g[g]),
+        doc="Eq. (17) Q_min <= Q^e <= Q_max, times X_g (Eq. (16))")
 
 
 def add_swing_dynamics(m):
-    """Eqs. (21b)-(21d), the discrete-time rotor, swing and governor dynamics on T^D:
+    """Eqs. (21b)-(21d), the discrete-time rotor, swing and governor dynamics on T^D, as printed
+    (forward Euler, ``discretization="explicit"``):
 
-    delta[t+1] - delta[t] = dt omega_s dw[t]                 (21b; "symplectic": dw[t+1])
+    delta[t+1] - delta[t] = dt dw[t]                         (21b)
     M (dw[t+1] - dw[t]) = dt (P_m[t] - D dw[t] - P_e[t])     (21c)
     tau (P_m[t+1] - P_m[t]) = dt (P_r[t'] - P_m[t] - dw[t]/R)  (21d), t' the interval of t,
 
     for every t of T^D that has a successor (the dynamics run up to T - dt^D; the state at
     the last step has no successor constraint).
+
+    Where the code departs from the printed equations (docs/decisions.md):
+
+    * (21b) carries the factor omega_s, delta[t+1] - delta[t] = dt omega_s dw, because dw is in
+      per-unit of the synchronous speed and delta in radians (docs/model.md's units; (18) as printed
+      mixes rad/s and pu);
+    * the default ``discretization="implicit"`` is backward Euler: the right-hand sides of
+      (21b)-(21d) read step t + dt (dw[t+1], P_m[t+1], P_e[t+1]), except the set-point P_r[t'] of
+      the interval of t.  Forward Euler as printed is unstable on the 0.05 s grid for the fast
+      inter-machine modes (|1 + lambda dt| > 1); ``"symplectic"`` reads t except dw[t+1] in (21b).
     """
     disc = m._mg_options.discretization
     # the step whose state the right-hand side reads: t ("explicit"), t + dt ("implicit");
@@ -437,9 +451,12 @@ def add_reference_and_initial_state(m):
 
 def add_generator_cost(m):
     """Eqs. (22)-(24): the convex cost C_g on [P_min, P_max] as H segments,
-    C_hat = C_g(P_min) + sum_h beta_h p^m_h (22) with P^m = P_min + sum_h p^m_h (23)
-    and 0 <= p^m_h <= width_h (24, bounds).  The constant C_g(P_min) is kept so the
-    objective is the cost in dollars (it does not move the optimum).
+    C_hat = sum_h beta_h p^m_h (22) with P^m = P_min + sum_h p^m_h (23)
+    and 0 <= p^m_h <= width_h (24, bounds).
+
+    Where the code departs from the printed (22): it adds the constant C_min = C_g(P_min), so
+    C_hat = C_min + sum_h beta_h p^m_h and the objective is the cost in dollars (a constant: it
+    does not move the optimum; with P_min = 0 and c = 0, as in the case study, it is 0).
 
     Both formulations state the cost so; as its epigraph (C_hat >= C_g(P_hat_{h-1}) +
     beta_h (P^m - P_hat_{h-1}), h in H: the same function) Clarabel took 113 interior-point

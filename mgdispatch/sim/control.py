@@ -19,7 +19,7 @@ logger = logging.getLogger(__name__)
 @dataclass
 class AGCSettings:
     """Single-area AGC: ``ACE = beta*dw_COI``, ``dz/dt = -K_I*ACE``,
-    ``P_r = P_r0 + alpha*(z - K_P*ACE)`` clipped to ``[P_min, P_max]`` (SIMULATION.md)."""
+    ``P_r = P_r0 + alpha*(z - K_P*ACE)`` clipped to ``[P_min, P_max]`` (docs/simulation.md)."""
 
     alpha: np.ndarray
     K_I: float

@@ -4,7 +4,7 @@ Classical machines (constant EMF behind ``j X_g``), first-order governors, optio
 the full nonlinear AC network of the paper's Eqs. (1)-(2) with constant-power loads.  This
 replaces the paper's PSAT simulation; it is independent of Pyomo (numpy/scipy only).
 
-Conventions (docs/model.md, ARCHITECTURE section 4): per-unit on the system base, angles in
+Conventions (docs/model.md, "Units and the per-unit decision"): per-unit on the system base, angles in
 radians, ``dw`` is the speed deviation in per-unit of synchronous speed and
 ``d(delta)/dt = omega_s * dw`` with ``omega_s = 2*pi*f_nom``.  ``M`` [s] (= 2H), ``D`` [pu],
 ``tau`` [s] and ``inv_R`` (= 1/R) [pu] are on the system base.

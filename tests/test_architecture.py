@@ -1,0 +1,131 @@
+"""The package's layout keeps its promises (docs/architecture.md): imports go one way, from the
+command line down to the workbook, and no module imports itself back through another.
+
+The same check from a shell: ``python -m pytest tests/test_architecture.py``.  Every ``import``
+statement counts, also those inside functions (a lazy import is still a dependency)."""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+from conftest import ROOT
+
+PACKAGE = ROOT / "mgdispatch"
+
+#: Layer of each part of the package; a module imports only from its own layer or below.
+#: opf and sim share a layer but may not import each other (the simulator knows nothing of Pyomo).
+LAYERS = {"mgdispatch": 0, "errors": 0, "versions": 0, "_fs": 0, "stages": 0,
+          "data": 1, "opf": 2, "sim": 2, "studies": 3, "report": 4, "cli": 5, "__main__": 5, "tools": 5}
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imports_of(path: Path) -> set[str]:
+    """The mgdispatch modules ``path`` imports (resolved: relative imports, ``from x import module``)."""
+    name = module_name(path)
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.split(".")[0] == "mgdispatch"}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target.split(".")[0] != "mgdispatch":
+                continue
+            for a in node.names:  # "from .opf import model" imports the module mgdispatch.opf.model
+                sub = f"{target}.{a.name}"
+                out.add(sub if (ROOT / Path(*sub.split("."))).with_suffix(".py").exists() else target)
+    out.discard(name)
+    return out
+
+
+def graph() -> dict[str, set[str]]:
+    return {module_name(p): imports_of(p) for p in PACKAGE.rglob("*.py")}
+
+
+def layer(module: str) -> tuple[str, int]:
+    part = module.split(".")[1] if "." in module else "mgdispatch"
+    assert part in LAYERS, f"{module}: a new part of the package needs a layer in LAYERS and docs/architecture.md"
+    return part, LAYERS[part]
+
+
+def find_cycle(g: dict[str, set[str]]) -> list[str] | None:
+    """One import cycle of the graph (its modules, the first repeated at the end), or None."""
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(m):
+        state[m] = 1
+        path.append(m)
+        for n in sorted(g.get(m, ())):
+            if state.get(n) == 1:
+                return path[path.index(n):] + [n]
+            if n in g and n not in state:
+                found = visit(n)
+                if found:
+                    return found
+        path.pop()
+        state[m] = 2
+        return None
+
+    for m in sorted(g):
+        if m not in state:
+            found = visit(m)
+            if found:
+                return found
+    return None
+
+
+def test_no_import_cycles():
+    cycle = find_cycle(graph())
+    assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_imports_go_down_the_pipeline():
+    bad = []
+    for m, deps in graph().items():
+        part, rank = layer(m)
+        for d in deps:
+            dpart, drank = layer(d)
+            if drank > rank or (drank == rank and {part, dpart} == {"opf", "sim"}):
+                bad.append(f"{m} imports {d}")
+            if dpart == "tools" and part not in ("tools", "cli"):
+                bad.append(f"{m} imports the developer tool {d} (tools are off the runtime path)")
+    assert not bad, bad
+
+
+def test_the_checker_sees_imports_and_cycles():
+    """The checks are not vacuous: lazy imports inside functions are edges, and a cycle planted in
+    the real graph (the old io <-> validate one) is found."""
+    g = graph()
+    assert "mgdispatch.data.xlsx" in g["mgdispatch.data.validate"]
+    assert "mgdispatch.tools.bench" in g["mgdispatch.cli"]  # imported inside a subcommand
+    g["mgdispatch.data.xlsx"] = g["mgdispatch.data.xlsx"] | {"mgdispatch.data.validate"}
+    cycle = find_cycle(g)
+    assert cycle is not None and cycle[0] == cycle[-1] and {"mgdispatch.data.validate", "mgdispatch.data.xlsx"} <= set(cycle)
+
+
+def test_docs_architecture_lists_every_module():
+    """docs/architecture.md's tree has one line per module, in its folder, and no module that is gone."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    tree = text.split("## The tree, one line per module", 1)[1].split("```")[1]
+    listed, folder = set(), ""
+    for line in tree.splitlines():
+        name = line.strip().split(" ", 1)[0]
+        if line.startswith("  ") and name.endswith("/"):
+            folder = name if line.startswith("  ") and not line.startswith("    ") else folder
+        elif name.endswith(".py"):
+            listed.add((folder if line.startswith("    ") else "") + name)
+    actual = {str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py") if p.name != "__init__.py" or p.parent == PACKAGE}
+    assert listed == actual, (listed ^ actual)
