@@ -116,8 +116,3 @@ class Stages:
         st.seconds = time.perf_counter() - t0
         self.timings_s[self.prefix + name] = st.seconds
         self.progress.done(name, st.seconds, st.detail)
-
-    def of(self, subject: str) -> dict[str, float]:
-        """The timings of one subject, without its prefix (``{"build": ..., "solve": ...}``)."""
-        head = f"{self.prefix}{subject}_"
-        return {k[len(head):]: v for k, v in self.timings_s.items() if k.startswith(head)}
