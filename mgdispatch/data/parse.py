@@ -22,7 +22,7 @@ from .xlsx import RawSheet, RawWorkbook
 EXCEL_ERRORS = ("#DIV/0!", "#N/A", "#NAME?", "#NULL!", "#NUM!", "#REF!", "#VALUE!", "#SPILL!", "#CALC!")
 
 
-def _did_you_mean(name: str, options: list[str]) -> str:
+def did_you_mean(name: str, options: list[str]) -> str:
     close = difflib.get_close_matches(name, options, n=1, cutoff=0.6)
     if not close:
         close = [o for o in options if o.lower() == name.lower()]
@@ -54,7 +54,7 @@ def convert(value: Any, col: Column) -> tuple[Any, str | None, str | None]:
         if not isinstance(value, str):
             return None, f"{value!r} ({type(value).__name__}) is not text for {_describe(col)}", None
         if col.choices and value not in col.choices:
-            return None, f"{value!r} is not one of {', '.join(col.choices)}{_did_you_mean(value, list(col.choices))}", None
+            return None, f"{value!r} is not one of {', '.join(col.choices)}{did_you_mean(value, list(col.choices))}", None
         return value, None, None
     # numbers
     warn = None
@@ -100,7 +100,7 @@ def _parse_table(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue]) 
     for hdr, j in raw.header.items():
         if hdr not in known:
             issues.append(Issue(name, f"{get_column_letter(j)}1",
-                                f"unknown column {hdr!r} is ignored{_did_you_mean(hdr, known)}", "warning"))
+                                f"unknown column {hdr!r} is ignored{did_you_mean(hdr, known)}", "warning"))
     present = [c for c in spec.columns if c.name in raw.header]
     for c in spec.columns:
         if c.name not in raw.header and c.required:
@@ -182,7 +182,7 @@ def _parse_settings(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue
             continue
         if key not in known:
             issues.append(Issue(name, f"{get_column_letter(jn)}{row}",
-                                f"unknown setting {key!r} is ignored{_did_you_mean(key, known)}", "warning"))
+                                f"unknown setting {key!r} is ignored{did_you_mean(key, known)}", "warning"))
             continue
         if key in given:
             issues.append(Issue(name, f"{get_column_letter(jn)}{row}",
@@ -224,7 +224,7 @@ def parse(raw: RawWorkbook) -> tuple[Case, list[Issue]]:
         sheet = raw.sheets.get(spec.name)
         if sheet is None:
             if spec.required:
-                close = _did_you_mean(spec.name, list(raw.sheets))
+                close = did_you_mean(spec.name, list(raw.sheets))
                 issues.append(Issue(spec.name, None, f"missing sheet {spec.name!r}{close}"))
             if spec.kind == "settings":
                 settings = {c.name: (None if c.required else c.default) for c in spec.columns}
@@ -238,6 +238,6 @@ def parse(raw: RawWorkbook) -> tuple[Case, list[Issue]]:
     for title in raw.sheets:
         if title not in SHEETS and title != SCHEMA_SHEET:
             issues.append(Issue(title, None, f"unknown sheet {title!r} is ignored"
-                                             f"{_did_you_mean(title, list(SHEETS))}", "warning"))
+                                             f"{did_you_mean(title, list(SHEETS))}", "warning"))
     return Case(settings, tables, source=raw.path, locator=loc), issues
 

@@ -16,7 +16,7 @@ from typing import Callable
 from ..errors import Issue, WorkbookError
 from ..stages import Stages
 from .case import Case
-from .parse import _did_you_mean, parse
+from .parse import did_you_mean, parse
 from .schema import SHEETS
 from .xlsx import read_raw
 
@@ -77,7 +77,7 @@ def check_foreign_keys(case: Case) -> list[Issue]:
                     cell = case.locator.cell(spec.name, key, c.name)
                     what = SHEETS[c.fk].key
                     out.append(Issue(spec.name, cell, f"{c.name} {v!r} is not a {what} of sheet {c.fk!r}"
-                                                      f"{_did_you_mean(str(v), [str(t) for t in targets])}"))
+                                                      f"{did_you_mean(str(v), [str(t) for t in targets])}"))
     # settings referencing tables
     sysspec = SHEETS["system"]
     for c in sysspec.columns:

@@ -1,4 +1,4 @@
-"""LP solver backends: a small registry over Pyomo's solver interfaces, and the model exports.
+"""LP solver backends: a small registry over Pyomo's solver interfaces (exports: :mod:`mgdispatch.opf.export`).
 
 ``solve(instance, name, options)`` picks the first Pyomo interface of the named
 solver that is available, translates the common options (time limit,

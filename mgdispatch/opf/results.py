@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._fs import atomic_write, write_json
 from .params import quadratic_cost_rate
 
 UNITS = {
@@ -38,7 +39,6 @@ class Results:
 
     def to_excel(self, path: str | os.PathLike, extra: dict[str, pd.DataFrame] | None = None) -> Path:
         """``res_gen``, ``res_bus``, ``res_line``, ``res_summary`` and ``res_units`` sheets (atomic write)."""
-        from .._fs import atomic_write
 
         def write(tmp):
             with pd.ExcelWriter(tmp, engine="openpyxl") as xw:
@@ -60,7 +60,7 @@ class Results:
         self.gen.to_csv(folder / "res_gen.csv")
         self.bus.to_csv(folder / "res_bus.csv")
         self.line.to_csv(folder / "res_line.csv")
-        (folder / "res_summary.json").write_text(json.dumps(self.summary, indent=2, default=float))
+        write_json(folder / "res_summary.json", self.summary)
         return folder
 
 

@@ -511,7 +511,6 @@ def write_doc(path: str | os.PathLike, section: str) -> Path:
         raise ValueError(f"{path}: expected one {BEGIN!r} line followed by one {END!r} line around the "
                          f"generated section (found {nb} and {ne}{', END first' if nb == ne == 1 else ''}); "
                          "fix the markers by hand, nothing was written")
-
     return write_text(path, text)
 
 
