@@ -15,7 +15,7 @@ from typing import Any
 from .case import Case
 from .schema import SHEETS
 from .validate import read_case
-from .xlsx import cell_value, build_workbook, save_workbook
+from .xlsx_write import build_workbook, cell_value, save_workbook
 
 
 def records_of(case: Case) -> dict[str, Any]:
