@@ -7,6 +7,7 @@ the dollar figures of the summary.
 """
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -17,7 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .._fs import atomic_write, write_json
+from .._fs import write_json
+from ..data.xlsx_write import strings_as_text, write_xlsx
 from .params import quadratic_cost_rate
 
 UNITS = {
@@ -38,20 +40,22 @@ class Results:
     summary: dict[str, Any] = field(default_factory=dict)
 
     def to_excel(self, path: str | os.PathLike, extra: dict[str, pd.DataFrame] | None = None) -> Path:
-        """``res_gen``, ``res_bus``, ``res_line``, ``res_summary`` and ``res_units`` sheets (atomic write)."""
+        """``res_gen``, ``res_bus``, ``res_line``, ``res_summary`` and ``res_units`` sheets (atomic write).
 
-        def write(tmp):
-            with pd.ExcelWriter(tmp, engine="openpyxl") as xw:
-                self.gen.to_excel(xw, sheet_name="res_gen")
-                self.bus.to_excel(xw, sheet_name="res_bus")
-                self.line.to_excel(xw, sheet_name="res_line")
-                flat = {k: (json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in self.summary.items()}
-                pd.Series(flat, name="value").rename_axis("quantity").to_frame().to_excel(xw, sheet_name="res_summary")
-                pd.Series(UNITS, name="unit").rename_axis("column").to_frame().to_excel(xw, sheet_name="res_units")
-                for name, df in (extra or {}).items():
-                    df.to_excel(xw, sheet_name=name)
-
-        return atomic_write(path, write, suffix=".xlsx")
+        Every string is stored as text, never a formula (workbook ids and notes are echoed in
+        ``extra``'s input_* sheets); the file is made in memory and written in one go."""
+        # pandas only fills the openpyxl book here: it is never closed (that would save it through
+        # openpyxl's own writer); the book is serialised by write_xlsx instead
+        xw = pd.ExcelWriter(io.BytesIO(), engine="openpyxl")
+        self.gen.to_excel(xw, sheet_name="res_gen")
+        self.bus.to_excel(xw, sheet_name="res_bus")
+        self.line.to_excel(xw, sheet_name="res_line")
+        flat = {k: (json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in self.summary.items()}
+        pd.Series(flat, name="value").rename_axis("quantity").to_frame().to_excel(xw, sheet_name="res_summary")
+        pd.Series(UNITS, name="unit").rename_axis("column").to_frame().to_excel(xw, sheet_name="res_units")
+        for name, df in (extra or {}).items():
+            df.to_excel(xw, sheet_name=name)
+        return write_xlsx(path, strings_as_text(xw.book), suffix=".xlsx")
 
     def to_dir(self, folder: str | os.PathLike) -> Path:
         """CSV per table plus summary.json in ``folder``."""

@@ -1,13 +1,16 @@
 """The report's renderers: one Markdown file and one self-contained HTML file from the same tables.
 
 :data:`SECTIONS` orders the report: each section lists its tables (by key) and its figures (by
-file-name prefix).  Every string from a workbook is escaped for the format it lands in.
+file-name prefix).  Every string from a workbook is escaped for the format it lands in: HTML by
+:func:`html.escape`, Markdown by :func:`md_text` (the text renders as itself: no tags, links,
+emphasis or table breaks).
 """
 from __future__ import annotations
 
 import base64
 import html
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -34,10 +37,55 @@ def _figs_of(prefixes, names):
     return [n for p in prefixes for n in names if n.split("_", 1)[0] == p]
 
 
+#: Markdown's entity-escaped characters (HTML's three, and the line breaks: workbook text never
+#: starts a line, so it never makes a heading, list, quote, table row or link definition).
+_MD_ENTITIES = {"&": "&amp;", "<": "&lt;", ">": "&gt;", "\n": "&#10;", "\r": "&#13;",
+                "\u2028": "&#8232;", "\u2029": "&#8233;", "~": "&#126;"}  # ~: GFM strike-through
+#: Backslash-escaped wherever they stand (escapes, code spans, emphasis, headings, table cells).
+_MD_ALWAYS = frozenset("\\`*#|")
+#: A list marker at the start of the text ("- x", "+ x", "1. x"): its character gets a backslash.
+_MD_LEADING = re.compile(r"^( {0,3})([-+]|\d{1,9}(?=[.)](?:\s|$)))")
+
+
+def md_text(text: str) -> str:
+    """``text`` as Markdown that renders as the literal text (CommonMark / GitHub Markdown): ``& < >``
+    and line breaks as HTML entities; backslash before ``\\ ` * # |``, before ``_`` unless inside a
+    word (``load_scale`` stays), before ``[ ] ( ) !`` where they would make a link, image or
+    footnote (``](``, ``][``, ``]:``, ``![``, ``[^``: plain brackets such as ``[MW]`` stay), and
+    before a leading list marker.  Plain prose and identifiers come out unchanged."""
+    out = []
+    n = len(text)
+    for i, ch in enumerate(text):
+        prev = text[i - 1] if i else ""
+        nxt = text[i + 1] if i + 1 < n else ""
+        if ch in _MD_ENTITIES:
+            out.append(_MD_ENTITIES[ch])
+        elif ch in _MD_ALWAYS:
+            out.append("\\" + ch)
+        elif ch == "_":
+            out.append(ch if prev.isalnum() and nxt.isalnum() else "\\_")
+        elif ((ch == "]" and nxt in ("(", "[", ":")) or (ch in "([" and prev == "]")
+              or (ch == "!" and nxt == "[") or (ch == "[" and nxt == "^")):
+            out.append("\\" + ch)
+        else:
+            out.append(ch)
+    escaped = "".join(out)
+    m = _MD_LEADING.match(escaped)
+    if m:  # "\\- x", "\\+ x", "1\\. x"
+        at = m.end(1) if not m.group(2)[0].isdigit() else m.end(2)
+        escaped = escaped[:at] + "\\" + escaped[at:]
+    return escaped
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
+
+
 def intro_text(case: Case, workbook: Path) -> str:
-    """The paragraph under the report's title: the case in one sentence and what the cases are."""
+    """The paragraph under the report's title: the case in one sentence and what the cases are
+    (plain text: each renderer escapes it)."""
     i = case.summary()
-    return (f"Workbook `{workbook.name}`: {i['buses']} buses, {i['lines']} lines, {i['generators']} generators, "
+    return (f"Workbook {workbook.name}: {i['buses']} buses, {i['lines']} lines, {i['generators']} generators, "
             f"{i['P_d_total_MW']:.3f} MW of load (x {i['load_scale']:.6g}); horizon {i['horizon_s']:g} s on a "
             f"{case.settings['dt_D']:g} s grid with set-points every {case.settings['dt_S']:g} s. Cases as in the "
             "paper's Sec. IV: 0 = dynamics-aware OPF, 1 = standard OPF + primary control + AGC, "
@@ -45,19 +93,28 @@ def intro_text(case: Case, workbook: Path) -> str:
 
 
 def render_markdown(title: str, intro: str, tables: dict[str, Table], figure_names: list[str]) -> str:
-    def row(cells):
-        return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+    """report.md: every text (title, intro, headings, table headers and cells, notes, captions) goes
+    through :func:`md_text`; numbers and missing-value marks are written as formatted."""
+    md = md_text
 
-    out = [f"# {title}", "", intro, ""]
+    def cell(col: Col, v: Any) -> str:
+        text = col.text(v)
+        return text if v is None or _is_number(v) else md(text)
+
+    def row(cells):
+        return "| " + " | ".join(cells) + " |"
+
+    out = [f"# {md(title)}", "", md(intro), ""]
     for head, tkeys, fkeys in SECTIONS:
-        out += [f"## {head}", ""]
+        out += [f"## {md(head)}", ""]
         for k in tkeys:
             t = tables[k]
-            out += [f"### {t.title}", "", row(t.labels), row(["---"] * len(t.columns))]
-            out += [row(r) for r in t.text_rows()] or [row(["(none)"] + [""] * (len(t.columns) - 1))]
-            out += [""] + ([t.note, ""] if t.note else [])
+            out += [f"### {md(t.title)}", "", row(md(c) for c in t.labels), row(["---"] * len(t.columns))]
+            out += ([row(cell(c, v) for c, v in zip(t.columns, r)) for r in t.rows]
+                    or [row(["(none)"] + [""] * (len(t.columns) - 1))])
+            out += [""] + ([md(t.note), ""] if t.note else [])
         for n in _figs_of(fkeys, figure_names):
-            out += [f"![{caption(n)}]({FIGURES_DIR}/{n})", "", f"*{caption(n)}*", ""]
+            out += [f"![{md(caption(n))}]({FIGURES_DIR}/{n})", "", f"*{md(caption(n))}*", ""]
     return "\n".join(out)
 
 
@@ -83,7 +140,7 @@ def render_html(title: str, intro: str, tables: dict[str, Table], figures: dict[
 
     def cell(col: Col, v: Any) -> str:
         text = esc(col.text(v))
-        if isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) and col.fmt:
+        if _is_number(v) and col.fmt:
             raw = "" if (isinstance(v, float) and math.isnan(v)) else repr(float(v))
             return f'<td class="num" data-value="{raw}">{text}</td>'
         if col.label == "ours is":
@@ -96,7 +153,7 @@ def render_html(title: str, intro: str, tables: dict[str, Table], figures: dict[
              "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src data:; "
              "style-src 'unsafe-inline'\">",
              f"<title>{esc(title)}</title><style>{CSS}</style></head><body>",
-             f"<h1>{esc(title)}</h1>", f"<p>{esc(intro).replace('`', '')}</p>"]
+             f"<h1>{esc(title)}</h1>", f"<p>{esc(intro)}</p>"]
     for head, tkeys, fkeys in SECTIONS:
         parts.append(f"<h2>{esc(head)}</h2>")
         for k in tkeys:

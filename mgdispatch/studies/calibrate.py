@@ -19,8 +19,8 @@ from pathlib import Path
 
 from scipy.optimize import brentq
 
-from .._fs import atomic_write
 from ..data.case import Case
+from ..data.xlsx_write import as_text, write_xlsx
 from ..errors import MgdispatchError
 from ..opf.solve import solve_opf
 from .paper import PUBLISHED_COST_USD, SOURCE
@@ -112,7 +112,9 @@ def calibrate(case: Case) -> list[Calibrated]:
 def write_settings(src: str | os.PathLike, values: dict[str, float | str], sources: dict[str, str],
                    out: str | os.PathLike) -> Path:
     """Copy ``src`` to ``out`` changing only the named settings' value cells and their provenance rows
-    (appended when missing).  ``out`` may equal ``src`` (replaced atomically)."""
+    (appended when missing).  ``out`` may equal ``src`` (replaced atomically).  The cells written
+    here hold text as text (:func:`~mgdispatch.data.xlsx_write.as_text`); every other cell,
+    formulas included, stays as the user made it."""
     import openpyxl
 
     src, out = Path(src), Path(out)
@@ -121,14 +123,19 @@ def write_settings(src: str | os.PathLike, values: dict[str, float | str], sourc
     head = [c.value for c in ws[1]]
     jn, jv = head.index("name") + 1, head.index("value") + 1
     rows = {ws.cell(r, jn).value: r for r in range(2, ws.max_row + 1)}
+    written = []  # the cells this function writes (and only these are made text)
     for name, value in values.items():
         if name not in rows:
             ws.append([name, value])
+            written += [ws.cell(ws.max_row, 1), ws.cell(ws.max_row, 2)]
         else:
-            ws.cell(rows[name], jv).value = value if isinstance(value, str) else float(value)
+            cell = ws.cell(rows[name], jv)
+            cell.value = value if isinstance(value, str) else float(value)
+            written.append(cell)
     if "provenance" not in wb.sheetnames:
         p = wb.create_sheet("provenance")
         p.append(["sheet", "key", "column", "source"])
+        written += list(p[1])
     p = wb["provenance"]
     ph = [c.value for c in p[1]]
     js, jk, jc, jsrc = (ph.index(h) + 1 for h in ("sheet", "key", "column", "source"))
@@ -138,8 +145,12 @@ def write_settings(src: str | os.PathLike, values: dict[str, float | str], sourc
         if hit:
             for r in hit:
                 p.cell(r, jsrc).value = source
+                written.append(p.cell(r, jsrc))
         else:
             rec = [None] * len(ph)
             rec[js - 1], rec[jk - 1], rec[jc - 1], rec[jsrc - 1] = "system", name, "value", source
             p.append(rec)
-    return atomic_write(out, wb.save, suffix=".xlsx")
+            written += [p.cell(p.max_row, j) for j in (js, jk, jc, jsrc)]
+    for cell in written:
+        as_text(cell)
+    return write_xlsx(out, wb, suffix=".xlsx")
