@@ -11,8 +11,10 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import shutil
 import tempfile
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -20,6 +22,13 @@ log = logging.getLogger(__name__)
 
 #: Name tags of a folder being assembled and of the previous one renamed aside (hidden, beside the target).
 TMP_TAG, OLD_TAG = ".tmp-", ".old-"
+
+#: A temporary without a process id in its name (written before names carried one) is removed
+#: by :func:`remove_stale` once untouched (mtime and ctime) for this long; a younger one is left
+#: (its writer may still be running) and named in a warning.
+STALE_AGE_S = 24 * 3600.0
+
+_RANDOM = "[a-z0-9_]{8}"  # tempfile's random part (mkstemp, mkdtemp)
 
 
 def umask() -> int:
@@ -46,9 +55,10 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], Any], suffix: s
     it into place: an interrupted write never leaves a half-written ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=suffix, dir=path.parent)
-    os.close(fd)
+    remove_stale(path)
+    fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=suffix, dir=path.parent)
     try:
+        os.close(fd)
         write(tmp)
         os.chmod(tmp, file_mode())
         os.replace(tmp, path)
@@ -73,37 +83,172 @@ def make_staging(target: Path) -> Path:
     Raises OSError when the parent cannot be written (see :func:`why_unwritable`)."""
     parent = target.parent
     parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}{TMP_TAG}", dir=parent))
+    remove_stale(target)
+    tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(target), dir=parent))
     os.chmod(tmp, 0o777 & ~umask())  # mkdtemp makes it 0700; the result is an ordinary folder
     return tmp
 
 
-def why_unwritable(folder: Path, exc: OSError) -> str:
-    """The reason in words: which part of the path is a file, or lacks write permission."""
-    p = folder
+def unwritable_reason(folder: Path) -> str | None:
+    """Why ``folder`` cannot be created or written, in words (which part of the path is a file, or
+    lacks write permission), or None when it looks writable.  Checks only, creates nothing."""
+    p = Path(folder)
     while not p.exists() and p != p.parent:
         p = p.parent
     if p.exists() and not p.is_dir():
         return f"{p} is a file, not a folder"
     if p.is_dir() and not os.access(p, os.W_OK | os.X_OK):
         return f"no permission to create files in {p}"
-    return f"{exc.strerror or exc} ({getattr(exc, 'filename', None) or folder})"
+    return None
+
+
+def why_unwritable(folder: Path, exc: OSError) -> str:
+    """The reason in words: which part of the path is a file, or lacks write permission."""
+    return unwritable_reason(folder) or f"{exc.strerror or exc} ({getattr(exc, 'filename', None) or folder})"
 
 
 def swap_in(tmp: Path, target: Path) -> None:
     """Rename the old folder aside, the new one in, then delete the old one.  If the second
-    rename fails the old folder is renamed back."""
+    rename fails (or is interrupted) the old folder is renamed back."""
     old = None
-    if target.exists():
-        old = target.parent / tmp.name.replace(TMP_TAG, OLD_TAG, 1)
-        os.rename(target, old)
     try:
+        if target.exists():
+            old = target.parent / _old_name(tmp, target)
+            os.rename(target, old)
         os.rename(tmp, target)
     except BaseException:
-        if old is not None:
+        if old is not None and old.exists() and not target.exists():
             os.rename(old, target)
         raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
         if old.exists():
             log.warning("could not delete the previous folder, renamed aside to %s", old)
+
+
+# ----------------------------------------------------------------------------- leftovers of killed runs
+
+
+def _tmp_prefix(target: Path) -> str:
+    """``.<name>.tmp-<pid>-``: the start of this process's temporaries for ``target``."""
+    return f".{target.name}{TMP_TAG}{os.getpid()}-"
+
+
+def _old_name(tmp: Path, target: Path) -> str:
+    """The name the previous folder is renamed aside to: the staging folder's, ``.old-`` for ``.tmp-``."""
+    head = f".{target.name}{TMP_TAG}"
+    if tmp.name.startswith(head):
+        return f".{target.name}{OLD_TAG}{tmp.name[len(head):]}"
+    return tmp.name.replace(TMP_TAG, OLD_TAG, 1)
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this machine (signal 0 probes it; PermissionError: it runs,
+    as another user).  Where that cannot be asked (not POSIX), every process counts as running."""
+    if pid == os.getpid() or os.name != "posix":
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except (OverflowError, ValueError):  # no such pid can exist
+        return False
+    except OSError:
+        return True
+    return True
+
+
+def _leftovers(target: Path) -> list[tuple[Path, str, int | None]]:
+    """(path, tag, owner pid or None for a name from before pids) of every temporary of ``target``."""
+    name, tags = re.escape(target.name), f"(?P<tag>{re.escape(TMP_TAG)}|{re.escape(OLD_TAG)})"
+    with_pid = re.compile(rf"\.{name}{tags}(?P<pid>[0-9]+)-{_RANDOM}.*", re.S)
+    without = re.compile(rf"\.{name}{tags}{_RANDOM}")
+    try:
+        names = os.listdir(target.parent)
+    except OSError:  # no parent (yet), not a folder, not readable: nothing to clean
+        return []
+    out = []
+    for entry in sorted(names):
+        m = with_pid.fullmatch(entry) or without.fullmatch(entry)
+        if m:
+            pid = int(m["pid"]) if "pid" in m.re.groupindex and int(m["pid"]) > 0 else None
+            out.append((target.parent / entry, m["tag"], pid))
+    return out
+
+
+def _touched(path: Path) -> float:
+    """When ``path`` was last written or renamed (ctime changes on a rename, mtime may not)."""
+    st = path.lstat()
+    return max(st.st_mtime, st.st_ctime)
+
+
+def _delete(path: Path) -> bool:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError:
+            return False
+    return not os.path.lexists(path)
+
+
+def remove_stale(target: str | os.PathLike) -> list[Path]:
+    """Clean up what killed runs left beside ``target``; return the entries removed or restored.
+
+    A staging folder or temporary file (``.tmp-``) whose owner process no longer runs is deleted.
+    A previous folder renamed aside (``.old-``) by a swap killed between its two renames is renamed
+    back to ``target`` when ``target`` is missing (the newest such folder, if several), and deleted
+    otherwise.  Temporaries of running processes (another report into the same folder, this
+    process's own) are left alone; those of other processes are named in a warning.  A name
+    without a pid (from before pids were in the names) counts as stale once untouched for
+    :data:`STALE_AGE_S`; a younger one is left and named in a warning.  Each entry removed or
+    restored is logged as a warning."""
+    target = Path(target)
+    if target.name in ("", ".", ".."):
+        return []
+    stale = []
+    for path, tag, pid in _leftovers(target):
+        try:
+            touched = _touched(path)
+        except OSError:  # gone meanwhile (its owner finished, or another run cleaned it)
+            continue
+        if pid is not None and pid_alive(pid):
+            if pid != os.getpid():
+                log.warning("%s belongs to process %d, which is still running: left alone "
+                            "(if that is another mgdispatch writing %s, the last to finish wins)", path, pid, target)
+            continue
+        if pid is None:
+            age = time.time() - touched
+            if age < STALE_AGE_S:
+                log.warning("%s was left by an earlier mgdispatch (no process id in its name); it is removed "
+                            "once untouched for %g hours, or delete it yourself", path, STALE_AGE_S / 3600)
+                continue
+            why = f"left by an earlier mgdispatch, untouched for {age / 3600:.0f} hours"
+        else:
+            why = f"left by process {pid}, which is no longer running"
+        stale.append((tag != OLD_TAG, -touched, path, tag, why))
+    done = []
+    for _, _, path, tag, why in sorted(stale):  # .old- first, newest first: the latest previous folder is restored
+        if tag == OLD_TAG and not os.path.lexists(target) and path.is_dir() and not path.is_symlink():
+            try:
+                os.rename(path, target)
+            except OSError as exc:
+                log.warning("could not restore %s from %s (%s): %s", target, path, why, exc)
+                continue
+            log.warning("restored %s from %s, the previous folder renamed aside by an interrupted run (%s)",
+                        target, path, why)
+            done.append(path)
+            continue
+        kind = "previous folder" if tag == OLD_TAG else "staging folder" if path.is_dir() else "temporary file"
+        if _delete(path):
+            log.warning("removed %s, the %s of an interrupted run (%s)", path, kind, why)
+        else:
+            log.warning("could not remove %s (%s)", path, why)
+            continue
+        done.append(path)
+    return done

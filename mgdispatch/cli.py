@@ -1,18 +1,21 @@
 """The ``mgdispatch`` command: thin subcommands over the library.
 
 Exit codes: 0 ok, 1 bad input (workbook, arguments, files), 2 solver failure,
-3 missing backend.
+3 missing backend; 130 interrupted (Ctrl-C, SIGINT), 143 terminated (SIGTERM).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import logging
+import os
+import signal
 import sys
 from pathlib import Path
 
-from . import __version__
+from . import __version__, interrupts
 from .errors import EXIT_BAD_INPUT, EXIT_OK, MgdispatchError
+from .limits import ENV, Limits
 from .studies.paper import PUBLISHED_COST_USD
 
 BUNDLED = Path(__file__).resolve().parent.parent / "data_xlsx" / "shipboard18.xlsx"
@@ -222,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"mgdispatch {__version__}")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
     p.add_argument("-q", "--quiet", action="store_true", help="only errors")
+    p.add_argument("--limit", action="append", default=[], metavar="NAME=VALUE",
+                   help="raise (or lower) a size limit for this run, e.g. lp_memory_gib=64 (repeatable; names: "
+                        f"{', '.join(Limits.names())}; docs/untrusted_workbooks.md)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     common = argparse.ArgumentParser(add_help=False)  # -v/-q also after the subcommand (SUPPRESS: keep the top level's)
@@ -322,17 +328,37 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_BAD_INPUT
+    env_before = os.environ.get(ENV)
+    if args.limit:  # through the environment, so the processes the run starts (bench workers) see it too
+        try:
+            Limits.current().raised(",".join(args.limit))
+        except (ValueError, MgdispatchError) as exc:
+            print(f"error: --limit: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        os.environ[ENV] = ",".join(filter(None, [env_before, *args.limit]))
+    previous = interrupts.install()  # only the command installs signal handlers, never the library
     try:
-        return args.func(args)
-    except MgdispatchError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except OSError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        try:
+            return args.func(args)
+        except MgdispatchError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return exc.exit_code
+        except OSError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    except interrupts.Terminated:  # also while an error above was being printed
+        print("terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        interrupts.restore(previous)
+        if args.limit:
+            if env_before is None:
+                os.environ.pop(ENV, None)
+            else:
+                os.environ[ENV] = env_before
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -62,6 +62,19 @@ class WorkbookError(MgdispatchError):
         return [i for i in self.issues if i.severity == "error"]
 
 
+class OutputError(MgdispatchError):
+    """An output file or folder cannot be written where asked (a file in the way, no permission...)."""
+
+    exit_code = EXIT_BAD_INPUT
+
+
+class SolverOptionError(MgdispatchError, ValueError):
+    """A native solver option that is not allowed (unknown, names a file) or has an invalid value
+    (mgdispatch.data.solver_options).  Bad input; also a ``ValueError``."""
+
+    exit_code = EXIT_BAD_INPUT
+
+
 class SolveError(MgdispatchError):
     """The solver ran but did not return an optimal solution (infeasible, unbounded, time limit...)."""
 

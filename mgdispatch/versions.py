@@ -4,7 +4,7 @@ from __future__ import annotations
 from importlib import metadata
 
 #: The distributions whose versions a report or benchmark records.
-DEPENDENCIES = ("pyomo", "highspy", "clarabel", "numpy", "scipy", "pandas", "matplotlib", "openpyxl")
+DEPENDENCIES = ("pyomo", "highspy", "clarabel", "numpy", "scipy", "pandas", "matplotlib", "openpyxl", "defusedxml")
 
 
 def version(dist: str) -> str | None:

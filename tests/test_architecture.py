@@ -14,7 +14,7 @@ PACKAGE = ROOT / "mgdispatch"
 
 #: Layer of each part of the package; a module imports only from its own layer or below.
 #: opf and sim share a layer but may not import each other (the simulator knows nothing of Pyomo).
-LAYERS = {"mgdispatch": 0, "errors": 0, "versions": 0, "_fs": 0, "stages": 0,
+LAYERS = {"mgdispatch": 0, "errors": 0, "versions": 0, "_fs": 0, "stages": 0, "limits": 0, "interrupts": 0,
           "data": 1, "opf": 2, "sim": 2, "studies": 3, "report": 4, "cli": 5, "__main__": 5, "tools": 5}
 
 

@@ -20,8 +20,8 @@ import pytest
 
 from conftest import TINY
 from mgdispatch import cli
-from mgdispatch.opf.backends import (BACKENDS, SolveStatus, availability, find, parse_native_options, solve,
-                                     translate)
+from mgdispatch.data.solver_options import parse_solver_options as parse_native_options
+from mgdispatch.opf.backends import BACKENDS, SolveStatus, availability, find, solve, translate
 from mgdispatch.opf.export import export
 from mgdispatch.opf.solve import build_instance, solve_opf
 from mgdispatch.errors import EXIT_MISSING_BACKEND, EXIT_SOLVER_FAILURE, BackendUnavailable, SolveError
@@ -155,6 +155,13 @@ EXPECTED_TRANSLATION = {
 }
 
 
+#: A native option of each backend that the translation does not produce (on its allow-list,
+#: mgdispatch.data.solver_options.ALLOWED), to show that native options are added.
+NATIVE_EXTRA = {"highs": {"random_seed": 7}, "glpk": {"nopresol": ""}, "cbc": {"randomSeed": 7},
+                "cplex": {"randomseed": 7}, "gurobi": {"Seed": 7}, "xpress": {"randomseed": 7},
+                "mosek": {"iparam.intpnt_max_iterations": 7}, "clarabel": {"max_iter": 7}}
+
+
 def test_every_backend_has_an_expected_translation():
     assert set(BACKENDS) == set(EXPECTED_TRANSLATION)
 
@@ -166,8 +173,8 @@ def test_option_translation(name):
     assert translate(b) == {}  # "auto": the solver's own default
     for method, native in exp["methods"].items():
         assert translate(b, method) == native, method
-    opts = translate(b, "auto", time_limit=12.5, tolerance=1e-8, threads=3, native={"extra": 7})
-    want = {"extra": 7}
+    opts = translate(b, "auto", time_limit=12.5, tolerance=1e-8, threads=3, native=NATIVE_EXTRA[name])
+    want = dict(NATIVE_EXTRA[name])
     if exp["time"]:
         want[exp["time"]] = 13 if name == "glpk" else 12.5  # glpsol takes whole seconds (rounded up)
     for t in exp["tol"]:
@@ -176,7 +183,7 @@ def test_option_translation(name):
         want[exp["threads"]] = 3
     assert opts == want
     # native options override the translated ones (they are the user's last word)
-    assert translate(b, "auto", time_limit=1.0, native={exp["time"]: 2.0})[exp["time"]] == 2.0
+    assert translate(b, "auto", time_limit=1.0, native={exp["time"]: 2})[exp["time"]] == 2
     with pytest.raises(BackendUnavailable, match="no method"):
         translate(b, "no-such-method")
 

@@ -12,11 +12,11 @@ import math
 from typing import Any
 
 import pandas as pd
-from openpyxl.utils import get_column_letter
+from openpyxl.utils import get_column_letter, range_boundaries
 
 from ..errors import Issue
 from .case import Case, Locator, empty_table
-from .schema import SCHEMA_SHEET, SHEETS, Column, Sheet
+from .schema import BLANK, MAGNITUDE_MAX, MAGNITUDE_MIN, SCHEMA_SHEET, SHEETS, Column, Sheet
 from .xlsx import RawSheet, RawWorkbook
 
 EXCEL_ERRORS = ("#DIV/0!", "#N/A", "#NAME?", "#NULL!", "#NUM!", "#REF!", "#VALUE!", "#SPILL!", "#CALC!")
@@ -72,6 +72,10 @@ def convert(value: Any, col: Column) -> tuple[Any, str | None, str | None]:
     value = float(value)
     if not math.isfinite(value):
         return None, f"{value} is not a finite number ({_describe(col)})", None
+    if value != 0 and not MAGNITUDE_MIN <= abs(value) <= MAGNITUDE_MAX:
+        blank = " (leave the cell blank for no limit)" if col.default is BLANK and abs(value) > 1 else ""
+        return None, (f"{value:g} is outside the magnitudes mgdispatch accepts for {_describe(col)}: 0 or "
+                      f"{MAGNITUDE_MIN:g} to {MAGNITUDE_MAX:g} in absolute value{blank}"), None
     if col.dtype == "int":
         if not value.is_integer():
             return None, f"{value:g} must be a whole number ({_describe(col)})", None
@@ -90,8 +94,36 @@ def _blank_issue(sheet: RawSheet, row: int, j: int, col: Column) -> str:
     return f"empty value: {_describe(col)} is required"
 
 
+def sheet_notes(raw: RawSheet) -> list[Issue]:
+    """Warnings on what reading a sheet skipped: merged ranges that hide table cells (read as blank,
+    so a default or an "empty value" error), and values outside the table's columns (ignored)."""
+    out = []
+    columns = set(raw.header.values())
+    data_rows = {r for r, _ in raw.rows} | {1}
+    for ref in raw.merged:
+        try:
+            c0, r0, c1, r1 = range_boundaries(ref)
+        except ValueError:
+            continue
+        cols = [c for c in columns if c0 <= c <= c1]
+        rows = [r for r in data_rows if r0 <= r <= r1]
+        hidden = len(cols) * len(rows) - (1 if c0 in cols and r0 in rows else 0)
+        if hidden > 0:
+            top = f"{get_column_letter(c0)}{r0}"
+            out.append(Issue(raw.name, ref, f"cells {ref} are merged: only {top} holds a value, so {hidden} table "
+                                            "cell(s) under it read as blank (the column's default, or an empty-value "
+                                            "error); unmerge the cells and type the value in each", "warning"))
+    if raw.stray_count:
+        r, j = raw.stray[0]
+        out.append(Issue(raw.name, f"{get_column_letter(j)}{r}",
+                         f"{raw.stray_count} value(s) outside the table (in a column without a header in row 1) "
+                         "are ignored", "warning"))
+    return out
+
+
 def _parse_table(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue]) -> pd.DataFrame:
     name = spec.name
+    issues += sheet_notes(raw)
     loc.letters[name] = {c: get_column_letter(j) for c, j in raw.header.items()}
     loc.rows[name] = {}
     for hdr, j in raw.duplicate_headers:
@@ -161,6 +193,7 @@ def _parse_table(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue]) 
 
 def _parse_settings(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue]) -> dict[str, Any]:
     name = spec.name
+    issues += sheet_notes(raw)
     for need in ("name", "value"):
         if need not in raw.header:
             issues.append(Issue(name, "1:1", f"missing column {need!r}: a settings sheet has columns "
@@ -216,7 +249,7 @@ def _parse_settings(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue
 
 def parse(raw: RawWorkbook) -> tuple[Case, list[Issue]]:
     """Typed parsing of every sheet; returns the Case (possibly partial) and all issues found."""
-    issues: list[Issue] = []
+    issues: list[Issue] = list(raw.notes)
     loc = Locator()
     tables: dict[str, pd.DataFrame] = {}
     settings: dict[str, Any] = {}

@@ -23,6 +23,10 @@ from dataclasses import dataclass
 from typing import Any
 
 REQUIRED = object()  # sentinel: the value must be given
+#: Every number in a workbook is 0 or of a magnitude in [MAGNITUDE_MIN, MAGNITUDE_MAX]: the LP is
+#: solved in double precision to tolerances of about 1e-8, so values outside this window cannot be
+#: told apart from 0 or infinity by any solver, and squares of them (the cost) overflow.
+MAGNITUDE_MIN, MAGNITUDE_MAX = 1e-9, 1e9
 BLANK = None  # a default of None means: "blank is allowed and means no value / no limit"
 
 
@@ -127,7 +131,7 @@ SYSTEM = Sheet(
         Column("solver_method", "str", "-", "LP method: auto, ipm (interior point), simplex, pdlp.", default="auto",
                choices=("auto", "ipm", "simplex", "pdlp")),
         Column("time_limit", "float", "s", "Solver time limit; blank = none.", default=BLANK, gt=0),
-        Column("solver_options", "str", "-", 'Extra solver-native options, "key=value; key=value".', default=""),
+        Column("solver_options", "str", "-", 'Extra solver-native options, "key=value; key=value"; only those of the allow-list (docs/untrusted_workbooks.md), never one naming a file.', default=""),
         Column("agc_K_I", "float", "1/s", "AGC integral gain K_I: dz/dt = -K_I * ACE (Case 1).", default=1.0, ge=0),
         Column("agc_K_P", "float", "-", "AGC proportional gain on ACE (0 = pure integral).", default=0.0, ge=0),
         Column("agc_beta", "float", "pu", "AGC frequency bias beta in ACE = beta * dw_COI; blank = sum over G of (D + inv_R).", default=BLANK, gt=0),
@@ -314,10 +318,14 @@ def render_markdown() -> str:
         "Every problem is reported (not just the first), one per line as `sheet!CELL: message`;",
         "the exit code is 1 when there is any error, 0 otherwise (warnings alone exit 0).",
         "",
-        "- the file is a readable `.xlsx` workbook (not `.xls`, not encrypted, not truncated);",
+        "- the file is a readable `.xlsx` workbook (not `.xls`, not encrypted, not truncated) within the",
+        "  size limits, with no DTD; every stored row is read whatever the sheet's dimension tag says;",
+        "  merged cells that hide table values and values outside the table are warnings",
+        "  (docs/untrusted_workbooks.md);",
         "- required sheets and columns exist; unknown ones are warnings with a did-you-mean;",
         "- each value has the column's type, is finite, is not blank unless the column has a default,",
-        "  and is within the column's bounds; a formula cell without a cached value is reported",
+        f"  is 0 or of a magnitude between {MAGNITUDE_MIN:g} and {MAGNITUDE_MAX:g} (what double-precision solvers",
+        "  can resolve), and is within the column's bounds; a formula cell without a cached value is reported",
         "  (openpyxl reads the value a spreadsheet program stored; save the file in Excel or LibreOffice);",
         "- keys are unique; foreign keys name an existing row;",
         "- `P_g_min <= P_g_max`, `Q_g_min <= Q_g_max`, `V_min <= V_max`, a line joins two different buses;",
@@ -325,7 +333,11 @@ def render_markdown() -> str:
         "- there is at least one generator;",
         "- `dt_S` is a multiple of `dt_D`, `T` a multiple of `dt_S`; events lie in `[0, T)` on the fast grid;",
         "- AGC participation factors sum to 1;",
-        "- provenance rows name existing sheets, keys and columns.",
+        "- provenance rows name existing sheets, keys and columns;",
+        "- the solver is known and `solver_options` holds only options of its allow-list (no file or path);",
+        "- the LP and the simulations this case makes, estimated before anything is built, are within the",
+        "  memory limits (`lp_memory_gib`, `sim_memory_gib`; raised with `--limit`), and the results fit",
+        "  a spreadsheet's 1,048,576 rows.",
         "",
     ]
     return "\n".join(out)

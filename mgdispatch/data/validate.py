@@ -14,36 +14,43 @@ from collections import defaultdict
 from typing import Callable
 
 from ..errors import Issue, WorkbookError
+from ..limits import Limits
 from ..stages import Stages
 from .case import Case
 from .parse import did_you_mean, parse
 from .schema import SHEETS
+from .size import check_size
+from .solver_options import check_solver_settings
 from .xlsx import read_raw
 
 
-def read_case(source: str | os.PathLike | bytes, name: str | None = None, stages: Stages | None = None) -> Case:
+def read_case(source: str | os.PathLike | bytes, name: str | None = None, stages: Stages | None = None,
+              limits: Limits | None = None) -> Case:
     """Read a workbook (a path, or its bytes labelled ``name``) into a valid :class:`Case`.
 
-    Every sheet is parsed and every check of :data:`CHECKS` runs; a :class:`WorkbookError` listing
-    all issues is raised if any is an error, and the warnings are kept on ``case.warnings``.
-    ``stages`` times and announces the two stages, ``read`` (the file) and ``validate``."""
+    Every sheet is parsed and every check of :data:`CHECKS` runs, then the size check against
+    ``limits`` (default :meth:`Limits.current`: the file, its parts, the LP and the simulations);
+    a :class:`WorkbookError` listing all issues is raised if any is an error, and the warnings are
+    kept on ``case.warnings``.  ``stages`` times and announces the two stages, ``read`` (the file)
+    and ``validate``."""
     stages = stages if stages is not None else Stages()
+    limits = limits or Limits.current()
     label = name or (str(source) if not isinstance(source, (bytes, bytearray)) else "<workbook>")
     with stages("read", label):
-        raw = read_raw(source, name=name)
+        raw = read_raw(source, name=name, limits=limits)
     with stages("validate", f"{os.path.basename(label)}: every sheet and cross-sheet check") as st:
         case, issues = parse(raw)
-        case.issues = issues + check_case(case)
+        case.issues = issues + check_case(case) + check_size(case, limits)
         if any(i.severity == "error" for i in case.issues):
             raise WorkbookError(case.issues, path=raw.path)
         st.detail = f"{len(case.warnings)} warning(s)"
     return case
 
 
-def validate_workbook(source) -> list[Issue]:
+def validate_workbook(source, limits: Limits | None = None) -> list[Issue]:
     """All problems of a workbook (errors and warnings), returned instead of raised."""
     try:
-        return list(read_case(source).warnings)
+        return list(read_case(source, limits=limits).warnings)
     except WorkbookError as exc:
         return exc.issues
 
@@ -247,6 +254,7 @@ CHECKS: tuple[Callable[[Case], list[Issue]], ...] = (
     check_events,
     check_agc,
     check_provenance,
+    check_solver_settings,
 )
 
 

@@ -11,15 +11,28 @@ from __future__ import annotations
 
 import io
 import os
+import re
+import stat
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..errors import Issue, WorkbookError
+from ..limits import Limits, how_to_raise
 
 OLE2_MAGIC = b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1"
 ZIP_MAGIC = b"PK\x03\x04"
+MIB = 1024 * 1024
+
+#: Markup no spreadsheet program writes and no workbook needs: a DTD can declare entities that
+#: expand to gigabytes or read local files.  Refused in every part before any XML is parsed (and
+#: openpyxl parses through defusedxml, which refuses them too).  UTF-8 and UTF-16 spellings.
+_DTD_MARKS = tuple(m.encode(enc) for m in ("<!DOCTYPE", "<!ENTITY") for enc in ("utf-8", "utf-16-le", "utf-16-be"))
+#: Parts openpyxl never parses as XML (pictures, binaries): not scanned for a DTD.
+_BINARY_SUFFIXES = (".png", ".jpg", ".jpeg", ".gif", ".bmp", ".tif", ".tiff", ".emf", ".wmf", ".bin", ".svg")
+_MERGE = re.compile(rb'<(?:[A-Za-z_][\w.-]*:)?mergeCell\b[^>]*?\bref="([A-Za-z]{1,3}[0-9]{1,7}(?::[A-Za-z]{1,3}[0-9]{1,7})?)"')
+_CHUNK = 1 << 20
 
 
 @dataclass
@@ -31,33 +44,57 @@ class RawSheet:
     rows: list[tuple[int, dict[str, Any]]]  # (Excel row, {column name: value})
     uncached_formulas: set[tuple[int, int]] = field(default_factory=set)  # (row, column index)
     duplicate_headers: list[tuple[str, int]] = field(default_factory=list)
+    merged: list[str] = field(default_factory=list)  # merged ranges of the sheet ("B4:B6")
+    stray: list[tuple[int, int]] = field(default_factory=list)  # (row, column) of values outside the table
+    stray_count: int = 0
 
 
 @dataclass
 class RawWorkbook:
     path: str
     sheets: dict[str, RawSheet]
+    notes: list[Issue] = field(default_factory=list)  # about the file itself (macros, external links)
 
 
 def _not_a_workbook(path: str, why: str) -> WorkbookError:
     return WorkbookError([Issue(None, None, why)], path=path)
 
 
-def load_bytes(path: str | os.PathLike) -> bytes:
-    """Read the file once (it is never opened for writing)."""
+def _mib(n: float) -> str:
+    return f"{n / MIB:.1f} MiB"
+
+
+def load_bytes(path: str | os.PathLike, limits: Limits | None = None) -> bytes:
+    """Read the file once (it is never opened for writing); only a regular file within the size limit."""
+    limits = limits or Limits.current()
     p = Path(path)
-    if not p.exists():
-        raise _not_a_workbook(str(p), f"file not found: {p}")
-    if p.is_dir():
-        raise _not_a_workbook(str(p), f"{p} is a folder, not a workbook file")
     try:
-        return p.read_bytes()
+        st = p.stat()
+    except FileNotFoundError:
+        raise _not_a_workbook(str(p), f"file not found: {p}") from None
     except OSError as exc:
         raise _not_a_workbook(str(p), f"cannot read {p}: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise _not_a_workbook(str(p), f"{p} is a folder, not a workbook file")
+    if not stat.S_ISREG(st.st_mode):  # a device such as /dev/zero, a FIFO (would block), a socket
+        raise _not_a_workbook(str(p), f"{p} is not a regular file (a device, pipe or socket); give an .xlsx file")
+    cap = int(limits.workbook_mib * MIB)
+    too_big = (f"the file is larger than the limit of {_mib(cap)} for a workbook "
+               f"({how_to_raise('workbook_mib')})")
+    if st.st_size > cap:
+        raise _not_a_workbook(str(p), too_big.replace("larger", f"{_mib(st.st_size)}, larger", 1))
+    try:
+        with open(p, "rb") as f:
+            data = f.read(cap + 1)
+    except OSError as exc:
+        raise _not_a_workbook(str(p), f"cannot read {p}: {exc.strerror or exc}") from None
+    if len(data) > cap:  # it grew while being read
+        raise _not_a_workbook(str(p), too_big)
+    return data
 
 
-def _diagnose(path: str, data: bytes) -> str | None:
-    """A message when ``data`` is clearly not an .xlsx workbook, else None."""
+def _diagnose(data: bytes) -> str | None:
+    """A message when ``data`` is clearly not an .xlsx workbook (by its first bytes), else None."""
     if not data:
         return "the file is empty (0 bytes), not an Excel workbook"
     if data.startswith(OLE2_MAGIC):
@@ -70,28 +107,104 @@ def _diagnose(path: str, data: bytes) -> str | None:
         head = data[:64]
         kind = "a text file (CSV?)" if all(32 <= b < 127 or b in (9, 10, 13) for b in head) else "not a zip archive"
         return f"not an Excel .xlsx workbook: the file is {kind}; save it from Excel as .xlsx"
-    try:
-        with zipfile.ZipFile(io.BytesIO(data)) as zf:
-            names = set(zf.namelist())
-            bad = zf.testzip()
-    except zipfile.BadZipFile:
-        return "the workbook is truncated or corrupt (the zip container is damaged); re-save or re-copy it"
-    except Exception as exc:  # noqa: BLE001 - any zip-level failure means the same to the user
-        return f"the workbook is truncated or corrupt ({type(exc).__name__}); re-save or re-copy it"
-    if bad is not None:
-        return f"the workbook is corrupt (member {bad!r} fails its checksum); re-save or re-copy it"
-    if "xl/workbook.xml" not in names:
-        return "not an Excel workbook: the zip archive has no xl/workbook.xml (a .docx, .ods or other file?)"
     return None
+
+
+def _scan_part(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> list[str]:
+    """Read one part to its end (zipfile checks its CRC and never returns more than the declared
+    size), refuse a DTD in it, and return the merged ranges it declares."""
+    scan = not info.filename.lower().endswith(_BINARY_SUFFIXES)
+    merged: set[bytes] = set()
+    tail = b""
+    with zf.open(info) as f:
+        while True:
+            chunk = f.read(_CHUNK)
+            if not chunk:
+                break
+            if scan:
+                window = tail + chunk
+                if any(m in window for m in _DTD_MARKS):
+                    raise ValueError(f"part {info.filename!r} holds a DTD or entity declaration, which no "
+                                     "spreadsheet program writes (entities can expand to gigabytes or read "
+                                     "local files); the workbook is refused. Re-save it from Excel or LibreOffice")
+                if b"mergeCell" in window:
+                    merged.update(_MERGE.findall(window))
+                tail = window[-256:]
+    return sorted(r.decode("ascii").upper() for r in merged)
+
+
+def _check_container(path: str, data: bytes, limits: Limits) -> tuple[dict[str, list[str]], list[Issue]]:
+    """Check the zip container before openpyxl parses anything: the number of parts and each part's
+    uncompressed size within the limits, every part intact, no DTD anywhere.  Returns the merged
+    ranges per part and notes on macros and external links (never run or followed)."""
+    why = _diagnose(data)
+    if why:
+        raise _not_a_workbook(path, why)
+    try:
+        zf = zipfile.ZipFile(io.BytesIO(data))
+    except Exception as exc:  # noqa: BLE001 - any zip-level failure means the same to the user
+        what = "the zip container is damaged" if isinstance(exc, zipfile.BadZipFile) else type(exc).__name__
+        raise _not_a_workbook(path, f"the workbook is truncated or corrupt ({what}); re-save or re-copy it") from None
+    merged: dict[str, list[str]] = {}
+    notes: list[Issue] = []
+    with zf:
+        infos = zf.infolist()
+        if len(infos) > limits.zip_entries:
+            raise _not_a_workbook(path, f"the .xlsx holds {len(infos)} parts, more than the limit of "
+                                        f"{limits.zip_entries} (Excel writes a few dozen; "
+                                        f"{how_to_raise('zip_entries')})")
+        names = {i.filename for i in infos}
+        if "xl/workbook.xml" not in names:
+            raise _not_a_workbook(path, "not an Excel workbook: the zip archive has no xl/workbook.xml "
+                                        "(a .docx, .ods or other file?)")
+        part_cap, total_cap = limits.part_mib * MIB, limits.unzipped_mib * MIB
+        for i in infos:
+            if i.file_size > part_cap:
+                raise _not_a_workbook(path, f"part {i.filename!r} of the .xlsx unpacks to {_mib(i.file_size)}, more "
+                                            f"than the limit of {_mib(part_cap)} per part "
+                                            f"({how_to_raise('part_mib')})")
+        total = sum(i.file_size for i in infos)
+        if total > total_cap:
+            raise _not_a_workbook(path, f"the .xlsx unpacks to {_mib(total)}, more than the limit of "
+                                        f"{_mib(total_cap)} ({how_to_raise('unzipped_mib')})")
+        for i in infos:
+            if i.is_dir():
+                continue
+            try:
+                found = _scan_part(zf, i)
+            except ValueError as exc:
+                raise _not_a_workbook(path, str(exc)) from None
+            except zipfile.BadZipFile:
+                raise _not_a_workbook(path, f"the workbook is corrupt (member {i.filename!r} fails its checksum); "
+                                            "re-save or re-copy it") from None
+            except Exception as exc:  # noqa: BLE001 - zlib errors, unsupported compression, encrypted members
+                raise _not_a_workbook(path, f"the workbook is corrupt (member {i.filename!r}: "
+                                            f"{type(exc).__name__}); re-save or re-copy it") from None
+            if found:
+                merged[i.filename] = found
+    if any(n.lower().endswith("vbaproject.bin") for n in names):
+        notes.append(Issue(None, None, "the workbook contains macros (VBA); mgdispatch never runs them and "
+                                       "reads only the stored cell values", "warning"))
+    if any(n.startswith("xl/externalLinks/") for n in names):
+        notes.append(Issue(None, None, "the workbook links to other workbooks; mgdispatch never follows the "
+                                       "links and reads the values stored in this file", "warning"))
+    return merged, notes
 
 
 def _open(path: str, data: bytes, data_only: bool):
     import openpyxl
 
     try:
-        return openpyxl.load_workbook(io.BytesIO(data), read_only=True, data_only=data_only)
+        return openpyxl.load_workbook(io.BytesIO(data), read_only=True, data_only=data_only, keep_links=False)
     except Exception as exc:  # noqa: BLE001 - one clear message instead of a traceback
-        raise _not_a_workbook(path, f"cannot read the workbook ({type(exc).__name__}: {exc})") from None
+        raise _not_a_workbook(path, f"cannot read the workbook ({_why(exc)})") from None
+
+
+def _why(exc: Exception) -> str:
+    name = type(exc).__name__
+    if name in ("EntitiesForbidden", "ExternalReferenceForbidden", "DTDForbidden"):
+        return "its XML declares entities or external references, which no spreadsheet program writes; refused"
+    return f"{name}: {exc}"
 
 
 def _norm_header(v: Any) -> str | None:
@@ -101,67 +214,94 @@ def _norm_header(v: Any) -> str | None:
     return s or None
 
 
-def read_raw(source: str | os.PathLike | bytes, name: str | None = None) -> RawWorkbook:
+def _blank(v: Any) -> bool:
+    return v is None or (isinstance(v, str) and not v.strip())
+
+
+def read_raw(source: str | os.PathLike | bytes, name: str | None = None, limits: Limits | None = None) -> RawWorkbook:
     """Read every sheet's header and values (cached values for formula cells).
 
-    ``source`` is a path, or the bytes of a workbook (then ``name`` labels it in messages).
-    """
+    ``source`` is a path, or the bytes of a workbook (then ``name`` labels it in messages).  The
+    file and its parts are checked against ``limits`` (default :meth:`Limits.current`) first.
+    Every stored row is read whatever the sheet's dimension tag claims, and only the cells below
+    a header: values elsewhere are counted (``RawSheet.stray``), merged ranges are kept."""
+    limits = limits or Limits.current()
     if isinstance(source, (bytes, bytearray)):
         path, data = name or "<workbook>", bytes(source)
+        if len(data) > limits.workbook_mib * MIB:
+            raise _not_a_workbook(path, f"the workbook is {_mib(len(data))}, larger than the limit of "
+                                        f"{_mib(limits.workbook_mib * MIB)} ({how_to_raise('workbook_mib')})")
     else:
         path = str(source)
-        data = load_bytes(path)
-    why = _diagnose(path, data)
-    if why:
-        raise _not_a_workbook(path, why)
+        data = load_bytes(path, limits)
+    merged, notes = _check_container(path, data, limits)
     wb = _open(path, data, data_only=True)
     formulas = None  # opened only if a blank cell might be an uncached formula
     sheets: dict[str, RawSheet] = {}
+    title = None
     try:
         for ws in wb.worksheets:
-            rows = list(ws.iter_rows(min_row=1, values_only=True))
-            if not rows:
-                sheets[ws.title] = RawSheet(ws.title, {}, [])
-                continue
-            header: dict[str, int] = {}
-            dups: list[tuple[str, int]] = []
-            for j, v in enumerate(rows[0], start=1):
-                name = _norm_header(v)
-                if name is None:
-                    continue
-                if name in header:
-                    dups.append((name, j))
-                else:
-                    header[name] = j
-            body: list[tuple[int, dict[str, Any]]] = []
-            blanks: list[tuple[int, int]] = []
-            for i, row in enumerate(rows[1:], start=2):
-                if all(v is None or (isinstance(v, str) and not v.strip()) for v in row):
-                    continue
-                rec = {}
-                for name, j in header.items():
-                    v = row[j - 1] if j - 1 < len(row) else None
-                    rec[name] = v
-                    if v is None:
-                        blanks.append((i, j))
-                body.append((i, rec))
-            sheet = RawSheet(ws.title, header, body, duplicate_headers=dups)
+            title = ws.title
+            sheet, blanks = _read_sheet(ws)
+            sheet.merged = merged.get(getattr(ws, "_worksheet_path", ""), [])
             if blanks:
                 if formulas is None:
                     formulas = _open(path, data, data_only=False)
                 sheet.uncached_formulas = _uncached(formulas[ws.title], blanks)
             sheets[ws.title] = sheet
+    except WorkbookError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - malformed sheet XML: one message naming the sheet
+        raise _not_a_workbook(path, f"cannot read sheet {title!r} ({_why(exc)}); re-save the workbook "
+                                    "from Excel or LibreOffice") from None
     finally:
         wb.close()
         if formulas is not None:
             formulas.close()
-    return RawWorkbook(path, sheets)
+    return RawWorkbook(path, sheets, notes)
+
+
+def _read_sheet(ws) -> tuple[RawSheet, list[tuple[int, int]]]:
+    """One sheet, streamed row by row: the header of row 1 and, below it, the header's columns."""
+    ws.reset_dimensions()  # the stored dimension tag may be wrong (too small: rows lost; XFD1048576: padding)
+    rows = ws.iter_rows(min_row=1, values_only=True)
+    first = next(rows, None) or ()
+    header: dict[str, int] = {}
+    dups: list[tuple[str, int]] = []
+    for j, v in enumerate(first, start=1):
+        name = _norm_header(v)
+        if name is None:
+            continue
+        if name in header:
+            dups.append((name, j))
+        else:
+            header[name] = j
+    columns = set(header.values()) | {j for _, j in dups}
+    sheet = RawSheet(ws.title, header, [], duplicate_headers=dups)
+    blanks: list[tuple[int, int]] = []
+    for i, row in enumerate(rows, start=2):
+        if not row:
+            continue
+        rec = {name: (row[j - 1] if j - 1 < len(row) else None) for name, j in header.items()}
+        for j, v in enumerate(row, start=1):
+            if j not in columns and not _blank(v):
+                sheet.stray_count += 1
+                if len(sheet.stray) < 5:
+                    sheet.stray.append((i, j))
+        if all(_blank(v) for v in rec.values()):
+            continue
+        for name, j in header.items():
+            if rec[name] is None:
+                blanks.append((i, j))
+        sheet.rows.append((i, rec))
+    return sheet, blanks
 
 
 def _uncached(ws, blanks: list[tuple[int, int]]) -> set[tuple[int, int]]:
     wanted = set(blanks)
     max_row = max(r for r, _ in wanted)
     out = set()
+    ws.reset_dimensions()
     for i, row in enumerate(ws.iter_rows(min_row=1, max_row=max_row, values_only=True), start=1):
         for j, v in enumerate(row, start=1):
             if (i, j) in wanted and isinstance(v, str) and v.startswith("="):

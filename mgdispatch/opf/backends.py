@@ -21,7 +21,9 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ..errors import BackendUnavailable, SolveError
+from .. import interrupts
+from ..data.solver_options import check_native_options
+from ..errors import BackendUnavailable, SolveError, SolverOptionError
 from .clarabel import ClarabelSolver
 
 log = logging.getLogger(__name__)
@@ -151,30 +153,20 @@ def availability() -> list[dict[str, Any]]:
     return rows
 
 
-def parse_native_options(text: str | None) -> dict[str, Any]:
-    """``"key=value; key=value"`` -> dict (numbers converted)."""
-    out: dict[str, Any] = {}
-    for part in (text or "").replace("\n", ";").split(";"):
-        part = part.strip()
-        if not part:
-            continue
-        if "=" not in part:
-            raise ValueError(f"solver option {part!r} is not of the form key=value")
-        k, v = (s.strip() for s in part.split("=", 1))
-        for conv in (int, float):
-            try:
-                v = conv(v)
-                break
-            except ValueError:
-                continue
-        out[k] = v
-    return out
+def check_native(name: str, native: dict[str, Any] | None) -> None:
+    """Raise SolverOptionError unless every ``native`` option is on the allow-list of backend ``name``
+    (:data:`mgdispatch.data.solver_options.ALLOWED`: no option that names a file, values in range)."""
+    problems = check_native_options(name, native)
+    if problems:
+        raise SolverOptionError(f"solver options not valid for {name}: " + "; ".join(problems))
 
 
 def translate(backend: Backend, method: str = "auto", time_limit: float | None = None,
               tolerance: float | None = None, threads: int | None = None,
               native: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Common options -> the backend's own option names."""
+    """Common options -> the backend's own option names; ``native`` options (checked against the
+    backend's allow-list, SolverOptionError otherwise) are added last and override."""
+    check_native(backend.name, native)
     if method not in backend.methods:
         raise BackendUnavailable(f"solver {backend.name!r} has no method {method!r}; it has {', '.join(backend.methods)}")
     opts = dict(backend.methods[method])
@@ -199,6 +191,8 @@ def solve(instance, name: str = DEFAULT, method: str = "auto", time_limit: float
     matrix backend, the time to compile the standard form (``compile_s``)."""
     from pyomo.opt import TerminationCondition as TC
 
+    if str(name).lower() in BACKENDS:  # before looking the solver up: a bad option needs no solver to be refused
+        check_native(str(name).lower(), native)
     backend, solver, pn = find(name)
     opts = translate(backend, method, time_limit, tolerance, threads, native)
     for k, v in opts.items():
@@ -213,11 +207,13 @@ def solve(instance, name: str = DEFAULT, method: str = "auto", time_limit: float
             term, info = results.solver.termination_condition, ""
             stats.update(_highs_stats(solver) if backend.name == "highs" else {})
     except Exception as exc:  # noqa: BLE001 - a crashing solver is a status, not a traceback
+        interrupts.raise_if_received()  # the "crash" may be a Ctrl-C or SIGTERM the library turned into an error
         status = SolveStatus(False, "error", backend.name, _version(solver), time.perf_counter() - t0, None,
                              f"{backend.name} failed: {type(exc).__name__}: {exc}", pn, opts)
         if raise_on_failure:
             raise SolveError(status.message, status) from None
         return status
+    interrupts.raise_if_received()  # highspy catches a KeyboardInterrupt, cancels the solve and returns
     wall = time.perf_counter() - t0
     ok = term == TC.optimal
     objective = None

@@ -11,8 +11,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..data.case import Case
+from ..data.solver_options import check_native_options, parse_solver_options
+from ..errors import Issue, WorkbookError
 from ..stages import Stages
-from .backends import SolveStatus, parse_native_options, preferred_formulation, solve
+from .backends import BACKENDS, SolveStatus, check_native, preferred_formulation, solve
 from .model import ModelOptions, build_model
 from .params import to_pyomo_data
 from .results import Results, extract
@@ -48,6 +50,24 @@ def build_instance(case: Case, dynamics: bool = True, discretization: str | None
         return build_model(opts).create_instance(data)
 
 
+def workbook_options(case: Case, solver: str) -> dict[str, Any]:
+    """The workbook's ``system.solver_options`` for ``solver``, checked against that backend's
+    allow-list (the run's solver may differ from ``system.solver``: ``--solver``, ``solver=``);
+    a WorkbookError naming the cell otherwise.  Before any solver is looked up or model built."""
+    text = case.settings.get("solver_options")
+    cell = case.locator.cell("system", "solver_options", "value")
+    try:
+        options = parse_solver_options(text)
+    except ValueError as exc:
+        raise WorkbookError([Issue("system", cell, f"solver_options: {exc}")], path=case.source) from None
+    key = str(solver).lower()
+    problems = check_native_options(key, options) if key in BACKENDS and options else []
+    if problems:
+        raise WorkbookError([Issue("system", cell, f"solver_options {text!r} not valid for {key}: {p}")
+                             for p in problems], path=case.source)
+    return options
+
+
 def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, method: str | None = None,
               discretization: str | None = None, tee: bool = False, keep_instance: bool = False,
               formulation: str | None = None, native: dict[str, Any] | None = None,
@@ -64,6 +84,9 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     solver = solver or s["solver"]
     method = method or s["solver_method"]
     formulation = formulation or preferred_formulation(solver)
+    native = {**workbook_options(case, solver), **(native or {})}
+    if str(solver).lower() in BACKENDS:  # an unknown solver is find()'s to report (BackendUnavailable)
+        check_native(str(solver).lower(), native)
     stages = stages if stages is not None else Stages()
     with stages("build", what) as st:
         inst = build_instance(case, dynamics=dynamics, discretization=discretization, formulation=formulation)
@@ -71,8 +94,7 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     stats: dict[str, Any] = {}
     with stages("solve", f"{what} with {solver} ({method})") as st:
         status = solve(inst, solver, method=method, time_limit=s.get("time_limit"),
-                       native={**parse_native_options(s.get("solver_options")), **(native or {})}, tee=tee,
-                       stats=stats)
+                       native=native, tee=tee, stats=stats)
         st.detail = f"{what}: {status.termination}"
     with stages("extract", what):
         res = extract(inst, case)

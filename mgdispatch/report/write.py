@@ -25,7 +25,7 @@ from pathlib import Path
 from .._fs import make_staging, ordinary_permissions, swap_in, why_unwritable
 from ..data.case import Case
 from ..data.validate import read_case
-from ..errors import MgdispatchError
+from ..errors import OutputError
 from ..stages import Progress, Stages
 from ..studies.run import RunSummary, run_cases, write_run
 from .figures import build_figures, figure_png
@@ -36,7 +36,7 @@ from .tables import Table, build_tables, input_sheets
 REPORT_ENTRIES = frozenset({"report.html", "report.md", "summary.json", "results.xlsx", "figures"})
 
 
-class ReportError(MgdispatchError):
+class ReportError(OutputError):
     """The report cannot be written where asked (unwritable, not a report folder...): exit 1."""
 
 

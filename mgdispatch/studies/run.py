@@ -20,10 +20,10 @@ from typing import Any
 import pandas as pd
 
 from .. import __version__
-from .._fs import write_json
+from .._fs import unwritable_reason, write_json
 from ..data.case import Case
 from ..data.validate import read_case
-from ..errors import Issue, WorkbookError
+from ..errors import Issue, OutputError, WorkbookError
 from ..opf.results import Results
 from ..opf.solve import solve_opf
 from ..stages import Stages
@@ -96,6 +96,8 @@ def run_cases(workbook: str | os.PathLike, cases: str = "0", out: str | os.PathL
         raise WorkbookError([Issue(None, None, str(exc))]) from None
     if not simulate and keys != ["0"]:
         raise WorkbookError([Issue(None, None, "--no-simulate runs Case 0's LP only; use --case 0")])
+    if out:
+        check_out(Path(out))  # before the long run: an unwritable folder fails at once
     stages = stages if stages is not None else Stages()
     case = case if case is not None else read_case(workbook, stages=stages)
     summary = RunSummary(str(workbook), case.summary(), {}, {})
@@ -117,6 +119,23 @@ def run_cases(workbook: str | os.PathLike, cases: str = "0", out: str | os.PathL
     if out:
         write_run(summary, Path(out))
     return summary
+
+
+#: The files :func:`write_run` puts into its folder.
+RUN_FILES = ("results.xlsx", "summary.json")
+
+
+def check_out(out: Path) -> None:
+    """Refuse an output folder :func:`write_run` could not write: a file, a path through a file, a
+    folder (or the nearest existing parent) without write permission, a results file that is a
+    folder.  Creates nothing (a run that fails later leaves no empty folder)."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"cannot write the results to {out}: it exists and is not a folder; choose another --out")
+    why = unwritable_reason(out)
+    if why is None:
+        why = next((f"{out / n} is a folder" for n in RUN_FILES if (out / n).is_dir()), None)
+    if why is not None:
+        raise OutputError(f"cannot write the results to {out}: {why}")
 
 
 def write_run(summary: RunSummary, out: Path, extra: dict[str, pd.DataFrame] | None = None,

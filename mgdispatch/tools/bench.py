@@ -79,13 +79,16 @@ class Config:
     def parse(cls, spec: str) -> "Config":
         """``case:scope:formulation:solver:method[:key=value;key=value]``, e.g.
         ``workbook:case0:compact:clarabel:ipm`` or ``x10:case0:paper:highs:ipm:run_crossover=on``."""
-        from ..opf.backends import parse_native_options
+        from ..data.solver_options import check_native_options, parse_solver_options
 
         parts = spec.split(":", 5)
         if len(parts) < 5:
             raise ValueError(f"config {spec!r}: give case:scope:formulation:solver:method[:options]")
         case, scope, formulation, solver, method = parts[:5]
-        opts = tuple(sorted(parse_native_options(parts[5]).items())) if len(parts) > 5 else ()
+        opts = tuple(sorted(parse_solver_options(parts[5]).items())) if len(parts) > 5 else ()
+        problems = check_native_options(solver, dict(opts)) if opts else []
+        if problems:  # the allow-list a workbook's solver_options pass (mgdispatch.data.solver_options)
+            raise ValueError(f"config {spec!r}: " + "; ".join(problems))
         c = cls(case, scope, formulation, solver, method, opts)
         c.check()
         return c

@@ -1,0 +1,117 @@
+"""How big the LP and the simulations of a case will be, known from the workbook before anything is built.
+
+:func:`estimate` counts the Case 0 LP's rows and columns from the settings (T, dt_D, dt_S, S, H)
+and the table sizes (|N|, |E|, |G|), with the formulas of the paper formulation of
+:mod:`mgdispatch.opf.model` (the larger of the two formulations in rows + columns; every line
+flow limit assumed present, so an upper bound), and the memory that takes; likewise the
+trajectories the three simulations keep.  :func:`check_size` refuses a case beyond the
+:class:`~mgdispatch.limits.Limits`, naming the cells that make it big.  tests/test_limits.py
+checks the counts against built instances and docs/untrusted_workbooks.md the memory figures.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..errors import Issue
+from ..limits import Limits, how_to_raise
+from .case import Case
+
+#: Memory per LP row or column when Pyomo builds and a solver solves it: about 3.3 KiB measured
+#: (docs/performance.md: the x10-horizon shipboard LP, 900,125 rows + columns in the paper
+#: formulation, peaked at 2892 MiB with the interpreter), rounded up to 4 KiB; plus the interpreter.
+LP_BYTES_PER_ENTRY = 4096
+BASE_BYTES = 300 * 1024**2
+#: mgdispatch.sim.simulate's output spacing and largest step (defaults, used by the case studies).
+SIM_STEP_S = 0.01
+#: Simulations kept per run (Cases 0, 1, 2), and a factor 2 for the integrator's and the resampled copies.
+SIM_CASES, SIM_COPIES = 3, 2
+#: Rows a spreadsheet holds (Excel and LibreOffice): the header plus 1,048,575 rows of results.
+SHEET_ROWS = 1_048_576
+
+
+@dataclass(frozen=True)
+class SizeEstimate:
+    """Sizes of one case's runs (numbers may be huge: they are computed, not allocated)."""
+
+    fast_steps: int  # |T^D| = T / dt_D
+    setpoint_intervals: int  # |T^S| = T / dt_S
+    lp_rows: int
+    lp_columns: int
+    lp_memory_bytes: float
+    sim_points: int  # instants kept per simulation
+    sim_memory_bytes: float
+    result_rows: int  # the longest sheet of results.xlsx (res_* tables are one row per element and step)
+
+
+def _count(x: float) -> int:
+    return int(round(x)) if math.isfinite(x) else 0
+
+
+def estimate(case: Case) -> SizeEstimate | None:
+    """The sizes, or None while a needed setting is missing (its own error is reported elsewhere)."""
+    s = case.settings
+    T, dD, dS, S, H = (s.get(k) for k in ("T", "dt_D", "dt_S", "S", "H"))
+    if None in (T, dD, dS, S, H) or not (T > 0 and dD > 0 and dS > 0):
+        return None
+    N, E, G = len(case.buses), len(case.lines), len(case.generators)
+    n, n_s = _count(T / dD), _count(T / dS)
+    cols = n * (2 * N + 7 * E + E * S + 7 * G + G * H) + G * n_s + G
+    rows = n * (2 * N + 7 * E + 7 * G) + 1
+    sample = s.get("agc_T_sample") or 0.0
+    restarts = n_s + len(case.tables["events"]) + (_count(T / sample) if sample > 0 else 0)
+    points = _count(T / SIM_STEP_S) + n + 2 * restarts
+    per_point = 7 * G + 2 * N + 3  # dw, f_hz, P_m, P_e, Q_e, delta, P_r per generator; V, theta per bus; t, z, dw_coi
+    return SizeEstimate(
+        fast_steps=n, setpoint_intervals=n_s, lp_rows=rows, lp_columns=cols,
+        lp_memory_bytes=float(LP_BYTES_PER_ENTRY) * (rows + cols) + BASE_BYTES,
+        sim_points=points, sim_memory_bytes=float(SIM_CASES * SIM_COPIES * 8) * points * per_point,
+        result_rows=max(N, E, G, 1) * n)
+
+
+def _gib(b: float) -> str:
+    return f"{b / 1024**3:.3g} GiB"
+
+
+def check_size(case: Case, limits: Limits | None = None) -> list[Issue]:
+    """Errors for a case whose LP or simulations would exceed ``limits`` (or whose results cannot fit a
+    spreadsheet), at the cell that makes it big, the message naming every cell that contributes."""
+    est = estimate(case)
+    if est is None:
+        return []
+    limits = limits or Limits.current()
+    s = case.settings
+    N, E, G = len(case.buses), len(case.lines), len(case.generators)
+    cell = {k: case.locator.cell("system", k, "value") for k in ("T", "dt_D", "S", "H", "agc_T_sample")}
+
+    def at(k):
+        return f"system!{cell[k]}" if cell[k] else f"system.{k} (default)"
+
+    grid = (f"T = {s['T']:g} s / dt_D = {s['dt_D']:g} s = {est.fast_steps:g} fast steps ({at('T')}, {at('dt_D')})")
+    tables = f"{N} buses, {E} lines, {G} generators"
+    out = []
+    lp_cap = limits.lp_memory_gib * 1024**3
+    if est.lp_memory_bytes > lp_cap:
+        n = est.fast_steps
+        terms = {"S": n * E * s["S"], "H": n * G * s["H"], "T": n * (4 * N + 14 * E + 14 * G)}
+        cause = max(terms, key=terms.get)
+        out.append(Issue("system", cell[cause],
+                         f"the Case 0 LP would have about {est.lp_rows:.3g} rows x {est.lp_columns:.3g} columns and "
+                         f"need about {_gib(est.lp_memory_bytes)}, more than the limit of {_gib(lp_cap)}: {grid}, "
+                         f"S = {s['S']} ({at('S')}), H = {s['H']} ({at('H')}), {tables}; shorten T, coarsen dt_D or "
+                         f"use fewer segments, or {how_to_raise('lp_memory_gib')}"))
+    sim_cap = limits.sim_memory_gib * 1024**3
+    if est.sim_memory_bytes > sim_cap:
+        sample = s.get("agc_T_sample") or 0.0
+        extra = f", AGC samples every {sample:g} s ({at('agc_T_sample')})" if sample > 0 else ""
+        k = "agc_T_sample" if sample > 0 and s["T"] / sample > s["T"] / SIM_STEP_S else "T"
+        out.append(Issue("system", cell[k],
+                         f"the simulations would keep about {est.sim_points:.3g} instants each and need about "
+                         f"{_gib(est.sim_memory_bytes)}, more than the limit of {_gib(sim_cap)}: T = {s['T']:g} s "
+                         f"({at('T')}) at the simulator's {SIM_STEP_S:g} s output step{extra}, {tables}; "
+                         f"{how_to_raise('sim_memory_gib')}"))
+    if est.result_rows > SHEET_ROWS - 1 and not out:
+        out.append(Issue("system", cell["T"],
+                         f"the results would need {est.result_rows:.3g} rows per sheet ({grid} x {max(N, E, G)} "
+                         f"elements), more than a spreadsheet's {SHEET_ROWS:,} rows; shorten T or coarsen dt_D"))
+    return out

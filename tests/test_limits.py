@@ -1,0 +1,153 @@
+"""Size blow-ups are refused at validate, at the cell that causes them, before anything is built;
+the limits are the user's to raise (mgdispatch.limits, mgdispatch.data.size).
+
+The LP counts are checked against instances Pyomo actually builds (an independent count); the
+memory figure per row and column is a measured one (docs/performance.md) and only its use is tested.
+"""
+from __future__ import annotations
+
+import pytest
+
+from mgdispatch.cli import main
+from mgdispatch.data.records import case_from_records, records_of
+from mgdispatch.data.size import SIM_STEP_S, estimate
+from mgdispatch.data.validate import read_case, validate_workbook
+from mgdispatch.errors import WorkbookError
+from mgdispatch.limits import ENV, Limits
+
+from conftest import SHIP, TINY
+
+
+def variant(src, name="variant", limits=None, **settings):
+    rec = records_of(read_case(src))
+    rec["system"].update(settings)
+    return case_from_records(rec, name) if limits is None else _with_limits(rec, name, limits)
+
+
+def _with_limits(rec, name, limits):
+    import io
+
+    from mgdispatch.data.xlsx_write import build_workbook
+
+    buf = io.BytesIO()
+    build_workbook(rec).save(buf)
+    return read_case(buf.getvalue(), name=name, limits=limits)
+
+
+def errors_of(src, **settings) -> list[str]:
+    with pytest.raises(WorkbookError) as exc:
+        variant(src, **settings)
+    return [str(i) for i in exc.value.issues if i.severity == "error"]
+
+
+@pytest.mark.parametrize("src, settings", [
+    (TINY, {}), (SHIP, {}), (SHIP, {"S": 3, "H": 5, "T": 5.0}), (SHIP, {"S": 7, "H": 2, "T": 10.0}),
+])
+def test_lp_size_estimate_matches_the_built_instance(src, settings):
+    """The estimate counts the paper formulation exactly when every line has both flow limits (the
+    shipboard case), bounds it otherwise (tiny2 has none), and bounds the compact formulation's
+    rows + columns: the counts Pyomo reports for the built instances are the independent check."""
+    from mgdispatch.opf.solve import build_instance
+
+    case = variant(src, **settings)
+    est = estimate(case)
+    paper = build_instance(case, formulation="paper")
+    compact = build_instance(case, formulation="compact")
+    assert est.lp_columns == paper.nvariables()  # the variables do not depend on the limits
+    if case.lines[["P_ij_max", "Q_ij_max"]].notna().all().all():
+        assert est.lp_rows == paper.nconstraints()
+    assert est.lp_rows >= paper.nconstraints()
+    assert est.lp_rows + est.lp_columns >= compact.nvariables() + compact.nconstraints()
+    assert est.fast_steps == len(paper.TD) and est.setpoint_intervals == len(paper.TS)
+
+
+def test_sim_points_estimate_bounds_the_simulated_instants():
+    """The three simulations of tiny2 keep no more instants than estimated (their own count)."""
+    from mgdispatch.studies.paper_cases import run_case_studies
+
+    case = read_case(TINY)
+    results = run_case_studies(case)
+    est = estimate(case)
+    for r in results.values():
+        assert len(r.sim.t) <= est.sim_points
+    assert est.sim_points >= case.settings["T"] / SIM_STEP_S
+
+
+@pytest.mark.parametrize("settings, cell, what", [
+    ({"T": 1e5, "dt_D": 1e-6}, "T", "the Case 0 LP would have about"),  # the issue's horizon and step
+    ({"S": 10**6}, "S", "the Case 0 LP would have about"),
+    ({"H": 10**6}, "H", "the Case 0 LP would have about"),
+    ({"agc_T_sample": 1e-6}, "agc_T_sample", "the simulations would keep about"),
+])
+def test_size_blow_ups_are_refused_at_their_cell(settings, cell, what):
+    base = read_case(SHIP)
+    where = f"system!{base.locator.cell('system', cell, 'value')}"
+    errs = errors_of(SHIP, **settings)
+    mine = [e for e in errs if e.startswith(f"{where}: {what}")]
+    assert mine, errs
+    assert "--limit" in mine[0] and ENV in mine[0]
+    for k in settings:  # every cell that contributes is named
+        assert f"system!{base.locator.cell('system', k, 'value')}" in mine[0]
+
+
+def test_a_raised_limit_lets_the_same_case_validate():
+    """S = 2000 on the shipboard case: about 5.4e6 columns, some 21 GiB estimated: refused at the
+    default 8 GiB, accepted when the user raises lp_memory_gib (nothing is built here)."""
+    with pytest.raises(WorkbookError, match="more than the limit of 8 GiB"):
+        variant(SHIP, S=2000)
+    case = variant(SHIP, S=2000, limits=Limits(lp_memory_gib=64))
+    assert estimate(case).lp_columns > 5e6
+
+
+def test_the_cli_limit_option_and_the_environment(tmp_path, capsys, monkeypatch):
+    from mgdispatch.data.records import write_case
+
+    path = tmp_path / "big.xlsx"
+    write_case(variant(SHIP, S=2000, limits=Limits(lp_memory_gib=64)), path)
+    assert main(["validate", str(path)]) == 1
+    assert "lp_memory_gib" in capsys.readouterr().out
+    assert main(["--limit", "lp_memory_gib=64", "validate", str(path)]) == 0
+    capsys.readouterr()
+    monkeypatch.setenv(ENV, "lp_memory_gib=64")
+    assert validate_workbook(path) == []
+    assert main(["--limit", "lp_memory_gb=64", "validate", str(path)]) == 1
+    assert "expected name=value with name one of" in capsys.readouterr().err
+
+
+def test_results_that_cannot_fit_a_sheet_are_refused_even_with_raised_limits():
+    """T / dt_D x max(|N|, |E|, |G|) rows in res_bus: 18 x 60,000 = 1,080,000 > 1,048,575."""
+    with pytest.raises(WorkbookError, match="more than a spreadsheet's 1,048,576 rows"):
+        variant(SHIP, T=3000.0, limits=Limits(lp_memory_gib=1e6, sim_memory_gib=1e6))
+
+
+@pytest.mark.parametrize("sheet, column, value", [
+    ("generators", "a", 1e308),  # the issue's OverflowError in the cost segments
+    ("generators", "b", -1e308),
+    ("lines", "x", 1e-300),
+    ("loads", "P_d", 1e10),
+])
+def test_absurd_magnitudes_are_caught_at_their_cell(sheet, column, value):
+    case = read_case(TINY)
+    rec = records_of(case)
+    rows = rec[sheet]
+    rows[0][column] = value
+    with pytest.raises(WorkbookError) as exc:
+        case_from_records(rec, "absurd")
+    errs = [str(i) for i in exc.value.issues if i.severity == "error"]
+    assert len(errs) == 1, errs
+    assert f"is outside the magnitudes mgdispatch accepts for column {column!r}" in errs[0]
+    assert errs[0].startswith(f"{sheet}!")
+
+
+def test_magnitudes_the_bundled_cases_use_are_accepted():
+    """Zero (lossless lines, zero cost constants) and every bundled value stay valid."""
+    for src in (TINY, SHIP):
+        assert [i for i in validate_workbook(src) if i.severity == "error"] == []
+
+
+def test_limits_parse_and_refuse():
+    assert Limits().raised("lp_memory_gib=16, part_mib=200").lp_memory_gib == 16.0
+    assert Limits().raised("zip_entries=20").zip_entries == 20
+    for bad in ("lp_memory_gib", "lp_memory_gib=-1", "lp_memory_gib=inf", "nope=3", "zip_entries=2.5"):
+        with pytest.raises(ValueError):
+            Limits().raised(bad)
