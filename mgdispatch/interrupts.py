@@ -4,46 +4,75 @@ The ``mgdispatch`` command (never the library on its own) installs :func:`instal
 raises KeyboardInterrupt as Python's default does, SIGTERM raises :class:`Terminated` (a
 KeyboardInterrupt, so every ``except BaseException`` / ``finally`` cleanup runs), and both are
 remembered.  A library that catches the KeyboardInterrupt itself (highspy cancels its solve and
-returns, as if the solver had failed) would hide it, so code that calls such a library calls
-:func:`raise_if_received` afterwards: the interruption then ends the run as it should.
+returns, as if the solver had failed) would hide it, and one that lands in a ``__del__`` (a
+ZipFile being collected) is "ignored" by Python with a traceback on stderr, and one caught by a
+broad ``except`` is logged with a traceback (Pyomo's SolverFactory): the unraisable-exception hook
+installed here and silencing the log once a signal came keep those quiet, and :func:`raise_if_received`, called after every solve and at every
+stage boundary (:mod:`mgdispatch.stages`), raises the interruption again, so it still ends the run.
 """
 from __future__ import annotations
 
+import gc
+import logging
 import signal
+import sys
 
 
 class Terminated(KeyboardInterrupt):
     """SIGTERM: a KeyboardInterrupt, so every cleanup runs as for Ctrl-C (exit 143, not 130)."""
 
 
-_received: list[int] = []
+_received: list[int] = []  # signals not raised again yet (raise_if_received)
+_interrupted: list[int] = []  # every signal since install()
 
 
 def _handler(signum, frame):
     _received.append(signum)
+    _interrupted.append(signum)
+    # Libraries that catch the exception broadly log it with a traceback (Pyomo's SolverFactory does):
+    # the run is ending, so from here on only mgdispatch's own words reach stderr.
+    logging.disable(logging.CRITICAL)
     if signum == signal.SIGTERM:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM (e.g. during the cleanup) ends at once
         raise Terminated()
     raise KeyboardInterrupt()
 
 
-def install() -> dict[int, object]:
+def install() -> dict[object, object]:
     """Handle SIGINT and SIGTERM; return the handlers to :func:`restore` (none outside the main thread)."""
-    previous: dict[int, object] = {}
+    previous: dict[object, object] = {}
     _received.clear()
+    _interrupted.clear()
     for signum in (signal.SIGINT, signal.SIGTERM):
         try:
             before = signal.signal(signum, _handler)
         except ValueError:  # handlers can only be set in the main thread
-            break
+            return previous
         previous[signum] = signal.SIG_DFL if before is None else before  # None: a handler not set from Python
+    hook = sys.unraisablehook
+    previous["unraisablehook"] = hook
+
+    def quiet(unraisable):  # after a signal: the interruption landing in a __del__, and the objects it
+        if _interrupted:    # left half-finished failing when collected (an openpyxl writer's closed file)
+            return
+        hook(unraisable)
+
+    sys.unraisablehook = quiet
     return previous
 
 
-def restore(previous: dict[int, object]) -> None:
-    for signum, handler in previous.items():
-        signal.signal(signum, handler)
+def restore(previous: dict[object, object]) -> None:
+    """Put back the handlers; after a signal, first collect what it left half-finished, quietly."""
+    if _interrupted:
+        gc.collect()
+    for key, handler in previous.items():
+        if key == "unraisablehook":
+            sys.unraisablehook = handler
+        else:
+            signal.signal(key, handler)
     _received.clear()
+    _interrupted.clear()
+    logging.disable(logging.NOTSET)
 
 
 def raise_if_received() -> None:

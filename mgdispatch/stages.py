@@ -24,6 +24,8 @@ import time
 from contextlib import contextmanager
 from typing import Iterator, TextIO
 
+from . import interrupts
+
 #: The stages of the pipeline, in order.
 STAGES = ("read", "validate", "build", "solve", "extract", "simulate", "plot", "write")
 
@@ -105,11 +107,13 @@ class Stages:
 
     @contextmanager
     def __call__(self, name: str, detail: str = "") -> Iterator[Stage]:
+        interrupts.raise_if_received()  # one a library swallowed in the stage before
         st = Stage()
         self.progress.start(name, detail)
         t0 = time.perf_counter()
         try:
             yield st
+            interrupts.raise_if_received()
         except BaseException:
             self.progress.failed(name)
             raise

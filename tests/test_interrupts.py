@@ -303,5 +303,31 @@ def test_sigterm_during_the_highs_solve_is_exit_143(tmp_path):
         _, err = proc.communicate(timeout=120)
         codes.append(proc.returncode)
         assert proc.returncode in (0, 143), (delay, proc.returncode, err.decode()[-400:])
-        assert b"Traceback" not in err
+        assert b"Traceback" not in err, err.decode()
     assert 143 in codes
+
+
+def test_an_interruption_landing_in_a_destructor_is_quiet_and_still_ends_the_run(capsys):
+    """A SIGTERM that arrives while Python runs a __del__ (a ZipFile being collected, seen under load)
+    is "ignored" by Python with a traceback on stderr. The hook keeps it quiet and the next stage
+    boundary raises it: the run still ends, with one word on stderr."""
+    from mgdispatch import interrupts
+    from mgdispatch.stages import Stages
+
+    class Dying:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)  # the handler raises here, inside __del__: an unraisable exception
+
+    previous = interrupts.install()
+    try:
+        stages = Stages()
+        with pytest.raises(interrupts.Terminated):
+            with stages("build"):
+                d = Dying()
+                del d  # the interruption is swallowed by __del__ ...
+            # ... and raised again at the end of the stage
+        assert "Traceback" not in capsys.readouterr().err
+    finally:
+        interrupts.restore(previous)
+    assert sys.unraisablehook is sys.__unraisablehook__ or sys.unraisablehook is previous.get("unraisablehook")
