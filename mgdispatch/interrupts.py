@@ -32,6 +32,8 @@ def _handler(signum, frame):
     # Libraries that catch the exception broadly log it with a traceback (Pyomo's SolverFactory does):
     # the run is ending, so from here on only mgdispatch's own words reach stderr.
     logging.disable(logging.CRITICAL)
+    if len(_interrupted) > 1 and signum == signal.SIGINT:  # a second Ctrl-C must not break the cleanup
+        return
     if signum == signal.SIGTERM:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM (e.g. during the cleanup) ends at once
         raise Terminated()
@@ -64,7 +66,10 @@ def install() -> dict[object, object]:
 def restore(previous: dict[object, object]) -> None:
     """Put back the handlers; after a signal, first collect what it left half-finished, quietly."""
     if _interrupted:
-        gc.collect()
+        try:
+            gc.collect()
+        except KeyboardInterrupt:  # raised once more in a destructor: the run is ending anyway
+            pass
     for key, handler in previous.items():
         if key == "unraisablehook":
             sys.unraisablehook = handler

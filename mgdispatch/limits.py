@@ -33,6 +33,7 @@ class Limits:
     zip_entries: int = 10_000  # parts in the .xlsx (Excel writes a few dozen)
     lp_memory_gib: float = 8.0  # estimated memory to build and solve the Case 0 LP
     sim_memory_gib: float = 4.0  # estimated memory of the three simulations' trajectories
+    sim_restarts: int = 5_000  # integrator restarts per simulation (events, set-point intervals, AGC samples)
 
     @classmethod
     def names(cls) -> list[str]:

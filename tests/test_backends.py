@@ -24,7 +24,7 @@ from mgdispatch.data.solver_options import parse_solver_options as parse_native_
 from mgdispatch.opf.backends import BACKENDS, SolveStatus, availability, find, solve, translate
 from mgdispatch.opf.export import export
 from mgdispatch.opf.solve import build_instance, solve_opf
-from mgdispatch.errors import EXIT_MISSING_BACKEND, EXIT_SOLVER_FAILURE, BackendUnavailable, SolveError
+from mgdispatch.errors import EXIT_MISSING_BACKEND, EXIT_SOLVER_FAILURE, BackendUnavailable, SolveError, SolverOptionError
 from mgdispatch.data.records import case_from_records, records_of, write_case
 from mgdispatch.data.validate import read_case
 
@@ -184,7 +184,7 @@ def test_option_translation(name):
     assert opts == want
     # native options override the translated ones (they are the user's last word)
     assert translate(b, "auto", time_limit=1.0, native={exp["time"]: 2})[exp["time"]] == 2
-    with pytest.raises(BackendUnavailable, match="no method"):
+    with pytest.raises(SolverOptionError, match="no method"):
         translate(b, "no-such-method")
 
 
@@ -212,7 +212,7 @@ def test_clarabel_option_names_are_its_settings():
 
 def test_glpk_advertises_no_interior_point():
     """Pyomo's glpk interface cannot parse glpsol's --interior solution file, so glpk offers simplex only."""
-    with pytest.raises(BackendUnavailable, match="no method 'ipm'"):
+    with pytest.raises(SolverOptionError, match="no method 'ipm'"):  # bad input (exit 1), not a missing solver
         translate(BACKENDS["glpk"], "ipm")
     assert translate(BACKENDS["glpk"], time_limit=99.2)["tmlim"] == 100  # glpsol takes whole seconds
 

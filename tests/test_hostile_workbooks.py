@@ -93,17 +93,66 @@ def test_every_row_is_read_whatever_the_dimension_tag_says(loads14, tmp_path):
     assert case.warnings == []
 
 
-def test_a_value_in_the_last_cell_pads_nothing_and_is_reported(tmp_path):
+def test_a_value_in_the_last_cell_pads_nothing(tmp_path):
     """A stray value at XFD1048576 (dimension A1:XFD1048576: 1,048,576 x 16,384 cells if taken at its
-    word) is read as the one cell it is: a warning at that cell, every table as before."""
+    word) costs nothing: only the header's columns are read, every table is as before."""
     dst = tmp_path / "stray.xlsx"
     wb = openpyxl.load_workbook(TINY)
     wb["loads"]["XFD1048576"] = "stray"
     wb.save(dst)
     code, out = cli("validate", str(dst))
     assert code == 0, out
-    assert "loads!XFD1048576: warning: 1 value(s) outside the table" in out
     assert len(read_case(dst).loads) == len(read_case(TINY).loads)
+
+
+def test_a_value_in_a_column_without_header_is_a_warning(tmp_path):
+    """Inside the table's width, a value under an empty header cell is not read: a warning at it."""
+    dst = tmp_path / "gap.xlsx"
+    wb = openpyxl.load_workbook(TINY)
+    ws = wb["loads"]
+    last = ws.max_column
+    ws.cell(1, last + 2, "comment")
+    ws.cell(2, last + 1, "a note without a header")
+    wb.save(dst)
+    letter = openpyxl.utils.get_column_letter(last + 1)
+    warnings = [str(i) for i in read_case(dst).warnings]
+    assert f"loads!{letter}2: warning: 1 value(s) outside the table (in a column without a header in row 1) " \
+           "are ignored" in warnings, warnings
+
+
+def test_rows_out_of_order_in_the_xml_are_refused_not_dropped(tmp_path):
+    """openpyxl's streaming reader skips a row stored after a higher one (and a repeated row number)
+    without a word; such a file is refused, naming the part."""
+    part = sheet_part(TINY, "generators")
+
+    def swap(name, data):
+        if name != part:
+            return data
+        rows = re.findall(rb"<row [^>]*>.*?</row>", data, re.S)
+        assert len(rows) >= 3
+        return data.replace(rows[1] + rows[2], rows[2] + rows[1])
+
+    bad = rewrite_parts(TINY, tmp_path / "order.xlsx", swap)
+    code, out = cli("validate", str(bad))
+    assert code == 1 and f"part '{part}' stores row 2 after row 3" in out, out
+
+
+def test_cells_out_of_order_in_a_row_are_all_read(tmp_path):
+    """A row whose last stored cell is not its rightmost one loses nothing (openpyxl cuts such a row at
+    the last stored cell's column when it is read without a width)."""
+    part = sheet_part(TINY, "generators")
+
+    def shuffle(name, data):
+        if name != part:
+            return data
+        def rev(m):
+            cells = re.findall(rb"<c [^>]*?(?:/>|>.*?</c>)", m.group(2), re.S)
+            return m.group(1) + b"".join(reversed(cells)) + m.group(3)
+        return re.sub(rb'(<row r="2"[^>]*>)(.*?)(</row>)', rev, data, count=1, flags=re.S)
+
+    bad = rewrite_parts(TINY, tmp_path / "cells.xlsx", shuffle)
+    got, want = read_case(bad).generators, read_case(TINY).generators
+    assert got.equals(want)
 
 
 def test_merged_cells_that_hide_a_table_value_are_a_warning_with_the_range(tmp_path):
@@ -308,3 +357,60 @@ def test_the_bytes_of_a_bomb_are_not_needed_to_refuse_it(tmp_path):
     bad.write_bytes(bytes(raw))
     with pytest.raises(WorkbookError, match=r"unpacks to 3072\.0 MiB, more than the limit"):
         read_raw(bad)
+
+
+def test_the_row_scan_is_exact_across_read_chunks(tmp_path):
+    """The part is scanned in 1 MiB chunks: 300,000 row tags (3.5 MiB) in order pass, whatever falls
+    on a chunk boundary, and one pair swapped deep inside is found."""
+    from mgdispatch.data.xlsx import _scan_part
+
+    rows = [b'<row r="%d" spans="1:1"/>' % k for k in range(1, 300_001)]
+    path = tmp_path / "rows.zip"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("ok.xml", b"<sheetData>" + b"".join(rows) + b"</sheetData>")
+        rows[200_000], rows[200_001] = rows[200_001], rows[200_000]
+        z.writestr("bad.xml", b"<sheetData>" + b"".join(rows) + b"</sheetData>")
+    with zipfile.ZipFile(path) as z:
+        assert _scan_part(z, z.getinfo("ok.xml")) == ([], False)
+        with pytest.raises(ValueError, match="stores row 200001 after row 200002"):
+            _scan_part(z, z.getinfo("bad.xml"))
+
+
+def test_a_merge_written_with_single_quotes_is_seen(tmp_path):
+    """XML allows ref='D2:D3' as well as ref="D2:D3": both are merged ranges."""
+    dst = tmp_path / "merged.xlsx"
+    wb = openpyxl.load_workbook(TINY)
+    ws = wb["generators"]
+    col = openpyxl.utils.get_column_letter(header_col(ws, "c"))
+    ws.merge_cells(f"{col}2:{col}3")
+    wb.save(dst)
+    part = sheet_part(dst, "generators")
+    quoted = rewrite_parts(dst, tmp_path / "quoted.xlsx", lambda name, data: data.replace(
+        f'ref="{col}2:{col}3"'.encode(), f"ref = '{col}2:{col}3'".encode()) if name == part else data)
+    assert any("are merged" in str(i) for i in read_case(quoted).warnings)
+
+
+def test_workbook_ids_are_text_in_the_figures_and_dt_S_may_equal_dt_D(tmp_path):
+    """A generator id with $...$ was parsed as mathtext (a traceback in the plot stage), and
+    dt_S = dt_D left the last set-point without a value (a traceback in extract)."""
+    from mgdispatch.data.records import case_from_records, records_of, write_case
+    from mgdispatch.report.write import make_report
+
+    rec = records_of(read_case(TINY))
+    old = rec["generators"][0]["gen"]
+    new = r"$\undefinedcommand$"
+    rec["generators"][0]["gen"] = new
+    for sheet in ("agc", "provenance"):
+        for row in rec.get(sheet, []):
+            for k, v in row.items():
+                if v == old:
+                    row[k] = new
+    if rec["system"].get("ref_gen") == old:
+        rec["system"]["ref_gen"] = new
+    rec["system"]["dt_S"] = rec["system"]["dt_D"]
+    wb = tmp_path / "dollar.xlsx"
+    write_case(case_from_records(rec, "dollar"), wb)
+    rep = make_report(wb, tmp_path / "rep")
+    assert (rep.out / "figures").is_dir()
+    P_r = rep.summary.lp_results.gen["P_r"]
+    assert P_r.notna().all()

@@ -331,3 +331,18 @@ def test_an_interruption_landing_in_a_destructor_is_quiet_and_still_ends_the_run
     finally:
         interrupts.restore(previous)
     assert sys.unraisablehook is sys.__unraisablehook__ or sys.unraisablehook is previous.get("unraisablehook")
+
+
+def test_a_second_ctrl_c_does_not_break_the_cleanup():
+    """Two SIGINTs 5 ms apart gave a traceback from inside the cleanup; the second is now remembered only."""
+    from mgdispatch import interrupts
+
+    previous = interrupts.install()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGINT)  # during the "cleanup": no exception
+        time.sleep(0.2)
+    finally:
+        interrupts.restore(previous)

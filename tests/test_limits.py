@@ -151,3 +151,15 @@ def test_limits_parse_and_refuse():
     for bad in ("lp_memory_gib", "lp_memory_gib=-1", "lp_memory_gib=inf", "nope=3", "zip_entries=2.5"):
         with pytest.raises(ValueError):
             Limits().raised(bad)
+
+
+def test_simulation_restarts_are_limited():
+    """Every set-point interval, event and AGC sample restarts the integrator (20,000 events took
+    115 s); tiny2 has T / dt_S intervals plus its events, refused under a limit below that."""
+    case = read_case(TINY)
+    est = estimate(case)
+    assert est.sim_restarts == est.setpoint_intervals + len(case.tables["events"])
+    rec = records_of(case)
+    with pytest.raises(WorkbookError, match="restart their integrator about"):
+        _with_limits(rec, "restarts", Limits(sim_restarts=est.sim_restarts - 1))
+    _with_limits(rec, "restarts", Limits(sim_restarts=est.sim_restarts))

@@ -69,7 +69,10 @@ def convert(value: Any, col: Column) -> tuple[Any, str | None, str | None]:
         value = num
     if not isinstance(value, (int, float)):
         return None, f"{value!r} ({type(value).__name__}) is not a number ({_describe(col)})", None
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer of hundreds of digits
+        return None, f"{str(value)[:20]}... is too large a number ({_describe(col)})", None
     if not math.isfinite(value):
         return None, f"{value} is not a finite number ({_describe(col)})", None
     if value != 0 and not MAGNITUDE_MIN <= abs(value) <= MAGNITUDE_MAX:

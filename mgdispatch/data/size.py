@@ -40,6 +40,7 @@ class SizeEstimate:
     lp_columns: int
     lp_memory_bytes: float
     sim_points: int  # instants kept per simulation
+    sim_restarts: int  # integrator restarts per simulation (each costs ~5 ms: 20,000 events took 115 s)
     sim_memory_bytes: float
     result_rows: int  # the longest sheet of results.xlsx (res_* tables are one row per element and step)
 
@@ -65,7 +66,7 @@ def estimate(case: Case) -> SizeEstimate | None:
     return SizeEstimate(
         fast_steps=n, setpoint_intervals=n_s, lp_rows=rows, lp_columns=cols,
         lp_memory_bytes=float(LP_BYTES_PER_ENTRY) * (rows + cols) + BASE_BYTES,
-        sim_points=points, sim_memory_bytes=float(SIM_CASES * SIM_COPIES * 8) * points * per_point,
+        sim_points=points, sim_restarts=restarts, sim_memory_bytes=float(SIM_CASES * SIM_COPIES * 8) * points * per_point,
         result_rows=max(N, E, G, 1) * n)
 
 
@@ -110,6 +111,15 @@ def check_size(case: Case, limits: Limits | None = None) -> list[Issue]:
                          f"{_gib(est.sim_memory_bytes)}, more than the limit of {_gib(sim_cap)}: T = {s['T']:g} s "
                          f"({at('T')}) at the simulator's {SIM_STEP_S:g} s output step{extra}, {tables}; "
                          f"{how_to_raise('sim_memory_gib')}"))
+    if est.sim_restarts > limits.sim_restarts:
+        n_ev = len(case.tables["events"])
+        sample = s.get("agc_T_sample") or 0.0
+        k = "agc_T_sample" if sample > 0 and s["T"] / sample > max(n_ev, est.setpoint_intervals) else None
+        out.append(Issue("system" if k else "events", cell[k] if k else None,
+                         f"the simulations would restart their integrator about {est.sim_restarts:,} times (every "
+                         f"set-point interval, each of the {n_ev} events" + (f", every AGC sample of {sample:g} s" if
+                                                                                sample > 0 else "")
+                         + f"), more than the limit of {limits.sim_restarts:,}; {how_to_raise('sim_restarts')}"))
     if est.result_rows > SHEET_ROWS - 1 and not out:
         out.append(Issue("system", cell["T"],
                          f"the results would need {est.result_rows:.3g} rows per sheet ({grid} x {max(N, E, G)} "

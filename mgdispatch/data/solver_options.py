@@ -90,6 +90,17 @@ def action(meaning: str) -> Opt:
     return Opt("action", meaning)
 
 
+#: Thread counts above this are refused: HiGHS spends ~40 s creating 10,000 threads and aborts at 100,000.
+MAX_THREADS = 256
+
+#: The LP methods each backend offers (``system.solver_method``); mgdispatch.opf.backends.BACKENDS maps
+#: them to native options (tests/test_solver_options.py holds the two together).
+METHODS: dict[str, tuple[str, ...]] = {
+    "highs": ("auto", "ipm", "simplex", "pdlp"), "glpk": ("auto", "simplex"), "cbc": ("auto", "ipm", "simplex"),
+    "cplex": ("auto", "ipm", "simplex"), "gurobi": ("auto", "ipm", "simplex", "pdlp"),
+    "xpress": ("auto", "ipm", "simplex"), "mosek": ("auto", "ipm", "simplex"), "clarabel": ("auto", "ipm"),
+}
+
 _MOSEK_OPTIMIZERS = ("free", "intpnt", "primal_simplex", "dual_simplex", "free_simplex")
 
 #: The native options a workbook (or ``native=`` / ``bench --config``) may give, per backend.
@@ -108,7 +119,7 @@ ALLOWED: dict[str, dict[str, Opt]] = {
         "presolve": one_of("presolve", "on", "off", "choose"),
         "simplex_scale_strategy": integer("simplex scaling (0 off ... 4)", ge=0, le=4),
         "parallel": one_of("parallel simplex", "on", "off", "choose"),
-        "threads": integer("threads (0 = automatic)", ge=0),
+        "threads": integer("threads (0 = automatic)", ge=0, le=MAX_THREADS),
         "random_seed": integer("random seed", ge=0),
     },
     "glpk": {  # glpsol command-line options: --tmlim N, and switches without a value
@@ -131,7 +142,7 @@ ALLOWED: dict[str, dict[str, Opt]] = {
         "primalTolerance": real("primal feasibility tolerance", gt=0),
         "dualTolerance": real("dual feasibility tolerance", gt=0),
         "maxIterations": integer("iteration limit", ge=0),
-        "threads": integer("threads", ge=0),
+        "threads": integer("threads", ge=0, le=MAX_THREADS),
         "randomSeed": integer("random seed of Clp (0 = time of day)", ge=0),
         "presolve": one_of("presolve ('file' is not allowed: it writes the model)", "on", "off", "more"),
         "crossover": one_of("crossover after the barrier", "on", "off", "maybe", "presolve"),
@@ -156,7 +167,7 @@ ALLOWED: dict[str, dict[str, Opt]] = {
         "preprocessing_presolve": integer("presolve (0 off, 1 on)", ge=0, le=1),
         "read_scale": integer("scaling (-1 none, 0 equilibration, 1 aggressive)", ge=-1, le=1),
         "parallel": integer("parallel mode (-1 opportunistic, 0 auto, 1 deterministic)", ge=-1, le=1),
-        "threads": integer("threads (0 = automatic)", ge=0),
+        "threads": integer("threads (0 = automatic)", ge=0, le=MAX_THREADS),
         "randomseed": integer("random seed", ge=0),
     },
     "gurobi": {
@@ -170,7 +181,7 @@ ALLOWED: dict[str, dict[str, Opt]] = {
         "Presolve": integer("presolve (-1 auto, 0 off, 1 conservative, 2 aggressive)", ge=-1, le=2),
         "Crossover": integer("crossover strategy (-1 auto, 0 off, 1-4)", ge=-1, le=4),
         "ScaleFlag": integer("scaling (-1 auto, 0 off, 1-3)", ge=-1, le=3),
-        "Threads": integer("threads (0 = automatic)", ge=0),
+        "Threads": integer("threads (0 = automatic)", ge=0, le=MAX_THREADS),
         "Seed": integer("random seed", ge=0),
     },
     "xpress": {
@@ -184,7 +195,7 @@ ALLOWED: dict[str, dict[str, Opt]] = {
         "presolve": integer("presolve (-1 .. 3; 0 off)", ge=-1, le=3),
         "crossover": integer("crossover (-1 auto, 0 off, 1 primal first, 2 dual first)", ge=-1, le=2),
         "scaling": integer("scaling (a bit map)", ge=0),
-        "threads": integer("threads (-1 = automatic)", ge=-1),
+        "threads": integer("threads (-1 = automatic)", ge=-1, le=MAX_THREADS),
         "randomseed": integer("random seed", ge=0),
     },
     "mosek": {  # Pyomo's mosek names: "dparam.x" (float), "iparam.x" (int, or "enumtype.value")
@@ -203,7 +214,7 @@ ALLOWED: dict[str, dict[str, Opt]] = {
                                       "basindtype.if_feasible"),
         "iparam.intpnt_scaling": one_of("interior-point scaling", "scalingtype.free", "scalingtype.none"),
         "iparam.sim_scaling": one_of("simplex scaling", "scalingtype.free", "scalingtype.none"),
-        "iparam.num_threads": integer("threads (0 = automatic)", ge=0),
+        "iparam.num_threads": integer("threads (0 = automatic)", ge=0, le=MAX_THREADS),
     },
     "clarabel": {  # clarabel.DefaultSettings fields; a boolean field takes 0 or 1 (bool("false") is True)
         "time_limit": real("time limit [s]", gt=0),
@@ -222,7 +233,7 @@ ALLOWED: dict[str, dict[str, Opt]] = {
         "presolve_enable": switch("presolve"),
         "equilibrate_enable": switch("equilibration (scaling)"),
         "equilibrate_max_iter": integer("equilibration iterations", ge=0),
-        "max_threads": integer("threads (0 = automatic)", ge=0),
+        "max_threads": integer("threads (0 = automatic)", ge=0, le=MAX_THREADS),
     },
 }
 
@@ -373,6 +384,10 @@ def check_solver_settings(case: Case) -> list[Issue]:
             solver = None
     else:
         solver = None
+    method = s.get("solver_method")
+    if solver is not None and method and method not in METHODS[solver.lower()]:
+        out.append(Issue("system", case.locator.cell("system", "solver_method", "value"),
+                         f"solver_method {method!r} is not offered by {solver}: it has {', '.join(METHODS[solver.lower()])}"))
     if text is None or not str(text).strip():
         return out
     cell = case.locator.cell("system", "solver_options", "value")

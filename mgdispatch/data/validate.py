@@ -76,15 +76,18 @@ def check_foreign_keys(case: Case) -> list[Issue]:
         for c in spec.columns:
             if not c.fk:
                 continue
-            targets = list(case.tables[c.fk].index)
+            targets = set(case.tables[c.fk].index)
+            names = [str(t) for t in case.tables[c.fk].index]
+            bad = 0
             for key, v in df[c.name].items() if c.name != spec.key else zip(df.index, df.index):
                 if not _given(v) or (c.wildcard and v == "*"):
                     continue
                 if v not in targets:
                     cell = case.locator.cell(spec.name, key, c.name)
                     what = SHEETS[c.fk].key
-                    out.append(Issue(spec.name, cell, f"{c.name} {v!r} is not a {what} of sheet {c.fk!r}"
-                                                      f"{did_you_mean(str(v), [str(t) for t in targets])}"))
+                    bad += 1  # a suggestion costs a search of every name: only for the first ones
+                    hint = did_you_mean(str(v), names) if bad <= 10 else ""
+                    out.append(Issue(spec.name, cell, f"{c.name} {v!r} is not a {what} of sheet {c.fk!r}{hint}"))
     # settings referencing tables
     sysspec = SHEETS["system"]
     for c in sysspec.columns:

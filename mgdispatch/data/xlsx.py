@@ -31,7 +31,13 @@ MIB = 1024 * 1024
 _DTD_MARKS = tuple(m.encode(enc) for m in ("<!DOCTYPE", "<!ENTITY") for enc in ("utf-8", "utf-16-le", "utf-16-be"))
 #: Parts openpyxl never parses as XML (pictures, binaries): not scanned for a DTD.
 _BINARY_SUFFIXES = (".png", ".jpg", ".jpeg", ".gif", ".bmp", ".tif", ".tiff", ".emf", ".wmf", ".bin", ".svg")
-_MERGE = re.compile(rb'<(?:[A-Za-z_][\w.-]*:)?mergeCell\b[^>]*?\bref="([A-Za-z]{1,3}[0-9]{1,7}(?::[A-Za-z]{1,3}[0-9]{1,7})?)"')
+_MERGE = re.compile(rb'<(?:[A-Za-z_][\w.-]*:)?mergeCell\b[^>]*?\bref\s*=\s*["\']'
+                    rb'([A-Za-z]{1,3}[0-9]{1,7}(?::[A-Za-z]{1,3}[0-9]{1,7})?)["\']')
+_ROW = re.compile(rb'<(?:[A-Za-z_][\w.-]*:)?row\b([^>]{0,900})>')  # a whole start tag (a cut one never matches)
+_FORMULA = re.compile(rb'<(?:[A-Za-z_][\w.-]*:)?f[\s>/]')
+_ROW_R = re.compile(rb'\br\s*=\s*["\']\s*([0-9]{1,12})\s*["\']')
+#: A spreadsheet's rows (Excel, LibreOffice): a sheet holding more row elements is refused.
+SHEET_ROWS = 1_048_576
 _CHUNK = 1 << 20
 
 
@@ -110,12 +116,15 @@ def _diagnose(data: bytes) -> str | None:
     return None
 
 
-def _scan_part(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> list[str]:
+def _scan_part(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> tuple[list[str], bool]:
     """Read one part to its end (zipfile checks its CRC and never returns more than the declared
-    size), refuse a DTD in it, and return the merged ranges it declares."""
+    size); refuse a DTD, rows out of order or more rows than a sheet holds; return the merged
+    ranges it declares and whether it holds a formula."""
     scan = not info.filename.lower().endswith(_BINARY_SUFFIXES)
     merged: set[bytes] = set()
     tail = b""
+    rows, last = 0, 0
+    formulas = False
     with zf.open(info) as f:
         while True:
             chunk = f.read(_CHUNK)
@@ -129,14 +138,33 @@ def _scan_part(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> list[str]:
                                      "local files); the workbook is refused. Re-save it from Excel or LibreOffice")
                 if b"mergeCell" in window:
                     merged.update(_MERGE.findall(window))
-                tail = window[-256:]
-    return sorted(r.decode("ascii").upper() for r in merged)
+                formulas = formulas or _FORMULA.search(window) is not None
+                for m in _ROW.finditer(window):
+                    if m.end() <= len(tail):  # wholly inside the previous window: counted there
+                        continue
+                    rows += 1
+                    number = _ROW_R.search(m.group(1))
+                    if number is not None:
+                        r = int(number.group(1))
+                        if r <= last:  # openpyxl skips such a row without a word
+                            raise ValueError(f"part {info.filename!r} stores row {r} after row {last}: rows out of "
+                                             "order or repeated, which a spreadsheet program never writes and which "
+                                             "would be read wrongly; re-save the workbook from Excel or LibreOffice")
+                        last = r
+                    else:
+                        last += 1
+                if rows > SHEET_ROWS or last > SHEET_ROWS:
+                    raise ValueError(f"part {info.filename!r} holds more than the {SHEET_ROWS:,} rows a sheet can "
+                                     "have; the workbook is refused")
+                tail = window[-1024:]
+    return sorted(r.decode("ascii").upper() for r in merged), formulas
 
 
-def _check_container(path: str, data: bytes, limits: Limits) -> tuple[dict[str, list[str]], list[Issue]]:
+def _check_container(path: str, data: bytes, limits: Limits) -> tuple[dict[str, list[str]], set[str], list[Issue]]:
     """Check the zip container before openpyxl parses anything: the number of parts and each part's
     uncompressed size within the limits, every part intact, no DTD anywhere.  Returns the merged
-    ranges per part and notes on macros and external links (never run or followed)."""
+    ranges per part, the parts holding formulas, and notes on macros and external links (never
+    run or followed)."""
     why = _diagnose(data)
     if why:
         raise _not_a_workbook(path, why)
@@ -146,6 +174,7 @@ def _check_container(path: str, data: bytes, limits: Limits) -> tuple[dict[str, 
         what = "the zip container is damaged" if isinstance(exc, zipfile.BadZipFile) else type(exc).__name__
         raise _not_a_workbook(path, f"the workbook is truncated or corrupt ({what}); re-save or re-copy it") from None
     merged: dict[str, list[str]] = {}
+    with_formulas: set[str] = set()
     notes: list[Issue] = []
     with zf:
         infos = zf.infolist()
@@ -171,7 +200,7 @@ def _check_container(path: str, data: bytes, limits: Limits) -> tuple[dict[str, 
             if i.is_dir():
                 continue
             try:
-                found = _scan_part(zf, i)
+                found, formulas = _scan_part(zf, i)
             except ValueError as exc:
                 raise _not_a_workbook(path, str(exc)) from None
             except zipfile.BadZipFile:
@@ -182,13 +211,15 @@ def _check_container(path: str, data: bytes, limits: Limits) -> tuple[dict[str, 
                                             f"{type(exc).__name__}); re-save or re-copy it") from None
             if found:
                 merged[i.filename] = found
+            if formulas:
+                with_formulas.add(i.filename)
     if any(n.lower().endswith("vbaproject.bin") for n in names):
         notes.append(Issue(None, None, "the workbook contains macros (VBA); mgdispatch never runs them and "
                                        "reads only the stored cell values", "warning"))
     if any(n.startswith("xl/externalLinks/") for n in names):
         notes.append(Issue(None, None, "the workbook links to other workbooks; mgdispatch never follows the "
                                        "links and reads the values stored in this file", "warning"))
-    return merged, notes
+    return merged, with_formulas, notes
 
 
 def _open(path: str, data: bytes, data_only: bool):
@@ -234,7 +265,7 @@ def read_raw(source: str | os.PathLike | bytes, name: str | None = None, limits:
     else:
         path = str(source)
         data = load_bytes(path, limits)
-    merged, notes = _check_container(path, data, limits)
+    merged, with_formulas, notes = _check_container(path, data, limits)
     wb = _open(path, data, data_only=True)
     formulas = None  # opened only if a blank cell might be an uncached formula
     sheets: dict[str, RawSheet] = {}
@@ -243,8 +274,9 @@ def read_raw(source: str | os.PathLike | bytes, name: str | None = None, limits:
         for ws in wb.worksheets:
             title = ws.title
             sheet, blanks = _read_sheet(ws)
-            sheet.merged = merged.get(getattr(ws, "_worksheet_path", ""), [])
-            if blanks:
+            part = getattr(ws, "_worksheet_path", None)
+            sheet.merged = merged.get(part, [])
+            if blanks and (part is None or part in with_formulas):  # a blank may be a formula without a value
                 if formulas is None:
                     formulas = _open(path, data, data_only=False)
                 sheet.uncached_formulas = _uncached(formulas[ws.title], blanks)
@@ -264,8 +296,7 @@ def read_raw(source: str | os.PathLike | bytes, name: str | None = None, limits:
 def _read_sheet(ws) -> tuple[RawSheet, list[tuple[int, int]]]:
     """One sheet, streamed row by row: the header of row 1 and, below it, the header's columns."""
     ws.reset_dimensions()  # the stored dimension tag may be wrong (too small: rows lost; XFD1048576: padding)
-    rows = ws.iter_rows(min_row=1, values_only=True)
-    first = next(rows, None) or ()
+    first = next(ws.iter_rows(min_row=1, max_row=1, values_only=True), None) or ()
     header: dict[str, int] = {}
     dups: list[tuple[str, int]] = []
     for j, v in enumerate(first, start=1):
@@ -279,6 +310,11 @@ def _read_sheet(ws) -> tuple[RawSheet, list[tuple[int, int]]]:
     columns = set(header.values()) | {j for _, j in dups}
     sheet = RawSheet(ws.title, header, [], duplicate_headers=dups)
     blanks: list[tuple[int, int]] = []
+    if not columns:
+        return sheet, blanks
+    # Only the header's width is read (each cell placed by its column, whatever its order in the
+    # file): a value beyond the last header column is never read, one inside without a header is stray.
+    rows = ws.iter_rows(min_row=2, max_col=max(columns), values_only=True)
     for i, row in enumerate(rows, start=2):
         if not row:
             continue

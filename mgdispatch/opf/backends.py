@@ -168,7 +168,7 @@ def translate(backend: Backend, method: str = "auto", time_limit: float | None =
     backend's allow-list, SolverOptionError otherwise) are added last and override."""
     check_native(backend.name, native)
     if method not in backend.methods:
-        raise BackendUnavailable(f"solver {backend.name!r} has no method {method!r}; it has {', '.join(backend.methods)}")
+        raise SolverOptionError(f"solver {backend.name!r} has no method {method!r}; it has {', '.join(backend.methods)}")
     opts = dict(backend.methods[method])
     if time_limit is not None and backend.time_limit:
         opts[backend.time_limit] = int(math.ceil(time_limit)) if backend.name == "glpk" else time_limit

@@ -19,6 +19,11 @@ from ..studies.run import RunSummary
 CASE_LETTER = {"0": "a", "1": "b", "2": "c"}
 
 
+
+def _text(s) -> str:
+    """Workbook text as plain text in a figure: a ``$`` would start matplotlib's mathtext."""
+    return str(s).replace("$", r"\$")
+
 def _new_figure(width: float, height: float):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -34,7 +39,7 @@ def fig_frequency(case: Case, cr, ylim: tuple[float, float] | None = None):
     ax = fig.add_subplot()
     sim = cr.sim
     for j, g in enumerate(sim.gen_ids):
-        ax.plot(sim.t, sim.f_hz[:, j], lw=1.6, label=f"generator {g}")
+        ax.plot(sim.t, sim.f_hz[:, j], lw=1.6, label=f"generator {_text(g)}")
     f_nom = float(case.settings["f_nom"])
     ax.axhline(f_nom, color="0.4", lw=0.9, ls=":", label=f"nominal {f_nom:g} Hz")
     ax.set(xlabel="time t [s]", ylabel="frequency f [Hz]", xlim=(float(sim.t[0]), float(sim.t[-1])),
@@ -66,7 +71,7 @@ def fig_setpoints(case: Case, cr0):
                 label="set-point P_r, LP")
         ax.plot(sim.t, sim.P_m[:, sim.gen_ids.index(g)] * S_base, color="tab:red", ls="--", lw=1.4,
                 label="P_m, simulation")
-        ax.set(title=f"({chr(ord('a') + j)}) generator {g}", xlabel="time t [s]", ylabel="power [MW]",
+        ax.set(title=f"({chr(ord('a') + j)}) generator {_text(g)}", xlabel="time t [s]", ylabel="power [MW]",
                xlim=(0.0, float(case.settings["T"])))
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
