@@ -98,6 +98,10 @@ def _cmd_run(args) -> int:
     summary = run_cases(args.workbook, cases=args.case, out=args.out, solver=args.solver, method=args.method,
                         tee=args.verbose >= 2, simulate=not args.no_simulate)
     for key, c in summary.cases.items():
+        if key == "opf":
+            print(f"standard OPF: cost {c['cost_usd_per_h']:.4f} $/h, losses {c['losses_MW']:.4f} MW, "
+                  + ", ".join(f"{g} {p:.3f} MW" for g, p in c["P_g_MW"].items()))
+            continue
         extra = f", LP cost ${c['cost_lp_usd']:.4f}, objective {c['objective']:.4f}" if "objective" in c else ""
         nadir = f", nadir {min(c['nadir_hz'].values()):.3f} Hz" if "nadir_hz" in c else ""
         print(f"case {key}: cost ${c['cost_usd']:.4f}{extra}{nadir}")
@@ -256,7 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("run", _cmd_run, "solve the case studies and write summary.json and results.xlsx",
              "mgdispatch run data_xlsx/shipboard18.xlsx --case 0 --out out/")
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
-    sp.add_argument("--case", default="0", help="0 (dynamics-aware OPF), 1, 2, or all (default: 0)")
+    sp.add_argument("--case", default="0", help="0 (dynamics-aware OPF), 1, 2, all, or opf (the standard OPF "
+                                                "alone, no simulation) (default: 0)")
     sp.add_argument("--out", help="folder for summary.json and results.xlsx (created; existing files are replaced)")
     sp.add_argument("--solver", help="LP solver (default: the workbook's system.solver)")
     sp.add_argument("--method", choices=("auto", "ipm", "simplex", "pdlp"), help="LP method (default: the workbook's)")

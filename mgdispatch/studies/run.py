@@ -8,7 +8,9 @@ and, for Case 0, ``cost_lp_usd`` (the same cost of the LP's P_m), ``objective`` 
 objective), ``status``, ``solver`` and the model size; ``savings_pct`` and
 ``lp_vs_simulation`` compare the cases; ``timings_s`` at the top level holds the per-stage
 times (the schema of :mod:`mgdispatch.stages`).  With ``simulate=False`` only Case 0's LP is
-solved and ``cost_usd`` is its LP cost.
+solved and ``cost_usd`` is its LP cost.  ``cases="opf"`` solves the standard OPF alone (the
+steady snapshot at t0, no dynamics, no simulation): ``cases.opf`` holds ``cost_usd_per_h`` (Table
+II's cost rate of the dispatch), ``P_g_MW``, ``Q_g_MVAr`` per generator and ``losses_MW``.
 """
 from __future__ import annotations
 
@@ -59,15 +61,38 @@ class RunSummary:
         return out
 
 
+#: ``--case opf``: the standard OPF alone.
+OPF_KEY = "opf"
+
+
 def _case_keys(spec: str) -> list[str]:
     spec = str(spec).strip().lower()
     if spec == "all":
         return list(CASE_KEYS)
+    if spec == OPF_KEY:
+        return [OPF_KEY]
     keys = [k.strip() for k in spec.split(",") if k.strip()]
     bad = [k for k in keys if k not in CASE_KEYS]
     if bad or not keys:
-        raise ValueError(f"--case must be 0, 1, 2, a comma list of them, or all (got {spec!r})")
+        raise ValueError(f"--case must be 0, 1, 2, a comma list of them, all, or opf (the standard OPF alone) "
+                         f"(got {spec!r})")
     return keys
+
+
+def opf_summary(dispatch, case: Case) -> dict[str, Any]:
+    """The standard OPF alone: the steady dispatch at t0, its cost rate [$/h] and its losses."""
+    res = dispatch.results
+    g = res.gen.xs(res.gen.index.get_level_values("t").min(), level="t")
+    S_base = float(case.settings["S_base"])
+    s = res.summary
+    keep = ("objective", "status", "solver", "solver_version", "timings_s", "variables", "constraints", "warnings",
+            "lp_formulation", "loss_relaxation_gap_MW", "loss_domain_max_used")
+    out = {"cost_usd_per_h": float(g["cost"].sum()),
+           "P_g_MW": {str(k): float(v) * S_base for k, v in g["P_e"].items()},
+           "Q_g_MVAr": {str(k): float(v) * S_base for k, v in g["Q_e"].items()},
+           "losses_MW": float(s.get("P_loss_total_MW_t0", float("nan")))}
+    out.update({k: s[k] for k in keep if k in s})
+    return out
 
 
 def lp_only_summary(dispatch) -> dict[str, Any]:
@@ -94,14 +119,19 @@ def run_cases(workbook: str | os.PathLike, cases: str = "0", out: str | os.PathL
         keys = _case_keys(cases)
     except ValueError as exc:
         raise WorkbookError([Issue(None, None, str(exc))]) from None
-    if not simulate and keys != ["0"]:
-        raise WorkbookError([Issue(None, None, "--no-simulate runs Case 0's LP only; use --case 0")])
+    if not simulate and keys not in (["0"], [OPF_KEY]):
+        raise WorkbookError([Issue(None, None, "--no-simulate runs Case 0's LP only; use --case 0 "
+                                               "(or --case opf, which never simulates)")])
     if out:
         check_out(Path(out))  # before the long run: an unwritable folder fails at once
     stages = stages if stages is not None else Stages()
     case = case if case is not None else read_case(workbook, stages=stages)
     summary = RunSummary(str(workbook), case.summary(), {}, {})
-    if not simulate:
+    if keys == [OPF_KEY]:
+        d = solve_opf(case, dynamics=False, solver=solver, method=method, tee=tee, stages=stages.sub("opf"))
+        summary.cases[OPF_KEY] = opf_summary(d, case)
+        summary.lp_results = d.results
+    elif not simulate:
         d = solve_opf(case, solver=solver, method=method, tee=tee, stages=stages.sub("case0"))
         summary.cases["0"] = lp_only_summary(d)
         summary.lp_results = d.results
