@@ -328,8 +328,8 @@ def exported(tmp_path_factory):
 def test_export_writes_symbolic_constraint_names(tiny_case, exported, fmt):
     text = exported[fmt].read_text()
     inst = build_instance(tiny_case)
-    names = [c.local_name for c in inst.component_objects(pyo.Constraint, active=True)]
-    assert len(names) >= 19
+    names = [c.local_name for c in inst.component_objects(pyo.Constraint, active=True) if len(c)]  # (12) is empty on a lossless line
+    assert len(names) >= 18
     missing = [n for n in names if n not in text]
     assert not missing, f".{fmt} lacks the constraint names {missing}"
     # an index, too, not only the family name: e.g. eq_swing at generator 2, step 0
@@ -355,7 +355,13 @@ def test_exported_model_solves_to_the_pyomo_objective(tiny_case, exported, highs
     assert h.readModel(str(exported[fmt])) == highspy.HighsStatus.kOk
     inst = build_instance(tiny_case)
     assert h.getNumRow() == inst.nconstraints()
-    assert h.getNumCol() >= inst.nvariables()  # Pyomo may add ONE_VAR_CONSTANT for a constant objective term
+    from pyomo.core.expr.visitor import identify_variables
+
+    used = {id(v) for c in inst.component_data_objects(pyo.Constraint, active=True) for v in identify_variables(c.body)}
+    used |= {id(v) for o in inst.component_data_objects(pyo.Objective, active=True) for v in identify_variables(o.expr)}
+    # every variable a row or the objective uses (the loss segments of a lossless line are in none);
+    # Pyomo may add ONE_VAR_CONSTANT for a constant objective term
+    assert h.getNumCol() >= len(used)
     h.run()
     assert h.getModelStatus() == highspy.HighsModelStatus.kOptimal
     obj = h.getInfo().objective_function_value

@@ -123,8 +123,9 @@ def test_component_counts_on_tiny2(tiny_case):
         assert len(getattr(inst, name)) == nG * (N_D - 1), name
     for name in ("eq_P_balance", "eq_Q_balance"):  # (14)-(15): every bus, every step
         assert len(getattr(inst, name)) == nN * N_D, name
-    for name in ("eq_P_ij", "eq_P_ji", "eq_Q_ij", "eq_Q_ji", "eq_loss", "eq_theta_split", "eq_loss_segments"):
+    for name in ("eq_P_ij", "eq_P_ji", "eq_Q_ij", "eq_Q_ji", "eq_loss", "eq_theta_split"):
         assert len(getattr(inst, name)) == nE * N_D, name
+    assert len(inst.eq_loss_segments) == 0  # (12): tiny2's line is lossless (r = 0): no loss domain
     for name in ("eq_P_e", "eq_Q_e", "eq_dw_split", "eq_P_m_segments"):
         assert len(getattr(inst, name)) == nG * N_D, name
     assert len(inst.vartheta) == nE * nS * N_D  # (13)

@@ -71,3 +71,22 @@ def test_cli_run_case_opf(capsys):
     out = capsys.readouterr().out
     assert out.startswith("standard OPF: cost ") and "$/h" in out
     assert main(["run", str(TINY), "--case", "opf,0"]) == 1
+
+
+@pytest.mark.parametrize("formulation", ["paper", "compact"])
+def test_a_lossless_line_has_no_loss_domain_to_cap_its_flow(formulation):
+    """tiny2's one line is lossless (r = 0). A loss domain of 1e-4 rad (system.theta_bar) capped its
+    angle, hence its flow (|b| theta <= 1e-4 |b|), and moved the dispatch; with no loss to model the
+    domain must not bind: the optimum equals the one with the default domain (same LP otherwise)."""
+    from mgdispatch.opf.solve import solve_opf
+
+    base = read_case(TINY)
+    assert (base.lines["r"] == 0).all()
+    rec = records_of(base)
+    rec["system"]["theta_bar"] = 1e-4
+    tight = case_from_records(rec, "tight")
+    a = solve_opf(base, formulation=formulation, solver="highs")
+    b = solve_opf(tight, formulation=formulation, solver="highs")
+    assert b.status.objective == pytest.approx(a.status.objective, rel=1e-7)
+    assert run_cases(TINY, cases="opf", case=tight).cases["opf"]["cost_usd_per_h"] == pytest.approx(
+        run_cases(TINY, cases="opf", case=base).cases["opf"]["cost_usd_per_h"], rel=1e-7)

@@ -190,8 +190,9 @@ def add_network_variables(m):
         m.P_loss = pyo.Var(m.E, m.TD, doc="Eq. (10) linearized line loss [pu]")
         return
 
-    m.theta_abs = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (0.0, m.theta_bar[e]),
-                          doc="Eqs. (11)-(13) |theta_ij| <= theta_bar_ij (epigraph of the absolute value) [rad]")
+    m.theta_abs = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (0.0, m.theta_bar[e] if m.g_ij[e] != 0 else None),
+                          doc="Eqs. (11)-(13) |theta_ij| <= theta_bar_ij (epigraph of the absolute value; a "
+                              "lossless line has no loss domain, so no cap) [rad]")
     # the segments cap the loss at sum_s alpha_s width_s = g theta_bar^2 (Eqs. (9), (13)); the cuts
     # bound it from below only, so the cap is kept as a bound: without it, and with loss_penalty = 0,
     # the LP could burn power in the lines beyond what the paper's formulation allows
@@ -302,18 +303,25 @@ def add_line_losses(m):
     throughout: Pyomo compiles them ~3x faster than nested products).
     Like the segments, the cuts bound P_loss from below only; loss_penalty keeps it on the
     function at the optimum (docs/decisions.md).
+
+    A lossless line (r = 0, g_ij = 0) has P_loss = 0 whatever its angle, so its loss domain is not
+    imposed (no Eq. (12) row, no theta_bar cap): the domain would otherwise be a hidden limit on the
+    angle, hence the flow, of a branch with no loss to model (a transformer, a bus tie).
     """
     if not _compact(m):
         m.eq_loss = pyo.Constraint(
-            m.E, m.TD, rule=lambda m, e, k: m.P_loss[e, k] == sum(m.alpha[e, s] * m.vartheta[e, s, k] for s in m.S),
-            doc="Eq. (10) piecewise-linear loss (slopes of Eq. (9))")
+            m.E, m.TD, rule=lambda m, e, k: m.P_loss[e, k] == (
+                sum(m.alpha[e, s] * m.vartheta[e, s, k] for s in m.S) if m.g_ij[e] != 0 else 0.0),
+            doc="Eq. (10) piecewise-linear loss (slopes of Eq. (9)); 0 on a lossless line")
         m.eq_theta_split = pyo.Constraint(
             m.E, m.TD,
             rule=lambda m, e, k: m.theta[m.from_bus[e], k] - m.theta[m.to_bus[e], k] == m.theta_pos[e, k] - m.theta_neg[e, k],
             doc="Eq. (11) theta_ij = theta^+ - theta^-")
         m.eq_loss_segments = pyo.Constraint(
-            m.E, m.TD, rule=lambda m, e, k: sum(m.vartheta[e, s, k] for s in m.S) == m.theta_pos[e, k] + m.theta_neg[e, k],
-            doc="Eq. (12) segments add up to |theta_ij|")
+            m.E, m.TD, rule=lambda m, e, k: (pyo.Constraint.Skip if m.g_ij[e] == 0 else
+                                             sum(m.vartheta[e, s, k] for s in m.S) == m.theta_pos[e, k] + m.theta_neg[e, k]),
+            doc="Eq. (12) segments add up to |theta_ij| (not on a lossless line: no loss, so no loss domain to cap "
+                "its angle)")
         return
 
     def theta_ij(m, e, k):
