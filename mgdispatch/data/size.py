@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from ..errors import Issue
 from ..limits import Limits, how_to_raise
 from .case import Case
+from .xlsx import SHEET_ROWS  # a sheet's rows: the header plus 1,048,575 rows of results
 
 #: Memory per LP row or column when Pyomo builds and a solver solves it: about 3.3 KiB measured
 #: (docs/performance.md: the x10-horizon shipboard LP, 900,125 rows + columns in the paper
@@ -26,8 +27,6 @@ BASE_BYTES = 300 * 1024**2
 SIM_STEP_S = 0.01
 #: Simulations kept per run (Cases 0, 1, 2), and a factor 2 for the integrator's and the resampled copies.
 SIM_CASES, SIM_COPIES = 3, 2
-#: Rows a spreadsheet holds (Excel and LibreOffice): the header plus 1,048,575 rows of results.
-SHEET_ROWS = 1_048_576
 
 
 @dataclass(frozen=True)

@@ -85,18 +85,20 @@ def load_bytes(path: str | os.PathLike, limits: Limits | None = None) -> bytes:
     if not stat.S_ISREG(st.st_mode):  # a device such as /dev/zero, a FIFO (would block), a socket
         raise _not_a_workbook(str(p), f"{p} is not a regular file (a device, pipe or socket); give an .xlsx file")
     cap = int(limits.workbook_mib * MIB)
-    too_big = (f"the file is larger than the limit of {_mib(cap)} for a workbook "
-               f"({how_to_raise('workbook_mib')})")
-    if st.st_size > cap:
-        raise _not_a_workbook(str(p), too_big.replace("larger", f"{_mib(st.st_size)}, larger", 1))
+    _check_file_size(str(p), st.st_size, cap)
     try:
         with open(p, "rb") as f:
             data = f.read(cap + 1)
     except OSError as exc:
         raise _not_a_workbook(str(p), f"cannot read {p}: {exc.strerror or exc}") from None
-    if len(data) > cap:  # it grew while being read
-        raise _not_a_workbook(str(p), too_big)
+    _check_file_size(str(p), len(data), cap)  # it may have grown while being read
     return data
+
+
+def _check_file_size(path: str, size: int, cap: int) -> None:
+    if size > cap:
+        raise _not_a_workbook(path, f"the file is {_mib(size)}, larger than the limit of {_mib(cap)} for a "
+                                    f"workbook ({how_to_raise('workbook_mib')})")
 
 
 def _diagnose(data: bytes) -> str | None:
@@ -259,9 +261,7 @@ def read_raw(source: str | os.PathLike | bytes, name: str | None = None, limits:
     limits = limits or Limits.current()
     if isinstance(source, (bytes, bytearray)):
         path, data = name or "<workbook>", bytes(source)
-        if len(data) > limits.workbook_mib * MIB:
-            raise _not_a_workbook(path, f"the workbook is {_mib(len(data))}, larger than the limit of "
-                                        f"{_mib(limits.workbook_mib * MIB)} ({how_to_raise('workbook_mib')})")
+        _check_file_size(path, len(data), int(limits.workbook_mib * MIB))
     else:
         path = str(source)
         data = load_bytes(path, limits)

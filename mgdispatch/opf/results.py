@@ -93,14 +93,17 @@ def _level(s) -> str:
     return {"G": "gen", "N": "bus", "E": "line"}[s.local_name]
 
 
-def _set_point(inst, g, ts) -> float:
-    """P_r of interval ``ts``; an interval no constraint uses (with dt_S = dt_D the last fast point
-    starts an interval of its own, after the last step) has no value and keeps the one before."""
-    for n in reversed([t for t in inst.TS if t <= ts]):
-        v = inst.P_r[g, n].value
-        if v is not None:
-            return float(v)
-    return math.nan
+def _set_points(inst) -> dict:
+    """P_r per (generator, interval); an interval no constraint uses (with dt_S = dt_D the last fast
+    point starts an interval of its own, after the last step) has no value and keeps the one before."""
+    out = {}
+    for g in inst.G:
+        last = math.nan
+        for n in inst.TS:
+            v = inst.P_r[g, n].value
+            last = float(v) if v is not None else last
+            out[g, n] = last
+    return out
 
 
 def extract(inst, case) -> Results:
@@ -110,7 +113,8 @@ def extract(inst, case) -> Results:
     S_base = float(pyo.value(inst.S_base))
     f_nom = float(case.settings["f_nom"])
     gen = _table(inst, inst.G, ["P_m", "P_e", "Q_e", "dw", "delta"])
-    gen["P_r"] = [_set_point(inst, g, inst.ts_of[k]) for g in inst.G for k in inst.TD]
+    P_r = _set_points(inst)
+    gen["P_r"] = [P_r[g, inst.ts_of[k]] for g in inst.G for k in inst.TD]
     gen["dE"] = [float(inst.dE[g].value) for g in inst.G for k in inst.TD]
     gen["cost_rate"] = [float(pyo.value(inst.cost_rate[g, k])) for g in inst.G for k in inst.TD]
     gens = list(inst.G)

@@ -61,6 +61,10 @@ class RunSummary:
         return out
 
 
+#: What every LP-only case summary carries from the LP's own summary: the solve and the model.
+LP_KEYS = ("objective", "status", "solver", "solver_version", "timings_s", "variables", "constraints", "warnings",
+           "lp_formulation", "loss_relaxation_gap_MW", "loss_domain_max_used")
+
 #: ``--case opf``: the standard OPF alone.
 OPF_KEY = "opf"
 
@@ -85,22 +89,18 @@ def opf_summary(dispatch, case: Case) -> dict[str, Any]:
     g = res.gen.xs(res.gen.index.get_level_values("t").min(), level="t")
     S_base = float(case.settings["S_base"])
     s = res.summary
-    keep = ("objective", "status", "solver", "solver_version", "timings_s", "variables", "constraints", "warnings",
-            "lp_formulation", "loss_relaxation_gap_MW", "loss_domain_max_used")
     out = {"cost_usd_per_h": float(g["cost"].sum()),
            "P_g_MW": {str(k): float(v) * S_base for k, v in g["P_e"].items()},
            "Q_g_MVAr": {str(k): float(v) * S_base for k, v in g["Q_e"].items()},
            "losses_MW": float(s.get("P_loss_total_MW_t0", float("nan")))}
-    out.update({k: s[k] for k in keep if k in s})
+    out.update({k: s[k] for k in LP_KEYS if k in s})
     return out
 
 
 def lp_only_summary(dispatch) -> dict[str, Any]:
     """Case 0 without the simulation: cost_usd is the quadratic cost of the LP's P_m."""
     s = dispatch.results.summary
-    keep = ("cost_usd", "cost_lp_usd", "objective", "penalty_usd", "status", "solver", "solver_version",
-            "timings_s", "variables", "constraints", "warnings", "discretization", "lp_formulation", "loss_relaxation_gap_MW",
-            "loss_domain_max_used")
+    keep = ("cost_usd", "cost_lp_usd", "penalty_usd", "discretization", *LP_KEYS)
     out = {k: s[k] for k in keep if k in s}
     out["cost_source"] = "LP P_m trajectory (not simulated)"
     return out
