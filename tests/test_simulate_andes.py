@@ -5,7 +5,8 @@ docs/simulation.md: GENCLS (M, D, xd1 = X_g on Sn = system base),
 TGOV1N (T1 = tau, T2 = T3, Dt = 0, wide VMAX/VMIN, R = 1/inv_R on Tn = system base),
 PQ loads at constant power in the time domain (p2p = q2q = 1), load steps as Alter on
 Ppf/Qpf with method '*', a small fixed step; transformers as Line ``tap``/``phi`` (the same
-branch model as MATPOWER's and ours), bus shunts as ``Shunt`` (g, b on the system base).
+branch model as MATPOWER's and ours), bus shunts as ``Shunt`` (g, b on the system base),
+generator trips as ``Toggle`` on the GENCLS (see :func:`build_andes_system`).
 
 :func:`build_andes_system` is meant to be reused (e.g. for the 18-bus workbook).
 """
@@ -25,9 +26,18 @@ S_BASE = 100.0   # MVA; every ANDES device gets Sn = S_BASE, so its per-unit dat
 V_N = 110.0      # kV, nominal voltage of all buses (irrelevant in per-unit, must only agree)
 
 
-def build_andes_system(net, machines, loads, init, *, t_end=7.5, tstep=0.002, f_nom=60.0):
+def build_andes_system(net, machines, loads, init, *, t_end=7.5, tstep=0.002, f_nom=60.0,
+                       trips=()):
     """An ANDES ``System`` (set up, power flow solved, TDS configured, not run) equivalent to
     the mgdispatch model (SimNetwork, SimMachines, LoadProfile, InitialState), primary control.
+
+    ``trips``: ``[(t, gen id)]`` as for ``simulate(..., trips=)``, each a ``Toggle`` on the
+    GENCLS at ``t``.  The GENCLS then injects nothing and its states are frozen (ANDES multiplies
+    its equations by its status ``ue``); ANDES 2.0 passes the status on to its TGOV1N (``syn`` is
+    a status parent: ``ue`` = 0, output 0), so the governor needs no Toggle of its own; the static
+    PV/Slack behind it is already off in the time domain (replaced by the GENCLS at TDS set-up,
+    ``u`` = 0).  ANDES's rotor-angle stability criterion is turned off with a trip: the frozen
+    angle drifts away from the others' and would stop the run after 180 degrees.
 
     Limitations: one generator per bus (ANDES would need one static generator each); load
     events must scale an existing non-zero load (they become ``Alter`` with method '*',
@@ -80,11 +90,15 @@ def build_andes_system(net, machines, loads, init, *, t_end=7.5, tstep=0.002, f_
                 ss.add("Alter", dict(idx=f"A{src}_{b}_{n}", t=ev[0], model="PQ", dev=f"PQ_{b}",
                                      src=src, attr="v", method="*", amount=new / prev))
                 prev = new
+    for n, (t, gid) in enumerate(trips):
+        ss.add("Toggle", dict(idx=f"TRIP_{n}", model="GENCLS", dev=str(gid), t=float(t)))
     ss.setup()
     ss.PFlow.run()
     ss.TDS.config.tf = t_end
     ss.TDS.config.tstep = tstep
     ss.TDS.config.no_tqdm = 1
+    if trips:
+        ss.TDS.config.criteria = 0
     return ss
 
 
@@ -131,13 +145,10 @@ def test_frequency_matches_andes_within_5_mhz():
     assert np.max(np.abs(res.P_m - pm_andes)) < 1e-3
 
 
-def test_shipboard_primary_matches_andes():
-    """Case 2 of the bundled shipboard workbook (standard OPF set-points, primary control only,
-    all active loads x1.4 at t = 2.5 s) against the same system in ANDES at a 5 ms step:
-    every generator's frequency within 5 mHz over the whole horizon (the issue's tolerance);
-    seen: 0.27-0.51 mHz, P_m within 1.6e-4 pu (docs/validation_andes.md)."""
+def shipboard_inputs():
+    """The bundled shipboard workbook as the simulator's inputs at the standard OPF's t0 point
+    (Case 2's): ``(case, opf, T, f_nom, net, machines, loads, init)``."""
     from mgdispatch.sim import from_case as simdata
-    from mgdispatch.studies.paper_cases import case2
     from mgdispatch.opf.solve import solve_opf
     from mgdispatch.data.validate import read_case
 
@@ -147,6 +158,17 @@ def test_shipboard_primary_matches_andes():
     net, mach = simdata.network(case), simdata.machines(case)
     loads = simdata.load_profile(case)
     init = simdata.initial_state(case, opf.results, net, mach)
+    return case, opf, T, f_nom, net, mach, loads, init
+
+
+def test_shipboard_primary_matches_andes():
+    """Case 2 of the bundled shipboard workbook (standard OPF set-points, primary control only,
+    all active loads x1.4 at t = 2.5 s) against the same system in ANDES at a 5 ms step:
+    every generator's frequency within 5 mHz over the whole horizon (the issue's tolerance);
+    seen: 0.27-0.51 mHz, P_m within 1.6e-4 pu (docs/validation_andes.md)."""
+    from mgdispatch.studies.paper_cases import case2
+
+    case, opf, T, f_nom, net, mach, loads, init = shipboard_inputs()
     assert (net.n_bus, mach.n_gen) == (18, 4)
     assert [ev[0] for ev in loads.events] == [2.5]
 
@@ -214,3 +236,44 @@ def test_transformer_and_shunt_match_andes():
     print(f"frequency vs ANDES: max |df| {1e3 * df:.3f} mHz")
     assert df < 5e-3
     assert np.max(np.abs(res.P_m - pm_andes)) < 1e-3
+
+
+def test_shipboard_generator_trip_matches_andes():
+    """The shipboard case of :func:`test_shipboard_primary_matches_andes` (primary control, loads
+    x1.4 at 2.5 s) with generator 2 (MTG 2, 0.62 pu) tripped at 1 s, in both simulators (ANDES:
+    a ``Toggle`` on its GENCLS, see :func:`build_andes_system`), 5 ms ANDES step: the three
+    remaining generators' frequencies within 5 mHz over the whole horizon (the tolerance of the
+    other comparisons; seen 0.31-0.52 mHz), their P_m within 1e-3 pu.  The tripped unit: no
+    frequency in ours (NaN), its governor output and electrical power 0 in both."""
+    _, _, T, f_nom, net, mach, loads, init = shipboard_inputs()
+    t_trip, gid = 1.0, "2"
+    g = mach.gen_ids.index(gid)
+    ss = build_andes_system(net, mach, loads, init, t_end=T, tstep=0.005, f_nom=f_nom,
+                            trips=[(t_trip, gid)])
+    assert ss.Toggle.n == 1
+    assert ss.TDS.run(), "ANDES time-domain simulation failed"
+    # what ANDES did with the tripped unit: GENCLS off, its TGOV1N off through the status
+    # propagation (its own u still 1), every static generator off in the time domain
+    tg = ss.TGOV1N.idx.v.index(f"TG_{gid}")
+    assert ss.GENCLS.ue.v[ss.GENCLS.idx.v.index(gid)] == 0
+    assert ss.TGOV1N.ue.v[tg] == 0 and ss.TGOV1N.u.v[tg] == 1
+    assert np.all(ss.PV.u.v == 0) and np.all(ss.Slack.u.v == 0)
+    t, f_andes, pm_andes = andes_trajectories(ss, mach)
+    assert abs(t[-1] - T) < 1e-9
+    res = simulate(net, mach, loads, init, "primary", t_end=T, f_nom=f_nom, output_times=t,
+                   trips=[(t_trip, gid)]).on_grid(t)
+    assert res.f_hz[:, [0, 2, 3]].min() < 59.7              # trip + step: > 0.3 Hz down
+    after = t > t_trip + 1e-9
+    pe_andes = ss.dae.ts.y[:, np.asarray(ss.GENCLS.Pe.a)[ss.GENCLS.idx.v.index(gid)]]
+    assert np.max(np.abs(pm_andes[after, g])) < 1e-12 and np.all(res.P_m[after, g] == 0)
+    assert np.max(np.abs(pe_andes[after])) < 1e-12 and np.all(res.P_e[after, g] == 0)
+    assert np.all(np.isnan(res.f_hz[after, g]))
+    keep = [j for j in range(mach.n_gen) if j != g]
+    df = np.abs(res.f_hz[:, keep] - f_andes[:, keep])
+    dpm = np.abs(res.P_m[:, keep] - pm_andes[:, keep])
+    for c, j in enumerate(keep):
+        k = df[:, c].argmax()
+        print(f"trip of gen {gid}: gen {mach.gen_ids[j]} max |df| {1e3 * df[k, c]:.3f} mHz at "
+              f"t = {t[k]:.3f} s, max |dP_m| {dpm[:, c].max():.2e} pu")
+    assert df.max() < 5e-3, f"max |f_mgdispatch - f_andes| = {1e3 * df.max():.3f} mHz"
+    assert dpm.max() < 1e-3, f"max |P_m difference| = {dpm.max():.2e} pu"

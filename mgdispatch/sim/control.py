@@ -65,7 +65,13 @@ class SetpointLaw:
     ``P_r = clip(P_base + alpha*u, P_min, P_max)``; z integrates ``-K_I*ACE`` continuously (a
     state) or is updated at samples ``t_k = k*T_sample`` and held (sampled).  Anti-windup
     (conditional integration): z does not move up once every participating unit
-    (alpha > 0) is at P_max (z >= z_hi), nor down once all are at P_min (z <= z_lo)."""
+    (alpha > 0) is at P_max (z >= z_hi), nor down once all are at P_min (z <= z_lo).
+
+    After a generator trip (:meth:`set_online`) the ACE uses the centre-of-inertia speed of the
+    machines still online, and the tripped unit no longer counts as a participant: its share
+    ``alpha_g`` is simply lost (the survivors keep their own ``alpha``, so in steady state they
+    pick up the whole imbalance through z, in the ratio of their ``alpha``).  The bias ``beta`` is
+    a setting and stays as configured.  With no participating unit left online z holds."""
 
     def __init__(self, mode, machines, init, setpoints, agc):
         self.mode, self.sched, self.agc = mode, setpoints, agc
@@ -81,6 +87,7 @@ class SetpointLaw:
             self.alpha = agc.alpha
             self.beta = (agc.beta if agc.beta is not None
                          else float(np.sum(machines.D + machines.inv_R)))
+            self.M = machines.M
             self.wM = machines.M / machines.M.sum()
             self.z = float(agc.z0)
             self.part = self.alpha > 0
@@ -90,6 +97,17 @@ class SetpointLaw:
         self.base = self.const
         self.Pr = self.const
 
+    def set_online(self, mask):
+        """Machines still connected (``mask`` true) after a trip: the AGC's centre of inertia
+        and its participants are those machines (see the class docstring).  Other modes hold
+        their set-points; a tripped unit's P_r is zeroed by the simulator's output."""
+        if self.mode != "agc":
+            return
+        on = np.asarray(mask, dtype=bool)
+        Mon = np.where(on, self.M, 0.0)
+        self.wM = Mon / Mon.sum()
+        self.part = (self.alpha > 0) & on
+
     def begin_segment(self, t, dw):
         """Set the values held on the segment starting at ``t`` (after the jump at ``t``)."""
         if self.mode == "dynopf" or (self.mode == "agc" and self.sched is not None):
@@ -97,15 +115,23 @@ class SetpointLaw:
         if self.mode != "agc":
             self.Pr = self.base
             return
-        a = self.alpha[self.part]
-        self.z_hi = float(np.max((self.P_max - self.base)[self.part] / a))
-        self.z_lo = float(np.min((self.P_min - self.base)[self.part] / a))
+        self._integrator_limits()
         if self.sampled:
             ace = self.ace(dw)
             if _is_multiple(t, self.agc.T_sample):
                 self.z = self._clamped(self.z, -self.agc.K_I * ace * self.agc.T_sample)
                 self.u = self.z - self.agc.K_P * ace
             self.Pr = np.clip(self.base + self.alpha * self.u, self.P_min, self.P_max)
+
+    def _integrator_limits(self):
+        """``z_hi`` / ``z_lo``: z at which every participating unit reaches P_max / P_min on this
+        segment; with no participant online, ``z_hi = -inf`` and ``z_lo = +inf`` so z holds."""
+        if not self.part.any():
+            self.z_hi, self.z_lo = -np.inf, np.inf
+            return
+        a = self.alpha[self.part]
+        self.z_hi = float(np.max((self.P_max - self.base)[self.part] / a))
+        self.z_lo = float(np.min((self.P_min - self.base)[self.part] / a))
 
     def ace(self, dw):
         return self.beta * float(self.wM @ dw)

@@ -253,22 +253,45 @@ class NetworkSolver:
     ``Ybus`` with the branches' transformers and the bus shunts (constant admittances).
 
     Newton with a reused inverse Jacobian (chord steps), refreshed when convergence slows;
-    warm-started from the last solution."""
+    warm-started from the last solution.  :meth:`set_online` disconnects machines (a trip): their
+    ``1/(j X_g)`` leaves ``Y_aug`` and their EMF leaves ``I_src``."""
 
     def __init__(self, net, machines, V0, phi0=0.0, tol=1e-11, max_iter=30):
         n = net.n_bus
         self.n, self.tol, self.max_iter = n, tol, max_iter
         self.yg = 1.0 / (1j * machines.X_g)
-        C = machines.incidence(n)
-        self.Yaug = net.Ybus() + np.diag(C @ self.yg)
-        self.Cy = C * self.yg[None, :]
-        Yr, Yi = self.Yaug.real, self.Yaug.imag
-        self.J0 = np.block([[Yr, -Yi], [Yi, Yr]])
+        self._Ybus = net.Ybus()
+        self._C = machines.incidence(n)
+        self.online = np.ones(machines.n_gen, dtype=bool)
+        self._assemble(self.yg)
         self.V = np.asarray(V0, dtype=complex) * np.exp(-1j * phi0)   # rotated frame
         self.SLc = np.zeros(n, dtype=complex)
         self.Jinv = None
         self.iterations = 0
         self.refreshes = 0
+
+    def _assemble(self, y_on):
+        """``Y_aug``, the source-current map ``Cy`` and the constant Jacobian ``J0`` for the
+        machine admittances ``y_on`` (``yg``, with 0 for a disconnected machine)."""
+        C = self._C
+        self.Yaug = self._Ybus + np.diag(C @ y_on)
+        self.Cy = C * y_on[None, :]
+        Yr, Yi = self.Yaug.real, self.Yaug.imag
+        self.J0 = np.block([[Yr, -Yi], [Yi, Yr]])
+
+    def set_online(self, mask):
+        """Connect exactly the machines where ``mask`` is true (a generator trip: the others'
+        ``1/(j X_g)`` and ``E_g/(j X_g)`` leave the network equations).  The reused Jacobian is
+        dropped; the last voltages stay the warm start of the next solve (the voltages jump at a
+        trip, but Newton starts well from the pre-trip solution)."""
+        mask = np.asarray(mask, dtype=bool).reshape(-1)
+        if mask.size != self.yg.size:
+            raise ValueError(f"set_online: expected {self.yg.size} entries, got {mask.size}")
+        if not mask.any():
+            raise ValueError("set_online: at least one machine must stay connected")
+        self.online = mask.copy()
+        self._assemble(np.where(mask, self.yg, 0.0))
+        self.Jinv = None
 
     def set_load(self, P, Q):
         self.SLc = np.asarray(P, float) - 1j * np.asarray(Q, float)   # conj(S_L)

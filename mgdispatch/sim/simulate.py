@@ -33,10 +33,18 @@ Decisions (also in the docstrings below):
 - The network is solved in a frame rotating with the centre-of-inertia angle (the equations
   are invariant under a common rotation), which keeps the warm start and the reused
   Jacobian good while all angles drift with the frequency.
+- A generator trip ``(t, gen)`` is a restart instant: from ``t`` on the machine and its
+  governor are disconnected (``NetworkSolver.set_online``), their states frozen; its outputs
+  are P_e = Q_e = P_m = P_r = 0 and dw = f_hz = NaN, ``online`` = 0, and ``dw_coi`` weighs the
+  machines still online.  Under AGC a tripped unit's participation is lost
+  (:class:`SetpointLaw`).
 
-Public API: :class:`SimNetwork`, :class:`SimMachines`, :class:`LoadProfile`,
-:class:`AGCSettings`, :class:`SetpointSchedule`, :func:`ac_power_flow`, :func:`line_flows`,
-:func:`initialize`, :func:`simulate`, :class:`SimResult`, :class:`SimulationError`.
+Public API of :mod:`mgdispatch.sim`: :class:`SimNetwork`, :class:`SimMachines`,
+:class:`LoadProfile`, :class:`AGCSettings`, :class:`SetpointSchedule`, :class:`InitialState`,
+:class:`PowerFlowResult`, :func:`ac_power_flow`, :func:`line_flows`, :func:`initialize`,
+:func:`simulate`, :data:`MODES`, :class:`SimResult`, :class:`SimulationError`, and the exact
+frequency extrema of :mod:`mgdispatch.sim.extrema`: :func:`nadir`, :func:`rocof`,
+:func:`max_deviation`.
 """
 from __future__ import annotations
 
@@ -50,7 +58,7 @@ from scipy.integrate import solve_ivp
 from ..errors import SimulationError
 from ._arrays import TIME_TOL, vec as _vec
 from .control import AGCSettings, SetpointLaw, SetpointSchedule
-from .machines import InitialState, SimMachines
+from .machines import InitialState, SimMachines, _gen_index
 from .network import LoadProfile, NetworkSolver, SimNetwork
 
 logger = logging.getLogger(__name__)
@@ -58,7 +66,8 @@ logger = logging.getLogger(__name__)
 MODES = ("dynopf", "primary", "agc")
 
 
-_SERIES = ("dw", "f_hz", "P_m", "P_e", "Q_e", "delta", "P_r", "V", "theta", "z", "dw_coi")
+_SERIES = ("dw", "f_hz", "P_m", "P_e", "Q_e", "delta", "P_r", "V", "theta", "z", "dw_coi",
+           "online")
 
 
 @dataclass
@@ -71,7 +80,16 @@ class SimResult:
     ``f_hz`` (= f_nom (1 + dw)), ``P_m``, ``P_e``, ``Q_e`` (terminal), ``delta``, ``P_r``; per bus
     (time x bus): ``V`` (magnitude), ``theta`` (angle, unwrapped in time; like ``delta`` it
     drifts with the system frequency); 1-D: ``z`` (AGC integrator, 0 without
-    AGC), ``dw_coi`` (= sum(M dw)/sum(M))."""
+    AGC), ``dw_coi`` (= sum(M dw)/sum(M) over the machines online).
+
+    ``online`` (time x gen): 1.0 while a machine is connected, 0.0 after its trip (at the trip
+    instant the left row is 1, the right row 0).  After a trip its ``dw`` and ``f_hz`` are NaN,
+    ``P_e``, ``Q_e``, ``P_m``, ``P_r`` are 0 and ``delta`` holds its value at the trip.
+
+    ``dense``: with ``simulate(..., dense=True)`` one ``(a, b, OdeSolution)`` per segment
+    ``[a, b]`` between restarts (the integrator's continuous extension of the state
+    ``(delta, dw, P_m[, z])``, used by :mod:`mgdispatch.sim.extrema`); empty otherwise, and
+    empty in the result of :meth:`on_grid`."""
 
     t: np.ndarray
     dw: np.ndarray
@@ -93,6 +111,12 @@ class SimResult:
     rhs_evals: int = 0
     net_iterations: int = 0
     wall_time: float = 0.0
+    online: np.ndarray | None = None
+    dense: list = field(default_factory=list)
+
+    def __post_init__(self):
+        if self.online is None:           # a result built without trips: every machine online
+            self.online = np.ones(np.shape(self.dw))
 
     def on_grid(self, times) -> "SimResult":
         """Values at the given instants.  At a restart instant (within ``TIME_TOL``) the
@@ -100,7 +124,9 @@ class SimResult:
         :meth:`LoadProfile.at`); between stored samples values are linearly interpolated, which
         right after a step is only ~1e-5 pu accurate at 10 ms spacing: for exact values at
         off-grid instants pass them to :func:`simulate` as ``output_times``.  The LP's fast grid
-        (multiples of 0.05 s) lies on the default 0.01 s grid, so it is sampled exactly."""
+        (multiples of 0.05 s) lies on the default 0.01 s grid, so it is sampled exactly.
+        ``online`` is carried like the other series (0 from a trip instant on); the result holds
+        no dense output, so :mod:`mgdispatch.sim.extrema` uses its samples."""
         q = np.atleast_1d(np.asarray(times, dtype=float))
         t = self.t
         if q.size and (q.min() < t[0] - TIME_TOL or q.max() > t[-1] + TIME_TOL):
@@ -123,9 +149,9 @@ class SimResult:
 
 
 
-def _breakpoints(loads, setpoints, agc, mode, t_end):
-    """Restart instants in (0, t_end): load events, set-point boundaries, AGC samples."""
-    pts = [te for te, _, _ in loads.events]
+def _breakpoints(loads, setpoints, agc, mode, t_end, trip_times=()):
+    """Restart instants in (0, t_end): load events, set-point boundaries, AGC samples, trips."""
+    pts = [te for te, _, _ in loads.events] + list(trip_times)
     if setpoints is not None and mode in ("dynopf", "agc"):
         pts += list(setpoints.times[1:])
     if mode == "agc" and agc.T_sample > 0:
@@ -168,11 +194,62 @@ def _check_inputs(net, machines, loads, init, mode, setpoints, agc, t_end):
                        "the start is not an equilibrium")
 
 
-def _make_rhs(solver, machines, law, E_mag, omega_s, counter):
-    """Right-hand side of Eqs. (18)-(20) (+ AGC integrator) on one segment."""
+def _check_trips(trips, machines, t_end):
+    """The trips as a sorted list of ``(t, gen index)``.  ValueError unless every entry is a pair
+    ``(t, gen)`` with ``t`` inside the horizon (0, t_end), ``gen`` a known id or index, no
+    machine tripped twice and at least one machine left online."""
+    if trips is None:
+        return []
+    out = []
+    for item in trips:
+        try:
+            t, gen = item
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"trips: each entry must be a pair (t, gen), got {item!r}") from None
+        try:
+            g = _gen_index(machines, gen)
+        except ValueError:
+            raise ValueError(f"trips: unknown generator {gen!r} (ids {machines.gen_ids} or "
+                             f"indices 0..{machines.n_gen - 1})") from None
+        if not (np.isfinite(t) and TIME_TOL < t < t_end - TIME_TOL):
+            raise ValueError(f"trips: the trip of generator {machines.gen_ids[g]!r} at t = {t} s "
+                             f"is not inside the horizon (0, {t_end}) s")
+        if g in [h for _, h in out]:
+            raise ValueError(f"trips: generator {machines.gen_ids[g]!r} is tripped twice")
+        out.append((t, g))
+    if len(out) == machines.n_gen:
+        raise ValueError("trips: every machine would be tripped; the last one cannot be "
+                         "(an island needs at least one machine online)")
+    return sorted(out)
+
+
+def _online_at(trips, a, n_gen):
+    """Machines connected on the segment starting at ``a`` (trips at ``t <= a`` applied)."""
+    on = np.ones(n_gen, dtype=bool)
+    for t, g in trips:
+        if t <= a + TIME_TOL:
+            on[g] = False
+    return on
+
+
+def _coi_weights(M, on):
+    """Centre-of-inertia weights ``M_g / sum(M)`` over the online machines (exactly
+    ``M / M.sum()`` while all are online)."""
+    if on.all():
+        return M / M.sum()
+    Mon = np.where(on, M, 0.0)
+    return Mon / Mon.sum()
+
+
+def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on):
+    """Right-hand side of Eqs. (18)-(20) (+ AGC integrator) on one segment; the machines with
+    ``on`` false are tripped: their derivatives are 0 (states frozen)."""
     ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
     M, D, tau, inv_R = machines.M, machines.D, machines.tau, machines.inv_R
-    wM = M / M.sum()
+    wM = _coi_weights(M, on)
+    off = np.flatnonzero(~on)
+    frozen = np.concatenate([off, ng + off, 2 * ng + off])
 
     def rhs(t, y):
         counter[0] += 1
@@ -188,53 +265,92 @@ def _make_rhs(solver, machines, law, E_mag, omega_s, counter):
         out[:ng] = omega_s * dw                      # (18)
         out[ng:2 * ng] = (Pm - Pe - D * dw) / M      # (19)
         out[2 * ng:3 * ng] = (Pr - Pm - inv_R * dw) / tau   # (20)
+        if frozen.size:
+            out[frozen] = 0.0
         return out
 
     return rhs
 
 
-def _record(solver, machines, law, E_mag, Y):
-    """Algebraic outputs for the states in columns of ``Y`` (one segment)."""
+def _record(solver, machines, law, E_mag, Y, on):
+    """Algebraic outputs for the states in columns of ``Y`` (one segment); a tripped machine
+    (``on`` false) has P_e = Q_e = P_r = 0."""
     ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
-    wM = machines.M / machines.M.sum()
+    wM = _coi_weights(machines.M, on)
+    tripped = not on.all()
     rows = {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z")}
     for y in Y.T:
         E = E_mag * np.exp(1j * y[:ng])
         V = solver.solve(E, phi=wM @ y[:ng])
         I_g = (E - V[bus]) * yg
-        rows["P_e"].append((E * np.conj(I_g)).real)
-        rows["Q_e"].append((V[bus] * np.conj(I_g)).imag)
+        Pe, Qe = (E * np.conj(I_g)).real, (V[bus] * np.conj(I_g)).imag
         if law.continuous:
             Pr, _ = law.continuous_rate(y[ng:2 * ng], y[3 * ng])
             rows["z"].append(y[3 * ng])
         else:
             Pr = law.Pr
             rows["z"].append(law.z)
+        if tripped:
+            Pe, Qe, Pr = (np.where(on, x, 0.0) for x in (Pe, Qe, Pr))
+        rows["P_e"].append(Pe)
+        rows["Q_e"].append(Qe)
         rows["P_r"].append(Pr)
         rows["Vc"].append(V)
     return rows
+
+
+def _mask_tripped(dw, P_m, online):
+    """Outputs of tripped machines: dw (hence f_hz) NaN, P_m 0 (the states stay frozen)."""
+    if online.all():
+        return dw, P_m
+    up = online > 0
+    return np.where(up, dw, np.nan), np.where(up, P_m, 0.0)
+
+
+def _coi_series(dw, online, M):
+    """``dw_coi`` per row from the speed STATES ``dw`` (frozen, finite, for a tripped machine):
+    sum(M dw)/sum(M) over the machines online in that row.  Every row is first computed as
+    without trips, ``dw @ (M / M.sum())`` on the same strided view of the states, so before a
+    trip the result is bit-for-bit that of the run without it; rows with a machine offline are
+    then replaced."""
+    up = online > 0
+    coi = dw @ (M / M.sum())
+    if up.all():
+        return coi
+    part = ~up.all(axis=1)
+    w = M * online[part]
+    coi[part] = (np.where(up[part], dw[part], 0.0) * w).sum(axis=1) / w.sum(axis=1)
+    return coi
 
 
 def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: InitialState,
              mode: str, setpoints: SetpointSchedule | None = None, agc: AGCSettings | None = None,
              t_end: float = 7.5, rtol: float = 1e-8, atol: float = 1e-10,
              max_step: float = 0.01, method: str = "RK45", output_dt: float = 0.01, *,
-             f_nom: float = 60.0, output_times=None, net_tol: float = 1e-11) -> SimResult:
+             f_nom: float = 60.0, output_times=None, net_tol: float = 1e-11, trips=None,
+             dense: bool = False) -> SimResult:
     """Time-domain simulation of Eqs. (18)-(20) on the nonlinear network of Eqs. (1)-(2).
 
     ``mode``: ``"dynopf"`` (P_r from ``setpoints``, piecewise constant), ``"primary"`` (P_r
     constant: ``setpoints.P_r[0]`` or ``init.P_r0``), ``"agc"`` (P_r = P_base + alpha*u, see
     :class:`SetpointLaw`; P_base = ``init.P_r0``, or the schedule if ``setpoints`` is given).
-    ``solve_ivp`` is restarted at every load event, set-point boundary and AGC sample, so no
-    step crosses a discontinuity.  ``output_times`` adds instants to the output grid.
+    ``solve_ivp`` is restarted at every load event, set-point boundary, AGC sample and trip, so
+    no step crosses a discontinuity.  ``output_times`` adds instants to the output grid.
+
+    ``trips``: ``[(t, gen), ...]`` (gen an id or index): at ``t`` the machine and its governor
+    disconnect (see :class:`SimResult` for its outputs afterwards); ValueError for a time
+    outside (0, t_end), an unknown or twice-tripped generator, or tripping every machine.
+    ``dense``: keep each segment's continuous extension in ``SimResult.dense`` (for
+    :mod:`mgdispatch.sim.extrema`); it does not change any stored sample.
     Raises :class:`SimulationError` if the network solve fails (voltage collapse) or the
     integrator fails."""
     wall0 = time.perf_counter()
     _check_inputs(net, machines, loads, init, mode, setpoints, agc, t_end)
+    trip_list = _check_trips(trips, machines, t_end)
     omega_s = 2.0 * np.pi * f_nom
     ng = machines.n_gen
     law = SetpointLaw(mode, machines, init, setpoints, agc)
-    bps = _breakpoints(loads, setpoints, agc, mode, t_end)
+    bps = _breakpoints(loads, setpoints, agc, mode, t_end, [t for t, _ in trip_list])
     edges = [0.0] + bps + [float(t_end)]
     grid = _output_grid(t_end, output_dt, output_times)
     phi0 = float(machines.M @ init.delta / machines.M.sum())
@@ -243,37 +359,49 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
     y = np.concatenate([init.delta, init.dw, init.P_m] + ([[law.z]] if law.continuous else []))
     E_mag = init.E_mag
     counter = [0]
-    ts, states, rec = [], [], {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z")}
+    on = np.ones(ng, dtype=bool)
+    ts, states, online, segments = [], [], [], []
+    rec = {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z")}
     for a, b in zip(edges[:-1], edges[1:]):
         P, Q = loads.at(a)
         solver.set_load(P, Q)
         out_solver.set_load(P, Q)
+        now_on = _online_at(trip_list, a, ng)
+        if not np.array_equal(now_on, on):          # a trip at a: disconnect before solving
+            on = now_on
+            for part in (solver, out_solver, law):
+                part.set_online(on)
         law.begin_segment(a, y[ng:2 * ng])
         inner = grid[(grid > a + TIME_TOL) & (grid < b - TIME_TOL)]
         t_eval = np.concatenate([[a], inner, [b]])
-        rhs = _make_rhs(solver, machines, law, E_mag, omega_s, counter)
+        rhs = _make_rhs(solver, machines, law, E_mag, omega_s, counter, on)
         sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
-                        max_step=max_step)
+                        max_step=max_step, dense_output=dense)
         if sol.status != 0:
             raise SimulationError(f"integration failed on [{a}, {b}] s: {sol.message}")
         y = sol.y[:, -1].copy()
         ts.append(t_eval)
         states.append(sol.y)
-        for k, v in _record(out_solver, machines, law, E_mag, sol.y).items():
+        online.append(np.tile(on.astype(float), (t_eval.size, 1)))
+        if dense:
+            segments.append((float(a), float(b), sol.sol))
+        for k, v in _record(out_solver, machines, law, E_mag, sol.y, on).items():
             rec[k].extend(v)
         logger.debug("segment [%g, %g] s: %d rhs evaluations", a, b, sol.nfev)
     Yall = np.concatenate(states, axis=1).T
-    dw = Yall[:, ng:2 * ng]
+    online = np.concatenate(online)
+    dw_coi = _coi_series(Yall[:, ng:2 * ng], online, machines.M)
+    dw, P_m = _mask_tripped(Yall[:, ng:2 * ng], Yall[:, 2 * ng:3 * ng], online)
     Vc = np.array(rec["Vc"])
     res = SimResult(
-        t=np.concatenate(ts), dw=dw, f_hz=f_nom * (1.0 + dw), P_m=Yall[:, 2 * ng:3 * ng],
+        t=np.concatenate(ts), dw=dw, f_hz=f_nom * (1.0 + dw), P_m=P_m,
         P_e=np.array(rec["P_e"]), Q_e=np.array(rec["Q_e"]), delta=Yall[:, :ng],
         P_r=np.array(rec["P_r"]), V=np.abs(Vc), theta=np.unwrap(np.angle(Vc), axis=0),
         z=np.array(rec["z"]),
-        dw_coi=dw @ (machines.M / machines.M.sum()), gen_ids=list(machines.gen_ids),
+        dw_coi=dw_coi, gen_ids=list(machines.gen_ids),
         bus_ids=list(net.bus_ids), mode=mode, f_nom=f_nom, restart_times=np.array(bps),
         rhs_evals=counter[0], net_iterations=solver.iterations,
-        wall_time=time.perf_counter() - wall0)
+        wall_time=time.perf_counter() - wall0, online=online, dense=segments)
     logger.info("simulate(%s): %d segments, %d rhs evaluations, %.3f s", mode, len(edges) - 1,
                 counter[0], res.wall_time)
     return res
