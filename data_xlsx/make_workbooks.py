@@ -5,7 +5,9 @@
 The .xlsx files are the source of truth once written (engineers edit them, and
 ``mgdispatch calibrate`` updates the calibrated cells in place with provenance);
 this script records how they were first assembled, and refuses to overwrite an
-existing workbook unless ``--force`` is given.
+existing workbook unless ``--force`` is given.  With ``--force`` the settings the
+existing workbook holds as ``calibrated: ...`` are carried over (value and provenance),
+so rebuilding a workbook after a schema change does not undo its calibration.
 """
 from __future__ import annotations
 
@@ -39,6 +41,17 @@ SEC_IV_SETTINGS = dict(f_nom=60.0, T=7.5, dt_D=0.05, dt_S=2.5)
 SEC_IV_EVENT = dict(event="step", t=2.5, load_id="*", scale_P=1.4, scale_Q=1.0,
                     notes="paper Sec. IV-B: all active loads +40 % at t = 2.5 s; reactive loads unchanged")
 
+#: Provenance of the security study's settings a workbook leaves at the schema's defaults (both workbooks;
+#: only the security study reads them, never Cases 0-2).
+SECURITY_DEFAULTS_PROVENANCE = [
+    dict(sheet="system", key=k, column="value", source=f"reconstructed: {rule}") for k, rule in (
+        ("rocof_max", "blank, not enforced (the paper sets no RoCoF limit)"),
+        ("rocof_window", "0.5 s, a settings default, not a published value"),
+        ("qss_band", "blank, not enforced (the paper sets no quasi-steady band)"),
+        ("qss_time", "blank, not enforced (the paper sets no quasi-steady band)"),
+        ("ufls_delay", "0.1 s, a settings default, not a published value"),
+        ("security_penalty", "10,000 $/Hz, a settings default, not a published value"))]
+
 
 def tiny2_records() -> dict:
     """Two buses, one lossless cable, two generators (Table I/II units 2 and 3), one load.
@@ -70,6 +83,9 @@ def tiny2_records() -> dict:
     for k in ("S_base", "V_base", "S", "H", "theta_bar", "theta_bar_margin", "kappa", "loss_penalty", "load_scale",
               "loss_terms", "S_sides", "agc_K_I", "agc_K_P", "agc_beta", "agc_T_sample"):
         prov.append(dict(sheet="system", key=k, column="value", source=illustrative))
+    prov.append(dict(sheet="system", key="f_min", column="value",
+                     source="reconstructed: blank, not enforced (the tiny case has no contingencies)"))
+    prov += SECURITY_DEFAULTS_PROVENANCE
     return {
         "system": dict(S_base=10.0, V_base=13.8, S=4, H=8, theta_bar=0.1, kappa=20.0, **SEC_IV_SETTINGS),
         "buses": [dict(bus="1", zone="A"), dict(bus="2", zone="B")],
@@ -157,9 +173,11 @@ def shipboard18_records() -> dict:
         gens.append(rec)
     buses = [{k: v for k, v in r.items() if k != "description"} | {"notes": r.get("description", "")}
              for r in d.BUSES]
-    loads = [dict(load_id=r["load"], bus=r["bus"], P_d=r["P_d"], Q_d=r["Q_d"], notes=r.get("description", ""))
-             for r in d.LOADS]
-    system = dict(d.SETTINGS) | SEC_IV_SETTINGS | MODEL_SETTINGS
+    loads = [dict(load_id=r["load"], bus=r["bus"], P_d=r["P_d"], Q_d=r["Q_d"], shed_max=r["shed_max"], voll=r["voll"],
+                  notes=r.get("description", "")) for r in d.LOADS]
+    contingencies = [{k: v for k, v in r.items() if k != "description"} | {"notes": r.get("description", "")}
+                     for r in d.CONTINGENCIES]
+    system = dict(d.SETTINGS) | SEC_IV_SETTINGS | MODEL_SETTINGS | d.SECURITY
     known_settings = set(system) | {"S", "H", "theta_bar", "kappa", "load_scale"}
     prov = []
     for rec in d.PROVENANCE:  # the data module also documents scenario values that are not settings
@@ -169,7 +187,7 @@ def shipboard18_records() -> dict:
         if rec["sheet"] == "system" and rec["key"] in SEC_IV_SETTINGS:
             continue  # added below, once
         prov.append(rec)
-    prov += MODEL_PROVENANCE
+    prov += MODEL_PROVENANCE + SECURITY_DEFAULTS_PROVENANCE
     prov.append(dict(sheet="events", key="step", column="*", source="paper Sec. IV"))
     for k in SEC_IV_SETTINGS:
         prov.append(dict(sheet="system", key=k, column="value", source="paper Sec. IV"))
@@ -182,21 +200,46 @@ def shipboard18_records() -> dict:
         "loads": loads,
         "generators": gens,
         "events": [SEC_IV_EVENT],
+        "contingencies": contingencies,
         "agc": AGC_RULE,
         "references": PAPER_REFERENCES,
         "provenance": prov,
     }
 
 
+def keep_calibrated(records: dict, existing: Path) -> list[str]:
+    """Carry the settings ``existing`` holds as ``calibrated: ...`` (value and provenance row) into
+    ``records``; returns their names.  Nothing else of the existing workbook is kept."""
+    from mgdispatch.data.case import provenance_kind
+    from mgdispatch.data.validate import read_case
+
+    old = read_case(existing)
+    kept = []
+    for k, v in old.settings.items():
+        src = old.source_of("system", k, "value")
+        if provenance_kind(src) != "calibrated":
+            continue
+        records["system"][k] = v
+        records["provenance"] = [p for p in records["provenance"] if (p["sheet"], p["key"]) != ("system", k)]
+        records["provenance"].append(dict(sheet="system", key=k, column="value", source=src))
+        kept.append(k)
+    return kept
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--force", action="store_true", help="overwrite existing workbooks")
+    ap.add_argument("--force", action="store_true",
+                    help="overwrite existing workbooks (keeping their calibrated settings)")
     ap.add_argument("which", nargs="*", default=["tiny2", "shipboard18"])
     args = ap.parse_args()
     for name in args.which:
         records = {"tiny2": tiny2_records, "shipboard18": shipboard18_records}[name]()
+        target = HERE / f"{name}.xlsx"
+        if args.force and target.exists():
+            for k in keep_calibrated(records, target):
+                print(f"{name}: kept calibrated {k} = {records['system'][k]!r}")
         case = case_from_records(records, name=name)
-        out = write_case(case, HERE / f"{name}.xlsx", overwrite=args.force)
+        out = write_case(case, target, overwrite=args.force)
         print(f"wrote {out}")
 
 

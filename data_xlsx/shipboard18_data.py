@@ -191,7 +191,20 @@ _LOAD_SPECS = [
     ("D13", "17", 0.6, 0.86, "sonar and pulsed sensors"),
     ("D14", "18", 0.9, 0.85, "midships auxiliary machinery / desalination"),
 ]
+# Under-frequency load shedding (security study only; Cases 0-2 never read these columns).
+# Non-vital = hotel and ship-service loads by the descriptions above; every other load is vital
+# (propulsion, combat systems and sensors, machinery, steering gear, fire pumps, and the HVAC chillers,
+# whose chilled water a warship's combat electronics depend on): shed_max 0, no VOLL.
+SHEDDABLE = {
+    "D2": "zone 1 stbd ship service (lighting, HVAC fans, hotel)",
+    "D5": "zone 3 stbd ship service",
+    "D7": "midships hotel and galley",
+    "D9": "zone 3 port ship service",
+}
+SHED_MAX = 0.5     # share of a non-vital load's base P_d that may be shed (design rule)
+VOLL = 10000.0     # $/MWh, value of lost load (order of magnitude of published VOLL estimates)
 LOADS = [{"load": lid, "bus": b, "P_d": p, "Q_d": p * math.tan(math.acos(pf)),
+          "shed_max": SHED_MAX if lid in SHEDDABLE else 0.0, "voll": VOLL if lid in SHEDDABLE else None,
           "description": txt} for (lid, b, p, pf, txt) in _LOAD_SPECS]
 LOAD_PF = {lid: pf for (lid, _b, _p, pf, _t) in _LOAD_SPECS}
 
@@ -234,6 +247,29 @@ def _build_gen(spec):
 
 
 GENERATORS = [_build_gen(s) for s in _GEN_SPECS]
+
+# ---------------------------------------------------------------------------
+# Frequency security: limits and the contingency list (security study only)
+# ---------------------------------------------------------------------------
+# Nadir limit; rocof_max, qss_band and qss_time are left blank (not enforced).
+SECURITY = {"f_min": 59.5}  # Hz
+CONTINGENCY_TIME = 5.0      # s: after the paper's +40 % step at 2.5 s, at the loaded level (T = 7.5 s)
+PULSE_LOAD = "D13"          # "sonar and pulsed sensors": the one load the list names as pulsed
+PULSE = {"scale_P": 2.0, "duration": 0.25, "period": 1.0}  # twice its base P for 0.25 s every 1 s
+CONTINGENCIES = (
+    [{"contingency": "trip_%s" % g["gen"], "kind": "gen_trip", "element": g["gen"], "t": CONTINGENCY_TIME,
+      "considered": "yes",
+      "description": "loss of %s (single failure: one unit out at a time)" % g["description"].split(":")[0]}
+     for g in GENERATORS]
+    + [{"contingency": "step_40", "kind": "load_step", "element": "*", "t": CONTINGENCY_TIME,
+        "scale_P": 1.8, "scale_Q": 1.8, "considered": "yes",
+        "description": "every load to 1.8 x base: a second 40 % step of the base load on top of the paper's "
+                       "(P 1.4 -> 1.8 x base; Q, which the paper's step leaves at 1.0, also to 1.8)"},
+       {"contingency": "pulse_%s" % PULSE_LOAD, "kind": "load_pulse", "element": PULSE_LOAD,
+        "t": CONTINGENCY_TIME, "considered": "yes", **PULSE,
+        "description": "D13 (bus 17) at 2 x its base P for 0.25 s every 1 s: the load list names D13 'sonar and "
+                       "pulsed sensors', the one load it describes as pulsed"}]
+)
 
 # ---------------------------------------------------------------------------
 # Provenance
@@ -337,19 +373,47 @@ PROVENANCE = (
         "zonal one-line: ring L1-L4 between switchboards, radial feeders L5-L18"}
        for col in ("line", "from_bus", "to_bus")]
     + _line_provenance()
+    + [
+        # frequency security (read only by the security study)
+        {"sheet": "system", "key": "f_min", "column": "value", "source": _RECON +
+         "59.5 Hz, a first under-frequency load-shedding stage of North American practice (regional "
+         "programmes under NERC PRC-006 set their own stages; not checked against a retrieved programme, "
+         "and at least one WECC sub-area plan starts at 59.1 Hz); not from the paper"},
+        {"sheet": "loads", "key": "*", "column": "shed_max", "source": _RECON +
+         "0, a vital load is never shed (propulsion, combat systems and sensors, machinery, steering gear, "
+         "fire pumps, HVAC chillers that cool the combat electronics)"},
+        {"sheet": "loads", "key": "*", "column": "voll", "source": _RECON +
+         "blank, a load that is never shed has no price of lost load"},
+    ]
+    + [{"sheet": "loads", "key": lid, "column": col, "source": _RECON + rule}
+       for lid in SHEDDABLE for col, rule in (
+           ("shed_max", "non-vital loads may be shed half (hotel and ship-service loads by the load list's "
+                        "descriptions; our design rule, not from the paper)"),
+           ("voll", "VOLL 10,000 $/MWh, the order of magnitude of published VOLL estimates (not a value "
+                    "taken from one)"))]
+    + [{"sheet": "contingencies", "key": c["contingency"], "column": "*", "source": _RECON + rule}
+       for c, rule in zip(CONTINGENCIES, ["single-failure criterion of ship classification rules: one "
+                                          "generating unit out at a time, at t = 5 s (loaded level)"] * 4 + [
+           "the step repeats the paper's Sec. IV-B +40 % step of the base load on top of it at t = 5 s "
+           "(P 1.4 -> 1.8 x base; Q, which the paper's step leaves unchanged, is stepped with P to 1.8 x base)",
+           "a typical pulsed sensor duty (2 x base P, 0.25 s every 1 s) on the sonar and pulsed-sensor load, "
+           "from t = 5 s"])]
 )
 
 
 def _key_field(sheet):
-    return {"buses": "bus", "lines": "line", "loads": "load", "generators": "gen"}[sheet]
+    return {"buses": "bus", "lines": "line", "loads": "load", "generators": "gen",
+            "contingencies": "contingency"}[sheet]
 
 
 def _sheet_rows(sheet):
     if sheet == "system":
         vals = dict(SETTINGS)
         vals.update(SCENARIO)
+        vals.update(SECURITY)
         return [{"key": k, "value": v} for k, v in vals.items()], "key"
-    table = {"buses": BUSES, "lines": LINES, "loads": LOADS, "generators": GENERATORS}[sheet]
+    table = {"buses": BUSES, "lines": LINES, "loads": LOADS, "generators": GENERATORS,
+             "contingencies": CONTINGENCIES}[sheet]
     return table, _key_field(sheet)
 
 
@@ -441,13 +505,31 @@ def check():
     for ln in radial:
         P, Q = down[ln["to_bus"]]
         assert 1.4 * math.hypot(P, Q) < ln["P_ij_max"], ln["line"]
+    # security data: non-vital loads exist and have a VOLL; contingencies inside the horizon (0, T - dt_D]
+    assert set(SHEDDABLE) <= {l["load"] for l in LOADS}
+    for l in LOADS:
+        assert 0.0 <= l["shed_max"] <= 1.0 and (l["shed_max"] == 0.0 or l["voll"] > 0), l["load"]
+    assert SECURITY["f_min"] < SETTINGS["f_nom"]
+    assert len({c["contingency"] for c in CONTINGENCIES}) == len(CONTINGENCIES) == 6
+    dt, T = SCENARIO["dt_D"], SCENARIO["T"]
+    for c in CONTINGENCIES:
+        assert 0.0 < c["t"] <= T - dt and abs(c["t"] / dt - round(c["t"] / dt)) < 1e-9, c
+        if c["kind"] == "gen_trip":
+            assert c["element"] in [g["gen"] for g in GENERATORS], c
+        else:
+            assert c["element"] == "*" or c["element"] in [l["load"] for l in LOADS], c
+        if c["kind"] == "load_pulse":
+            assert c["period"] > c["duration"] > 0, c
+    # the N-1 plant: the three units left after any single trip can carry the stepped load (1.4 x 20 MW)
+    for g in GENERATORS:
+        assert sum(o["P_g_max"] for o in GENERATORS if o is not g) >= 1.4 * 20.0, g["gen"]
     # provenance coverage of every (sheet, key, column)
     for p in PROVENANCE:
         assert set(p) == {"sheet", "key", "column", "source"} and p["source"]
-        assert p["sheet"] in ("buses", "lines", "loads", "generators", "system")
+        assert p["sheet"] in ("buses", "lines", "loads", "generators", "system", "contingencies")
         assert (p["source"].startswith(("paper Table I", "paper Table II", "paper Sec.",
                                         "reconstructed: ", "calibrated: "))), p
-    for sheet in ("buses", "lines", "loads", "generators", "system"):
+    for sheet in ("buses", "lines", "loads", "generators", "system", "contingencies"):
         rows, kf = _sheet_rows(sheet)
         for row in rows:
             for col in row:

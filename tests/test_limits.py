@@ -21,6 +21,8 @@ from conftest import SHIP, TINY
 def variant(src, name="variant", limits=None, **settings):
     rec = records_of(read_case(src))
     rec["system"].update(settings)
+    if "T" in settings:  # contingencies after a shortened horizon would be errors (t <= T - dt_D)
+        rec["contingencies"] = [r for r in rec.get("contingencies", []) if r["t"] < settings["T"]]
     return case_from_records(rec, name) if limits is None else _with_limits(rec, name, limits)
 
 

@@ -21,6 +21,9 @@ class Locator:
 
     rows: dict[str, dict[str, int]] = field(default_factory=dict)  # sheet -> key -> row
     letters: dict[str, dict[str, str]] = field(default_factory=dict)  # sheet -> column -> letter
+    #: (sheet, key, column) of every value that failed to parse (reported there; None/NaN in the Case), so a
+    #: later check can tell such a cell from a blank one (a setting's column is "value")
+    failed: set[tuple[str, str, str]] = field(default_factory=set)
 
     def cell(self, sheet: str, key: str | None = None, column: str | None = None) -> str | None:
         """``D7`` for a value, ``7:7`` for a whole row, the column letter range for a column, else None."""
@@ -92,6 +95,12 @@ class Case:
         return self.tables["references"] if "references" in self.tables else empty_table("references")
 
     @property
+    def contingencies(self) -> pd.DataFrame:
+        """The ``contingencies`` sheet (indexed by ``contingency``, every row, considered or not);
+        empty, with the schema's columns, when the workbook has none."""
+        return self.tables["contingencies"] if "contingencies" in self.tables else empty_table("contingencies")
+
+    @property
     def provenance(self) -> pd.DataFrame:
         return self.tables["provenance"]
 
@@ -148,8 +157,8 @@ class Case:
                         continue
                     recs.append((name, c.name, "value", self.source_of(name, c.name, "value")))
                 continue
-            df = self.tables[name]
-            for key in df.index:
+            df = self.tables.get(name)  # an optional sheet a Case built in code may lack: no values
+            for key in (df.index if df is not None else ()):
                 for c in spec.columns:
                     if c.name == "notes":
                         continue
@@ -159,6 +168,8 @@ class Case:
         return out
 
     def copy(self) -> "Case":
+        """An independent copy of the settings and of every table the Case holds (an optional sheet it
+        lacks stays absent: its accessor, e.g. :attr:`contingencies`, returns an empty table)."""
         return Case(dict(self.settings), {k: v.copy() for k, v in self.tables.items()}, self.source, self.locator)
 
     def summary(self) -> dict[str, Any]:
@@ -171,6 +182,7 @@ class Case:
             "loads": len(self.loads),
             "generators": len(self.generators),
             "events": len(self.events),
+            "contingencies": len(self.contingencies),
             "S_base_MVA": s["S_base"],
             "V_base_kV": s["V_base"],
             "f_nom_Hz": s["f_nom"],

@@ -652,6 +652,9 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
     for col, text in (("load_id", "bus.BUS_I (one load D<bus> per bus with PD or QD not 0)"), ("bus", "bus.BUS_I"),
                       ("P_d", "bus.PD"), ("Q_d", "bus.QD")):
         prov.append(dict(sheet="loads", key="*", column=col, source=src(text)))
+    for col, rule in (("shed_max", "0: MATPOWER files say nothing of load shedding, so no load may be shed"),
+                      ("voll", "blank: no load may be shed, so no value of lost load")):
+        prov.append(dict(sheet="loads", key="*", column=col, source=f"{ASSUMED}: {rule}"))
     for col, text in (("line", "branch row (L<row>, 1-based)"), ("from_bus", "branch.F_BUS"), ("to_bus", "branch.T_BUS"),
                       ("r", "branch.BR_R"), ("x", "branch.BR_X"), ("b_sh", "branch.BR_B / 2 (half at each end)"),
                       ("S_ij_max", "branch.RATE_A (0 = no limit: blank)"), ("tap", "branch.TAP (0 = a line: 1)"),

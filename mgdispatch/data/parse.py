@@ -144,6 +144,7 @@ def _parse_table(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue]) 
     first_row: dict[str, int] = {}
     for row, values in raw.rows:
         rec: dict[str, Any] = {c.name: None for c in spec.columns}
+        failed = []  # columns whose value is reported here (so None in the record, but not blank)
         for c in spec.columns:
             if c not in present:
                 rec[c.name] = c.default if not c.required else None
@@ -155,10 +156,12 @@ def _parse_table(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue]) 
                 issues.append(Issue(name, cell, warn, "warning"))
             if err:
                 issues.append(Issue(name, cell, err))
+                failed.append(c.name)
                 continue
             if val is None:
                 if c.required or (row, j) in raw.uncached_formulas:
                     issues.append(Issue(name, cell, _blank_issue(raw, row, j, c)))
+                    failed.append(c.name)
                     continue
                 val = c.default
             if c.name == spec.key and val == "*":
@@ -177,7 +180,9 @@ def _parse_table(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue]) 
             first_row[key] = row
             loc.rows[name][key] = row
         else:
-            loc.rows[name][str(len(records))] = row
+            key = str(len(records))
+            loc.rows[name][key] = row
+        loc.failed.update((name, key, c) for c in failed)
         records.append(rec)
     cols = [c.name for c in spec.columns]
     df = pd.DataFrame.from_records([{k: r[k] for k in cols} for r in records], columns=cols)
@@ -240,10 +245,12 @@ def _parse_settings(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue
             issues.append(Issue(name, cell, warn, "warning"))
         if err:
             issues.append(Issue(name, cell, f"{c.name}: {err}"))
+            loc.failed.add((name, c.name, "value"))
             val = None
         elif val is None:
             if c.required or (row, jv) in raw.uncached_formulas:
                 issues.append(Issue(name, cell, f"{c.name}: {_blank_issue(raw, row, jv, c)}"))
+                loc.failed.add((name, c.name, "value"))
             else:
                 val = c.default
         out[c.name] = val

@@ -139,6 +139,14 @@ SYSTEM = Sheet(
         Column("settle_band", "float", "mHz", "Half-width of the frequency band used for settling times in the reports.", default=10.0, gt=0),
         Column("loss_terms", "str", "-", "What the linearized loss of a line depends on: theta = g theta^2 (the paper's Eq. 8); theta+dV adds g (dV_i - dV_j)^2, so that voltages and losses are meaningful on resistive (r/x > 1) networks (docs/model.md).", default="theta", choices=("theta", "theta+dV")),
         Column("S_sides", "int", "-", "Sides of the polygon that approximates each apparent-power limit S_ij_max from outside (docs/model.md); at most 1/cos(pi/sides) - 1 above the circle (16: 2.0 %).", default=16, ge=4),
+        # frequency security (sheet contingencies); read only by the security study, never by Cases 0-2
+        Column("f_min", "float", "Hz", "Security study: nadir limit, f >= f_min after every considered contingency (e.g. the under-frequency relay setting); must be < f_nom; blank = not enforced.", default=BLANK, gt=0),
+        Column("rocof_max", "float", "Hz/s", "Security study: RoCoF limit, |f(t) - f(t - rocof_window)| / rocof_window <= rocof_max; blank = not enforced.", default=BLANK, gt=0),
+        Column("rocof_window", "float", "s", "Security study: the window RoCoF is measured over (a multiple of dt_D, <= T); 0.5 s is a settings default, not a published value.", default=0.5, gt=0),
+        Column("qss_band", "float", "mHz", "Security study: quasi-steady band, |f - f_nom| <= qss_band from qss_time after each contingency's event on; give both qss_band and qss_time, or neither (= not enforced).", default=BLANK, gt=0),
+        Column("qss_time", "float", "s", "Security study: time after each contingency's event from which the quasi-steady band qss_band holds; blank with qss_band blank = not enforced.", default=BLANK, ge=0),
+        Column("ufls_delay", "float", "s", "Security study: delay after a contingency's event at which under-frequency load shedding (a preferential trip triggered by the event, as ship power-management systems do) acts; on the fast grid (a multiple of dt_D); 0.1 s is a settings default, not a published value.", default=0.1, ge=0),
+        Column("security_penalty", "float", "$/Hz", "Security study: price per Hz (nadir, quasi-steady band) or per Hz/s (RoCoF) of the largest violation of a limit in a scenario; the limits are soft, so an insecure plant gets a verdict, never \"infeasible\".", default=10000.0, gt=0),
     ),
 )
 
@@ -193,6 +201,8 @@ LOADS = Sheet(
         Column("bus", "str", "-", "Bus the load is connected to.", fk="buses"),
         Column("P_d", "float", "MW", "Active power demand before any event."),
         Column("Q_d", "float", "MVAr", "Reactive power demand before any event.", default=0.0),
+        Column("shed_max", "float", "-", "Security study: share of the load's base P_d that under-frequency load shedding may disconnect (0 = vital, never shed).", default=0.0, ge=0, le=1),
+        Column("voll", "float", "$/MWh", "Security study: value of lost load, the price of shed energy; required where shed_max > 0.", default=BLANK, ge=0),
         _notes,
     ),
     key="load_id",
@@ -241,6 +251,44 @@ EVENTS = Sheet(
     required=False,
 )
 
+#: Kinds of contingency (column ``kind`` of sheet ``contingencies``).
+CONTINGENCY_KINDS = ("gen_trip", "load_step", "load_pulse")
+
+CONTINGENCIES = Sheet(
+    "contingencies",
+    "table",
+    "Contingencies of the frequency-security study, each a scenario checked against the limits f_min, rocof_max "
+    "and qss_band of the system sheet, with under-frequency load shedding (loads.shed_max) as a priced last resort "
+    "(no sheet or no rows: no study; Cases 0-2 never read this sheet).",
+    (
+        Column("contingency", "str", "-", "Contingency identifier (key)."),
+        Column("kind", "str", "-", "gen_trip: a generator's output and machine leave the network at t; load_step: from t on, "
+                                   "a load (or every load) is scale_P x its base P_d (scale_Q x Q_d), replacing what the "
+                                   "events sheet sets (like an event, not cumulative); load_pulse: during each pulse the "
+                                   "load is scale_P x base, otherwise what the base trajectory has.",
+               choices=CONTINGENCY_KINDS),
+        Column("element", "str", "-", 'What the contingency hits: a `gen` of sheet `generators` for gen_trip; a `load_id` '
+                                      'of sheet `loads` or "*" (every load) for load_step and load_pulse.'),
+        Column("t", "float", "s", "Time of the event (of the first pulse); on the fast grid, 0 < t <= T - dt_D.", gt=0),
+        Column("scale_P", "float", "-", "load_step, load_pulse: the load's P during the step or pulse as a multiple of "
+                                        "its base P_d (unused for gen_trip).", default=1.0, ge=0),
+        Column("scale_Q", "float", "-", "The same for Q (a multiple of Q_d); blank = scale_P.", default=BLANK, ge=0),
+        Column("duration", "float", "s", "load_pulse: pulse length, a multiple of dt_D (required for load_pulse; "
+                                         "ignored, with a warning, for the other kinds).", default=BLANK, gt=0),
+        Column("period", "float", "s", "load_pulse: repetition period, > duration and a multiple of dt_D; blank = one "
+                                       "pulse (ignored, with a warning, for the other kinds).", default=BLANK, gt=0),
+        Column("detection_delay", "float", "s", "Blank = preventive only (the scenario shares the base case's set-points); "
+                                                "a number = from the first set-point interval starting at or after "
+                                                "t + detection_delay the scenario has its own (corrective) set-points.",
+               default=BLANK, ge=0),
+        Column("considered", "str", "-", 'The switch per row: only "yes" rows are studied.', default="yes",
+               choices=("yes", "no")),
+        _notes,
+    ),
+    key="contingency",
+    required=False,
+)
+
 AGC = Sheet(
     "agc",
     "table",
@@ -284,7 +332,8 @@ PROVENANCE = Sheet(
 )
 
 #: Sheets in workbook order.
-SHEETS: dict[str, Sheet] = {s.name: s for s in (SYSTEM, BUSES, LINES, LOADS, GENERATORS, EVENTS, AGC, REFERENCES, PROVENANCE)}
+SHEETS: dict[str, Sheet] = {s.name: s for s in (SYSTEM, BUSES, LINES, LOADS, GENERATORS, EVENTS, CONTINGENCIES, AGC,
+                                                REFERENCES, PROVENANCE)}
 
 #: Sheet written by ``mgdispatch template`` to document the schema; ignored when reading.
 SCHEMA_SHEET = "_schema"
@@ -354,6 +403,15 @@ def render_markdown() -> str:
         "- the network is connected (one island; a single bus with no lines is a copper plate);",
         "- there is at least one generator;",
         "- `dt_S` is a multiple of `dt_D`, `T` a multiple of `dt_S`; events lie in `[0, T)` on the fast grid;",
+        "- contingencies: the `element` of a gen_trip is a generator (not \"*\", and not the only one: nothing",
+        "  would be left to carry the load), that of a load_step or load_pulse a load or \"*\"; `t` lies in",
+        "  `(0, T - dt_D]` on the fast grid; a load_pulse has a `duration`, `duration` and `period` are multiples",
+        "  of `dt_D` and `period > duration`; a `duration` or `period` of another kind is a warning (ignored), as",
+        "  is a `detection_delay` after which no set-point interval starts within the horizon;",
+        "- security settings: `f_min < f_nom`; `qss_band` and `qss_time` are given together or not at all; with",
+        "  contingencies, `rocof_window` is a multiple of `dt_D` and at most `T`, and `ufls_delay` a multiple of",
+        "  `dt_D` (0 allowed);",
+        "- a load with `shed_max > 0` has a `voll` (the price of the energy shed);",
         "- AGC participation factors sum to 1;",
         "- provenance rows name existing sheets, keys and columns; a value whose provenance is `assumed: ...`",
         "  (filled by a documented rule where the source held nothing, as `mgdispatch import` does for the",

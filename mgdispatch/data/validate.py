@@ -205,6 +205,140 @@ def check_events(case: Case) -> list[Issue]:
     return out
 
 
+def _failed(case: Case, sheet: str, key: str, column: str) -> bool:
+    """The value failed to parse (already reported at its cell), so it is not merely blank."""
+    return (sheet, key, column) in case.locator.failed
+
+
+def _on_grid(x: float, dt: float) -> bool:
+    """x is a whole number (0 included) of steps dt."""
+    n = x / dt
+    return abs(n - round(n)) <= 1e-9 * max(1.0, abs(n))
+
+
+def check_contingencies(case: Case) -> list[Issue]:
+    """Each contingency hits an element its kind can hit, at a time inside the horizon on the fast grid;
+    a load pulse has a duration, and its duration and period fit the fast grid (every row, considered or not)."""
+    df = case.contingencies
+    if not len(df):
+        return []
+    s = case.settings
+    T, dD, dS = s.get("T"), s.get("dt_D"), s.get("dt_S")
+    gens = case.generators.index
+    loads = case.loads.index
+    out = []
+    bad = [0]  # unknown elements so far: a suggestion costs a search of every name, only for the first ones
+
+    def issue(key, col, msg, severity="error"):
+        out.append(Issue("contingencies", case.locator.cell("contingencies", key, col), msg, severity))
+
+    def hint(element, names) -> str:
+        bad[0] += 1
+        return did_you_mean(str(element), [str(n) for n in names]) if bad[0] <= 10 else ""
+
+    for key, row in df.iterrows():
+        kind, element, t = row["kind"], row["element"], row["t"]
+        label = f"contingency {key!r}"
+        if _given(kind, element):
+            if kind == "gen_trip":
+                if element == "*":
+                    issue(key, "element", f'{label}: a gen_trip trips one generator: element "*" must be a gen of '
+                                          "sheet 'generators'")
+                elif element not in gens:
+                    issue(key, "element", f"{label}: element {element!r} is not a gen of sheet 'generators' (kind "
+                                          f"gen_trip){hint(element, gens)}")
+                elif len(gens) == 1:
+                    issue(key, "element", f"{label}: a gen_trip of {element!r}, the only generator, leaves nothing to "
+                                          "carry the load")
+            elif element != "*" and element not in loads:
+                issue(key, "element", f"{label}: element {element!r} is not a load_id of sheet 'loads' or \"*\" "
+                                      f"(kind {kind}){hint(element, loads)}")
+            if kind == "gen_trip":
+                extra = [c for c, v in (("scale_P", row["scale_P"]), ("scale_Q", row["scale_Q"]))
+                         if _given(v) and (c == "scale_Q" or v != 1.0)]
+                if extra:
+                    issue(key, extra[0], f"{label}: {' and '.join(extra)} ignored for a gen_trip (the generator's "
+                                         "whole output leaves)", "warning")
+        if _given(t, T, dD):
+            n, last = t / dD, T / dD - 1  # the last fast step at which an event can still act
+            if n > last + 1e-9 * max(1.0, last):
+                issue(key, "t", f"{label} at t = {t:g} s is outside the horizon: 0 < t <= T - dt_D = {T - dD:g} s")
+            elif not _on_grid(t, dD):
+                issue(key, "t", f"{label} at t = {t:g} s is not on the fast grid (a multiple of dt_D = {dD:g} s)")
+        duration, period = row["duration"], row["period"]
+        if kind == "load_pulse":
+            if not _given(duration):
+                if not _failed(case, "contingencies", key, "duration"):
+                    issue(key, "duration", f"{label}: a load_pulse needs a duration (the pulse length) [s]")
+            elif _given(dD) and not _on_grid(duration, dD):
+                issue(key, "duration", f"{label}: duration = {duration:g} s is not a whole multiple of dt_D = {dD:g} s")
+            if _given(period):
+                if _given(dD) and not _on_grid(period, dD):
+                    issue(key, "period", f"{label}: period = {period:g} s is not a whole multiple of dt_D = {dD:g} s")
+                elif _given(duration) and not period > duration:
+                    issue(key, "period", f"{label}: period = {period:g} s must be longer than duration = "
+                                         f"{duration:g} s (blank = one pulse)")
+        elif _given(kind):
+            for col, v in (("duration", duration), ("period", period)):
+                if _given(v):
+                    issue(key, col, f"{label}: {col} is ignored for a {kind} (only a load_pulse has one)", "warning")
+        delay = row["detection_delay"]
+        if _given(delay, t, T, dS) and math.ceil((t + delay) / dS - 1e-9) * dS >= T - 1e-9 * T:
+            issue(key, "detection_delay",
+                  f"{label}: no set-point interval starts at or after t + detection_delay = {t + delay:g} s within "
+                  f"the horizon T = {T:g} s, so the scenario has no corrective set-points (preventive only)", "warning")
+    return out
+
+
+def check_security_settings(case: Case) -> list[Issue]:
+    """The security study's limits are consistent: f_min below f_nom, the quasi-steady band with its time;
+    with contingencies, the RoCoF window and the shedding delay on the fast grid."""
+    s = case.settings
+    cell = lambda k: case.locator.cell("system", k, "value")  # noqa: E731
+    where = lambda k: f"system!{cell(k)}" if cell(k) else "system"  # noqa: E731
+    out = []
+    f_min, f_nom = s.get("f_min"), s.get("f_nom")
+    if _given(f_min, f_nom) and not f_min < f_nom:
+        out.append(Issue("system", cell("f_min"), f"f_min = {f_min:g} Hz must be below f_nom = {f_nom:g} Hz "
+                                                  "(the nadir limit of the security study)"))
+    band, time = s.get("qss_band"), s.get("qss_time")
+    if _given(band) != _given(time):
+        given, blank = ("qss_band", "qss_time") if _given(band) else ("qss_time", "qss_band")
+        if not _failed(case, "system", blank, "value"):
+            out.append(Issue("system", cell(blank),
+                             f"{given} ({where(given)}) is given but {blank} ({where(blank)}) is blank: the quasi-steady "
+                             "limit needs both qss_band and qss_time (or neither: not enforced)"))
+    T, dD = s.get("T"), s.get("dt_D")
+    if not len(case.contingencies) or not _given(T, dD):
+        return out
+    window, delay = s.get("rocof_window"), s.get("ufls_delay")
+    if _given(window):
+        if not _on_grid(window, dD):
+            out.append(Issue("system", cell("rocof_window"),
+                             f"rocof_window = {window:g} s is not a whole multiple of dt_D = {dD:g} s"))
+        elif window > T * (1 + 1e-9):
+            out.append(Issue("system", cell("rocof_window"), f"rocof_window = {window:g} s is longer than the horizon "
+                                                             f"T = {T:g} s"))
+    if _given(delay) and not _on_grid(delay, dD):
+        out.append(Issue("system", cell("ufls_delay"),
+                         f"ufls_delay = {delay:g} s is not on the fast grid (a multiple of dt_D = {dD:g} s)"))
+    return out
+
+
+def check_load_shedding(case: Case) -> list[Issue]:
+    """A load that under-frequency load shedding may disconnect (shed_max > 0) has a value of lost load."""
+    out = []
+    if "shed_max" not in case.loads.columns:
+        return out
+    for key, row in case.loads.iterrows():
+        shed = row["shed_max"]
+        if _given(shed) and shed > 0 and not _given(row["voll"]) and not _failed(case, "loads", key, "voll"):
+            out.append(Issue("loads", case.locator.cell("loads", key, "voll"),
+                             f"voll is required where shed_max > 0: load {key!r} may be shed (shed_max = {shed:g}) "
+                             "but has no value of lost load [$/MWh]"))
+    return out
+
+
 def check_agc(case: Case) -> list[Issue]:
     """Participation factors sum to 1 (when the agc sheet has rows)."""
     df = case.tables["agc"]
@@ -322,6 +456,9 @@ CHECKS: tuple[Callable[[Case], list[Issue]], ...] = (
     check_connected,
     check_time_grid,
     check_events,
+    check_contingencies,
+    check_security_settings,
+    check_load_shedding,
     check_agc,
     check_provenance,
     check_assumed,

@@ -199,6 +199,8 @@ def synth_records(buses: int, gens: int, horizon: float = 7.5, dt_S: float = DT_
              source=f"{SYNTH}: shipboard load list cycled, scaled x {scale:.4f} so the total load is "
                     f"20/70 of the installed P_g_max ({total_P:.2f} MW)"),
         dict(sheet="loads", key="*", column="Q_d", source=f"{SYNTH}: Q_d = P_d tan(acos(pf)), pf 0.80-0.90 per load type"),
+        dict(sheet="loads", key="*", column="shed_max", source=f"{SYNTH}: 0, no load may be shed"),
+        dict(sheet="loads", key="*", column="voll", source=f"{SYNTH}: blank, no load may be shed"),
     ]
 
     # downstream apparent power after the step, for the cable sizes
@@ -258,7 +260,10 @@ def synth_records(buses: int, gens: int, horizon: float = 7.5, dt_S: float = DT_
         ("loss_penalty", "blank = the lowest marginal cost, raised where inexact (docs/decisions.md)"),
         ("loss_terms", "theta, the paper's loss g theta^2 (Eq. 8)"), ("S_sides", "default 16 (no S_ij_max given)"),
         ("agc_K_I", "1.0, uncalibrated placeholder"), ("agc_K_P", "0, pure integral AGC"),
-        ("agc_beta", "blank = sum(D + 1/R)"), ("agc_T_sample", "0, continuous integrator"))]
+        ("agc_beta", "blank = sum(D + 1/R)"), ("agc_T_sample", "0, continuous integrator"),
+        ("f_min", "blank: no nadir limit (no contingencies)"), ("rocof_max", "blank: no RoCoF limit"),
+        ("rocof_window", "default 0.5 s"), ("qss_band", "blank: no quasi-steady band"), ("qss_time", "blank"),
+        ("ufls_delay", "default 0.1 s"), ("security_penalty", "default 10000 $/Hz"))]
     prov += [dict(sheet="events", key="step", column="*",
                   source=f"{SYNTH}: paper Sec. IV-B event, every active load +40 % at t = 2.5 s"),
              dict(sheet="agc", key="*", column="*", source=f"{SYNTH}: swing-bus AGC on unit 1, as the shipboard case")]
