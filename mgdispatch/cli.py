@@ -144,9 +144,23 @@ def _cmd_run(args) -> int:
         nadir = f", nadir {min(c['nadir_hz'].values()):.3f} Hz" if "nadir_hz" in c else ""
         print(f"case {key}: cost ${c['cost_usd']:.4f}{_versus(summary, f'case{key}_cost_usd', '$')}{extra}{nadir}")
     _print_savings(summary)
+    _print_security(summary)
     if args.out:
         print(f"wrote {Path(args.out) / 'summary.json'}")
     return EXIT_OK
+
+
+def _print_security(summary) -> None:
+    """One line per scenario of the security study (its verdict from the simulation), and the cost."""
+    if summary.security is None:
+        return
+    sec = summary.security.summary()
+    for o in sec["scenarios"]:
+        shed = f", shed {o['shed_mw']:.3f} MW" if o["shed_mw"] > 0 else ""
+        verdict = "secure" if o["secure"] else "NOT secure"
+        print(f"security {o['id']}: nadir {o['nadir_hz']:.3f} Hz, RoCoF {o['rocof_hz_s']:.3f} Hz/s{shed}, "
+              f"cost ${o['cost_usd']:.4f}: {verdict}")
+    print(f"cost of security: ${sec['cost_of_security_usd']:.4f}")
 
 
 def _cmd_calibrate(args) -> int:
@@ -182,6 +196,7 @@ def _cmd_report(args) -> int:
     for r in cost_rows(rep.case, rep.summary):
         print(f"case {r.key}: cost ${r.cost_usd:.4f}{_versus(rep.summary, f'case{r.key}_cost_usd', '$')}, {r.status}")
     _print_savings(rep.summary)
+    _print_security(rep.summary)
     figs = ", figures/" if (rep.out / "figures").is_dir() else ""
     print(f"wrote {rep.out / 'report.html'} (and report.md, summary.json, results.xlsx{figs})")
     return EXIT_OK
@@ -334,8 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("run", _cmd_run, "solve the case studies and write summary.json and results.xlsx",
              "mgdispatch run data_xlsx/shipboard18.xlsx --case 0 --out out/")
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
-    sp.add_argument("--case", default="0", help="0 (dynamics-aware OPF), 1, 2, all, or opf (the standard OPF "
-                                                "alone, no simulation) (default: 0)")
+    sp.add_argument("--case", default="0", help="0 (dynamics-aware OPF), 1, 2, all, opf (the standard OPF "
+                                                "alone, no simulation), or security (Cases 0, 1, 2 and every "
+                                                "contingency of the workbook) (default: 0)")
     sp.add_argument("--out", help="folder for summary.json and results.xlsx (created; existing files are replaced)")
     sp.add_argument("--solver", help="LP solver (default: the workbook's system.solver)")
     sp.add_argument("--method", choices=("auto", "ipm", "simplex", "pdlp"), help="LP method (default: the workbook's)")
@@ -355,8 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
              "run Cases 0, 1, 2 (or --case) and write report.html, report.md, summary.json, results.xlsx and figures",
              "mgdispatch report data_xlsx/shipboard18.xlsx --out reports/shipboard18")
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
-    sp.add_argument("--case", default="all", help="as for run: 0, 1, 2, a comma list, all, or opf (the standard OPF "
-                                                  "alone: its cost, dispatch and losses, no figures) (default: all)")
+    sp.add_argument("--case", default="all", help="as for run: 0, 1, 2, a comma list, all, opf (the standard OPF "
+                                                  "alone: its cost, dispatch and losses, no figures), or security "
+                                                  "(all, plus the contingencies) (default: all)")
     sp.add_argument("--out", help="report folder (default: reports/<workbook stem>); a previous report there is "
                                   "replaced atomically, a folder holding other files is refused")
     sp.add_argument("--solver", help="LP solver (default: the workbook's system.solver)")

@@ -51,17 +51,51 @@ def load_scales(case: Case, times: np.ndarray) -> tuple[pd.DataFrame, pd.DataFra
 def bus_loads(case: Case, times: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
     """P^d_i(t), Q^d_i(t) in MW / MVAr: rows = times, columns = buses (all of N),
     including ``load_scale`` and the events."""
-    sp, sq = load_scales(case, times)
+    return _per_bus(case, *load_scales(case, times))
+
+
+def _per_bus(case: Case, sp: pd.DataFrame, sq: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Bus loads (MW, MVAr; time x bus, all of N) from per-load scale factors (time x load)."""
     scale = case.settings["load_scale"]
     loads = case.loads
     P = sp.mul(loads["P_d"] * scale, axis=1)
     Q = sq.mul(loads["Q_d"] * scale, axis=1)
     buses = list(case.buses.index)
-    Pb = P.T.groupby(loads["bus"]).sum().T.reindex(columns=buses, fill_value=0.0)
-    Qb = Q.T.groupby(loads["bus"]).sum().T.reindex(columns=buses, fill_value=0.0)
-    return Pb, Qb
+    return (P.T.groupby(loads["bus"]).sum().T.reindex(columns=buses, fill_value=0.0),
+            Q.T.groupby(loads["bus"]).sum().T.reindex(columns=buses, fill_value=0.0))
 
 
 def event_times(case: Case) -> list[float]:
     """Distinct event times inside the horizon, sorted."""
     return sorted({float(t) for t in case.events["t"]})
+
+
+def given(v) -> bool:
+    """A workbook value is given (not blank): not None and not NaN."""
+    return v is not None and not (isinstance(v, float) and np.isnan(v))
+
+
+def pulse_on(row, times: np.ndarray, eps: float) -> np.ndarray:
+    """Where a ``load_pulse`` contingency (a row of the contingencies sheet) is on: during
+    [t + n period, t + n period + duration) for n = 0, 1, ... (one pulse with period blank)."""
+    start, width = float(row["t"]), float(row["duration"])
+    since = times - start
+    if given(row.get("period")):
+        since = np.where(since >= -eps, np.mod(since + eps, float(row["period"])) - eps, since)
+    return (since >= -eps) & (since < width - eps)
+
+
+def contingency_loads(case: Case, row, times: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """P^d_i(t), Q^d_i(t) in MW / MVAr of the scenario of one contingency (a row of the contingencies
+    sheet): the base case's loads (:func:`bus_loads`), where a ``load_step`` sets the load (or every
+    load, ``*``) to scale_P x base from t on and a ``load_pulse`` does so while a pulse is on
+    (scale_Q blank = scale_P); a ``gen_trip`` leaves the loads as they are."""
+    sp, sq = load_scales(case, times)
+    if row["kind"] in ("load_step", "load_pulse"):
+        eps = 1e-9 * max(1.0, float(case.settings["T"]))
+        on = times >= float(row["t"]) - eps if row["kind"] == "load_step" else pulse_on(row, times, eps)
+        targets = list(case.loads.index) if row["element"] == "*" else [row["element"]]
+        scale_q = row["scale_Q"] if given(row.get("scale_Q")) else row["scale_P"]
+        sp.loc[on, targets] = float(row["scale_P"])
+        sq.loc[on, targets] = float(scale_q)
+    return _per_bus(case, sp, sq)

@@ -43,9 +43,11 @@ INF = float("inf")
 DISCRETIZATIONS = ("explicit", "symplectic", "implicit")
 #: How the families are stated: as printed, or the equivalent compact LP (module docstring).
 FORMULATIONS = ("paper", "compact")
-#: The state at t0: the synchronous steady state the LP chooses (the paper), or a measured one given
-#: as data (dw_0, delta_0, P_m_0: a re-solve from the plant's state, mgdispatch.opf.persistent).
-INITIAL_STATES = ("steady", "measured")
+#: The state at t0: the synchronous steady state the LP chooses (the paper), a measured one given
+#: as data (dw_0, delta_0, P_m_0: a re-solve from the plant's state, mgdispatch.opf.persistent), or
+#: "linked": no row at t0 at all, the caller links the first step to another trajectory (a
+#: contingency scenario continues the base case's, mgdispatch.opf.security).
+INITIAL_STATES = ("steady", "measured", "linked")
 
 
 @dataclass(frozen=True)
@@ -55,7 +57,11 @@ class ModelOptions:
     dynamics: bool = True
     discretization: str = "implicit"  # or "explicit" ((21b)-(21d) as printed) or "symplectic"
     formulation: str = "paper"  # or "compact" (the same LP with fewer rows and columns)
-    initial_state: str = "steady"  # or "measured" (dw, delta, P_m at t0 are data)
+    initial_state: str = "steady"  # or "measured" (dw, delta, P_m at t0 are data) or "linked"
+    #: Eq. (17) on the electrical output P^e; off in a contingency scenario (opf.security): there the
+    #: rating limits the prime mover (P_m, Eqs. (23)-(24)), while the electrical output right after an
+    #: event is what the rotor's inertia gives, above the rating for a moment if need be
+    electrical_limits: bool = True
     #: the data a re-solve changes without changing the structure (loads, kappa, loss_penalty, the
     #: measured state) as mutable Params, so a built instance takes new values (opf.persistent)
     mutable: bool = False
@@ -81,6 +87,7 @@ def build_model(options: ModelOptions | None = None) -> pyo.AbstractModel:
     add_line_flows(m)  # Eqs. (3)-(4) (compact: with the limits (5)-(6))
     add_apparent_power_limits(m)  # Eq. (6S), beyond the paper
     add_line_losses(m)  # Eqs. (8)-(13)
+    add_load_shedding(m)  # Eq. (S1), beyond the paper (contingency scenarios only)
     add_nodal_balances(m)  # Eqs. (14)-(15)
     add_generator_output(m)  # Eq. (16) (compact: with the limits (17))
     if o.dynamics:
@@ -246,8 +253,9 @@ def add_generator_variables(m):
     compact: P^e, Q^e are the Expressions (16) of the rotor angle and EMF, declared here with the
     variables they replace (an AbstractModel constructs components in declaration order, and the
     balances (14)-(15) read them); their limits (17) are rows (:func:`add_generator_output`)."""
+    limits = m._mg_options.electrical_limits
     if not _compact(m):
-        m.P_e = pyo.Var(m.G, m.TD, bounds=lambda m, g, k: (m.P_g_min[g], m.P_g_max[g]),
+        m.P_e = pyo.Var(m.G, m.TD, bounds=lambda m, g, k: (m.P_g_min[g], m.P_g_max[g]) if limits else (None, None),
                         doc="Eq. (17) electrical active output P^e_g [pu]")
         m.Q_e = pyo.Var(m.G, m.TD, bounds=lambda m, g, k: (m.Q_g_min[g], m.Q_g_max[g]),
                         doc="Eq. (17) electrical reactive output Q^e_g [pu]")
@@ -454,6 +462,41 @@ def add_voltage_loss(m):
         doc="Eq. (8V) the voltage-difference loss above its chords, one cut per segment")
 
 
+def add_load_shedding(m):
+    """Eq. (S1) (beyond the paper): under-frequency load shedding as a priced last resort, in a
+    contingency scenario (mgdispatch.opf.security; the set L_shed is empty elsewhere, and then no row
+    or term changes).  A sheddable load l (loads.shed_max > 0) may lose
+
+    0 <= P_shed_l <= shed_max_l P^d_l,  from the step shed_from on (the event plus ufls_delay),
+
+    one amount for the rest of the horizon (a preferential trip disconnects a feeder once); its
+    reactive load falls in proportion, Q_shed = (Q^d_l / P^d_l) P_shed.  The shed energy costs
+    voll_l per pu s, the ``shed_cost`` Expression of the objective (21a)."""
+    m.L_shed = pyo.Set(ordered=True, doc="loads that under-frequency load shedding may disconnect")
+    m.shed_bus = pyo.Param(m.L_shed, within=m.N, doc="bus of sheddable load l")
+    m.P_shed_max = pyo.Param(m.L_shed, within=pyo.NonNegativeReals, doc="Eq. (S1) shed_max x P^d of load l [pu]")
+    m.shed_q = pyo.Param(m.L_shed, doc="Q^d / P^d of load l: its reactive load falls in proportion [-]")
+    m.voll = pyo.Param(m.L_shed, within=pyo.NonNegativeReals, doc="value of lost load of l [$/(pu s)]")
+    m.shed_from = pyo.Param(within=pyo.NonNegativeIntegers, default=0, doc="first fast step shedding acts on")
+    m.L_shed_at = pyo.Set(m.N, within=m.L_shed, initialize=_incidence("shed_bus", "L_shed"),
+                          doc="sheddable loads at bus i")
+    m.P_shed = pyo.Var(m.L_shed, bounds=lambda m, l: (0.0, m.P_shed_max[l]),
+                       doc="Eq. (S1) active load shed from step shed_from on [pu]")
+    # the shed energy at its value of lost load (0, and not in the objective, without L_shed)
+    m.shed_cost = pyo.Expression(rule=lambda m: m.dt_D * sum(1 for k in m.TD if k >= m.shed_from) * sum(
+        m.voll[l] * m.P_shed[l] for l in m.L_shed), doc="Eq. (S1) shed energy times its value of lost load [$]")
+
+
+def _shed_at(m, i, k, active: bool):
+    """The load shed at bus i at step k (Eq. (S1)), active or reactive, or None where no load may
+    be shed (the balances are then stated exactly as without the family)."""
+    if not m.L_shed_at[i] or k < m.shed_from:
+        return None
+    if active:
+        return sum(m.P_shed[l] for l in m.L_shed_at[i])
+    return sum(m.shed_q[l] * m.P_shed[l] for l in m.L_shed_at[i])
+
+
 def add_nodal_balances(m):
     """Eqs. (14)-(15): -P^d_i + sum_{G_i} P^e = sum over the line ends at i of (P + P_loss / 2),
     and the same for Q without losses; a bus shunt (beyond the paper's network) draws
@@ -464,15 +507,22 @@ def add_nodal_balances(m):
         inn = sum(m.P_ji[e, k] + 0.5 * m.P_loss[e, k] for e in m.E_in[i])
         if m.G_s[i] != 0:  # the shunt draws G_s V^2 ~ G_s (1 + 2 dV_i)
             inn = inn + m.G_s[i] + 2.0 * m.G_s[i] * m.dV[i, k]
+        served = _shed_at(m, i, k, active=True)  # Eq. (S1): a shed load draws less (contingency scenarios only)
+        if served is not None:
+            return sum(m.P_e[g, k] for g in m.G_at[i]) - m.P_d[i, k] + served == out + inn
         return sum(m.P_e[g, k] for g in m.G_at[i]) - m.P_d[i, k] == out + inn
 
     def q_bal(m, i, k):
         out = sum(m.Q_ij[e, k] for e in m.E_out[i]) + sum(m.Q_ji[e, k] for e in m.E_in[i])
         if m.B_s[i] != 0:  # the shunt injects B_s V^2 ~ B_s (1 + 2 dV_i)
             out = out - m.B_s[i] - 2.0 * m.B_s[i] * m.dV[i, k]
+        served = _shed_at(m, i, k, active=False)
+        if served is not None:
+            return sum(m.Q_e[g, k] for g in m.G_at[i]) - m.Q_d[i, k] + served == out
         return sum(m.Q_e[g, k] for g in m.G_at[i]) - m.Q_d[i, k] == out
 
-    m.eq_P_balance = pyo.Constraint(m.N, m.TD, rule=p_bal, doc="Eq. (14) nodal active-power balance, losses half to each end")
+    m.eq_P_balance = pyo.Constraint(m.N, m.TD, rule=p_bal, doc="Eq. (14) nodal active-power balance, losses half to "
+                                                               "each end (less the shed load of Eq. (S1))")
     m.eq_Q_balance = pyo.Constraint(m.N, m.TD, rule=q_bal, doc="Eq. (15) nodal reactive-power balance")
 
 
@@ -495,7 +545,8 @@ def add_generator_output(m):
 
     m.ineq_P_e = pyo.Constraint(
         m.G, m.TD, rule=lambda m, g, k: (m.P_g_min[g] * m.X_g[g], m.delta[g, k] - m.theta[m.bus[g], k],
-                                         m.P_g_max[g] * m.X_g[g]),
+                                         m.P_g_max[g] * m.X_g[g]) if m._mg_options.electrical_limits
+        else pyo.Constraint.Skip,
         doc="Eq. (17) P_min <= P^e <= P_max, times X_g (Eq. (16))")
     m.ineq_Q_e = pyo.Constraint(
         m.G, m.TD, rule=lambda m, g, k: (m.Q_g_min[g] * m.X_g[g], m.dE[g] - m.dV[m.bus[g], k],
@@ -569,6 +620,8 @@ def add_reference_and_initial_state(m):
     free decisions.  With the LP's own steady state as data it is the steady-state LP's optimum."""
     t0 = lambda m: m.TD.first()  # noqa: E731
     s0 = lambda m: m.TS.first()  # noqa: E731
+    if m._mg_options.initial_state == "linked":  # the caller states the first step (opf.security)
+        return
     if m._mg_options.initial_state == "measured":
         m.eq_initial_dw = pyo.Constraint(m.G, rule=lambda m, g: m.dw[g, t0(m)] == m.dw_0[g],
                                          doc="initial state (measured): dw = dw_0 at t0")
@@ -619,7 +672,10 @@ def add_objective(m):
         losses = m.loss_penalty * m.dt_D * sum(m.P_loss[e, k] for e in m.E for k in m.TD)
         return cost + penalty + losses
 
-    m.objective = pyo.Objective(rule=obj, sense=pyo.minimize,
+    m.operation = pyo.Expression(rule=obj, doc="Eq. (21a) operation cost [$] plus frequency-deviation penalty "
+                                               "(and the loss weight)")
+    m.objective = pyo.Objective(rule=lambda m: m.operation + m.shed_cost if len(m.L_shed) else m.operation,
+                                sense=pyo.minimize,
                                 doc="Eq. (21a) operation cost [$] plus frequency-deviation penalty")
 
 
@@ -652,6 +708,7 @@ EQUATIONS = {
     "22": ("add_generator_cost", ("cost_rate",), "piecewise-linear cost"),
     "23": ("add_generator_cost", ("eq_P_m_segments",), "P_m as the sum of segments"),
     "24": ("add_generator_variables", ("p_m",), "segment widths (bounds)"),
+    "S1": ("add_load_shedding", ("P_shed", "shed_cost"), "under-frequency load shedding (contingency scenarios)"),
 }
 
 #: The compact formulation's components per equation (the same families; docs/model.md has the

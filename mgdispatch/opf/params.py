@@ -36,37 +36,86 @@ def line_admittance(r: float, x: float) -> tuple[float, float]:
     return r / z2, -x / z2
 
 
-def dc_flow_estimate(case: Case) -> dict[str, float]:
-    """|P_ij| in pu from a lossless DC power flow at the horizon's peak load, generation shared
-    in proportion to P_g_max (an estimate of the flow level, used to size the loss domain)."""
-    S_base = case.settings["S_base"]
+def _dc_sensitivities(case: Case) -> tuple[list, np.ndarray, np.ndarray]:
+    """The lossless DC flow of the lines as an affine map of the bus injections (pu):
+    P_ij = PTDF[e] @ inj + offset[e], at flat voltage (the LP's P_ij = -b theta_ij'), bus 0 the slack;
+    a phase shift acts as a pair of injections y shift at its ends."""
     buses = list(case.buses.index)
-    if not len(case.lines):
-        return {}
-    Pd, _ = bus_loads(case, fast_times(case))
-    peak = Pd.sum(axis=1).idxmax()
-    load = Pd.loc[peak].to_numpy() / S_base
-    gens = case.generators
-    share = gens["P_g_max"] / gens["P_g_max"].sum()
-    inj = -load
-    for g, row in gens.iterrows():
-        inj[buses.index(row["bus"])] += share[g] * load.sum()
     n = len(buses)
     B = np.zeros((n, n))
-    ends = []
+    rows, shift_inj = [], np.zeros(n)
     for e, row in case.lines.iterrows():
         i, j = buses.index(row["from_bus"]), buses.index(row["to_bus"])
-        y, phi = 1.0 / row["x"], math.radians(row["shift"])  # the LP's P_ij = -b theta_ij' at flat voltage
+        y, phi = 1.0 / row["x"], math.radians(row["shift"])
         B[i, i] += y
         B[j, j] += y
         B[i, j] -= y
         B[j, i] -= y
-        inj[i] += y * phi  # P_ij = y (theta_i - theta_j - shift): the shift acts as a pair of injections
-        inj[j] -= y * phi
-        ends.append((e, i, j, y, phi))
-    theta = np.zeros(n)
-    theta[1:] = np.linalg.solve(B[1:, 1:], inj[1:])
-    return {e: abs(y * (theta[i] - theta[j] - phi)) for e, i, j, y, phi in ends}
+        shift_inj[i] += y * phi
+        shift_inj[j] -= y * phi
+        rows.append((e, i, j, y, phi))
+    X = np.zeros((n, n))
+    X[1:, 1:] = np.linalg.inv(B[1:, 1:])
+    ptdf = np.array([y * (X[i] - X[j]) for _, i, j, y, _ in rows])
+    offset = ptdf @ shift_inj - np.array([y * phi for _, _, _, y, phi in rows])
+    return [r[0] for r in rows], ptdf, offset
+
+
+def _peak_load(case: Case, Pd=None) -> np.ndarray:
+    """Bus loads (pu) at the peak of the horizon (or of ``Pd``, time x bus in MW)."""
+    if Pd is None:
+        Pd, _ = bus_loads(case, fast_times(case))
+    return Pd.loc[Pd.sum(axis=1).idxmax()].to_numpy() / case.settings["S_base"]
+
+
+def dc_flow_estimate(case: Case, Pd=None, out_of_service: str | None = None) -> dict[str, float]:
+    """|P_ij| in pu from a lossless DC power flow at the horizon's peak load, generation shared
+    in proportion to P_g_max (an estimate of the flow level, used to size the loss domain).
+    ``Pd`` (time x bus, MW) replaces the case's loads and ``out_of_service`` leaves a generator out
+    (a contingency scenario's flows, opf.security)."""
+    if not len(case.lines):
+        return {}
+    buses = list(case.buses.index)
+    load = _peak_load(case, Pd)
+    gens = case.generators.drop(index=[out_of_service]) if out_of_service is not None else case.generators
+    share = gens["P_g_max"] / gens["P_g_max"].sum()
+    inj = -load
+    for g, row in gens.iterrows():
+        inj[buses.index(row["bus"])] += share[g] * load.sum()
+    lines, ptdf, offset = _dc_sensitivities(case)
+    return dict(zip(lines, np.abs(ptdf @ inj + offset)))
+
+
+def dc_flow_bound(case: Case, Pd=None, out_of_service: str | None = None) -> dict[str, float]:
+    """The largest |P_ij| [pu] any dispatch within the generators' limits can put on each line in a
+    lossless DC power flow at the peak load: P_ij is linear in the outputs x_g, so its extremes over
+    {P_g_min <= x_g <= P_g_max, sum x_g = load} come from filling the units in the order of their
+    sensitivity (a fractional knapsack, exact).  A loss domain sized from it cannot hold a flow of
+    the DC model, whatever the dispatch (a contingency scenario's domains, opf.security)."""
+    if not len(case.lines):
+        return {}
+    buses = list(case.buses.index)
+    S_base = float(case.settings["S_base"])
+    load = _peak_load(case, Pd)
+    gens = case.generators.drop(index=[out_of_service]) if out_of_service is not None else case.generators
+    lo, hi = gens["P_g_min"].to_numpy() / S_base, gens["P_g_max"].to_numpy() / S_base
+    at = np.array([buses.index(b) for b in gens["bus"]])
+    lines, ptdf, offset = _dc_sensitivities(case)
+    fixed = offset - ptdf @ load
+    total = min(max(load.sum(), lo.sum()), hi.sum())
+    out = {}
+    for n, e in enumerate(lines):
+        coef = ptdf[n, at]
+        extremes = []
+        for order in (np.argsort(-coef), np.argsort(coef)):  # the largest, then the smallest flow
+            x, rest = lo.copy(), total - lo.sum()
+            for g in order:
+                step = min(hi[g] - lo[g], rest)
+                x[g] += step
+                rest -= step
+            extremes.append(coef @ x + fixed[n])
+        out[e] = float(max(abs(v) for v in extremes))
+    return out
 
 
 #: With theta_bar blank, a line whose DC-flow estimate is below this share of the largest estimate
@@ -74,10 +123,11 @@ def dc_flow_estimate(case: Case) -> dict[str, float]:
 LEVEL_FLOOR = 0.01
 
 
-def flow_levels(case: Case) -> dict[str, float]:
+def flow_levels(case: Case, Pd=None, out_of_service: str | None = None) -> dict[str, float]:
     """The flow level [pu] the loss domains of every line are sized from: max(|P_ij| of the DC flow
-    estimate, LEVEL_FLOOR x the largest estimate) (theta_bar_of, voltage_loss_domain)."""
-    flows = dc_flow_estimate(case)
+    estimate, LEVEL_FLOOR x the largest estimate) (theta_bar_of, voltage_loss_domain; ``Pd`` and
+    ``out_of_service`` as in :func:`dc_flow_estimate`)."""
+    flows = dc_flow_estimate(case, Pd, out_of_service)
     floor = LEVEL_FLOOR * max(flows.values(), default=0.0)
     return {e: max(flows.get(e, 0.0), floor) for e in case.lines.index}
 
@@ -224,6 +274,10 @@ def loss_penalty_of(case: Case) -> float:
     return default_loss_penalty(case) if v is None else float(v)
 
 
+#: The keys of the data dict that are Sets (given as ``{None: [members]}``).
+SETS = ("N", "E", "G", "S", "H", "TD", "TS", "S_side", "E_dV", "L_shed")
+
+
 def to_pyomo_data(case: Case, dynamics: bool = True, theta_bar_at_least: dict[str, float] | None = None,
                   loss_penalty: float | None = None, u_bar_at_least: dict[str, float] | None = None,
                   measured: MeasuredState | None = None) -> dict:
@@ -284,7 +338,7 @@ def to_pyomo_data(case: Case, dynamics: bool = True, theta_bar_at_least: dict[st
         "Q_ij_max": {e: opt_limit(v) for e, v in lines["Q_ij_max"].items()},
         "seg_width": seg_width, "alpha": alpha, "loss_icpt": loss_icpt,
         "theta_bar": {e: lsegs[e]["theta_bar"] for e in lines.index},
-        "E_dV": E_dV, "u_bar": u_bar,
+        "E_dV": E_dV, "u_bar": u_bar, "L_shed": [],
         "alpha_V": {(e, k): vsegs[e]["slopes"][k - 1] for e in E_dV for k in Sset},
         "loss_V_icpt": {(e, k): vsegs[e]["intercepts"][k - 1] for e in E_dV for k in Sset},
         "bus": gens["bus"].to_dict(),
@@ -305,5 +359,5 @@ def to_pyomo_data(case: Case, dynamics: bool = True, theta_bar_at_least: dict[st
         d[col] = {g: float(v) / S_base for g, v in gens[col].items()}
     for col in ("X_g", "M", "D", "tau", "inv_R", "a", "b", "c"):
         d[col] = {g: float(v) for g, v in gens[col].items()}
-    return {None: {k: (v if isinstance(v, dict) else {None: v}) if k not in ("N", "E", "G", "S", "H", "TD", "TS", "S_side", "E_dV")
+    return {None: {k: (v if isinstance(v, dict) else {None: v}) if k not in SETS
                    else {None: v} for k, v in d.items()}}

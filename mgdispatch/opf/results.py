@@ -175,7 +175,9 @@ def extract(inst, case, values: dict | None = None) -> Results:
         "penalty_usd": float(pyo.value(inst.kappa) / len(gens) * dt * (gen["dw"].abs().sum())),
         "variables": int(inst.nvariables()),
         "constraints": int(inst.nconstraints()),
-        "P_loss_total_MW_t0": float(line.xs(0.0, level="t")["P_loss"].sum() * S_base) if len(line) else 0.0,
+        # at the first step of the instance (t0; a contingency scenario's event step, opf.security)
+        "P_loss_total_MW_t0": float(line.xs(float(inst.t[inst.TD.first()]), level="t")["P_loss"].sum() * S_base)
+        if len(line) else 0.0,
     }
     if len(line):
         pwl_gap = _loss_relaxation_gap(inst, line)

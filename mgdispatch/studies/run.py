@@ -11,6 +11,12 @@ times (the schema of :mod:`mgdispatch.stages`).  With ``simulate=False`` only Ca
 solved and ``cost_usd`` is its LP cost.  ``cases="opf"`` solves the standard OPF alone (the
 steady snapshot at t0, no dynamics, no simulation): ``cases.opf`` holds ``cost_usd_per_h`` (Table
 II's cost rate of the dispatch), ``P_g_MW``, ``Q_g_MVAr`` per generator and ``losses_MW``.
+``cases="security"`` runs Cases 0, 1, 2 and the security study (mgdispatch.studies.security):
+``security`` holds the limits, the contingencies, ``scenarios`` (the base case and every contingency
+under the security-constrained dispatch: ``id``, ``nadir_hz``, ``nadir_t_s``, ``rocof_hz_s``,
+``qss_mhz``, ``shed_mw``, ``secure``, ``cost_usd``, all from the simulation, and ``lp`` with the LP's
+own values), ``baselines`` (the same per scenario under the set-points of Cases 0, 1 and 2) and
+``cost_of_security_usd``.
 ``references`` (only when the workbook's ``references`` sheet names a result of this run) compares
 with the published values: per quantity (``case0_cost_usd`` ... ``savings_pct``,
 ``opf_cost_usd_per_h``) the workbook's ``value`` and ``source``, ``ours``, ``difference`` (ours -
@@ -54,6 +60,7 @@ class RunSummary:
     lp_results: Results | None = field(default=None, repr=False)  # Case 0's LP (or the first case's OPF)
     version: str = __version__
     references: dict[str, dict[str, Any]] = field(default_factory=dict)  # quantity -> compare_references' entry
+    security: Any = field(default=None, repr=False)  # studies.security.SecurityStudy (--case security)
 
     def to_json(self) -> dict[str, Any]:
         """The contents of summary.json."""
@@ -65,6 +72,8 @@ class RunSummary:
             out["lp_vs_simulation"] = self.lp_vs_simulation
         if self.references:
             out["references"] = self.references
+        if self.security is not None:
+            out["security"] = self.security.summary()
         return out
 
 
@@ -74,6 +83,8 @@ LP_KEYS = ("objective", "status", "solver", "solver_version", "timings_s", "vari
 
 #: ``--case opf``: the standard OPF alone.
 OPF_KEY = "opf"
+#: ``--case security``: Cases 0, 1, 2 and the security study (studies.security).
+SECURITY_KEY = "security"
 
 
 #: What a row of the ``references`` sheet compares with: quantity -> (key in ``cases``, its field);
@@ -111,11 +122,13 @@ def _case_keys(spec: str) -> list[str]:
         return list(CASE_KEYS)
     if spec == OPF_KEY:
         return [OPF_KEY]
+    if spec == SECURITY_KEY:
+        return [*CASE_KEYS, SECURITY_KEY]
     keys = [k.strip() for k in spec.split(",") if k.strip()]
     bad = [k for k in keys if k not in CASE_KEYS]
     if bad or not keys:
-        raise ValueError(f"--case must be 0, 1, 2, a comma list of them, all, or opf (the standard OPF alone) "
-                         f"(got {spec!r})")
+        raise ValueError(f"--case must be 0, 1, 2, a comma list of them, all, opf (the standard OPF alone) or "
+                         f"security (Cases 0, 1, 2 and every contingency) (got {spec!r})")
     return keys
 
 
@@ -172,7 +185,12 @@ def run_cases(workbook: str | os.PathLike, cases: str = "0", out: str | os.PathL
         summary.cases["0"] = lp_only_summary(d)
         summary.lp_results = d.results
     else:
-        results = run_case_studies(case, keys, solver=solver, method=method, tee=tee, stages=stages)
+        studied = [k for k in keys if k != SECURITY_KEY]
+        results = run_case_studies(case, studied, solver=solver, method=method, tee=tee, stages=stages)
+        if SECURITY_KEY in keys:
+            from .security import run_security_study
+            summary.security = run_security_study(case, solver=solver, method=method, tee=tee, stages=stages,
+                                                  cases=results)
         summary.results = results
         summary.cases = {k: r.summary() for k, r in results.items()}
         if "0" in results and "1" in results:

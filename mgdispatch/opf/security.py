@@ -1,0 +1,462 @@
+"""Frequency security inside the dynamics-aware OPF (beyond the paper; docs/model.md, "Frequency
+security").
+
+A set K of contingency scenarios besides the base trajectory.  Scenario c (a considered row of the
+``contingencies`` sheet, event at step k_c) has its own copy of the fast-grid network and dynamics
+from k_c on: an instance of the one model (:mod:`mgdispatch.opf.model`, ``initial_state="linked"``)
+over the steps k_c .. |T^D| - 1, with the scenario's loads (a load step or pulse), without a tripped
+generator, and with the load shedding of Eq. (S1).  Its first step continues the base trajectory:
+
+* (K1) :func:`add_event_transition`: Eqs. (21b)-(21d) from the base's state at k_c - 1 to the
+  scenario's at k_c (backward Euler, as the model's own rows), and the constant EMF dE of every
+  machine left equal to the base's;
+* (K2) :func:`add_setpoint_links`: the scenario's set-points equal the base's in every interval of
+  T^S (preventive security), except the intervals that start at or after t_c + detection_delay
+  where a delay is given (corrective: the scenario's own set-points);
+* (F1)-(F3) :func:`add_frequency_limits`: the nadir, RoCoF and quasi-steady limits of the system
+  sheet as bounds on the frequency variables of the base and of every scenario, each softened by one
+  violation variable per scenario and limit, priced at ``security_penalty``: an insecure plant gets a
+  dispatch, its shedding and a verdict, not "infeasible";
+* the objective (21a) of the base, plus per scenario its shed energy at the value of lost load and
+  SCENARIO_WEIGHT times its own (21a) (a tie-breaker: it makes the corrective set-points and the
+  scenario's loss relaxation well defined and moves the base optimum by less than that weight).
+
+With K empty and no limit given the LP is the base instance alone: Case 0's LP, the same optimum.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import pyomo.environ as pyo
+
+from ..data.case import Case
+from ..data.profiles import contingency_loads, event_times, fast_times, given
+from ..errors import Issue, WorkbookError
+from ..stages import Stages
+from .backends import SolveStatus, preferred_formulation, solve
+from .model import ModelOptions, build_model
+from .params import dc_flow_bound, line_admittance, loss_segments, to_pyomo_data
+from .results import Results, extract
+
+#: The id of the base trajectory among the scenarios (a contingency id is a workbook key, never this).
+BASE_ID = "base"
+
+#: The solver of the security LP with its limits priced (soft): its interior point with crossover
+#: solves it where Clarabel's stalls on the spread of the objective's coefficients or returns a
+#: point far from the optimum (measured on the shipboard workbook, docs/decisions.md).
+SOFT_SOLVER = "highs"
+
+log = logging.getLogger(__name__)
+
+#: Weight of each scenario's own objective (21a) in the security LP's objective (module docstring).
+SCENARIO_WEIGHT = 1e-4
+
+#: A scenario's loss domain holds this many times the largest DC flow of any dispatch (_scenario_domains):
+#: room for the losses and the reactive flows the DC model leaves out.
+DOMAIN_MARGIN = 1.5
+
+#: The generator-indexed entries of the model data (filtered when a scenario trips a generator).
+GEN_PARAMS = ("bus", "P_g_min", "P_g_max", "Q_g_min", "Q_g_max", "X_g", "M", "D", "tau", "inv_R", "a", "b", "c",
+              "C_min", "P_seg", "beta")
+
+
+@dataclass(frozen=True)
+class Contingency:
+    """A considered row of the contingencies sheet, placed on the fast grid."""
+
+    id: str
+    kind: str  # gen_trip, load_step, load_pulse
+    element: str
+    t: float
+    k: int  # the event's fast step
+    corrective_from: int | None  # first interval of T^S with the scenario's own set-points, or None
+    row: dict = field(repr=False, default_factory=dict)
+
+    @property
+    def tripped(self) -> str | None:
+        return self.element if self.kind == "gen_trip" else None
+
+
+def contingencies(case: Case) -> list[Contingency]:
+    """The considered contingencies of the workbook, in sheet order."""
+    s = case.settings
+    dt, dt_S = float(s["dt_D"]), float(s["dt_S"])
+    out = []
+    for cid, row in case.contingencies.iterrows():
+        if str(row["considered"]).strip().lower() != "yes":
+            continue
+        t = float(row["t"])
+        corrective = None
+        if given(row.get("detection_delay")):
+            corrective = math.ceil((t + float(row["detection_delay"])) / dt_S - 1e-9)
+            corrective = corrective if corrective < case.n_slow else None
+        out.append(Contingency(str(cid), str(row["kind"]), str(row["element"]), t, int(round(t / dt)), corrective,
+                               dict(row)))
+    return out
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The frequency-security limits of the system sheet (None = not enforced)."""
+
+    f_nom: float
+    f_min: float | None
+    rocof_max: float | None  # Hz/s over rocof_window
+    rocof_window: float
+    qss_band_mhz: float | None
+    qss_time: float | None
+    penalty: float  # $ per Hz (per Hz/s for RoCoF) of the largest violation
+    ufls_delay: float
+
+    @property
+    def enforced(self) -> bool:
+        return self.f_min is not None or self.rocof_max is not None or self.qss_band_mhz is not None
+
+    def window_steps(self, dt: float) -> int:
+        return int(round(self.rocof_window / dt))
+
+
+def limits_of(case: Case) -> Limits:
+    s = case.settings
+
+    def opt(name):
+        v = s.get(name)
+        return float(v) if given(v) else None
+
+    band, qss_t = opt("qss_band"), opt("qss_time")
+    return Limits(float(s["f_nom"]), opt("f_min"), opt("rocof_max"), float(s["rocof_window"]),
+                  band if qss_t is not None else None, qss_t if band is not None else None,
+                  float(s["security_penalty"]), float(s["ufls_delay"]))
+
+
+def sheddable_loads(case: Case) -> list[str]:
+    """The loads with shed_max > 0 (loads sheet): the set L_shed of every scenario."""
+    return [l for l, v in case.loads["shed_max"].items() if given(v) and float(v) > 0]
+
+
+def scenario_data(case: Case, base: dict, c: Contingency, theta_floor: dict | None = None) -> dict:
+    """The model data of scenario c from the base case's (:func:`params.to_pyomo_data`): the steps
+    k_c .. |T^D| - 1 and the intervals of T^S they fall in (the base's own numbers, so a step is the
+    same step in both), the scenario's loads, the generators without a tripped one, the sheddable
+    loads of Eq. (S1) acting from the event plus ufls_delay, and loss domains (13) sized as the base
+    case's are but from the scenario's own flows (a trip moves power onto other lines: the base's
+    domain would be a hidden flow limit there), at least the base's and ``theta_floor``."""
+    s = case.settings
+    S_base, dt = float(s["S_base"]), float(s["dt_D"])
+    d = {name: dict(v) for name, v in base[None].items()}
+    own = [k for k in base[None]["TD"][None] if k >= c.k]
+    first_interval = base[None]["ts_of"][c.k]
+    d["TD"] = {None: own}
+    d["TS"] = {None: [n for n in base[None]["TS"][None] if n >= first_interval]}
+    for name in ("t", "ts_of"):
+        d[name] = {k: v for k, v in d[name].items() if k >= c.k}
+    P, Q = contingency_loads(case, c.row, fast_times(case)[c.k:])
+    buses = list(case.buses.index)
+    _scenario_domains(case, d, P, c, theta_floor or {})
+    for name, table in (("P_d", P), ("Q_d", Q)):
+        arr = table[buses].to_numpy(dtype=float) / S_base
+        d[name] = {(i, c.k + j): float(arr[j, n]) for j in range(len(own)) for n, i in enumerate(buses)}
+    if c.tripped is not None:
+        gens = [g for g in d["G"][None] if g != c.tripped]
+        d["G"] = {None: gens}
+        for name in GEN_PARAMS:
+            d[name] = {key: v for key, v in d[name].items() if (key[0] if isinstance(key, tuple) else key) != c.tripped}
+        d["ref_gen"] = {None: gens[0]}  # no reference row in a linked scenario; the Param must name a machine
+    shed = sheddable_loads(case)
+    loads = case.loads
+    scale = float(s["load_scale"])
+    d["L_shed"] = {None: shed}
+    d["shed_bus"] = {l: loads.at[l, "bus"] for l in shed}
+    d["P_shed_max"] = {l: float(loads.at[l, "shed_max"]) * max(float(loads.at[l, "P_d"]), 0.0) * scale / S_base
+                       for l in shed}
+    d["shed_q"] = {l: (float(loads.at[l, "Q_d"]) / float(loads.at[l, "P_d"]) if float(loads.at[l, "P_d"]) else 0.0)
+                   for l in shed}
+    d["voll"] = {l: float(loads.at[l, "voll"]) * S_base / 3600.0 for l in shed}  # $/MWh -> $/(pu s)
+    d["shed_from"] = {None: c.k + int(round(float(s["ufls_delay"]) / dt))}
+    return {None: d}
+
+
+def _scenario_domains(case: Case, d: dict, P, c: Contingency, floor: dict) -> None:
+    """Eqs. (9), (13) of scenario c: theta_bar_ij = max(the base's, DOMAIN_MARGIN x the largest DC
+    flow any dispatch of the machines left can make at the scenario's peak load / |b_ij|
+    (params.dc_flow_bound), ``floor``), its segments and chords (params.loss_segments), into ``d``.
+    After an event the flows are the governors' and the rotors', not an economic dispatch's, so the
+    base case's sizing (a DC estimate, resized from the solution) does not hold them; a cap that binds
+    would be a hidden flow limit that the base case pays for."""
+    if not len(case.lines) or case.settings.get("theta_bar") is not None:
+        return
+    bound = dc_flow_bound(case, P, c.tripped)
+    at_least = {}
+    for e, row in case.lines.iterrows():
+        _, b = line_admittance(float(row["r"]), float(row["x"]))
+        at_least[e] = max(d["theta_bar"][e], DOMAIN_MARGIN * bound[e] / abs(b), floor.get(e, 0.0))
+    segs = loss_segments(case, at_least)
+    for e in case.lines.index:
+        d["theta_bar"][e] = segs[e]["theta_bar"]
+        for n, sidx in enumerate(d["S"][None]):
+            d["seg_width"][e, sidx] = segs[e]["widths"][n]
+            d["alpha"][e, sidx] = segs[e]["slopes"][n]
+            d["loss_icpt"][e, sidx] = segs[e]["intercepts"][n]
+
+
+def add_event_transition(top, blocks: list, cons: list[Contingency]) -> None:
+    """(K1): Eqs. (21b)-(21d) across the event step, backward Euler as the model's own rows: from the
+    base's state at k_c - 1 to the scenario's at k_c, with the set-point of the base's interval of
+    k_c - 1; and dE of every machine left equal to the base's (the EMF is constant, Eq. (16))."""
+    base = top.base
+    idx = [(n, g) for n, b in enumerate(blocks) for g in b.G]
+
+    def angle(top, n, g):
+        b, k = blocks[n], cons[n].k
+        return b.delta[g, k] - base.delta[g, k - 1] == base.dt_D * base.omega_s * b.dw[g, k]
+
+    def swing(top, n, g):
+        b, k = blocks[n], cons[n].k
+        return base.M[g] * (b.dw[g, k] - base.dw[g, k - 1]) == base.dt_D * (
+            b.P_m[g, k] - base.D[g] * b.dw[g, k] - b.P_e[g, k])
+
+    def governor(top, n, g):
+        b, k = blocks[n], cons[n].k
+        return base.tau[g] * (b.P_m[g, k] - base.P_m[g, k - 1]) == base.dt_D * (
+            base.P_r[g, base.ts_of[k - 1]] - b.P_m[g, k] - base.inv_R[g] * b.dw[g, k])
+
+    top.eq_event_angle = pyo.Constraint(idx, rule=angle, doc="(K1) Eq. (21b) across the event step")
+    top.eq_event_swing = pyo.Constraint(idx, rule=swing, doc="(K1) Eq. (21c) across the event step")
+    top.eq_event_governor = pyo.Constraint(idx, rule=governor, doc="(K1) Eq. (21d) across the event step")
+    top.eq_event_dE = pyo.Constraint(idx, rule=lambda top, n, g: blocks[n].dE[g] == base.dE[g],
+                                     doc="(K1) the constant EMF of each machine left is the base's")
+
+
+def add_setpoint_links(top, blocks: list, cons: list[Contingency]) -> None:
+    """(K2): the scenario's set-points are the base's in every interval (preventive), except from the
+    interval corrective_from on where a detection delay is given (the scenario's own)."""
+    idx = [(n, g, s) for n, b in enumerate(blocks) for g in b.G for s in b.TS
+           if cons[n].corrective_from is None or s < cons[n].corrective_from]
+    top.eq_setpoint_link = pyo.Constraint(
+        idx, rule=lambda top, n, g, s: blocks[n].P_r[g, s] == top.base.P_r[g, s],
+        doc="(K2) set-points shared with the base case up to the detection of the event")
+
+
+def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Limits, case: Case,
+                         soft: bool = True) -> None:
+    """(F1)-(F3) on the base (position 0) and every scenario (1..|K|), each softened by one violation
+    variable per scenario, in pu of frequency (of frequency per window for RoCoF):
+
+    (F1) dw_g,t >= f_min / f_nom - 1 - v^f_p / f_nom          for every step of p,
+    (F2) |dw_g,t - dw_g,t-W| <= (rocof_max + v^r_p) W / f_nom   for windows ending at or after p's event,
+    (F3) |dw_g,t| <= (qss_band + v^q_p) / f_nom               from t_p + qss_time on,
+
+    for the machines online in p (a tripped one leaves at its event).  A scenario's dw before its
+    event is the base's.  The violation variables are in Hz (Hz/s for RoCoF), the unit they are
+    priced in: stated in pu of frequency their price would be f_nom times larger, and the interior
+    point stalls on the spread of the objective's coefficients (measured with Clarabel).  With
+    ``soft=False`` the violations are fixed at 0: the limits are hard rows (solve_security's first
+    attempt)."""
+    base = top.base
+    dt = float(base.dt_D.value)
+    positions = list(range(len(blocks) + 1))
+    first_event = (event_times(case) or [0.0])[0]
+
+    def dw(p, g, k):
+        if p == 0 or k < cons[p - 1].k:
+            return base.dw[g, k]
+        return blocks[p - 1].dw[g, k]
+
+    def gens(p):
+        return list(base.G) if p == 0 else list(blocks[p - 1].G)
+
+    def start(p):  # the first step of p's own trajectory, and its event time
+        return (1, first_event) if p == 0 else (cons[p - 1].k, cons[p - 1].t)
+
+    steps = list(base.TD)
+    f_nom = limits.f_nom
+    bounds = (0.0, None) if soft else (0.0, 0.0)
+    if limits.f_min is not None:
+        dw_min = limits.f_min / f_nom - 1.0
+        top.v_nadir = pyo.Var(positions, bounds=bounds, doc="(F1) largest nadir violation [Hz]")
+        idx = [(p, g, k) for p in positions for g in gens(p) for k in steps if k >= start(p)[0]]
+        top.ineq_nadir = pyo.Constraint(idx, rule=lambda top, p, g, k: dw(p, g, k) + top.v_nadir[p] / f_nom >= dw_min,
+                                        doc="(F1) frequency at or above f_min")
+    if limits.rocof_max is not None:
+        w = limits.window_steps(dt)
+        cap = limits.rocof_max * limits.rocof_window / f_nom
+        top.v_rocof = pyo.Var(positions, bounds=bounds, doc="(F2) largest RoCoF violation [Hz/s]")
+        per = limits.rocof_window / f_nom  # Hz/s -> pu of frequency over the window
+        idx = [(p, g, k) for p in positions for g in gens(p) for k in steps if k >= max(w, start(p)[0])]
+        top.ineq_rocof_up = pyo.Constraint(
+            idx, rule=lambda top, p, g, k: dw(p, g, k) - dw(p, g, k - w) - per * top.v_rocof[p] <= cap,
+            doc="(F2) rise of frequency over the window at most rocof_max x window")
+        top.ineq_rocof_down = pyo.Constraint(
+            idx, rule=lambda top, p, g, k: dw(p, g, k) - dw(p, g, k - w) + per * top.v_rocof[p] >= -cap,
+            doc="(F2) fall of frequency over the window at most rocof_max x window")
+    if limits.qss_band_mhz is not None:
+        band = limits.qss_band_mhz * 1e-3 / f_nom
+        top.v_qss = pyo.Var(positions, bounds=bounds, doc="(F3) largest quasi-steady violation [Hz]")
+        times = {k: float(base.t[k]) for k in steps}
+        idx = [(p, g, k) for p in positions for g in gens(p) for k in steps
+               if k >= start(p)[0] and times[k] >= start(p)[1] + limits.qss_time - 1e-9]
+        top.ineq_qss_up = pyo.Constraint(idx, rule=lambda top, p, g, k: dw(p, g, k) - top.v_qss[p] / f_nom <= band,
+                                         doc="(F3) frequency inside the quasi-steady band (above)")
+        top.ineq_qss_down = pyo.Constraint(idx, rule=lambda top, p, g, k: dw(p, g, k) + top.v_qss[p] / f_nom >= -band,
+                                           doc="(F3) frequency inside the quasi-steady band (below)")
+
+
+def violation_cost(top, limits: Limits):
+    """security_penalty x the largest violation of each limit in each scenario, in $ (per Hz, per Hz/s)."""
+    terms = []
+    for name in ("v_nadir", "v_qss", "v_rocof"):
+        v = getattr(top, name, None)
+        if v is not None:
+            terms.append(limits.penalty * sum(v[p] for p in v))
+    return sum(terms)
+
+
+def build_security_model(case: Case, cons: list[Contingency], formulation: str = "paper",
+                         loss_penalty: float | None = None, theta_bar_at_least: dict | None = None,
+                         soft: bool = True) -> Any:
+    """The security-constrained LP: the base instance (Case 0's LP) as block ``base``, scenario c as
+    block ``scenario_<n>`` (n its position in ``cons``), the rows (K1), (K2), (F1)-(F3) and the
+    objective (module docstring)."""
+    from pyomo.common.gc_manager import PauseGC
+
+    limits = limits_of(case)
+    base_data = to_pyomo_data(case, loss_penalty=loss_penalty, theta_bar_at_least=theta_bar_at_least)
+    top = pyo.ConcreteModel(name="security-constrained dynamics-aware OPF")
+    top._mg_options = ModelOptions(formulation=formulation)
+    with PauseGC():
+        top.base = build_model(ModelOptions(formulation=formulation)).create_instance(base_data)
+        linked = build_model(ModelOptions(formulation=formulation, initial_state="linked", electrical_limits=False))
+        blocks = []
+        for n, c in enumerate(cons):
+            b = linked.create_instance(scenario_data(case, base_data, c))
+            top.add_component(f"scenario_{n}", b)
+            b.objective.deactivate()
+            blocks.append(b)
+    top.base.objective.deactivate()
+    add_event_transition(top, blocks, cons)
+    add_setpoint_links(top, blocks, cons)
+    add_frequency_limits(top, blocks, cons, limits, case, soft)
+    top.objective = pyo.Objective(
+        expr=top.base.operation + sum(b.shed_cost + SCENARIO_WEIGHT * b.operation for b in blocks)
+        + (violation_cost(top, limits) if soft else 0.0), sense=pyo.minimize,
+        doc="Eq. (21a) of the base, the scenarios' shed energy and tie-breaker, the limits' violations")
+    top._mg_blocks = blocks
+    top._mg_contingencies = cons
+    top._mg_limits = limits
+    return top
+
+
+@dataclass
+class SecurityDispatch:
+    """A solved security-constrained LP: the base trajectory, each scenario's own steps (k_c on),
+    the shed load and the limits' violations per scenario, the solver status and timings."""
+
+    results: Results
+    scenarios: list[Results]
+    contingencies: list[Contingency]
+    limits: Limits
+    shed_MW: list[dict[str, float]]  # per scenario: load -> MW shed
+    violations: list[dict[str, float]]  # per position (0 = base): nadir_hz, rocof_hz_s, qss_mhz
+    status: SolveStatus
+    objective: float
+    timings_s: dict[str, float]
+    size: dict[str, int]
+    warnings: list[str] = field(default_factory=list)
+
+
+def _clean(v, tol: float = 1e-7) -> float:
+    """A non-negative variable's value with the solver's tolerance around 0 removed (pu, Hz)."""
+    v = float(v or 0.0)
+    return 0.0 if v < tol else v
+
+
+def check_coverable(case: Case, cons: list[Contingency]) -> None:
+    """A WorkbookError naming the contingency's cell where the machines left after a trip cannot carry
+    the scenario's load even with every sheddable load shed (the LP would be infeasible: the nodal
+    balances (14) hold whatever the frequency limits are)."""
+    S = case.loads
+    shed = sum(float(S.at[l, "shed_max"]) * max(float(S.at[l, "P_d"]), 0.0) for l in sheddable_loads(case))
+    shed *= float(case.settings["load_scale"])
+    problems = []
+    for c in cons:
+        gens = case.generators.drop(index=[c.tripped]) if c.tripped else case.generators
+        P, _ = contingency_loads(case, c.row, fast_times(case)[c.k:])
+        peak = float(P.sum(axis=1).max())
+        cap = float(gens["P_g_max"].sum())
+        if peak > cap + shed:
+            what = f"after the trip of generator {c.tripped}" if c.tripped else "after the event"
+            problems.append(Issue("contingencies", case.locator.cell("contingencies", c.id, "element"),
+                                  f"contingency {c.id}: {what} the generators left can give {cap:.4g} MW, the load "
+                                  f"reaches {peak:.4g} MW and at most {shed:.4g} MW may be shed (loads.shed_max): "
+                                  "no operation covers it; allow more shedding or leave the row out (considered = no)"))
+    if problems:
+        raise WorkbookError(problems, path=case.source)
+
+
+def solve_security(case: Case, solver: str | None = None, method: str | None = None, formulation: str | None = None,
+                   tee: bool = False, stages: Stages | None = None, loss_penalty: float | None = None,
+                   theta_bar_at_least: dict | None = None, native: dict | None = None) -> SecurityDispatch:
+    """Build, solve (SolveError unless optimal) and extract the security-constrained LP of the case's
+    considered contingencies and limits.  ``loss_penalty`` and ``theta_bar_at_least`` are those Case 0's
+    solve settled on (opf.solve.solve_opf's repairs; the study passes them)."""
+    from .solve import workbook_options
+
+    s = case.settings
+    solver = solver or s["solver"]
+    method = method or s["solver_method"]
+    native = native or {}
+    cons = contingencies(case)
+    stages = stages if stages is not None else Stages()
+    check_coverable(case, cons)
+    what = f"security LP (Case 0 and {len(cons)} contingencies)"
+    # first the limits as hard rows, with the case's solver; where that fails (limits no dispatch and
+    # no shedding meets, or a stalled interior point), the limits priced (soft) with the fallback
+    attempts = [(solver, method, native, False), (SOFT_SOLVER, "ipm", {"run_crossover": "on"}, True)]
+    notes: list[str] = []
+    for n, (name, meth, extra, soft) in enumerate(attempts):
+        form = formulation or preferred_formulation(name)
+        # the workbook's solver_options are for its own solver: not passed on to the fallback
+        opts = {**(workbook_options(case, name) if n == 0 else {}), **(extra or {})}
+        with stages("build", what) as st:
+            top = build_security_model(case, cons, form, loss_penalty, theta_bar_at_least, soft=soft)
+            size = {"variables": int(top.nvariables()), "constraints": int(top.nconstraints())}
+            st.detail = f"{what}: {size['variables']} variables, {size['constraints']} constraints"
+        stats: dict[str, Any] = {}
+        with stages("solve", f"{what} with {name} ({meth}){', limits priced' if soft else ''}") as st:
+            status = solve(top, name, method=meth, time_limit=s.get("time_limit"), native=opts, tee=tee,
+                           stats=stats, raise_on_failure=n == len(attempts) - 1)
+            st.detail = f"{what}: {status.termination}"
+        if status.ok:
+            break
+        notes.append(f"with the limits as hard rows {name} ended '{status.termination}': solved again with the "
+                     f"limits priced at security_penalty ({SOFT_SOLVER}, interior point with crossover)")
+        log.info(notes[-1])
+    with stages("extract", what):
+        base = extract(top.base, case)
+        scen = [extract(b, case) for b in top._mg_blocks]
+    S_base = float(s["S_base"])
+    # below a watt a shed amount or a violation is the solver's tolerance, not a decision
+    shed = [{l: _clean(b.P_shed[l].value) * S_base for l in b.L_shed} for b in top._mg_blocks]
+    limits = top._mg_limits
+    viol = []
+    for p in range(len(cons) + 1):
+        v = {}
+        for name, key, per in (("v_nadir", "nadir_hz", 1.0), ("v_qss", "qss_mhz", 1e3), ("v_rocof", "rocof_hz_s", 1.0)):
+            comp = getattr(top, name, None)
+            if comp is not None:
+                v[key] = _clean(comp[p].value) * per
+        viol.append(v)
+    warnings = list(notes)
+    for c, r in zip(cons, scen):
+        used = r.summary.get("loss_domain_max_used", 0.0)
+        if used >= 0.999:
+            warnings.append(f"contingency {c.id}: a line's loss-linearization domain binds in the scenario "
+                            f"(used {used:.3f}); its losses are understated there")
+    timings = {k: stages.timings_s[stages.prefix + k] for k in ("build", "extract")}
+    timings["solve"] = status.wall_time_s
+    size["soft_limits"] = soft
+    return SecurityDispatch(base, scen, cons, limits, shed, viol, status, float(pyo.value(top.objective)),
+                            timings, size | {"iterations": stats.get("iterations")}, warnings)

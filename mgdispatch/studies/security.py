@@ -1,0 +1,272 @@
+"""The security study: the base case and every considered contingency, for the security-constrained
+dynamics-aware OPF and for the paper's strategies without security constraints, each replayed in
+the nonlinear simulation (docs/model.md, "Frequency security").
+
+Strategies (:data:`STRATEGIES`):
+
+* ``secure``: the security-constrained LP (:func:`mgdispatch.opf.security.solve_security`); its
+  base set-points, each scenario's corrective set-points and its load shedding (a preferential trip
+  of the sheddable loads, ufls_delay after the event) drive the simulation;
+* ``0``: Case 0's set-points (the dynamics-aware OPF without the limits), no shedding;
+* ``1``, ``2``: the standard OPF's set-points with primary control and AGC (Case 1) or primary
+  control only (Case 2), no shedding.
+
+Every scenario is judged by the simulation: its nadir (exact, on the integrator's dense output,
+:mod:`mgdispatch.sim.extrema`), RoCoF over rocof_window, and the largest deviation from
+t + qss_time on, against the limits of the system sheet, each with the tolerance
+:data:`TOLERANCE` (the LP-against-simulation agreement, docs/validation.md).  The cost of a scenario
+is Table II's cost of its simulated P_m plus its shed energy at the value of lost load.  The cost of
+security is the secured base case's cost minus Case 0's.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..data.case import Case
+from ..data.profiles import contingency_loads, event_times, fast_times, pulse_on
+from ..opf.security import BASE_ID, Contingency, Limits, SecurityDispatch, limits_of, solve_security
+from ..sim import LoadProfile, SetpointSchedule, SimResult, extrema, simulate
+from ..sim.from_case import agc_settings, initial_state, machines, network
+from ..stages import Stages
+from .metrics import trajectory_cost
+from .paper import CASE_MODES, CASE_NAMES
+from .paper_cases import CaseResult, run_case_studies
+
+log = logging.getLogger(__name__)
+
+#: The strategies every scenario is simulated under (module docstring).
+STRATEGIES = {"secure": "dynamics-aware OPF with security limits", "0": CASE_NAMES["0"], "1": CASE_NAMES["1"],
+              "2": CASE_NAMES["2"]}
+
+#: A limit counts as met in the simulation within these (Hz for the nadir and the quasi-steady band,
+#: Hz/s for RoCoF): the LP's linearized trajectory and the nonlinear simulation agree to this
+#: (docs/validation.md, "Frequency security").
+TOLERANCE = {"nadir_hz": 0.005, "qss_mhz": 5.0, "rocof_hz_s": 0.02}
+
+
+@dataclass
+class Outcome:
+    """One scenario under one strategy: the simulation and what it is judged by."""
+
+    scenario: str  # BASE_ID or a contingency id
+    strategy: str
+    sim: SimResult = field(repr=False)
+    nadir_hz: float
+    nadir_t_s: float
+    rocof_hz_s: float | None
+    qss_mhz: float | None
+    shed_mw: float
+    cost_usd: float
+    secure: bool
+    lp: dict[str, Any] | None = None  # the LP's own values (strategy "secure")
+
+    def to_json(self) -> dict[str, Any]:
+        out = {"id": self.scenario, "nadir_hz": self.nadir_hz, "nadir_t_s": self.nadir_t_s,
+               "rocof_hz_s": self.rocof_hz_s, "qss_mhz": self.qss_mhz, "shed_mw": self.shed_mw,
+               "secure": self.secure, "cost_usd": self.cost_usd}
+        if self.lp is not None:
+            out["lp"] = self.lp
+        return out
+
+
+@dataclass
+class SecurityStudy:
+    """The security study's results (module docstring)."""
+
+    limits: Limits
+    contingencies: list[Contingency]
+    dispatch: SecurityDispatch
+    cases: dict[str, CaseResult]
+    outcomes: dict[str, list[Outcome]]  # strategy -> [base, contingencies...]
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def cost_of_security_usd(self) -> float:
+        return self.outcomes["secure"][0].cost_usd - self.cases["0"].cost_usd
+
+    def summary(self) -> dict[str, Any]:
+        """The ``security`` block of summary.json."""
+        lim = self.limits
+        return {
+            "limits": {"f_min_hz": lim.f_min, "rocof_max_hz_s": lim.rocof_max, "rocof_window_s": lim.rocof_window,
+                       "qss_band_mhz": lim.qss_band_mhz, "qss_time_s": lim.qss_time, "ufls_delay_s": lim.ufls_delay},
+            "tolerance": dict(TOLERANCE),
+            "contingencies": [{"id": c.id, "kind": c.kind, "element": c.element, "t_s": c.t,
+                               "corrective": c.corrective_from is not None} for c in self.contingencies],
+            "scenarios": [o.to_json() for o in self.outcomes["secure"]],
+            "baselines": {k: [o.to_json() for o in v] for k, v in self.outcomes.items() if k != "secure"},
+            "cost_of_security_usd": self.cost_of_security_usd,
+            "objective": self.dispatch.objective, "status": self.dispatch.status.termination,
+            "solver": self.dispatch.status.solver, **self.dispatch.size,
+            "timings_s": dict(self.timings_s), "warnings": list(self.dispatch.warnings),
+        }
+
+
+def scenario_profile(case: Case, c: Contingency | None, shed_mw: dict[str, float] | None = None) -> LoadProfile:
+    """The bus loads (pu) of a scenario as the simulator's LoadProfile: the base case's events, the
+    contingency's step or pulses, and the shed loads from the event plus ufls_delay on."""
+    s = case.settings
+    S_base, T = float(s["S_base"]), float(s["T"])
+    times = {0.0, *event_times(case)}
+    t_shed = None
+    if c is not None:
+        times.add(c.t)
+        if c.kind == "load_pulse":  # every edge of every pulse in the horizon
+            grid = fast_times(case)
+            on = pulse_on(c.row, grid, 1e-9 * max(1.0, T))
+            times.update(float(grid[k]) for k in range(1, grid.size) if on[k] != on[k - 1])
+        if shed_mw and any(v > 0 for v in shed_mw.values()):
+            t_shed = c.t + float(s["ufls_delay"])
+            if t_shed < T:
+                times.add(t_shed)
+    times = np.array(sorted(t for t in times if t < T))
+    if c is None:
+        from ..data.profiles import bus_loads
+        P, Q = bus_loads(case, times)
+    else:
+        P, Q = contingency_loads(case, c.row, times)
+    P, Q = P.to_numpy() / S_base, Q.to_numpy() / S_base
+    if t_shed is not None:
+        buses = list(case.buses.index)
+        after = times >= t_shed - 1e-9
+        for load, mw in shed_mw.items():
+            row = case.loads.loc[load]
+            j = buses.index(row["bus"])
+            ratio = float(row["Q_d"]) / float(row["P_d"]) if float(row["P_d"]) else 0.0
+            P[after, j] -= mw / S_base
+            Q[after, j] -= ratio * mw / S_base
+    return LoadProfile(P0=P[0], Q0=Q[0], events=[(float(times[i]), P[i], Q[i]) for i in range(1, len(times))])
+
+
+def _judge(case: Case, lim: Limits, sim: SimResult, t_event: float) -> dict[str, Any]:
+    """Nadir (and when), RoCoF and quasi-steady deviation of a simulated scenario from its event on,
+    over the machines online, and the verdict against the limits within TOLERANCE."""
+    f, t = extrema.nadir(sim, t_from=t_event)
+    j = int(np.nanargmin(f))
+    out = {"nadir_hz": float(f[j]), "nadir_t_s": float(t[j]), "rocof_hz_s": None, "qss_mhz": None}
+    secure = lim.f_min is None or out["nadir_hz"] >= lim.f_min - TOLERANCE["nadir_hz"]
+    if lim.rocof_max is not None or True:
+        r, _ = extrema.rocof(sim, lim.rocof_window, t_from=t_event)
+        out["rocof_hz_s"] = float(np.nanmax(r))
+        if lim.rocof_max is not None:
+            secure &= out["rocof_hz_s"] <= lim.rocof_max + TOLERANCE["rocof_hz_s"]
+    if lim.qss_band_mhz is not None:
+        d, _ = extrema.max_deviation(sim, t_event + lim.qss_time)
+        out["qss_mhz"] = float(np.nanmax(d))
+        secure &= out["qss_mhz"] <= lim.qss_band_mhz + TOLERANCE["qss_mhz"]
+    out["secure"] = bool(secure)
+    return out
+
+
+def _lp_judgement(case: Case, lim: Limits, gen: pd.DataFrame, t_event: float, viol: dict, shed: float,
+                  shed_cost: float) -> dict[str, Any]:
+    """The LP's own nadir, RoCoF and quasi-steady deviation of a scenario (merged fast-grid table)."""
+    f = gen["f_Hz"].unstack("gen")
+    after = f.loc[f.index >= t_event - 1e-9]
+    out = {"nadir_hz": float(np.nanmin(after.to_numpy())), "violations": viol, "shed_mw": shed}
+    dt = float(case.settings["dt_D"])
+    w = int(round(lim.rocof_window / dt))
+    arr = f.to_numpy()
+    k0 = max(w, int(round(t_event / dt)))
+    rates = np.abs(arr[k0:] - arr[k0 - w:arr.shape[0] - w]) / lim.rocof_window if arr.shape[0] > k0 else np.zeros((0, 1))
+    out["rocof_hz_s"] = float(np.nanmax(rates)) if rates.size else None
+    if lim.qss_band_mhz is not None:
+        late = f.loc[f.index >= t_event + lim.qss_time - 1e-9].to_numpy()
+        out["qss_mhz"] = float(np.nanmax(np.abs(late - lim.f_nom)) * 1e3) if late.size else None
+    S = case.settings
+    cost = gen["cost"].groupby(level="t").sum().sum() * float(S["dt_D"]) / 3600.0
+    out["cost_usd"] = float(cost + shed_cost)
+    out["secure"] = not any(v > 1e-6 for v in viol.values())
+    return out
+
+
+def merged_gen(base: pd.DataFrame, scen: pd.DataFrame, t_event: float) -> pd.DataFrame:
+    """A scenario's gen x t table over the whole horizon: the base's rows before its event, its own
+    from the event on (a tripped machine has no rows after its trip)."""
+    before = base[base.index.get_level_values("t") < t_event - 1e-9]
+    return pd.concat([before, scen]).sort_index()
+
+
+def _schedule(case: Case, P_r_by_interval: np.ndarray, init) -> SetpointSchedule:
+    """P_r per interval (interval x gen, pu) with the reference unit's t0 loss mismatch added, as in
+    the paper's Case 0 replay (paper_cases)."""
+    P_r = P_r_by_interval.copy()
+    gens = list(case.generators.index)
+    P_r[:, gens.index(case.ref_gen)] += init.slack_mismatch
+    return SetpointSchedule(times=np.arange(len(P_r)) * float(case.settings["dt_S"]), P_r=P_r)
+
+
+def _intervals(case: Case, gen: pd.DataFrame) -> np.ndarray:
+    """P_r per interval of T^S (interval x gen) from a fast-grid gen table (a tripped unit: 0)."""
+    gens = list(case.generators.index)
+    P_r = gen["P_r"].unstack("gen").reindex(columns=gens).fillna(0.0).to_numpy()
+    per = int(round(case.settings["dt_S"] / case.settings["dt_D"]))
+    return P_r[::per]
+
+
+def _shed_cost(case: Case, c: Contingency, shed_mw: dict[str, float]) -> float:
+    """The shed energy of a scenario at the loads' value of lost load [$]."""
+    s = case.settings
+    t_shed = c.t + float(s["ufls_delay"])
+    hours = max(0.0, float(s["T"]) - t_shed) / 3600.0
+    return float(sum(float(case.loads.at[l, "voll"]) * mw * hours for l, mw in shed_mw.items() if mw > 0))
+
+
+def _simulate(case, mode, init, loads, setpoints, c: Contingency | None, dense=True) -> SimResult:
+    s = case.settings
+    trips = [(c.t, c.tripped)] if c is not None and c.tripped is not None else None
+    return simulate(network(case), machines(case), loads, init, mode, setpoints=setpoints,
+                    agc=agc_settings(case) if mode == "agc" else None, t_end=float(s["T"]),
+                    f_nom=float(s["f_nom"]), output_times=fast_times(case), trips=trips, dense=dense)
+
+
+def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
+                       stages: Stages | None = None, cases: dict[str, CaseResult] | None = None) -> SecurityStudy:
+    """Cases 0, 1, 2 (or ``cases`` already run), the security-constrained LP, and every scenario under
+    every strategy in simulation (module docstring)."""
+    stages = stages if stages is not None else Stages()
+    cases = cases or run_case_studies(case, solver=solver, method=method, tee=tee, stages=stages)
+    lim = limits_of(case)
+    c0 = cases["0"].dispatch.results.summary
+    disp = solve_security(case, solver=solver, method=method, tee=tee, stages=stages.sub("security"),
+                          loss_penalty=c0.get("loss_penalty"))
+    cons = disp.contingencies
+    first_event = (event_times(case) or [0.0])[0]
+    outcomes: dict[str, list[Outcome]] = {k: [] for k in STRATEGIES}
+    with stages.sub("security")("simulate", f"security: {len(cons) + 1} scenarios x {len(STRATEGIES)} strategies") as st:
+        net, mach = network(case), machines(case)
+        init_sec = initial_state(case, disp.results, net, mach)
+        base_sec = disp.results.gen
+        scen_list = [None, *cons]
+        for p, c in enumerate(scen_list):
+            t_event = first_event if c is None else c.t
+            sid = BASE_ID if c is None else c.id
+            shed = {} if c is None else disp.shed_MW[p - 1]
+            shed_total = float(sum(shed.values()))
+            shed_cost = 0.0 if c is None else _shed_cost(case, c, shed)
+            gen = base_sec if c is None else merged_gen(base_sec, disp.scenarios[p - 1].gen, c.t)
+            sched = _schedule(case, _intervals(case, gen), init_sec)
+            sim = _simulate(case, "dynopf", init_sec, scenario_profile(case, c, shed), sched, c)
+            grid = sim.on_grid(fast_times(case))
+            j = _judge(case, lim, sim, t_event)
+            lp = _lp_judgement(case, lim, gen, t_event, disp.violations[p], shed_total, shed_cost)
+            outcomes["secure"].append(Outcome(sid, "secure", sim, j["nadir_hz"], j["nadir_t_s"], j["rocof_hz_s"],
+                                              j["qss_mhz"], shed_total, trajectory_cost(case, grid.P_m) + shed_cost,
+                                              j["secure"], lp))
+            for key in ("0", "1", "2"):
+                r = cases[key]
+                init = initial_state(case, r.dispatch.results, net, mach)
+                sched = r.setpoints if key == "0" else None
+                sim = _simulate(case, CASE_MODES[key], init, scenario_profile(case, c), sched, c)
+                grid = sim.on_grid(fast_times(case))
+                j = _judge(case, lim, sim, t_event)
+                outcomes[key].append(Outcome(sid, key, sim, j["nadir_hz"], j["nadir_t_s"], j["rocof_hz_s"],
+                                             j["qss_mhz"], 0.0, trajectory_cost(case, grid.P_m), j["secure"]))
+        st.detail = f"security: {sum(o.secure for o in outcomes['secure'])} of {len(scen_list)} scenarios secure"
+    timings = {**disp.timings_s, "simulate": st.seconds}
+    return SecurityStudy(lim, cons, disp, cases, outcomes, timings)
