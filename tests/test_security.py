@@ -1,0 +1,204 @@
+"""Frequency security (mgdispatch.opf.security, mgdispatch.studies.security): contingency scenarios
+in the LP, checked against closed forms, against Case 0, and in the simulation.
+
+The single-machine case is tiny2 without unit "3" (unit "2" at bus 1 feeds the load at bus 2 over
+the lossless line, so P_e = P_d at every step, in the LP and in the simulation): after a load step
+dP its frequency follows the linear second-order system
+
+    M x' = y - dP - D x,   tau y' = -y - inv_R x     (x = dw, y = P_m - P_m(0), P_r held),
+
+whose solution from rest is z(t) = A^-1 (e^{A t} - I) b, z = (x, y), b = (-dP / M, 0): exact (the
+matrix exponential), its nadir where x'(t) = [1 0] e^{A t} b = 0.
+"""
+import copy
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.optimize import brentq
+
+from mgdispatch.cli import main
+from mgdispatch.data.records import case_from_records, records_of, write_case
+from mgdispatch.data.validate import read_case
+from mgdispatch.errors import WorkbookError
+from mgdispatch.opf import security as sec
+from mgdispatch.opf.solve import solve_opf
+from mgdispatch.studies.security import TOLERANCE, run_security_study
+
+from conftest import ROOT
+
+TINY = ROOT / "data_xlsx" / "tiny2.xlsx"
+SHIP = ROOT / "data_xlsx" / "shipboard18.xlsx"
+STEP = 1.4  # the load after the step, x base (the paper's +40 %)
+
+
+def contingency(cid, kind, element, t, **kw):
+    row = dict(contingency=cid, kind=kind, element=element, t=t, scale_P=1.0, considered="yes")
+    row.update(kw)
+    return row
+
+
+def single_machine(**system):
+    """tiny2 with unit "2" alone, no scheduled event (the step is a contingency), ``system`` settings."""
+    r = records_of(read_case(TINY))
+    r["generators"] = [g for g in r["generators"] if g["gen"] == "2"]
+    r["agc"] = [dict(gen="2", alpha=1.0)]
+    r["events"] = []
+    r["provenance"] = [p for p in r["provenance"] if p["sheet"] != "events"]
+    r["system"].update(system)
+    return r
+
+
+def closed_form(gen: dict, dP: float, f_nom: float):
+    """Nadir [Hz] and its time [s after the step] of the second-order system (module docstring)."""
+    M, D, tau, r = gen["M"], gen["D"], gen["tau"], gen["inv_R"]
+    A = np.array([[-D / M, 1.0 / M], [-r / tau, -1.0 / tau]])
+    b = np.array([-dP / M, 0.0])
+    rate = lambda t: (expm(A * t) @ b)[0]  # noqa: E731  x'(t)
+    # underdamped: x' < 0 from the step until the first zero, within half a damped period
+    lam = np.linalg.eigvals(A)
+    assert np.all(np.abs(lam.imag) > 0), "the test case must be underdamped"
+    t_star = brentq(rate, 1e-9, np.pi / abs(lam[0].imag))
+    x = (np.linalg.solve(A, (expm(A * t_star) - np.eye(2)) @ b))[0]
+    return f_nom * (1.0 + x), t_star
+
+
+@pytest.fixture(scope="module")
+def step_records():
+    r = single_machine()
+    r["contingencies"] = [contingency("step", "load_step", "*", 2.5, scale_P=STEP, scale_Q=1.0)]
+    return r
+
+
+def test_single_machine_nadir_closed_form_lp_converges_first_order(step_records):
+    """The LP's scenario trajectory is backward Euler (docs/decisions.md) of the second-order system:
+    its nadir approaches the closed form as dt^D shrinks, the error halving with dt (first order;
+    0.0125 s vs 0.025 s, a ratio within 2 +- 0.3: the asymptotic regime, omega_n dt = 0.13-0.27)."""
+    gen = step_records["generators"][0]
+    dP = (STEP - 1.0) * step_records["loads"][0]["P_d"] / step_records["system"]["S_base"]
+    exact, t_star = closed_form(gen, dP, 60.0)
+    errors = {}
+    for dt in (0.025, 0.0125):
+        r = copy.deepcopy(step_records)
+        r["system"]["dt_D"] = dt
+        case = case_from_records(r, name=f"single-{dt}")
+        d = sec.solve_security(case, solver="highs")
+        f = d.scenarios[0].gen["f_Hz"]
+        errors[dt] = float(f.min()) - exact
+        t_lp = float(f.idxmin()[1]) - 2.5
+        assert abs(t_lp - t_star) <= 2 * dt  # the discrete nadir lies within two steps of the exact time
+    assert all(e > 0 for e in errors.values())  # backward Euler damps: its nadir is shallower
+    assert 1.7 <= errors[0.025] / errors[0.0125] <= 2.3, errors
+
+
+def test_single_machine_simulated_nadir_is_the_closed_form(step_records):
+    """The simulation of the same scenario (exact extrema on the dense output) against the closed form:
+    within 1e-6 Hz and 1e-5 s (the integrator's rtol 1e-8 on a 0.3 Hz dip)."""
+    gen = step_records["generators"][0]
+    dP = (STEP - 1.0) * step_records["loads"][0]["P_d"] / step_records["system"]["S_base"]
+    exact, t_star = closed_form(gen, dP, 60.0)
+    case = case_from_records(step_records, name="single")
+    study = run_security_study(case, solver="highs")
+    o = study.outcomes["secure"][1]
+    assert o.nadir_hz == pytest.approx(exact, abs=1e-6)
+    assert o.nadir_t_s - 2.5 == pytest.approx(t_star, abs=1e-5)
+
+
+def test_f_min_just_above_the_nadir_moves_the_dispatch_and_holds_in_simulation(step_records):
+    """With a detection delay of 0 the scenario has its own set-points from the step on (corrective):
+    without f_min the LP leaves its nadir where the tie-breaker puts it; with f_min 20 mHz above it the
+    corrective set-point rises, the LP meets f_min with no violation, and the simulation, replaying the
+    new set-points, has a shallower nadir than before and meets f_min within TOLERANCE."""
+    r = copy.deepcopy(step_records)
+    r["contingencies"][0]["detection_delay"] = 0.0
+    free = run_security_study(case_from_records(r, name="free"), solver="highs")
+    nadir0 = float(free.dispatch.scenarios[0].gen["f_Hz"].min())
+    r["system"]["f_min"] = round(nadir0 + 0.02, 4)
+    study = run_security_study(case_from_records(r, name="limited"), solver="highs")
+    d = study.dispatch
+    assert float(d.scenarios[0].gen["f_Hz"].min()) >= r["system"]["f_min"] - 1e-6
+    assert d.violations[1].get("nadir_hz", 0.0) == 0.0 and d.size["soft_limits"] is False
+    P_r_free = free.dispatch.scenarios[0].gen["P_r"].xs(2.5, level="t")
+    P_r_sec = d.scenarios[0].gen["P_r"].xs(2.5, level="t")
+    assert float(P_r_sec.iloc[0]) > float(P_r_free.iloc[0]) + 1e-3  # the corrective set-point moved
+    o, o0 = study.outcomes["secure"][1], free.outcomes["secure"][1]
+    assert o.nadir_hz > o0.nadir_hz + 0.005  # the move helps in the nonlinear plant too
+    assert o.nadir_hz >= r["system"]["f_min"] - TOLERANCE["nadir_hz"] and o.secure
+
+
+@pytest.mark.parametrize("src", [TINY, SHIP])
+def test_without_contingencies_and_limits_the_security_lp_is_case0(src):
+    """K empty and no limit: the security LP is the base instance alone, Case 0's LP: the same optimum
+    (to 1e-9 relative) and the same trajectory."""
+    r = records_of(read_case(src))
+    r["contingencies"] = [dict(c, considered="no") for c in r.get("contingencies", [])]
+    r["system"]["f_min"] = None
+    case = case_from_records(r, name="no-contingencies")
+    d0 = solve_opf(case)
+    d = sec.solve_security(case)
+    assert d.objective == pytest.approx(d0.results.summary["objective"], rel=1e-9)
+    assert np.allclose(d.results.gen["P_r"], d0.results.gen["P_r"], atol=1e-7)
+
+
+def trip_records(P_max_left: float, shed_max: float, f_min=None):
+    """tiny2 (units "2" at bus 1 and "3" at the load's bus 2, load 10 MW, the paper's step at 2.5 s to
+    14 MW) with unit "2" tripping at 5.0 s and unit "3" limited to ``P_max_left``.  (Tripping unit "3"
+    instead collapses the voltage in the simulation: unit "2" runs at E = 0.78 pu, absorbing reactive
+    power, and cannot carry the load over X_g + x alone with a constant EMF.)"""
+    r = records_of(read_case(TINY))
+    for g in r["generators"]:
+        if g["gen"] == "3":
+            g["P_g_max"] = P_max_left
+    r["loads"][0].update(shed_max=shed_max, voll=10000.0 if shed_max else None)
+    r["contingencies"] = [contingency("trip_2", "gen_trip", "2", 5.0)]
+    r["system"]["f_min"] = f_min
+    return r
+
+
+def test_a_trip_the_unit_left_cannot_cover_gets_shedding_and_a_verdict(tmp_path, capsys):
+    """Unit "3" alone can give 12 MW, the load after the step is 14 MW.  Without shedding the frequency
+    settles where the damping covers the rest, D dw = P_m - P_e: 0.2 pu / D = 20 -> dw = -0.01 pu, 0.6 Hz
+    low, below f_min = 59.5 Hz.  To hold 59.5 Hz in the steady state the load must fall to
+    P_m + D x 0.5/60 = 1.2 + 0.1667 pu, so at least 0.2 - 0.1667 = 0.0333 pu = 0.333 MW is shed (S1);
+    the command ends 0 and says so; in the simulation the shedding lifts the nadir above that of Case
+    0's set-points (no shedding), and the verdict is the simulated nadir against f_min.  (The LP's
+    backward-Euler trajectory is optimistic right after a trip: docs/validation.md.)"""
+    path = write_case(case_from_records(trip_records(12.0, 0.5, f_min=59.5), name="insecure"), tmp_path / "ins.xlsx")
+    code = main(["run", str(path), "--case", "security", "--out", str(tmp_path / "out")])
+    out = capsys.readouterr().out
+    assert code == 0
+    line = next(s for s in out.splitlines() if s.startswith("security trip_2"))
+    shed = float(line.split("shed ")[1].split(" MW")[0])
+    assert shed >= 0.333 - 1e-3
+    import json
+    block = json.loads((tmp_path / "out" / "summary.json").read_text())["security"]
+    trip = next(s for s in block["scenarios"] if s["id"] == "trip_2")
+    assert trip["shed_mw"] == pytest.approx(shed, abs=1e-3)
+    assert set(trip) >= {"id", "nadir_hz", "rocof_hz_s", "shed_mw", "secure", "cost_usd"}
+    assert trip["secure"] == (trip["nadir_hz"] >= 59.5 - TOLERANCE["nadir_hz"])
+    unshed = next(s for s in block["baselines"]["0"] if s["id"] == "trip_2")
+    assert trip["nadir_hz"] > unshed["nadir_hz"] + 0.01
+
+
+def test_an_unmeetable_limit_is_a_verdict_not_a_solver_failure(step_records):
+    """Right after a load step the frequency falls at dP / M whatever the set-points (Eq. (19)):
+    0.4 pu / 6.4 s x 60 Hz = 3.75 Hz/s, averaged over 0.5 s still well above a 0.01 Hz/s limit.  The hard
+    limits are infeasible, the priced ones give a dispatch with its violation, and the simulation
+    says "not secure"."""
+    r = copy.deepcopy(step_records)
+    r["system"]["rocof_max"] = 0.01
+    study = run_security_study(case_from_records(r, name="unmeetable"))
+    assert study.dispatch.size["soft_limits"] is True
+    assert study.dispatch.violations[1]["rocof_hz_s"] > 0.1
+    assert study.outcomes["secure"][1].secure is False
+    assert any("priced" in w for w in study.dispatch.warnings)
+
+
+def test_a_trip_no_shedding_can_cover_names_the_contingency_cell():
+    """12 MW of machine left, 14 MW of load and no sheddable load: an error at the element cell,
+    before anything is built."""
+    case = case_from_records(trip_records(12.0, 0.0), name="uncoverable")
+    with pytest.raises(WorkbookError) as exc:
+        sec.solve_security(case)
+    text = str(exc.value)
+    assert "contingencies!" in text and "trip_2" in text and "shed" in text
