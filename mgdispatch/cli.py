@@ -238,6 +238,22 @@ def _bench_realtime(args) -> int:
     return _bench_section(args, rt.render_markdown(out), rt.BEGIN, rt.END)
 
 
+def _bench_security(args) -> int:
+    import json
+
+    from ._fs import write_text
+    from .tools import bench_security as bs
+
+    if args.config or args.from_json:
+        print("error: --suite security takes no --config or --from-json", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    say = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    out = bs.run(args.workbook, repeat=args.repeat, report=say)
+    if args.json:
+        write_text(args.json, json.dumps(out, indent=2, default=float))
+    return _bench_section(args, bs.render_markdown(out), bs.BEGIN, bs.END)
+
+
 def _bench_section(args, section: str, *markers: str) -> int:
     """Print a bench table and, with --write-doc, put it between its markers in that file."""
     from .tools.bench import write_doc
@@ -264,6 +280,8 @@ def _cmd_bench(args) -> int:
         return EXIT_BAD_INPUT
     if args.suite == "realtime":  # the persistent re-solve engine (mgdispatch.tools.bench_realtime)
         return _bench_realtime(args)
+    if args.suite == "security":  # the security LP with 0, 1, 4, 8 contingencies (mgdispatch.tools.bench_security)
+        return _bench_security(args)
     if args.from_json:  # render saved runs again (no solving), merged into one table
         if args.config or args.suite != "targets" or args.workbook != str(BUNDLED):
             print("error: --from-json renders saved runs: it takes no workbook, --config or --suite", file=sys.stderr)
@@ -402,10 +420,11 @@ def build_parser() -> argparse.ArgumentParser:
              "mgdispatch bench data_xlsx/shipboard18.xlsx --repeat 5 --write-doc docs/performance.md")
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
     sp.add_argument("--repeat", type=int, default=5, help="runs per configuration; medians are reported (default 5)")
-    sp.add_argument("--suite", default="targets", choices=("quick", "targets", "methods", "realtime"),
+    sp.add_argument("--suite", default="targets", choices=("quick", "targets", "methods", "realtime", "security"),
                     help="configurations to run (default: targets; see mgdispatch/tools/bench.py); realtime: the "
                          "persistent re-solve engine, mgdispatch/tools/bench_realtime.py (--repeat = re-solves, "
-                         "at least 10)")
+                         "at least 10); security: the security LP with 0, 1, 4 and 8 contingencies, "
+                         "mgdispatch/tools/bench_security.py")
     sp.add_argument("--config", action="append", metavar="SPEC",
                     help="instead of a suite: case:scope:formulation:solver:method[:key=value;...], e.g. "
                          "workbook:case0:compact:clarabel:ipm (repeatable)")

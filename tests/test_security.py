@@ -202,3 +202,19 @@ def test_a_trip_no_shedding_can_cover_names_the_contingency_cell():
         sec.solve_security(case)
     text = str(exc.value)
     assert "contingencies!" in text and "trip_2" in text and "shed" in text
+
+
+def test_a_security_lp_beyond_the_memory_limit_is_refused_before_it_is_built():
+    """The estimate (data/size.py): Case 0's LP plus (|T^D| - k_c) / |T^D| of it per contingency; the
+    shipboard list (six events at 5.0 s of 7.5 s) is 1 + 6/3 = 3 x Case 0's LP."""
+    from mgdispatch.data.size import check_security_size, estimate
+    from mgdispatch.limits import Limits
+
+    case = read_case(SHIP)
+    steps = [c.k for c in sec.contingencies(case)]
+    assert len(steps) == 6 and all(k == 100 for k in steps)
+    est = estimate(case)
+    case0_gib = est.lp_memory_bytes / 1024**3
+    assert check_security_size(case, steps, Limits(lp_memory_gib=3.5 * case0_gib)) == []
+    issues = check_security_size(case, steps, Limits(lp_memory_gib=2.0 * case0_gib))
+    assert len(issues) == 1 and "3 x the Case 0 LP" in issues[0].message

@@ -124,3 +124,23 @@ def check_size(case: Case, limits: Limits | None = None) -> list[Issue]:
                          f"the results would need {est.result_rows:.3g} rows per sheet ({grid} x {max(N, E, G)} "
                          f"elements), more than a spreadsheet's {SHEET_ROWS:,} rows; shorten T or coarsen dt_D"))
     return out
+
+
+def check_security_size(case: Case, event_steps: list[int], limits: Limits | None = None) -> list[Issue]:
+    """An error where the security LP (Case 0's LP plus one copy of its fast-grid part per contingency,
+    from the event's step ``k`` on: about (|T^D| - k) / |T^D| of it) would exceed ``lp_memory_gib``,
+    before it is built (mgdispatch.opf.security)."""
+    est = estimate(case)
+    if est is None or not event_steps:
+        return []
+    limits = limits or Limits.current()
+    n = est.fast_steps
+    share = 1.0 + sum(max(n - k, 0) / n for k in event_steps)
+    need = float(LP_BYTES_PER_ENTRY) * (est.lp_rows + est.lp_columns) * share + BASE_BYTES
+    cap = limits.lp_memory_gib * 1024**3
+    if need <= cap:
+        return []
+    return [Issue("contingencies", None,
+                  f"the security LP of {len(event_steps)} contingencies would be {share:.3g} x the Case 0 LP and need "
+                  f"about {_gib(need)}, more than the limit of {_gib(cap)}: consider fewer rows (considered = no), "
+                  f"later events, or {how_to_raise('lp_memory_gib')}")]

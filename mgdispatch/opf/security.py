@@ -34,6 +34,7 @@ import pyomo.environ as pyo
 
 from ..data.case import Case
 from ..data.profiles import contingency_loads, event_times, fast_times, given
+from ..data.size import check_security_size
 from ..errors import Issue, WorkbookError
 from ..stages import Stages
 from .backends import SolveStatus, preferred_formulation, solve
@@ -410,6 +411,9 @@ def solve_security(case: Case, solver: str | None = None, method: str | None = N
     native = native or {}
     cons = contingencies(case)
     stages = stages if stages is not None else Stages()
+    too_big = check_security_size(case, [c.k for c in cons])
+    if too_big:
+        raise WorkbookError(too_big, path=case.source)
     check_coverable(case, cons)
     what = f"security LP (Case 0 and {len(cons)} contingencies)"
     # first the limits as hard rows, with the case's solver; where that fails (limits no dispatch and

@@ -1,0 +1,73 @@
+"""``mgdispatch bench --suite security``: build and solve times of the security LP with 0, 1, 4 and 8
+contingencies on a workbook (default the bundled shipboard case), for docs/performance.md.
+
+The contingencies are the workbook's own considered rows, cycled and spread in time when more are
+asked for than it has (a copy of a row at another fast step is a new scenario of the same size or
+larger: an earlier event gives a longer own trajectory).  Each count is built and solved
+``repeat`` times; medians are reported.  Not a test: no time is asserted anywhere.
+"""
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Any
+
+from ..data.records import case_from_records, records_of
+from ..data.validate import read_case
+from ..opf import security
+
+BEGIN = "<!-- security bench: begin (mgdispatch bench --suite security --write-doc docs/performance.md) -->"
+END = "<!-- security bench: end -->"
+COUNTS = (0, 1, 4, 8)
+
+
+def with_contingencies(case, n: int):
+    """The case with exactly ``n`` considered contingencies: its own, cycled, the k-th copy 0.5 k s
+    earlier (kept inside the horizon), ids suffixed."""
+    r = records_of(case)
+    own = [c for c in r.get("contingencies", []) if str(c.get("considered", "yes")).lower() == "yes"]
+    if n and not own:
+        raise ValueError("the workbook has no considered contingency to cycle")
+    rows = []
+    for k in range(n):
+        c = dict(own[k % len(own)])
+        shift = 0.5 * (k // len(own))
+        c["t"] = max(float(case.settings["dt_D"]), float(c["t"]) - shift)
+        c["contingency"] = f"{c['contingency']}_{k}"
+        rows.append(c)
+    r["contingencies"] = rows
+    return case_from_records(r, name=f"{n} contingencies")
+
+
+def run(workbook, repeat: int = 1, report=None) -> dict[str, Any]:
+    """{count: {build_s, solve_s, variables, constraints, solver, soft_limits}} (medians over ``repeat``)."""
+    base = read_case(workbook)
+    out: dict[str, Any] = {"workbook": str(workbook), "repeat": repeat, "counts": {}}
+    for n in COUNTS:
+        case = with_contingencies(base, n)
+        builds, solves, last = [], [], None
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            last = security.solve_security(case)
+            builds.append(last.timings_s["build"])
+            solves.append(last.timings_s["solve"])
+            if report:
+                report(f"{n} contingencies: build {builds[-1]:.2f} s, solve {solves[-1]:.2f} s "
+                       f"({time.perf_counter() - t0:.1f} s in all, {last.status.solver})")
+        out["counts"][n] = {"build_s": statistics.median(builds), "solve_s": statistics.median(solves),
+                            "variables": last.size["variables"], "constraints": last.size["constraints"],
+                            "soft_limits": last.size["soft_limits"], "solver": last.status.solver,
+                            "iterations": last.size.get("iterations")}
+    return out
+
+
+def render_markdown(out: dict[str, Any]) -> str:
+    """The table of docs/performance.md's security section, between BEGIN and END."""
+    lines = [BEGIN, "", f"Workbook `{out['workbook']}`, medians of {out['repeat']} run(s), this machine:", "",
+             "| contingencies | variables | constraints | build [s] | solve [s] | solver | limits |",
+             "|---|---|---|---|---|---|---|"]
+    for n, r in out["counts"].items():
+        lines.append(f"| {n} | {r['variables']} | {r['constraints']} | {r['build_s']:.2f} | {r['solve_s']:.2f} | "
+                     f"{r['solver']} | {'priced' if r['soft_limits'] else 'hard'} |")
+    lines += ["", END]
+    return "\n".join(lines)
