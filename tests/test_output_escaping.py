@@ -310,3 +310,68 @@ def test_rendered_report_md_has_no_tags_or_links_from_the_workbook(hostile_repor
     images = [t for t in tags if t.startswith("<img")]
     assert images and all('src="figures/' in t for t in images)  # only the report's own figures
     assert md_unescape(MDLINK) in html.unescape(rendered)  # shown as text
+
+
+# ----------------------------------------------------------------------------- the security study's tables
+
+#: Contingency ids (security study): markup in Markdown and HTML, mathtext in a figure's title.
+CONTINGENCY_IDS = (SCRIPT + " | " + IMG, MDLINK + r" *$\undefined$*")
+
+
+def hostile_security_records() -> dict:
+    """The hostile records with two contingencies whose ids, elements (a generator, the load) and the
+    loads shed are workbook text, and every limit enforced (so every security column is shown)."""
+    r = hostile_records()
+    r["system"].update(f_min=59.0, rocof_max=3.0, qss_band=100.0, qss_time=2.0)
+    r["loads"][0].update(shed_max=0.3, voll=5000.0)
+    r["contingencies"] = [
+        dict(contingency=CONTINGENCY_IDS[0], kind="gen_trip", element=GEN_IDS[0], t=5.0, considered="yes"),
+        dict(contingency=CONTINGENCY_IDS[1], kind="load_step", element=AT, t=5.0, scale_P=1.2, considered="yes")]
+    return r
+
+
+@pytest.fixture(scope="module")
+def hostile_security_report(tmp_path_factory):
+    """``mgdispatch report --case security`` of the hostile case with hostile contingencies (~8 s)."""
+    folder = tmp_path_factory.mktemp("hostile_security")
+    workbook = hostile_workbook(folder / "hostile_security.xlsx", hostile_security_records())
+    return make_report(workbook, folder / "report", cases="security")
+
+
+SECURITY_TABLES = ("security_limits", "security", "security_baselines", "security_cost", "security_lp")
+
+
+def test_security_tables_show_contingency_and_element_ids_literally(hostile_security_report):
+    rep = hostile_security_report
+    assert set(SECURITY_TABLES) <= set(rep.tables)
+    text = (rep.out / "report.md").read_text(encoding="utf-8")
+    for s in MD_FORBIDDEN:
+        assert s not in text, s
+    tables = md_cells(text)
+    study = rep.summary.security
+    rows = tables[rep.tables["security"].title]
+    assert [md_unescape(r["scenario"]) for r in rows] == [o.scenario for o in study.outcomes["secure"]]
+    assert [md_unescape(r["scenario"]) for r in rows[1:]] == list(CONTINGENCY_IDS)
+    assert [md_unescape(r["element"]) for r in rows[1:]] == [GEN_IDS[0], AT]
+    assert any(mw > 0 for shed in study.dispatch.shed_MW for mw in shed.values())  # the trip sheds the load
+    for row, shed in zip(rows[1:], study.dispatch.shed_MW):  # the loads shed, by their (hostile) id
+        named = [f"{load}: " for load, mw in shed.items() if mw > 0]
+        cell = md_unescape(row["shed per load [MW]"])
+        assert all(n in cell for n in named) and (named or cell == "-"), cell
+    baselines = tables[rep.tables["security_baselines"].title]
+    assert [md_unescape(r["scenario"]) for r in baselines][1:] == list(CONTINGENCY_IDS)
+    page = (rep.out / "report.html").read_text(encoding="utf-8")
+    for s in (*CONTINGENCY_IDS, GEN_IDS[0], AT):
+        assert html.escape(s) in page, s
+    assert "<script" not in page and "<iframe" not in page and "<img src=x" not in page
+
+
+def test_security_report_md_renders_no_tags_or_links_and_xlsx_keeps_text(hostile_security_report):
+    rep = hostile_security_report
+    rendered = _render((rep.out / "report.md").read_text(encoding="utf-8"))
+    if rendered is not None:
+        tags = re.findall(r"<[^>]+>", rendered)
+        assert not [t for t in tags if re.match(r"</?(script|iframe|a)\b", t) or "javascript:" in t or "onerror" in t]
+        assert all('src="figures/' in t for t in tags if t.startswith("<img"))
+    assert (rep.out / "figures" / "fig5_frequency_per_contingency.png").is_file()  # mathtext in an id: drawn as text
+    assert_text_only(rep.out / "results.xlsx", [*CONTINGENCY_IDS, GEN_IDS[0], AT])

@@ -1,4 +1,5 @@
-"""The report's figures: the paper's Fig. 2a-c and Fig. 3, and a comparison of the cases.
+"""The report's figures: the paper's Fig. 2a-c and Fig. 3, a comparison of the cases, and with the
+security study (``--case security``) the frequency per contingency (fig5).
 
 matplotlib's object API only (``Figure`` + ``FigureCanvasAgg``: no global figure state, no display).
 A new figure is a function here returning a Figure, listed in :func:`build_figures`, with a
@@ -17,6 +18,8 @@ from ..studies.paper import CASE_NAMES
 from ..studies.run import RunSummary
 
 CASE_LETTER = {"0": "a", "1": "b", "2": "c"}
+#: The security study's figure (``--case security``).
+SECURITY_FIGURE = "fig5_frequency_per_contingency.png"
 
 
 
@@ -123,9 +126,78 @@ def fig_comparison(summary: RunSummary, case: Case | None = None):
     return fig
 
 
+#: Legend label and line style of each strategy of the security study (studies.security.STRATEGIES):
+#: the secured dispatch wide and underneath, Case 0 (often on top of it) dashed.
+SECURITY_STYLE = {"secure": ("secured: dynamics-aware OPF with security limits", dict(color="black", lw=2.2, zorder=2)),
+                  "0": (f"Case 0: {CASE_NAMES['0']}", dict(color="tab:green", lw=1.3, ls="--", zorder=4)),
+                  "1": (f"Case 1: {CASE_NAMES['1']}", dict(color="tab:orange", lw=1.1, zorder=3)),
+                  "2": (f"Case 2: {CASE_NAMES['2']}", dict(color="tab:purple", lw=1.1, zorder=3))}
+#: A scenario id or element longer than this is shortened in its panel's title (the tables show it whole).
+TITLE_CHARS = 30
+
+
+def lowest_online_hz(sim) -> np.ndarray:
+    """Per instant the lowest frequency of the machines online (a tripped machine is NaN after its
+    trip): what the security verdict's nadir is the minimum of."""
+    f = np.where(np.asarray(sim.online) > 0.5, sim.f_hz, np.nan)
+    return np.nanmin(f, axis=1)
+
+
+def _short(text: str) -> str:
+    """``text`` cut to TITLE_CHARS characters (with "...")."""
+    return text if len(text) <= TITLE_CHARS else text[:TITLE_CHARS - 3] + "..."
+
+
+def _panel_title(scenario: str, kind: str, element: str | None) -> str:
+    """The scenario's id over its kind and element, as plain text, each shortened (:func:`_short`)."""
+    return _text(_short(scenario) + "\n" + kind + (f" {_short(element)}" if element is not None else ""))
+
+
+def fig_security(case: Case, study):
+    """Frequency per contingency: one panel per scenario of the security study (base first), the lowest
+    frequency of the machines online under each strategy against time, f_min dashed where given and
+    the event dotted."""
+    first = study.outcomes["secure"]
+    heads = [(first[0].scenario, "no contingency", None, None)] + [(c.id, c.kind, c.element, c.t)
+                                                              for c in study.contingencies]
+    n = len(heads)
+    ncols = min(n, 4)
+    nrows = math.ceil(n / ncols)
+    fig = _new_figure(3.3 * ncols, 2.7 * nrows + 0.9)
+    axes = fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False).ravel()
+    T = float(case.settings["T"])
+    f_min = study.limits.f_min
+    for p, (ax, (sid, kind, element, t)) in enumerate(zip(axes, heads)):
+        for key, outcomes in study.outcomes.items():
+            label, style = SECURITY_STYLE.get(key, (key, dict(color="0.5", lw=1.0)))
+            sim = outcomes[p].sim
+            ax.plot(sim.t, lowest_online_hz(sim), label=label, **style)
+        if f_min is not None:
+            ax.axhline(f_min, color="tab:red", ls="--", lw=1.0, label=f"f_min = {f_min:g} Hz")
+        if t is not None:
+            ax.axvline(t, color="0.5", ls=":", lw=0.9)
+        ax.set_title(_panel_title(sid, kind, element), fontsize=9)
+        ax.set_xlim(0.0, T)
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=8)
+    for ax in axes[::ncols]:
+        ax.set_ylabel("frequency [Hz]", fontsize=9)
+    for j, ax in enumerate(axes[:n]):
+        if j + ncols >= n:  # the lowest panel of its column: its own time axis
+            ax.set_xlabel("time t [s]", fontsize=9)
+            ax.xaxis.set_tick_params(labelbottom=True)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 3), fontsize=8)
+    fig.suptitle("Frequency per contingency: lowest frequency of the machines online", fontsize=10)
+    return fig
+
+
 def build_figures(case: Case, summary: RunSummary) -> dict[str, Any]:
-    """File name -> Figure, in report order; Fig. 2a-c share their frequency axis.  None for a run
-    without a simulation (the standard OPF alone: a steady case has no trajectories)."""
+    """File name -> Figure, in report order; Fig. 2a-c share their frequency axis; the security
+    study's figure last (with ``--case security``).  None for a run without a simulation (the
+    standard OPF alone: a steady case has no trajectories)."""
     results = summary.results
     if not results:
         return {}
@@ -139,6 +211,8 @@ def build_figures(case: Case, summary: RunSummary) -> dict[str, Any]:
     if "0" in results:
         figs["fig3_case0_power_setpoints.png"] = fig_setpoints(case, results["0"])
     figs["fig4_case_comparison.png"] = fig_comparison(summary, case)
+    if summary.security is not None:
+        figs[SECURITY_FIGURE] = fig_security(case, summary.security)
     return figs
 
 
@@ -155,6 +229,9 @@ FIGURE_CAPTIONS = {
     "fig3": "Fig. 3: Case 0 per generator: P_m (solid black) and set-points P_r (dashed black) from the LP, "
             "simulated P_m (dashed red).",
     "fig4": "Case comparison: the cost of each case and the deepest frequency nadir.",
+    "fig5": "Frequency per contingency: in each scenario (base case first) the lowest frequency of the machines "
+            "online (the one the security verdict judges, not the centre of inertia) under the secured dispatch "
+            "(black) and Cases 0, 1 and 2; dashed red: f_min (where enforced); dotted: the contingency's event.",
 }
 
 

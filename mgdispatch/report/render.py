@@ -30,6 +30,8 @@ SECTIONS = (
     ("Standard OPF", ("opf", "opf_dispatch"), ()),
     ("Operation cost", ("costs", "savings"), ("fig4",)),
     ("Frequency", ("nadir",), ("fig2a", "fig2b", "fig2c")),
+    ("Frequency security", ("security_limits", "security", "security_baselines", "security_cost", "security_lp"),
+     ("fig5",)),
     ("Case 0: LP against simulation", ("lp_vs_sim",), ("fig3",)),
     ("Data provenance", ("provenance", "calibrated"), ()),
     ("Run metadata", ("metadata",), ()),
@@ -93,17 +95,23 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
 
 
-def intro_text(case: Case, workbook: Path, cases=("0", "1", "2")) -> str:
+def intro_text(case: Case, workbook: Path, cases=("0", "1", "2"), contingencies: int | None = None) -> str:
     """The paragraph under the report's title: the case in one sentence and what the reported cases
-    are (``cases``: the run's keys; plain text: each renderer escapes it)."""
+    are (``cases``: the run's keys; ``contingencies``: how many the security study considered, None
+    without one; plain text: each renderer escapes it)."""
     i = case.summary()
     head = (f"Workbook {workbook.name}: {i['buses']} buses, {i['lines']} lines, {i['generators']} generators, "
             f"{i['P_d_total_MW']:.3f} MW of load (x {i['load_scale']:.6g})")
     if list(cases) == [OPF_KEY]:
         return head + ". The standard OPF alone: the steady dispatch at t0 (no dynamics, no simulation)."
     names = ", ".join(f"{k} = {CASE_NAMES[k]}" for k in cases if k in CASE_NAMES)
-    return (head + f"; horizon {i['horizon_s']:g} s on a {case.settings['dt_D']:g} s grid with set-points every "
+    text = (head + f"; horizon {i['horizon_s']:g} s on a {case.settings['dt_D']:g} s grid with set-points every "
             f"{case.settings['dt_S']:g} s. Cases as in the paper's Sec. IV: {names}.")
+    if contingencies is not None:
+        text += (f" Frequency security: the base case and {contingencies} "
+                 f"contingenc{'y' if contingencies == 1 else 'ies'} under the security-constrained dispatch and "
+                 "under Cases 0, 1 and 2.")
+    return text
 
 
 def render_markdown(title: str, intro: str, tables: dict[str, Table], figure_names: list[str]) -> str:

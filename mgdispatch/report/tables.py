@@ -22,9 +22,10 @@ import pandas as pd
 from .. import __version__
 from ..data.case import PROVENANCE_KINDS, Case, Reference
 from ..data.schema import SHEETS
-from ..data.profiles import slow_of_fast, slow_times
+from ..data.profiles import event_times, slow_of_fast, slow_times
 from ..studies.metrics import trajectory_cost
 from ..studies.run import OPF_KEY, RunSummary
+from ..studies.security import BASE_ID, STRATEGIES, TOLERANCE
 from ..versions import DEPENDENCIES, version
 
 #: A calibrated case further than this (relative) from its reference cost is flagged "off target"
@@ -262,6 +263,167 @@ def lp_vs_sim_table(case: Case, summary: RunSummary) -> Table:
     return Table("lp_vs_sim", "Case 0: the LP against the simulation (the paper's Fig. 3 claim)", cols, rows, note)
 
 
+# ----------------------------------------------------------------------------- frequency security
+
+
+def yes_no(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
+def base_event_time(case: Case) -> float:
+    """When the base scenario is judged from: its first event (0 without events), as the study does."""
+    return (event_times(case) or [0.0])[0]
+
+
+def scenario_heads(case: Case, study) -> list[list[Any]]:
+    """[id, kind, element, t] of each scenario of the security study, base first (the order of
+    ``study.outcomes[strategy]``); the base case is "no contingency" at its first event."""
+    heads: list[list[Any]] = [[BASE_ID, "no contingency", None, base_event_time(case)]]
+    heads += [[c.id, c.kind, c.element, c.t] for c in study.contingencies]
+    return heads
+
+
+def security_limits_table(summary: RunSummary) -> Table:
+    """The limits of the system sheet the security study enforces, with the tolerance of the verdict
+    (studies.security.TOLERANCE) beside each enforced one; a blank limit is "not enforced"."""
+    lim = summary.security.limits
+    rows = [["nadir: lowest frequency of a machine online, from the event on", "f_min", lim.f_min, "Hz",
+             TOLERANCE["nadir_hz"] if lim.f_min is not None else None],
+            ["RoCoF: largest rate of change of frequency over the window", "rocof_max", lim.rocof_max, "Hz/s",
+             TOLERANCE["rocof_hz_s"] if lim.rocof_max is not None else None],
+            ["RoCoF window", "rocof_window", lim.rocof_window, "s", None],
+            ["quasi-steady band: largest |f - f_nom| from the event plus qss_time on", "qss_band", lim.qss_band_mhz,
+             "mHz", TOLERANCE["qss_mhz"] if lim.qss_band_mhz is not None else None],
+            ["quasi-steady band holds from the event plus", "qss_time", lim.qss_time, "s", None],
+            ["load shedding (preferential trip) acts after the event", "ufls_delay", lim.ufls_delay, "s", None],
+            ["LP price of a limit's violation", "security_penalty", lim.penalty, "$ per Hz (per Hz/s for RoCoF)",
+             None]]
+    cols = [Col("limit"), Col("setting"), Col("value", ".6g", missing="not enforced"), Col("unit"),
+            Col("tolerance of the verdict", ".6g")]
+    note = ("Settings of the system sheet. A scenario is secure when its simulation meets every enforced limit "
+            "within the tolerance (the agreement of the LP's linearized trajectory with the nonlinear simulation, "
+            "docs/validation.md); the LP prices a violation instead of failing.")
+    return Table("security_limits", "Frequency-security limits in force", cols, rows, note=note)
+
+
+def _shed_text(shed: dict[str, float]) -> str | None:
+    """The loads shed in a scenario with their MW (workbook ids: the renderers escape them), or None."""
+    parts = [f"{load}: {mw:.4f}" for load, mw in shed.items() if mw > 0]
+    return ", ".join(parts) or None
+
+
+def _violations_note(study) -> str:
+    """The LP's priced violations per scenario (none: says so)."""
+    found = []
+    for o in study.outcomes["secure"]:
+        bad = {k: v for k, v in (o.lp or {}).get("violations", {}).items() if v > 1e-6}
+        if bad:
+            found.append(f"{o.scenario} (" + ", ".join(f"{k} {v:.4g}" for k, v in bad.items()) + ")")
+    return ("The LP violates (and pays for) its limits in: " + "; ".join(found) + "." if found
+            else "The LP meets every limit in every scenario (no priced violation).")
+
+
+def security_table(case: Case, summary: RunSummary) -> Table:
+    """The secured dispatch per scenario (base first): the LP's nadir, RoCoF and quasi-steady deviation
+    (the last only when enforced) beside the simulation's, the load shed, the simulated cost and the
+    simulation's verdict."""
+    study = summary.security
+    qss = study.limits.qss_band_mhz is not None
+    cols = [Col("scenario"), Col("kind"), Col("element"), Col("t [s]", ".2f"),
+            Col("nadir, LP [Hz]", ".4f"), Col("nadir, simulation [Hz]", ".4f"),
+            Col("RoCoF, LP [Hz/s]", ".3f"), Col("RoCoF, simulation [Hz/s]", ".3f")]
+    if qss:
+        cols += [Col("quasi-steady deviation, LP [mHz]", ".2f"), Col("quasi-steady deviation, simulation [mHz]", ".2f")]
+    cols += [Col("shed [MW]", ".4f"), Col("shed per load [MW]"), Col("cost, simulation [$]", ".6f"),
+             Col("secure (simulation)")]
+    sheds = [{}] + list(study.dispatch.shed_MW)
+    rows = []
+    for head, o, shed in zip(scenario_heads(case, study), study.outcomes["secure"], sheds):
+        lp = o.lp or {}
+        row = head + [lp.get("nadir_hz"), o.nadir_hz, lp.get("rocof_hz_s"), o.rocof_hz_s]
+        if qss:
+            row += [lp.get("qss_mhz"), o.qss_mhz]
+        rows.append(row + [o.shed_mw, _shed_text(shed), o.cost_usd, yes_no(o.secure)])
+    note = ("Base set-points of the security-constrained LP (and each scenario's corrective ones, where the "
+            "contingency has a detection_delay), replayed in the nonlinear simulation with the LP's load shedding. "
+            "LP: its own linearized trajectory on the fast grid; simulation: exact extrema of the integrator's "
+            "dense output, over the machines online, from the event on (the base case: from its first event). "
+            "Cost: Table II's cost of the simulated P_m plus the shed energy at the value of lost load. "
+            + _violations_note(study))
+    return Table("security", "Frequency security of the secured dispatch per scenario: LP against simulation",
+                 cols, rows, note=note)
+
+
+def security_baselines_table(case: Case, summary: RunSummary) -> Table:
+    """The same scenarios under the set-points of Cases 0, 1 and 2 (simulation only, no shedding): per
+    case the nadir, RoCoF, quasi-steady deviation (when enforced) and the verdict."""
+    study = summary.security
+    qss = study.limits.qss_band_mhz is not None
+    keys = [k for k in STRATEGIES if k != "secure" and k in study.outcomes]
+    cols = [Col("scenario")]
+    for k in keys:
+        cols += [Col(f"Case {k} nadir [Hz]", ".4f"), Col(f"Case {k} RoCoF [Hz/s]", ".3f")]
+        cols += [Col(f"Case {k} quasi-steady deviation [mHz]", ".2f")] if qss else []
+        cols += [Col(f"Case {k} secure")]
+    rows = []
+    for p, head in enumerate(scenario_heads(case, study)):
+        row = [head[0]]
+        for k in keys:
+            o = study.outcomes[k][p]
+            row += [o.nadir_hz, o.rocof_hz_s] + ([o.qss_mhz] if qss else []) + [yes_no(o.secure)]
+        rows.append(row)
+    n = len(rows)
+    labels = {"secure": "secured dispatch", **{k: f"Case {k}" for k in keys}}
+    counts = "; ".join(f"{label} {sum(o.secure for o in study.outcomes[k])} of {n}" for k, label in labels.items())
+    note = ("Without security limits: " + "; ".join(f"Case {k} = {STRATEGIES[k]}" for k in keys)
+            + ", each scenario simulated with the case's own set-points and control, no load shedding, judged "
+              f"against the same limits. Secure scenarios: {counts}.")
+    return Table("security_baselines", "The same scenarios without security limits (Cases 0, 1, 2; simulation)",
+                 cols, rows, note=note)
+
+
+def security_cost_table(summary: RunSummary) -> Table:
+    """The cost of security: the secured base case's simulated cost minus Case 0's, both beside it."""
+    study = summary.security
+    secured, c0 = study.outcomes["secure"][0].cost_usd, study.cases["0"].cost_usd
+    diff = study.cost_of_security_usd
+    cols = [Col("secured base case [$]", ".6f"), Col("Case 0 [$]", ".6f"), Col("cost of security [$]", "+.6f"),
+            Col("cost of security [% of Case 0]", "+.4f")]
+    rows = [[secured, c0, diff, 100.0 * diff / c0 if c0 else None]]
+    note = ("Table II's cost of the simulated P_m over the horizon: the secured dispatch's base scenario (no "
+            "contingency) against Case 0 (the dynamics-aware OPF without the limits).")
+    return Table("security_cost", "Cost of security", cols, rows, note=note)
+
+
+def security_lp_table(summary: RunSummary) -> Table:
+    """The security-constrained LP's solve: status, solver, size, objective, iterations, times and
+    every warning of the dispatch (one row each)."""
+    d = summary.security.dispatch
+    st, size = d.status, dict(d.size)
+    rows: list[list[Any]] = [
+        ["status", st.termination],
+        ["solver", f"{st.solver} {st.solver_version or ''}".strip()],
+        ["solver message", st.message],
+        ["size", f"{size.pop('variables', '?')} variables, {size.pop('constraints', '?')} constraints"],
+        ["objective [$]", f"{d.objective:.6f}"]]
+    if "soft_limits" in size:
+        rows.append(["limits priced (soft)", yes_no(bool(size.pop("soft_limits")))])
+    for k, v in size.items():
+        text = ", ".join(f"{a} {b}" for a, b in v.items()) if isinstance(v, dict) else str(v)
+        rows.append([k.replace("_", " "), text])
+    rows += [[f"time {k} [s]", f"{v:.3f}"] for k, v in summary.security.timings_s.items()]
+    rows += [["warning", w] for w in d.warnings] or [["warnings", "none"]]
+    return Table("security_lp", "Security-constrained LP: solve", [Col("item"), Col("value")], rows)
+
+
+def security_tables(case: Case, summary: RunSummary) -> list[Table]:
+    """The tables of the security study (``--case security``), in report order; none without it."""
+    if summary.security is None:
+        return []
+    return [security_limits_table(summary), security_table(case, summary), security_baselines_table(case, summary),
+            security_cost_table(summary), security_lp_table(summary)]
+
+
 def provenance_tables(case: Case) -> tuple[Table, Table]:
     """Counts of the case's data values by source kind (case.PROVENANCE_KINDS: paper, reconstructed, ...),
     in total and per sheet; and the calibrated values with their source."""
@@ -317,7 +479,8 @@ def build_tables(case: Case, workbook: Path, summary: RunSummary, options: dict,
                  timings: dict) -> dict[str, Table]:
     """Every table of the report, by key (the results.xlsx sheet is ``report_<key>``): the standard
     OPF's for a steady run (``--case opf``), else the simulated cases' (the savings with Cases 0
-    and 1, the LP against the simulation with Case 0); the provenance and the metadata always."""
+    and 1, the security study's with ``--case security``, the LP against the simulation with Case 0);
+    the provenance and the metadata always."""
     prov, cal = provenance_tables(case)
     tables = []
     if OPF_KEY in summary.cases:
@@ -327,6 +490,7 @@ def build_tables(case: Case, workbook: Path, summary: RunSummary, options: dict,
         if summary.savings_pct is not None:
             tables.append(savings_table(case, summary))
         tables.append(nadir_table(case, summary))
+        tables += security_tables(case, summary)
         if "0" in summary.results:
             tables.append(lp_vs_sim_table(case, summary))
     tables += [prov, cal, metadata_table(workbook, summary, options, timings)]

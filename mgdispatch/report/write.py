@@ -1,15 +1,17 @@
 """``mgdispatch report``: the paper's case studies as a self-contained report folder.
 
 :func:`make_report` runs the case studies through :func:`mgdispatch.studies.run.run_cases`
-(the same pipeline and the same case selection as ``mgdispatch run``: all three by default, or
-``cases="opf"`` for the standard OPF alone) and writes, into ``reports/<workbook stem>/`` by default::
+(the same pipeline and the same case selection as ``mgdispatch run``: all three by default,
+``cases="opf"`` for the standard OPF alone, or ``cases="security"`` for the three and the
+frequency-security study) and writes, into ``reports/<workbook stem>/`` by default::
 
     report.html    self-contained: tables, figures as base64 PNG, inline CSS, no scripts
     report.md      the same tables, figures linked from figures/
     summary.json   exactly the contract of ``mgdispatch run`` (see mgdispatch/studies/run.py)
     results.xlsx   report_* tables, input_* (the workbook echoed), res_* (Case 0 LP), sim_case<k>
-    figures/       fig2a-c (frequency per case), fig3 (Case 0 P_m and P_r), fig4 (comparison);
-                   not written for the standard OPF alone (a steady case: no trajectories to draw)
+    figures/       fig2a-c (frequency per case), fig3 (Case 0 P_m and P_r), fig4 (comparison),
+                   fig5 (frequency per contingency, ``cases="security"`` only); not written for
+                   the standard OPF alone (a steady case: no trajectories to draw)
 
 A case's numbers are compared with published values only where the workbook's ``references``
 sheet names them (:meth:`mgdispatch.data.case.Case.reference`).
@@ -97,7 +99,8 @@ def write_files(folder: Path, case: Case, workbook: Path, summary: RunSummary, p
     extra.update(input_sheets(case))
     files += write_run(summary, folder, extra=extra)
     title = f"mgdispatch report: {workbook.stem}"
-    intro = intro_text(case, workbook, list(summary.cases))
+    sec = summary.security
+    intro = intro_text(case, workbook, list(summary.cases), None if sec is None else len(sec.contingencies))
     (folder / "report.md").write_text(render_markdown(title, intro, tables, list(pngs)), encoding="utf-8")
     (folder / "report.html").write_text(render_html(title, intro, tables, pngs), encoding="utf-8")
     files += [folder / n for n in ("report.md", "report.html")]
@@ -109,7 +112,8 @@ def make_report(workbook: str | os.PathLike, out: str | os.PathLike | None = Non
                 method: str | None = None, tee: bool = False, progress: Progress | None = None,
                 cases: str = "all") -> Report:
     """Run the case studies ``cases`` (as ``mgdispatch run --case``: ``all`` = Cases 0, 1 and 2, a comma
-    list of them, or ``opf`` = the standard OPF alone) on ``workbook`` and write the report folder
+    list of them, ``opf`` = the standard OPF alone, or ``security`` = Cases 0, 1, 2 and the
+    frequency-security study) on ``workbook`` and write the report folder
     ``out`` (default ``reports/<workbook stem>``), replacing a previous report there atomically."""
     stages = Stages(progress)
     workbook = Path(workbook)
@@ -128,7 +132,9 @@ def make_report(workbook: str | os.PathLike, out: str | os.PathLike | None = Non
         summary = run_cases(workbook, cases=cases, solver=solver, method=method, tee=tee, stages=stages, case=case)
         pngs: dict[str, bytes] = {}
         if summary.results:  # a steady run (the standard OPF alone) has nothing to plot
-            with stages("plot", "Fig. 2a-c, Fig. 3, case comparison") as st:
+            what = "Fig. 2a-c, Fig. 3, case comparison" + (
+                ", frequency per contingency" if summary.security is not None else "")
+            with stages("plot", what) as st:
                 pngs = {name: figure_png(fig) for name, fig in build_figures(case, summary).items()}
                 st.detail = f"{len(pngs)} figures"
         options = {"solver": solver or f"{case.settings['solver']} (workbook)",

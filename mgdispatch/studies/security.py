@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from ..data.case import Case
-from ..data.profiles import contingency_loads, event_times, fast_times, pulse_on
+from ..data.profiles import bus_loads, contingency_loads, event_times, fast_times, pulse_on
 from ..opf.security import BASE_ID, Contingency, Limits, SecurityDispatch, limits_of, solve_security
 from ..sim import LoadProfile, SetpointSchedule, SimResult, extrema, simulate
 from ..sim.from_case import agc_settings, initial_state, machines, network
@@ -125,11 +125,7 @@ def scenario_profile(case: Case, c: Contingency | None, shed_mw: dict[str, float
             if t_shed < T:
                 times.add(t_shed)
     times = np.array(sorted(t for t in times if t < T))
-    if c is None:
-        from ..data.profiles import bus_loads
-        P, Q = bus_loads(case, times)
-    else:
-        P, Q = contingency_loads(case, c.row, times)
+    P, Q = bus_loads(case, times) if c is None else contingency_loads(case, c.row, times)
     P, Q = P.to_numpy() / S_base, Q.to_numpy() / S_base
     if t_shed is not None:
         buses = list(case.buses.index)
@@ -150,11 +146,10 @@ def _judge(case: Case, lim: Limits, sim: SimResult, t_event: float) -> dict[str,
     j = int(np.nanargmin(f))
     out = {"nadir_hz": float(f[j]), "nadir_t_s": float(t[j]), "rocof_hz_s": None, "qss_mhz": None}
     secure = lim.f_min is None or out["nadir_hz"] >= lim.f_min - TOLERANCE["nadir_hz"]
-    if lim.rocof_max is not None or True:
-        r, _ = extrema.rocof(sim, lim.rocof_window, t_from=t_event)
-        out["rocof_hz_s"] = float(np.nanmax(r))
-        if lim.rocof_max is not None:
-            secure &= out["rocof_hz_s"] <= lim.rocof_max + TOLERANCE["rocof_hz_s"]
+    r, _ = extrema.rocof(sim, lim.rocof_window, t_from=t_event)  # shown whether or not it is limited
+    out["rocof_hz_s"] = float(np.nanmax(r))
+    if lim.rocof_max is not None:
+        secure &= out["rocof_hz_s"] <= lim.rocof_max + TOLERANCE["rocof_hz_s"]
     if lim.qss_band_mhz is not None:
         d, _ = extrema.max_deviation(sim, t_event + lim.qss_time)
         out["qss_mhz"] = float(np.nanmax(d))
