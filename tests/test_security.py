@@ -218,3 +218,17 @@ def test_a_security_lp_beyond_the_memory_limit_is_refused_before_it_is_built():
     assert check_security_size(case, steps, Limits(lp_memory_gib=3.5 * case0_gib)) == []
     issues = check_security_size(case, steps, Limits(lp_memory_gib=2.0 * case0_gib))
     assert len(issues) == 1 and "3 x the Case 0 LP" in issues[0].message
+
+
+def test_the_security_bench_cycles_the_workbooks_contingencies_and_names_no_path():
+    """bench --suite security: n contingencies from the workbook's own, cycled and moved 0.5 s earlier per
+    round (new scenarios, never a duplicate id); the doc table names the workbook by file name only."""
+    from mgdispatch.tools import bench_security as bs
+
+    case = bs.with_contingencies(read_case(SHIP), 8)
+    cons = sec.contingencies(case)
+    assert len(cons) == 8 and len({c.id for c in cons}) == 8
+    assert [c.t for c in cons] == [5.0] * 6 + [4.5] * 2
+    text = bs.render_markdown({"workbook": str(SHIP), "repeat": 1, "counts": {0: dict(
+        variables=1, constraints=2, build_s=0.1, solve_s=0.2, solver="clarabel", soft_limits=False)}})
+    assert "`shipboard18.xlsx`" in text and str(ROOT) not in text

@@ -52,6 +52,10 @@ SOFT_SOLVER = "highs"
 
 log = logging.getLogger(__name__)
 
+#: Clarabel's iteration limit on the security LP (its default, 200, stops it short: the shipboard
+#: list doubled to 8 contingencies took 370 iterations, 34 s; docs/performance.md).
+CLARABEL_MAX_ITER = 1000
+
 #: Weight of each scenario's own objective (21a) in the security LP's objective (module docstring).
 SCENARIO_WEIGHT = 1e-4
 
@@ -424,6 +428,8 @@ def solve_security(case: Case, solver: str | None = None, method: str | None = N
         form = formulation or preferred_formulation(name)
         # the workbook's solver_options are for its own solver: not passed on to the fallback
         opts = {**(workbook_options(case, name) if n == 0 else {}), **(extra or {})}
+        if str(name).lower() == "clarabel":  # converges, slowly, where the default limit stops it
+            opts.setdefault("max_iter", CLARABEL_MAX_ITER)
         with stages("build", what) as st:
             top = build_security_model(case, cons, form, loss_penalty, theta_bar_at_least, soft=soft)
             size = {"variables": int(top.nvariables()), "constraints": int(top.nconstraints())}

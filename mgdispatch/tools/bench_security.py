@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from pathlib import Path
 from typing import Any
 
 from ..data.records import case_from_records, records_of
@@ -62,12 +63,12 @@ def run(workbook, repeat: int = 1, report=None) -> dict[str, Any]:
 
 
 def render_markdown(out: dict[str, Any]) -> str:
-    """The table of docs/performance.md's security section, between BEGIN and END."""
-    lines = [BEGIN, "", f"Workbook `{out['workbook']}`, medians of {out['repeat']} run(s), this machine:", "",
+    """The table of docs/performance.md's security section (write_doc puts it between BEGIN and END)."""
+    lines = ["", f"Workbook `{Path(out['workbook']).name}`, medians of {out['repeat']} run(s), this machine "
+             "(2 cores; the first attempt, hard limits, with the workbook's solver):", "",
              "| contingencies | variables | constraints | build [s] | solve [s] | solver | limits |",
              "|---|---|---|---|---|---|---|"]
     for n, r in out["counts"].items():
         lines.append(f"| {n} | {r['variables']} | {r['constraints']} | {r['build_s']:.2f} | {r['solve_s']:.2f} | "
                      f"{r['solver']} | {'priced' if r['soft_limits'] else 'hard'} |")
-    lines += ["", END]
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n\n"
