@@ -232,3 +232,29 @@ def test_the_security_bench_cycles_the_workbooks_contingencies_and_names_no_path
     text = bs.render_markdown({"workbook": str(SHIP), "repeat": 1, "counts": {0: dict(
         variables=1, constraints=2, build_s=0.1, solve_s=0.2, solver="clarabel", soft_limits=False)}})
     assert "`shipboard18.xlsx`" in text and str(ROOT) not in text
+
+
+def test_base_is_no_contingency_id():
+    """"base" names the base case among the scenarios (summary.json, the report): refused at its cell."""
+    r = single_machine()
+    r["contingencies"] = [contingency("base", "load_step", "*", 2.5, scale_P=STEP)]
+    with pytest.raises(WorkbookError) as exc:
+        case_from_records(r, name="base-id")
+    assert "contingencies!" in str(exc.value) and '"base"' in str(exc.value)
+
+
+def test_shedding_is_bounded_by_the_load_present_and_absent_after_the_horizon(step_records):
+    """P_shed_max = shed_max x the smallest load of l from shed_from on (a step to 0.5 x base halves it);
+    with the relay acting after the horizon (t + ufls_delay >= T) no load is sheddable at all."""
+    r = copy.deepcopy(step_records)
+    r["loads"][0].update(shed_max=0.5, voll=10000.0)
+    r["contingencies"] = [contingency("drop", "load_step", "*", 2.5, scale_P=0.5)]
+    case = case_from_records(r, name="drop")
+    c = sec.contingencies(case)[0]
+    d = sec.scenario_data(case, sec.to_pyomo_data(case), c)[None]
+    P_d = r["loads"][0]["P_d"] / r["system"]["S_base"]
+    assert d["P_shed_max"]["D1"] == pytest.approx(0.5 * 0.5 * P_d, rel=1e-12)
+    r["contingencies"] = [contingency("late", "load_step", "*", 7.45, scale_P=1.2)]
+    case = case_from_records(r, name="late")
+    d = sec.scenario_data(case, sec.to_pyomo_data(case), sec.contingencies(case)[0])[None]
+    assert d["L_shed"][None] == []

@@ -87,9 +87,15 @@ def pulse_on(row, times: np.ndarray, eps: float) -> np.ndarray:
 
 def contingency_loads(case: Case, row, times: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
     """P^d_i(t), Q^d_i(t) in MW / MVAr of the scenario of one contingency (a row of the contingencies
-    sheet): the base case's loads (:func:`bus_loads`), where a ``load_step`` sets the load (or every
-    load, ``*``) to scale_P x base from t on and a ``load_pulse`` does so while a pulse is on
-    (scale_Q blank = scale_P); a ``gen_trip`` leaves the loads as they are."""
+    sheet), from :func:`contingency_scales`."""
+    return _per_bus(case, *contingency_scales(case, row, times))
+
+
+def contingency_scales(case: Case, row, times: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Scale factors of P and Q per load (time x load) in the scenario of one contingency: the base
+    case's (:func:`load_scales`), where a ``load_step`` sets the load (or every load, ``*``) to
+    scale_P x base from t on and a ``load_pulse`` does so while a pulse is on (scale_Q blank =
+    scale_P); a ``gen_trip`` leaves the loads as they are."""
     sp, sq = load_scales(case, times)
     if row["kind"] in ("load_step", "load_pulse"):
         eps = 1e-9 * max(1.0, float(case.settings["T"]))
@@ -98,4 +104,4 @@ def contingency_loads(case: Case, row, times: np.ndarray) -> tuple[pd.DataFrame,
         scale_q = row["scale_Q"] if given(row.get("scale_Q")) else row["scale_P"]
         sp.loc[on, targets] = float(row["scale_P"])
         sq.loc[on, targets] = float(scale_q)
-    return _per_bus(case, sp, sq)
+    return sp, sq

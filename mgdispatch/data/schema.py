@@ -146,7 +146,7 @@ SYSTEM = Sheet(
         Column("qss_band", "float", "mHz", "Security study: quasi-steady band, |f - f_nom| <= qss_band from qss_time after each contingency's event on; give both qss_band and qss_time, or neither (= not enforced).", default=BLANK, gt=0),
         Column("qss_time", "float", "s", "Security study: time after each contingency's event from which the quasi-steady band qss_band holds; blank with qss_band blank = not enforced.", default=BLANK, ge=0),
         Column("ufls_delay", "float", "s", "Security study: delay after a contingency's event at which under-frequency load shedding (a preferential trip triggered by the event, as ship power-management systems do) acts; on the fast grid (a multiple of dt_D); 0.1 s is a settings default, not a published value.", default=0.1, ge=0),
-        Column("security_penalty", "float", "$/Hz", "Security study: price per Hz (nadir, quasi-steady band) or per Hz/s (RoCoF) of the largest violation of a limit in a scenario; the limits are soft, so an insecure plant gets a verdict, never \"infeasible\".", default=10000.0, gt=0),
+        Column("security_penalty", "float", "$/Hz", "Security study: price per Hz (nadir, quasi-steady band) or per Hz/s (RoCoF) of the largest violation of a limit in a scenario, where the limits cannot all be met as hard constraints: they are then priced, so an insecure plant gets a verdict, never \"infeasible\" (docs/decisions.md).", default=10000.0, gt=0),
     ),
 )
 

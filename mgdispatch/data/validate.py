@@ -239,6 +239,8 @@ def check_contingencies(case: Case) -> list[Issue]:
     for key, row in df.iterrows():
         kind, element, t = row["kind"], row["element"], row["t"]
         label = f"contingency {key!r}"
+        if str(key).strip().lower() == "base":  # the base case's id among the scenarios (opf.security.BASE_ID)
+            issue(key, "contingency", f'{label}: "base" names the base case in the results; choose another id')
         if _given(kind, element):
             if kind == "gen_trip":
                 if element == "*":

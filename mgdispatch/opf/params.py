@@ -72,18 +72,33 @@ def dc_flow_estimate(case: Case, Pd=None, out_of_service: str | None = None) -> 
     """|P_ij| in pu from a lossless DC power flow at the horizon's peak load, generation shared
     in proportion to P_g_max (an estimate of the flow level, used to size the loss domain).
     ``Pd`` (time x bus, MW) replaces the case's loads and ``out_of_service`` leaves a generator out
-    (a contingency scenario's flows, opf.security)."""
+    (a contingency scenario's flows, opf.security).  One linear solve (not the sensitivities of
+    :func:`dc_flow_bound`, a dense inverse that large imported networks need not pay for)."""
+    buses = list(case.buses.index)
     if not len(case.lines):
         return {}
-    buses = list(case.buses.index)
     load = _peak_load(case, Pd)
     gens = case.generators.drop(index=[out_of_service]) if out_of_service is not None else case.generators
     share = gens["P_g_max"] / gens["P_g_max"].sum()
     inj = -load
     for g, row in gens.iterrows():
         inj[buses.index(row["bus"])] += share[g] * load.sum()
-    lines, ptdf, offset = _dc_sensitivities(case)
-    return dict(zip(lines, np.abs(ptdf @ inj + offset)))
+    n = len(buses)
+    B = np.zeros((n, n))
+    ends = []
+    for e, row in case.lines.iterrows():
+        i, j = buses.index(row["from_bus"]), buses.index(row["to_bus"])
+        y, phi = 1.0 / row["x"], math.radians(row["shift"])  # the LP's P_ij = -b theta_ij' at flat voltage
+        B[i, i] += y
+        B[j, j] += y
+        B[i, j] -= y
+        B[j, i] -= y
+        inj[i] += y * phi  # P_ij = y (theta_i - theta_j - shift): the shift acts as a pair of injections
+        inj[j] -= y * phi
+        ends.append((e, i, j, y, phi))
+    theta = np.zeros(n)
+    theta[1:] = np.linalg.solve(B[1:, 1:], inj[1:])
+    return {e: abs(y * (theta[i] - theta[j] - phi)) for e, i, j, y, phi in ends}
 
 
 def dc_flow_bound(case: Case, Pd=None, out_of_service: str | None = None) -> dict[str, float]:

@@ -33,7 +33,7 @@ from typing import Any
 import pyomo.environ as pyo
 
 from ..data.case import Case
-from ..data.profiles import contingency_loads, event_times, fast_times, given
+from ..data.profiles import contingency_loads, contingency_scales, event_times, fast_times, given
 from ..data.size import check_security_size
 from ..errors import Issue, WorkbookError
 from ..stages import Stages
@@ -53,7 +53,7 @@ SOFT_SOLVER = "highs"
 log = logging.getLogger(__name__)
 
 #: Clarabel's iteration limit on the security LP (its default, 200, stops it short: the shipboard
-#: list doubled to 8 contingencies took 370 iterations, 34 s; docs/performance.md).
+#: list doubled to 8 contingencies took 370 iterations, about 31 s; docs/performance.md).
 CLARABEL_MAX_ITER = 1000
 
 #: Weight of each scenario's own objective (21a) in the security LP's objective (module docstring).
@@ -116,10 +116,6 @@ class Limits:
     penalty: float  # $ per Hz (per Hz/s for RoCoF) of the largest violation
     ufls_delay: float
 
-    @property
-    def enforced(self) -> bool:
-        return self.f_min is not None or self.rocof_max is not None or self.qss_band_mhz is not None
-
     def window_steps(self, dt: float) -> int:
         return int(round(self.rocof_window / dt))
 
@@ -142,7 +138,7 @@ def sheddable_loads(case: Case) -> list[str]:
     return [l for l, v in case.loads["shed_max"].items() if given(v) and float(v) > 0]
 
 
-def scenario_data(case: Case, base: dict, c: Contingency, theta_floor: dict | None = None) -> dict:
+def scenario_data(case: Case, base: dict, c: Contingency) -> dict:
     """The model data of scenario c from the base case's (:func:`params.to_pyomo_data`): the steps
     k_c .. |T^D| - 1 and the intervals of T^S they fall in (the base's own numbers, so a step is the
     same step in both), the scenario's loads, the generators without a tripped one, the sheddable
@@ -160,7 +156,7 @@ def scenario_data(case: Case, base: dict, c: Contingency, theta_floor: dict | No
         d[name] = {k: v for k, v in d[name].items() if k >= c.k}
     P, Q = contingency_loads(case, c.row, fast_times(case)[c.k:])
     buses = list(case.buses.index)
-    _scenario_domains(case, d, P, c, theta_floor or {})
+    _scenario_domains(case, d, P, c)
     for name, table in (("P_d", P), ("Q_d", Q)):
         arr = table[buses].to_numpy(dtype=float) / S_base
         d[name] = {(i, c.k + j): float(arr[j, n]) for j in range(len(own)) for n, i in enumerate(buses)}
@@ -170,24 +166,28 @@ def scenario_data(case: Case, base: dict, c: Contingency, theta_floor: dict | No
         for name in GEN_PARAMS:
             d[name] = {key: v for key, v in d[name].items() if (key[0] if isinstance(key, tuple) else key) != c.tripped}
         d["ref_gen"] = {None: gens[0]}  # no reference row in a linked scenario; the Param must name a machine
-    shed = sheddable_loads(case)
+    shed_from = c.k + int(round(float(s["ufls_delay"]) / dt))
+    # shedding that would act after the horizon is no decision: no sheddable load at all then
+    shed = sheddable_loads(case) if shed_from < case.n_fast else []
     loads = case.loads
     scale = float(s["load_scale"])
+    # at most shed_max of the load present from shed_from on (an event or the contingency may lower it)
+    present = contingency_scales(case, c.row, fast_times(case)[shed_from:])[0].min() if shed else {}
     d["L_shed"] = {None: shed}
     d["shed_bus"] = {l: loads.at[l, "bus"] for l in shed}
-    d["P_shed_max"] = {l: float(loads.at[l, "shed_max"]) * max(float(loads.at[l, "P_d"]), 0.0) * scale / S_base
-                       for l in shed}
+    d["P_shed_max"] = {l: float(loads.at[l, "shed_max"]) * max(float(loads.at[l, "P_d"]) * float(present[l]), 0.0)
+                       * scale / S_base for l in shed}
     d["shed_q"] = {l: (float(loads.at[l, "Q_d"]) / float(loads.at[l, "P_d"]) if float(loads.at[l, "P_d"]) else 0.0)
                    for l in shed}
     d["voll"] = {l: float(loads.at[l, "voll"]) * S_base / 3600.0 for l in shed}  # $/MWh -> $/(pu s)
-    d["shed_from"] = {None: c.k + int(round(float(s["ufls_delay"]) / dt))}
+    d["shed_from"] = {None: shed_from}
     return {None: d}
 
 
-def _scenario_domains(case: Case, d: dict, P, c: Contingency, floor: dict) -> None:
+def _scenario_domains(case: Case, d: dict, P, c: Contingency) -> None:
     """Eqs. (9), (13) of scenario c: theta_bar_ij = max(the base's, DOMAIN_MARGIN x the largest DC
     flow any dispatch of the machines left can make at the scenario's peak load / |b_ij|
-    (params.dc_flow_bound), ``floor``), its segments and chords (params.loss_segments), into ``d``.
+    (params.dc_flow_bound)), its segments and chords (params.loss_segments), into ``d``.
     After an event the flows are the governors' and the rotors', not an economic dispatch's, so the
     base case's sizing (a DC estimate, resized from the solution) does not hold them; a cap that binds
     would be a hidden flow limit that the base case pays for."""
@@ -197,7 +197,7 @@ def _scenario_domains(case: Case, d: dict, P, c: Contingency, floor: dict) -> No
     at_least = {}
     for e, row in case.lines.iterrows():
         _, b = line_admittance(float(row["r"]), float(row["x"]))
-        at_least[e] = max(d["theta_bar"][e], DOMAIN_MARGIN * bound[e] / abs(b), floor.get(e, 0.0))
+        at_least[e] = max(d["theta_bar"][e], DOMAIN_MARGIN * bound[e] / abs(b))
     segs = loss_segments(case, at_least)
     for e in case.lines.index:
         d["theta_bar"][e] = segs[e]["theta_bar"]
@@ -424,6 +424,7 @@ def solve_security(case: Case, solver: str | None = None, method: str | None = N
     # no shedding meets, or a stalled interior point), the limits priced (soft) with the fallback
     attempts = [(solver, method, native, False), (SOFT_SOLVER, "ipm", {"run_crossover": "on"}, True)]
     notes: list[str] = []
+    spent = {"build": 0.0, "solve": 0.0}  # over every attempt
     for n, (name, meth, extra, soft) in enumerate(attempts):
         form = formulation or preferred_formulation(name)
         # the workbook's solver_options are for its own solver: not passed on to the fallback
@@ -434,21 +435,24 @@ def solve_security(case: Case, solver: str | None = None, method: str | None = N
             top = build_security_model(case, cons, form, loss_penalty, theta_bar_at_least, soft=soft)
             size = {"variables": int(top.nvariables()), "constraints": int(top.nconstraints())}
             st.detail = f"{what}: {size['variables']} variables, {size['constraints']} constraints"
+        spent["build"] += st.seconds
         stats: dict[str, Any] = {}
         with stages("solve", f"{what} with {name} ({meth}){', limits priced' if soft else ''}") as st:
             status = solve(top, name, method=meth, time_limit=s.get("time_limit"), native=opts, tee=tee,
                            stats=stats, raise_on_failure=n == len(attempts) - 1)
             st.detail = f"{what}: {status.termination}"
+        spent["solve"] += status.wall_time_s
         if status.ok:
             break
         notes.append(f"with the limits as hard rows {name} ended '{status.termination}': solved again with the "
                      f"limits priced at security_penalty ({SOFT_SOLVER}, interior point with crossover)")
         log.info(notes[-1])
+        top = None  # released before the next build: two security LPs at once would double the peak memory
     with stages("extract", what):
         base = extract(top.base, case)
         scen = [extract(b, case) for b in top._mg_blocks]
     S_base = float(s["S_base"])
-    # below a watt a shed amount or a violation is the solver's tolerance, not a decision
+    # below 1e-7 (pu of shed power, Hz of violation) a value is the solver's tolerance, not a decision
     shed = [{l: _clean(b.P_shed[l].value) * S_base for l in b.L_shed} for b in top._mg_blocks]
     limits = top._mg_limits
     viol = []
@@ -465,8 +469,7 @@ def solve_security(case: Case, solver: str | None = None, method: str | None = N
         if used >= 0.999:
             warnings.append(f"contingency {c.id}: a line's loss-linearization domain binds in the scenario "
                             f"(used {used:.3f}); its losses are understated there")
-    timings = {k: stages.timings_s[stages.prefix + k] for k in ("build", "extract")}
-    timings["solve"] = status.wall_time_s
+    timings = {**spent, "extract": stages.timings_s[stages.prefix + "extract"]}
     size["soft_limits"] = soft
     return SecurityDispatch(base, scen, cons, limits, shed, viol, status, float(pyo.value(top.objective)),
                             timings, size | {"iterations": stats.get("iterations")}, warnings)

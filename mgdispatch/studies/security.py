@@ -43,9 +43,10 @@ log = logging.getLogger(__name__)
 STRATEGIES = {"secure": "dynamics-aware OPF with security limits", "0": CASE_NAMES["0"], "1": CASE_NAMES["1"],
               "2": CASE_NAMES["2"]}
 
-#: A limit counts as met in the simulation within these (Hz for the nadir and the quasi-steady band,
-#: Hz/s for RoCoF): the LP's linearized trajectory and the nonlinear simulation agree to this
-#: (docs/validation.md, "Frequency security").
+#: A limit counts as met in the simulation within these (Hz for the nadir, mHz for the quasi-steady
+#: band, Hz/s for RoCoF): the margin of the simulated verdict for the integrator's and the network
+#: solve's tolerances and the exact-extremum search.  Not the LP's accuracy: its backward-Euler
+#: trajectory is up to 80 mHz optimistic right after an unannounced event (docs/validation.md).
 TOLERANCE = {"nadir_hz": 0.005, "qss_mhz": 5.0, "rocof_hz_s": 0.02}
 
 
@@ -150,7 +151,7 @@ def _judge(case: Case, lim: Limits, sim: SimResult, t_event: float) -> dict[str,
     out["rocof_hz_s"] = float(np.nanmax(r))
     if lim.rocof_max is not None:
         secure &= out["rocof_hz_s"] <= lim.rocof_max + TOLERANCE["rocof_hz_s"]
-    if lim.qss_band_mhz is not None:
+    if lim.qss_band_mhz is not None and t_event + lim.qss_time < sim.t[-1]:  # else no instant to judge
         d, _ = extrema.max_deviation(sim, t_event + lim.qss_time)
         out["qss_mhz"] = float(np.nanmax(d))
         secure &= out["qss_mhz"] <= lim.qss_band_mhz + TOLERANCE["qss_mhz"]
@@ -230,6 +231,9 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     c0 = cases["0"].dispatch.results.summary
     disp = solve_security(case, solver=solver, method=method, tee=tee, stages=stages.sub("security"),
                           loss_penalty=c0.get("loss_penalty"))
+    if c0.get("loss_repairs"):  # its widened loss domains are not carried over (only its loss_penalty)
+        disp.warnings.append("Case 0's LP needed loss repairs (" + "; ".join(c0["loss_repairs"]) + "); the security "
+                             "LP starts from the workbook's loss domains, so its base case may differ from Case 0's")
     cons = disp.contingencies
     first_event = (event_times(case) or [0.0])[0]
     outcomes: dict[str, list[Outcome]] = {k: [] for k in STRATEGIES}

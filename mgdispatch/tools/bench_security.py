@@ -23,8 +23,8 @@ COUNTS = (0, 1, 4, 8)
 
 
 def with_contingencies(case, n: int):
-    """The case with exactly ``n`` considered contingencies: its own, cycled, the k-th copy 0.5 k s
-    earlier (kept inside the horizon), ids suffixed."""
+    """The case with exactly ``n`` considered contingencies: its own, cycled, each round of copies 0.5 s
+    earlier than the one before (kept inside the horizon), ids suffixed."""
     r = records_of(case)
     own = [c for c in r.get("contingencies", []) if str(c.get("considered", "yes")).lower() == "yes"]
     if n and not own:
