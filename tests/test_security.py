@@ -161,8 +161,9 @@ def test_a_trip_the_unit_left_cannot_cover_gets_shedding_and_a_verdict(tmp_path,
     low, below f_min = 59.5 Hz.  To hold 59.5 Hz in the steady state the load must fall to
     P_m + D x 0.5/60 = 1.2 + 0.1667 pu, so at least 0.2 - 0.1667 = 0.0333 pu = 0.333 MW is shed (S1);
     the command ends 0 and says so; in the simulation the shedding lifts the nadir above that of Case
-    0's set-points (no shedding), and the verdict is the simulated nadir against f_min.  (The LP's
-    backward-Euler trajectory is optimistic right after a trip: docs/validation.md.)"""
+    0's set-points (no shedding).  The LP's backward-Euler trajectory is optimistic right after the trip
+    (docs/validation.md): the first simulation falls below 59.5 Hz, so the study raises that scenario's
+    f_min in the LP by the gap seen and solves again, and the simulation then meets f_min."""
     path = write_case(case_from_records(trip_records(12.0, 0.5, f_min=59.5), name="insecure"), tmp_path / "ins.xlsx")
     code = main(["run", str(path), "--case", "security", "--out", str(tmp_path / "out")])
     out = capsys.readouterr().out
@@ -175,7 +176,9 @@ def test_a_trip_the_unit_left_cannot_cover_gets_shedding_and_a_verdict(tmp_path,
     trip = next(s for s in block["scenarios"] if s["id"] == "trip_2")
     assert trip["shed_mw"] == pytest.approx(shed, abs=1e-3)
     assert set(trip) >= {"id", "nadir_hz", "rocof_hz_s", "shed_mw", "secure", "cost_usd"}
-    assert trip["secure"] == (trip["nadir_hz"] >= 59.5 - TOLERANCE["nadir_hz"])
+    assert trip["nadir_hz"] >= 59.5 - TOLERANCE["nadir_hz"] and trip["secure"]
+    assert block["nadir_margin_hz"]["trip_2"] > 0 and "base" not in block["nadir_margin_hz"]
+    assert trip["lp"]["nadir_hz"] >= 59.5 + block["nadir_margin_hz"]["trip_2"] - 1e-6
     unshed = next(s for s in block["baselines"]["0"] if s["id"] == "trip_2")
     assert trip["nadir_hz"] > unshed["nadir_hz"] + 0.01
 

@@ -246,7 +246,7 @@ def add_setpoint_links(top, blocks: list, cons: list[Contingency]) -> None:
 
 
 def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Limits, case: Case,
-                         soft: bool = True) -> None:
+                         soft: bool = True, nadir_margin: dict[int, float] | None = None) -> None:
     """(F1)-(F3) on the base (position 0) and every scenario (1..|K|), each softened by one violation
     variable per scenario, in pu of frequency (of frequency per window for RoCoF):
 
@@ -259,7 +259,8 @@ def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Lim
     priced in: stated in pu of frequency their price would be f_nom times larger, and the interior
     point stalls on the spread of the objective's coefficients (measured with Clarabel).  With
     ``soft=False`` the violations are fixed at 0: the limits are hard rows (solve_security's first
-    attempt)."""
+    attempt).  ``nadir_margin`` raises (F1)'s f_min of single positions by that many Hz: the study's
+    tightening where the simulation finds the LP's nadir optimistic (studies.security)."""
     base = top.base
     dt = float(base.dt_D.value)
     positions = list(range(len(blocks) + 1))
@@ -280,11 +281,12 @@ def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Lim
     f_nom = limits.f_nom
     bounds = (0.0, None) if soft else (0.0, 0.0)
     if limits.f_min is not None:
-        dw_min = limits.f_min / f_nom - 1.0
+        margin = nadir_margin or {}
+        dw_min = {p: (limits.f_min + margin.get(p, 0.0)) / f_nom - 1.0 for p in positions}
         top.v_nadir = pyo.Var(positions, bounds=bounds, doc="(F1) largest nadir violation [Hz]")
         idx = [(p, g, k) for p in positions for g in gens(p) for k in steps if k >= start(p)[0]]
-        top.ineq_nadir = pyo.Constraint(idx, rule=lambda top, p, g, k: dw(p, g, k) + top.v_nadir[p] / f_nom >= dw_min,
-                                        doc="(F1) frequency at or above f_min")
+        top.ineq_nadir = pyo.Constraint(idx, rule=lambda top, p, g, k: dw(p, g, k) + top.v_nadir[p] / f_nom >= dw_min[p],
+                                        doc="(F1) frequency at or above f_min (plus the position's margin)")
     if limits.rocof_max is not None:
         w = limits.window_steps(dt)
         cap = limits.rocof_max * limits.rocof_window / f_nom
@@ -321,7 +323,7 @@ def violation_cost(top, limits: Limits):
 
 def build_security_model(case: Case, cons: list[Contingency], formulation: str = "paper",
                          loss_penalty: float | None = None, theta_bar_at_least: dict | None = None,
-                         soft: bool = True) -> Any:
+                         soft: bool = True, nadir_margin: dict[int, float] | None = None) -> Any:
     """The security-constrained LP: the base instance (Case 0's LP) as block ``base``, scenario c as
     block ``scenario_<n>`` (n its position in ``cons``), the rows (K1), (K2), (F1)-(F3) and the
     objective (module docstring)."""
@@ -343,7 +345,7 @@ def build_security_model(case: Case, cons: list[Contingency], formulation: str =
     top.base.objective.deactivate()
     add_event_transition(top, blocks, cons)
     add_setpoint_links(top, blocks, cons)
-    add_frequency_limits(top, blocks, cons, limits, case, soft)
+    add_frequency_limits(top, blocks, cons, limits, case, soft, nadir_margin)
     top.objective = pyo.Objective(
         expr=top.base.operation + sum(b.shed_cost + SCENARIO_WEIGHT * b.operation for b in blocks)
         + (violation_cost(top, limits) if soft else 0.0), sense=pyo.minimize,
@@ -403,10 +405,12 @@ def check_coverable(case: Case, cons: list[Contingency]) -> None:
 
 def solve_security(case: Case, solver: str | None = None, method: str | None = None, formulation: str | None = None,
                    tee: bool = False, stages: Stages | None = None, loss_penalty: float | None = None,
-                   theta_bar_at_least: dict | None = None, native: dict | None = None) -> SecurityDispatch:
+                   theta_bar_at_least: dict | None = None, native: dict | None = None,
+                   nadir_margin: dict[int, float] | None = None) -> SecurityDispatch:
     """Build, solve (SolveError unless optimal) and extract the security-constrained LP of the case's
     considered contingencies and limits.  ``loss_penalty`` and ``theta_bar_at_least`` are those Case 0's
-    solve settled on (opf.solve.solve_opf's repairs; the study passes them)."""
+    solve settled on (opf.solve.solve_opf's repairs; the study passes them); ``nadir_margin`` (position
+    -> Hz, 0 the base) raises f_min there (add_frequency_limits)."""
     from .solve import workbook_options
 
     s = case.settings
@@ -432,7 +436,8 @@ def solve_security(case: Case, solver: str | None = None, method: str | None = N
         if str(name).lower() == "clarabel":  # converges, slowly, where the default limit stops it
             opts.setdefault("max_iter", CLARABEL_MAX_ITER)
         with stages("build", what) as st:
-            top = build_security_model(case, cons, form, loss_penalty, theta_bar_at_least, soft=soft)
+            top = build_security_model(case, cons, form, loss_penalty, theta_bar_at_least, soft=soft,
+                                       nadir_margin=nadir_margin)
             size = {"variables": int(top.nvariables()), "constraints": int(top.nconstraints())}
             st.detail = f"{what}: {size['variables']} variables, {size['constraints']} constraints"
         spent["build"] += st.seconds

@@ -412,6 +412,9 @@ def security_lp_table(summary: RunSummary) -> Table:
         text = ", ".join(f"{a} {b}" for a, b in v.items()) if isinstance(v, dict) else str(v)
         rows.append([k.replace("_", " "), text])
     rows += [[f"time {k} [s]", f"{v:.3f}"] for k, v in summary.security.timings_s.items()]
+    margins = summary.security.nadir_margin_hz
+    rows.append(["f_min raised in the LP where the simulation fell short [Hz]",
+                 ", ".join(f"{sid} +{m:.4f}" for sid, m in margins.items()) if margins else "nowhere"])
     rows += [["warning", w] for w in d.warnings] or [["warnings", "none"]]
     return Table("security_lp", "Security-constrained LP: solve", [Col("item"), Col("value")], rows)
 

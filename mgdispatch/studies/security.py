@@ -49,6 +49,11 @@ STRATEGIES = {"secure": "dynamics-aware OPF with security limits", "0": CASE_NAM
 #: trajectory is up to 80 mHz optimistic right after an unannounced event (docs/validation.md).
 TOLERANCE = {"nadir_hz": 0.005, "qss_mhz": 5.0, "rocof_hz_s": 0.02}
 
+#: The LP's f_min is raised where the simulation falls short (run_security_study) at most this many
+#: times, each time by the gap seen plus TIGHTEN_EXTRA [Hz].
+MAX_TIGHTENINGS = 3
+TIGHTEN_EXTRA = 0.002
+
 
 @dataclass
 class Outcome:
@@ -85,6 +90,7 @@ class SecurityStudy:
     cases: dict[str, CaseResult]
     outcomes: dict[str, list[Outcome]]  # strategy -> [base, contingencies...]
     timings_s: dict[str, float] = field(default_factory=dict)
+    nadir_margin_hz: dict[str, float] = field(default_factory=dict)  # scenario -> the LP's f_min raised by
 
     @property
     def cost_of_security_usd(self) -> float:
@@ -102,6 +108,7 @@ class SecurityStudy:
             "scenarios": [o.to_json() for o in self.outcomes["secure"]],
             "baselines": {k: [o.to_json() for o in v] for k, v in self.outcomes.items() if k != "secure"},
             "cost_of_security_usd": self.cost_of_security_usd,
+            "nadir_margin_hz": dict(self.nadir_margin_hz),
             "objective": self.dispatch.objective, "status": self.dispatch.status.termination,
             "solver": self.dispatch.status.solver, **self.dispatch.size,
             "timings_s": dict(self.timings_s), "warnings": list(self.dispatch.warnings),
@@ -221,42 +228,78 @@ def _simulate(case, mode, init, loads, setpoints, c: Contingency | None, dense=T
                     f_nom=float(s["f_nom"]), output_times=fast_times(case), trips=trips, dense=dense)
 
 
+def _secured(case: Case, lim: Limits, disp: SecurityDispatch, first_event: float, net, mach) -> list[Outcome]:
+    """The base case and every scenario of a solved security LP, replayed in the simulation."""
+    init = initial_state(case, disp.results, net, mach)
+    base = disp.results.gen
+    out = []
+    for p, c in enumerate([None, *disp.contingencies]):
+        t_event = first_event if c is None else c.t
+        shed = {} if c is None else disp.shed_MW[p - 1]
+        shed_total = float(sum(shed.values()))
+        shed_cost = 0.0 if c is None else _shed_cost(case, c, shed)
+        gen = base if c is None else merged_gen(base, disp.scenarios[p - 1].gen, c.t)
+        sim = _simulate(case, "dynopf", init, scenario_profile(case, c, shed),
+                        _schedule(case, _intervals(case, gen), init), c)
+        grid = sim.on_grid(fast_times(case))
+        j = _judge(case, lim, sim, t_event)
+        lp = _lp_judgement(case, lim, gen, t_event, disp.violations[p], shed_total, shed_cost)
+        out.append(Outcome(BASE_ID if c is None else c.id, "secure", sim, j["nadir_hz"], j["nadir_t_s"],
+                           j["rocof_hz_s"], j["qss_mhz"], shed_total, trajectory_cost(case, grid.P_m) + shed_cost,
+                           j["secure"], lp))
+    return out
+
+
+def short_nadirs(lim: Limits, secured: list[Outcome]) -> dict[int, float]:
+    """Position -> Hz by which the LP's nadir was above the simulated one, where the simulation falls
+    below f_min (beyond TOLERANCE) while the LP held it: the margin the next solve adds there."""
+    if lim.f_min is None:
+        return {}
+    return {p: o.lp["nadir_hz"] - o.nadir_hz for p, o in enumerate(secured)
+            if o.nadir_hz < lim.f_min - TOLERANCE["nadir_hz"] and o.lp["nadir_hz"] > o.nadir_hz}
+
+
 def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
                        stages: Stages | None = None, cases: dict[str, CaseResult] | None = None) -> SecurityStudy:
     """Cases 0, 1, 2 (or ``cases`` already run), the security-constrained LP, and every scenario under
-    every strategy in simulation (module docstring)."""
+    every strategy in simulation (module docstring).
+
+    Where the simulation of the secured dispatch falls below f_min while the LP held it (the LP's
+    trajectory is optimistic right after an unannounced event), that scenario's f_min is raised in the
+    LP by the gap seen plus TIGHTEN_EXTRA and the LP solved again, at most MAX_TIGHTENINGS times: the
+    nadir limit is then met in the simulation, not only in the LP (``nadir_margin_hz`` in the summary)."""
     stages = stages if stages is not None else Stages()
     cases = cases or run_case_studies(case, solver=solver, method=method, tee=tee, stages=stages)
     lim = limits_of(case)
     c0 = cases["0"].dispatch.results.summary
-    disp = solve_security(case, solver=solver, method=method, tee=tee, stages=stages.sub("security"),
-                          loss_penalty=c0.get("loss_penalty"))
+    first_event = (event_times(case) or [0.0])[0]
+    net, mach = network(case), machines(case)
+    sub = stages.sub("security")
+    margins: dict[int, float] = {}
+    simulate_s = 0.0
+    for attempt in range(1 + MAX_TIGHTENINGS):
+        disp = solve_security(case, solver=solver, method=method, tee=tee, stages=sub,
+                              loss_penalty=c0.get("loss_penalty"), nadir_margin=margins)
+        with sub("simulate", f"security: {len(disp.contingencies) + 1} scenarios, the secured dispatch") as st:
+            secured = _secured(case, lim, disp, first_event, net, mach)
+        simulate_s += st.seconds
+        short = short_nadirs(lim, secured)
+        if not short or disp.size["soft_limits"] or attempt == MAX_TIGHTENINGS:
+            break
+        for p, gap in short.items():
+            margins[p] = margins.get(p, 0.0) + gap + TIGHTEN_EXTRA
+        log.info("security: f_min raised in the LP by %s Hz", {p: round(m, 4) for p, m in margins.items()})
     if c0.get("loss_repairs"):  # its widened loss domains are not carried over (only its loss_penalty)
         disp.warnings.append("Case 0's LP needed loss repairs (" + "; ".join(c0["loss_repairs"]) + "); the security "
                              "LP starts from the workbook's loss domains, so its base case may differ from Case 0's")
+    if short:
+        disp.warnings.append("the simulated nadir stays below f_min in " + ", ".join(secured[p].scenario for p in short)
+                             + f" after {len(margins) and attempt} tightening(s) of the LP's f_min")
     cons = disp.contingencies
-    first_event = (event_times(case) or [0.0])[0]
-    outcomes: dict[str, list[Outcome]] = {k: [] for k in STRATEGIES}
-    with stages.sub("security")("simulate", f"security: {len(cons) + 1} scenarios x {len(STRATEGIES)} strategies") as st:
-        net, mach = network(case), machines(case)
-        init_sec = initial_state(case, disp.results, net, mach)
-        base_sec = disp.results.gen
-        scen_list = [None, *cons]
-        for p, c in enumerate(scen_list):
+    outcomes: dict[str, list[Outcome]] = {"secure": secured, **{k: [] for k in ("0", "1", "2")}}
+    with sub("simulate", f"security: {len(cons) + 1} scenarios under Cases 0, 1, 2") as st:
+        for c in [None, *cons]:
             t_event = first_event if c is None else c.t
-            sid = BASE_ID if c is None else c.id
-            shed = {} if c is None else disp.shed_MW[p - 1]
-            shed_total = float(sum(shed.values()))
-            shed_cost = 0.0 if c is None else _shed_cost(case, c, shed)
-            gen = base_sec if c is None else merged_gen(base_sec, disp.scenarios[p - 1].gen, c.t)
-            sched = _schedule(case, _intervals(case, gen), init_sec)
-            sim = _simulate(case, "dynopf", init_sec, scenario_profile(case, c, shed), sched, c)
-            grid = sim.on_grid(fast_times(case))
-            j = _judge(case, lim, sim, t_event)
-            lp = _lp_judgement(case, lim, gen, t_event, disp.violations[p], shed_total, shed_cost)
-            outcomes["secure"].append(Outcome(sid, "secure", sim, j["nadir_hz"], j["nadir_t_s"], j["rocof_hz_s"],
-                                              j["qss_mhz"], shed_total, trajectory_cost(case, grid.P_m) + shed_cost,
-                                              j["secure"], lp))
             for key in ("0", "1", "2"):
                 r = cases[key]
                 init = initial_state(case, r.dispatch.results, net, mach)
@@ -264,8 +307,11 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
                 sim = _simulate(case, CASE_MODES[key], init, scenario_profile(case, c), sched, c)
                 grid = sim.on_grid(fast_times(case))
                 j = _judge(case, lim, sim, t_event)
-                outcomes[key].append(Outcome(sid, key, sim, j["nadir_hz"], j["nadir_t_s"], j["rocof_hz_s"],
-                                             j["qss_mhz"], 0.0, trajectory_cost(case, grid.P_m), j["secure"]))
-        st.detail = f"security: {sum(o.secure for o in outcomes['secure'])} of {len(scen_list)} scenarios secure"
-    timings = {**disp.timings_s, "simulate": st.seconds}
-    return SecurityStudy(lim, cons, disp, cases, outcomes, timings)
+                outcomes[key].append(Outcome(BASE_ID if c is None else c.id, key, sim, j["nadir_hz"], j["nadir_t_s"],
+                                             j["rocof_hz_s"], j["qss_mhz"], 0.0, trajectory_cost(case, grid.P_m),
+                                             j["secure"]))
+        st.detail = f"security: {sum(o.secure for o in secured)} of {len(secured)} scenarios secure"
+    timings = {**disp.timings_s, "simulate": simulate_s + st.seconds}
+    names = [BASE_ID, *(c.id for c in cons)]
+    return SecurityStudy(lim, cons, disp, cases, outcomes, timings,
+                         nadir_margin_hz={names[p]: m for p, m in margins.items()})
