@@ -294,7 +294,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
                              "LP starts from the workbook's loss domains, so its base case may differ from Case 0's")
     if short:
         disp.warnings.append("the simulated nadir stays below f_min in " + ", ".join(secured[p].scenario for p in short)
-                             + f" after {len(margins) and attempt} tightening(s) of the LP's f_min")
+                             + f" after {attempt} tightening(s) of the LP's f_min")
     cons = disp.contingencies
     outcomes: dict[str, list[Outcome]] = {"secure": secured, **{k: [] for k in ("0", "1", "2")}}
     with sub("simulate", f"security: {len(cons) + 1} scenarios under Cases 0, 1, 2") as st:
