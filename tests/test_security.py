@@ -261,3 +261,41 @@ def test_shedding_is_bounded_by_the_load_present_and_absent_after_the_horizon(st
     case = case_from_records(r, name="late")
     d = sec.scenario_data(case, sec.to_pyomo_data(case), sec.contingencies(case)[0])[None]
     assert d["L_shed"][None] == []
+
+
+def test_scenario_domains_hold_any_dispatch_and_the_whole_voltage_range():
+    """A scenario's theta_bar is at least DOMAIN_MARGIN x the largest DC flow of any dispatch / |b|
+    (params.dc_flow_bound), never below the base's; with loss_terms = theta+dV its u_bar is the whole
+    voltage difference the limits (7) allow (params.voltage_loss_domain without a cap from the flows)."""
+    from mgdispatch.opf.params import dc_flow_bound, line_admittance, voltage_loss_domain
+
+    r = records_of(read_case(SHIP))
+    r["system"]["loss_terms"] = "theta+dV"
+    case = case_from_records(r, name="dV")
+    c = next(c for c in sec.contingencies(case) if c.id == "trip_2")
+    base = sec.to_pyomo_data(case)
+    d = sec.scenario_data(case, base, c)[None]
+    bound = dc_flow_bound(case, sec.contingency_loads(case, c.row, sec.fast_times(case)[c.k:])[0], "2")
+    for e, row in case.lines.iterrows():
+        _, b = line_admittance(row["r"], row["x"])
+        assert d["theta_bar"][e] >= max(base[None]["theta_bar"][e], sec.DOMAIN_MARGIN * bound[e] / abs(b)) - 1e-15
+    most = voltage_loss_domain(case, {e: float("inf") for e in case.lines.index})
+    assert d["E_dV"][None] and all(d["u_bar"][e] == most[e] for e in d["E_dV"][None])
+
+
+def test_a_tripped_reference_unit_hands_the_loss_mismatch_to_a_unit_left():
+    """The t0 loss mismatch rides on the reference unit's set-point (paper_cases); after its trip the
+    first unit left carries it in the intervals starting at or after the trip."""
+    from types import SimpleNamespace
+
+    from mgdispatch.studies.security import _schedule
+
+    case = read_case(SHIP)
+    c = next(c for c in sec.contingencies(case) if c.tripped == case.ref_gen)
+    P_r = np.ones((case.n_slow, len(case.generators)))
+    sched = _schedule(case, P_r, SimpleNamespace(slack_mismatch=0.01), c)
+    gens = list(case.generators.index)
+    ref, left = gens.index(case.ref_gen), next(j for j, g in enumerate(gens) if g != c.tripped)
+    for n, start in enumerate(sched.times):
+        took = (left if start >= c.t else ref)
+        assert sched.P_r[n, took] == pytest.approx(1.01) and sched.P_r[n].sum() == pytest.approx(len(gens) + 0.01)

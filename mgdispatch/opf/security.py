@@ -39,7 +39,7 @@ from ..errors import Issue, WorkbookError
 from ..stages import Stages
 from .backends import SolveStatus, preferred_formulation, solve
 from .model import ModelOptions, build_model
-from .params import dc_flow_bound, line_admittance, loss_segments, to_pyomo_data
+from .params import chords, dc_flow_bound, line_admittance, loss_segments, to_pyomo_data, voltage_loss_domain
 from .results import Results, extract
 
 #: The id of the base trajectory among the scenarios (a contingency id is a workbook key, never this).
@@ -187,7 +187,8 @@ def scenario_data(case: Case, base: dict, c: Contingency) -> dict:
 def _scenario_domains(case: Case, d: dict, P, c: Contingency) -> None:
     """Eqs. (9), (13) of scenario c: theta_bar_ij = max(the base's, DOMAIN_MARGIN x the largest DC
     flow any dispatch of the machines left can make at the scenario's peak load / |b_ij|
-    (params.dc_flow_bound)), its segments and chords (params.loss_segments), into ``d``.
+    (params.dc_flow_bound)), its segments and chords (params.loss_segments), into ``d``; with
+    Eq. (8V), u_bar_ij the largest voltage difference the limits (7) allow.
     After an event the flows are the governors' and the rotors', not an economic dispatch's, so the
     base case's sizing (a DC estimate, resized from the solution) does not hold them; a cap that binds
     would be a hidden flow limit that the base case pays for."""
@@ -199,6 +200,14 @@ def _scenario_domains(case: Case, d: dict, P, c: Contingency) -> None:
         _, b = line_admittance(float(row["r"]), float(row["x"]))
         at_least[e] = max(d["theta_bar"][e], DOMAIN_MARGIN * bound[e] / abs(b))
     segs = loss_segments(case, at_least)
+    if d["E_dV"][None]:  # (8V): the whole |dV_i' - dV_j| the voltage limits allow (no hidden cap either)
+        u_bar = voltage_loss_domain(case, {e: math.inf for e in d["E_dV"][None]})
+        for e in d["E_dV"][None]:
+            ch = chords(d["g_ij"][e], u_bar[e], len(d["S"][None]))
+            d["u_bar"][e] = u_bar[e]
+            for n, sidx in enumerate(d["S"][None]):
+                d["alpha_V"][e, sidx] = ch["slopes"][n]
+                d["loss_V_icpt"][e, sidx] = ch["intercepts"][n]
     for e in case.lines.index:
         d["theta_bar"][e] = segs[e]["theta_bar"]
         for n, sidx in enumerate(d["S"][None]):

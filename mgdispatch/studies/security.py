@@ -195,13 +195,20 @@ def merged_gen(base: pd.DataFrame, scen: pd.DataFrame, t_event: float) -> pd.Dat
     return pd.concat([before, scen]).sort_index()
 
 
-def _schedule(case: Case, P_r_by_interval: np.ndarray, init) -> SetpointSchedule:
+def _schedule(case: Case, P_r_by_interval: np.ndarray, init, c: Contingency | None = None) -> SetpointSchedule:
     """P_r per interval (interval x gen, pu) with the reference unit's t0 loss mismatch added, as in
-    the paper's Case 0 replay (paper_cases)."""
+    the paper's Case 0 replay (paper_cases); where contingency ``c`` trips the reference unit, the
+    first unit left takes the mismatch in the intervals that start at or after the trip."""
     P_r = P_r_by_interval.copy()
     gens = list(case.generators.index)
-    P_r[:, gens.index(case.ref_gen)] += init.slack_mismatch
-    return SetpointSchedule(times=np.arange(len(P_r)) * float(case.settings["dt_S"]), P_r=P_r)
+    ref = gens.index(case.ref_gen)
+    starts = np.arange(len(P_r)) * float(case.settings["dt_S"])
+    after = np.zeros(len(P_r), dtype=bool)
+    if c is not None and c.tripped == case.ref_gen:
+        after = starts >= c.t - 1e-9
+        P_r[after, next(j for j, g in enumerate(gens) if g != c.tripped)] += init.slack_mismatch
+    P_r[~after, ref] += init.slack_mismatch
+    return SetpointSchedule(times=starts, P_r=P_r)
 
 
 def _intervals(case: Case, gen: pd.DataFrame) -> np.ndarray:
@@ -240,7 +247,7 @@ def _secured(case: Case, lim: Limits, disp: SecurityDispatch, first_event: float
         shed_cost = 0.0 if c is None else _shed_cost(case, c, shed)
         gen = base if c is None else merged_gen(base, disp.scenarios[p - 1].gen, c.t)
         sim = _simulate(case, "dynopf", init, scenario_profile(case, c, shed),
-                        _schedule(case, _intervals(case, gen), init), c)
+                        _schedule(case, _intervals(case, gen), init, c), c)
         grid = sim.on_grid(fast_times(case))
         j = _judge(case, lim, sim, t_event)
         lp = _lp_judgement(case, lim, gen, t_event, disp.violations[p], shed_total, shed_cost)
