@@ -586,21 +586,38 @@ def add_swing_dynamics(m):
 
     def angle(m, g, k):
         nxt = m.TD_next[k]
-        return m.delta[g, nxt] - m.delta[g, k] == m.dt_D * m.omega_s * m.dw[g, speed_at(m, k)]
+        return angle_row(m, m.delta[g, nxt], m.delta[g, k], m.dw[g, speed_at(m, k)])
 
     def swing(m, g, k):
         nxt, r = m.TD_next[k], rhs(m, k)
-        return m.M[g] * (m.dw[g, nxt] - m.dw[g, k]) == m.dt_D * (m.P_m[g, r] - m.D[g] * m.dw[g, r] - m.P_e[g, r])
+        return swing_row(m, g, m.dw[g, nxt], m.dw[g, k], m.P_m[g, r], m.dw[g, r], m.P_e[g, r])
 
     def governor(m, g, k):
         nxt, r = m.TD_next[k], rhs(m, k)
-        return m.tau[g] * (m.P_m[g, nxt] - m.P_m[g, k]) == m.dt_D * (
-            m.P_r[g, m.ts_of[k]] - m.P_m[g, r] - m.inv_R[g] * m.dw[g, r])
+        return governor_row(m, g, m.P_m[g, nxt], m.P_m[g, k], m.P_r[g, m.ts_of[k]], m.P_m[g, r], m.dw[g, r])
 
     m.eq_angle = pyo.Constraint(m.G, m.TD_step, rule=angle, doc="Eq. (21b) rotor angle, d(delta)/dt = omega_s dw")
     m.eq_swing = pyo.Constraint(m.G, m.TD_step, rule=swing, doc="Eq. (21c) swing equation")
     m.eq_governor = pyo.Constraint(m.G, m.TD_step, rule=governor,
                                    doc="Eq. (21d) governor with droop, set-point held over each interval of T^S")
+
+
+def angle_row(m, delta_next, delta_now, dw):
+    """Eq. (21b) over one fast step: delta[t+1] - delta[t] = dt omega_s dw, dw read where the
+    discretization says (add_swing_dynamics; opf.security states the event step with it too)."""
+    return delta_next - delta_now == m.dt_D * m.omega_s * dw
+
+
+def swing_row(m, g, dw_next, dw_now, P_m, dw, P_e):
+    """Eq. (21c) over one fast step: M (dw[t+1] - dw[t]) = dt (P_m - D dw - P_e), the right-hand side
+    read where the discretization says."""
+    return m.M[g] * (dw_next - dw_now) == m.dt_D * (P_m - m.D[g] * dw - P_e)
+
+
+def governor_row(m, g, P_m_next, P_m_now, P_r, P_m, dw):
+    """Eq. (21d) over one fast step: tau (P_m[t+1] - P_m[t]) = dt (P_r - P_m - dw / R), P_r the
+    set-point of the interval of t, the rest read where the discretization says."""
+    return m.tau[g] * (P_m_next - P_m_now) == m.dt_D * (P_r - P_m - m.inv_R[g] * dw)
 
 
 def add_frequency_split(m):

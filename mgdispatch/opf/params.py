@@ -36,14 +36,14 @@ def line_admittance(r: float, x: float) -> tuple[float, float]:
     return r / z2, -x / z2
 
 
-def _dc_sensitivities(case: Case) -> tuple[list, np.ndarray, np.ndarray]:
-    """The lossless DC flow of the lines as an affine map of the bus injections (pu):
-    P_ij = PTDF[e] @ inj + offset[e], at flat voltage (the LP's P_ij = -b theta_ij'), bus 0 the slack;
-    a phase shift acts as a pair of injections y shift at its ends."""
+def _dc_network(case: Case) -> tuple[np.ndarray, list, np.ndarray]:
+    """The lossless DC network at flat voltage (the LP's P_ij = -b theta_ij'): the susceptance matrix
+    B (bus x bus), the lines as (e, i, j, y, shift), and the injections a phase shift acts as
+    (y shift at its sending end, -y shift at its receiving end)."""
     buses = list(case.buses.index)
     n = len(buses)
     B = np.zeros((n, n))
-    rows, shift_inj = [], np.zeros(n)
+    ends, shift_inj = [], np.zeros(n)
     for e, row in case.lines.iterrows():
         i, j = buses.index(row["from_bus"]), buses.index(row["to_bus"])
         y, phi = 1.0 / row["x"], math.radians(row["shift"])
@@ -51,14 +51,10 @@ def _dc_sensitivities(case: Case) -> tuple[list, np.ndarray, np.ndarray]:
         B[j, j] += y
         B[i, j] -= y
         B[j, i] -= y
-        shift_inj[i] += y * phi
+        shift_inj[i] += y * phi  # P_ij = y (theta_i - theta_j - shift): the shift acts as a pair of injections
         shift_inj[j] -= y * phi
-        rows.append((e, i, j, y, phi))
-    X = np.zeros((n, n))
-    X[1:, 1:] = np.linalg.inv(B[1:, 1:])
-    ptdf = np.array([y * (X[i] - X[j]) for _, i, j, y, _ in rows])
-    offset = ptdf @ shift_inj - np.array([y * phi for _, _, _, y, phi in rows])
-    return [r[0] for r in rows], ptdf, offset
+        ends.append((e, i, j, y, phi))
+    return B, ends, shift_inj
 
 
 def _peak_load(case: Case, Pd=None) -> np.ndarray:
@@ -68,37 +64,36 @@ def _peak_load(case: Case, Pd=None) -> np.ndarray:
     return Pd.loc[Pd.sum(axis=1).idxmax()].to_numpy() / case.settings["S_base"]
 
 
-def dc_flow_estimate(case: Case, Pd=None, out_of_service: str | None = None) -> dict[str, float]:
+def dc_flow_estimate(case: Case) -> dict[str, float]:
     """|P_ij| in pu from a lossless DC power flow at the horizon's peak load, generation shared
-    in proportion to P_g_max (an estimate of the flow level, used to size the loss domain).
-    ``Pd`` (time x bus, MW) replaces the case's loads and ``out_of_service`` leaves a generator out
-    (a contingency scenario's flows, opf.security).  One linear solve (not the sensitivities of
-    :func:`dc_flow_bound`, a dense inverse that large imported networks need not pay for)."""
+    in proportion to P_g_max (an estimate of the flow level, used to size the loss domain); one
+    linear solve, bus 0 the slack."""
     buses = list(case.buses.index)
     if not len(case.lines):
         return {}
-    load = _peak_load(case, Pd)
-    gens = case.generators.drop(index=[out_of_service]) if out_of_service is not None else case.generators
+    load = _peak_load(case)
+    gens = case.generators
     share = gens["P_g_max"] / gens["P_g_max"].sum()
     inj = -load
     for g, row in gens.iterrows():
         inj[buses.index(row["bus"])] += share[g] * load.sum()
-    n = len(buses)
-    B = np.zeros((n, n))
-    ends = []
-    for e, row in case.lines.iterrows():
-        i, j = buses.index(row["from_bus"]), buses.index(row["to_bus"])
-        y, phi = 1.0 / row["x"], math.radians(row["shift"])  # the LP's P_ij = -b theta_ij' at flat voltage
-        B[i, i] += y
-        B[j, j] += y
-        B[i, j] -= y
-        B[j, i] -= y
-        inj[i] += y * phi  # P_ij = y (theta_i - theta_j - shift): the shift acts as a pair of injections
-        inj[j] -= y * phi
-        ends.append((e, i, j, y, phi))
-    theta = np.zeros(n)
+    B, ends, shift_inj = _dc_network(case)
+    inj = inj + shift_inj
+    theta = np.zeros(len(buses))
     theta[1:] = np.linalg.solve(B[1:, 1:], inj[1:])
     return {e: abs(y * (theta[i] - theta[j] - phi)) for e, i, j, y, phi in ends}
+
+
+def _dc_sensitivities(case: Case) -> tuple[list, np.ndarray, np.ndarray]:
+    """The lossless DC flows as an affine map of the bus injections (pu), bus 0 the slack:
+    P_ij = PTDF[e] @ inj + offset[e] (:func:`_dc_network`; a dense inverse, for dc_flow_bound only)."""
+    B, ends, shift_inj = _dc_network(case)
+    n = B.shape[0]
+    X = np.zeros((n, n))
+    X[1:, 1:] = np.linalg.inv(B[1:, 1:])
+    ptdf = np.array([y * (X[i] - X[j]) for _, i, j, y, _ in ends])
+    offset = ptdf @ shift_inj - np.array([y * phi for _, _, _, y, phi in ends])
+    return [r[0] for r in ends], ptdf, offset
 
 
 def dc_flow_bound(case: Case, Pd=None, out_of_service: str | None = None) -> dict[str, float]:
@@ -138,11 +133,10 @@ def dc_flow_bound(case: Case, Pd=None, out_of_service: str | None = None) -> dic
 LEVEL_FLOOR = 0.01
 
 
-def flow_levels(case: Case, Pd=None, out_of_service: str | None = None) -> dict[str, float]:
+def flow_levels(case: Case) -> dict[str, float]:
     """The flow level [pu] the loss domains of every line are sized from: max(|P_ij| of the DC flow
-    estimate, LEVEL_FLOOR x the largest estimate) (theta_bar_of, voltage_loss_domain; ``Pd`` and
-    ``out_of_service`` as in :func:`dc_flow_estimate`)."""
-    flows = dc_flow_estimate(case, Pd, out_of_service)
+    estimate, LEVEL_FLOOR x the largest estimate) (theta_bar_of, voltage_loss_domain)."""
+    flows = dc_flow_estimate(case)
     floor = LEVEL_FLOOR * max(flows.values(), default=0.0)
     return {e: max(flows.get(e, 0.0), floor) for e in case.lines.index}
 

@@ -38,7 +38,7 @@ from ..data.size import check_security_size
 from ..errors import Issue, WorkbookError
 from ..stages import Stages
 from .backends import SolveStatus, preferred_formulation, solve
-from .model import ModelOptions, build_model
+from .model import ModelOptions, angle_row, build_model, governor_row, swing_row
 from .params import chords, dc_flow_bound, line_admittance, loss_segments, to_pyomo_data, voltage_loss_domain
 from .results import Results, extract
 
@@ -133,18 +133,30 @@ def limits_of(case: Case) -> Limits:
                   float(s["security_penalty"]), float(s["ufls_delay"]))
 
 
+def base_event_time(case: Case) -> float:
+    """When the base scenario's own event is: the first of the events sheet (0 without events); its
+    limits hold, and it is judged, from there on (add_frequency_limits, studies.security, the report)."""
+    return (event_times(case) or [0.0])[0]
+
+
 def sheddable_loads(case: Case) -> list[str]:
     """The loads with shed_max > 0 (loads sheet): the set L_shed of every scenario."""
     return [l for l, v in case.loads["shed_max"].items() if given(v) and float(v) > 0]
+
+
+def reactive_share(case: Case, load: str) -> float:
+    """Q^d / P^d of a load: what its reactive load falls by per unit of active load shed (Eq. (S1),
+    and the simulator's replay of it); 0 for a load with P^d = 0."""
+    P = float(case.loads.at[load, "P_d"])
+    return float(case.loads.at[load, "Q_d"]) / P if P else 0.0
 
 
 def scenario_data(case: Case, base: dict, c: Contingency) -> dict:
     """The model data of scenario c from the base case's (:func:`params.to_pyomo_data`): the steps
     k_c .. |T^D| - 1 and the intervals of T^S they fall in (the base's own numbers, so a step is the
     same step in both), the scenario's loads, the generators without a tripped one, the sheddable
-    loads of Eq. (S1) acting from the event plus ufls_delay, and loss domains (13) sized as the base
-    case's are but from the scenario's own flows (a trip moves power onto other lines: the base's
-    domain would be a hidden flow limit there), at least the base's and ``theta_floor``."""
+    loads of Eq. (S1) acting from the event plus ufls_delay, and loss domains (13) sized from the
+    flows any dispatch of the machines left can make (_scenario_domains)."""
     s = case.settings
     S_base, dt = float(s["S_base"]), float(s["dt_D"])
     d = {name: dict(v) for name, v in base[None].items()}
@@ -177,8 +189,7 @@ def scenario_data(case: Case, base: dict, c: Contingency) -> dict:
     d["shed_bus"] = {l: loads.at[l, "bus"] for l in shed}
     d["P_shed_max"] = {l: float(loads.at[l, "shed_max"]) * max(float(loads.at[l, "P_d"]) * float(present[l]), 0.0)
                        * scale / S_base for l in shed}
-    d["shed_q"] = {l: (float(loads.at[l, "Q_d"]) / float(loads.at[l, "P_d"]) if float(loads.at[l, "P_d"]) else 0.0)
-                   for l in shed}
+    d["shed_q"] = {l: reactive_share(case, l) for l in shed}
     d["voll"] = {l: float(loads.at[l, "voll"]) * S_base / 3600.0 for l in shed}  # $/MWh -> $/(pu s)
     d["shed_from"] = {None: shed_from}
     return {None: d}
@@ -223,19 +234,20 @@ def add_event_transition(top, blocks: list, cons: list[Contingency]) -> None:
     base = top.base
     idx = [(n, g) for n, b in enumerate(blocks) for g in b.G]
 
+    # the model's own rows (model.angle_row, swing_row, governor_row), the implicit discretization
+    # the base is built with: the right-hand sides read the scenario's state at k_c
     def angle(top, n, g):
         b, k = blocks[n], cons[n].k
-        return b.delta[g, k] - base.delta[g, k - 1] == base.dt_D * base.omega_s * b.dw[g, k]
+        return angle_row(base, b.delta[g, k], base.delta[g, k - 1], b.dw[g, k])
 
     def swing(top, n, g):
         b, k = blocks[n], cons[n].k
-        return base.M[g] * (b.dw[g, k] - base.dw[g, k - 1]) == base.dt_D * (
-            b.P_m[g, k] - base.D[g] * b.dw[g, k] - b.P_e[g, k])
+        return swing_row(base, g, b.dw[g, k], base.dw[g, k - 1], b.P_m[g, k], b.dw[g, k], b.P_e[g, k])
 
     def governor(top, n, g):
         b, k = blocks[n], cons[n].k
-        return base.tau[g] * (b.P_m[g, k] - base.P_m[g, k - 1]) == base.dt_D * (
-            base.P_r[g, base.ts_of[k - 1]] - b.P_m[g, k] - base.inv_R[g] * b.dw[g, k])
+        return governor_row(base, g, b.P_m[g, k], base.P_m[g, k - 1], base.P_r[g, base.ts_of[k - 1]], b.P_m[g, k],
+                            b.dw[g, k])
 
     top.eq_event_angle = pyo.Constraint(idx, rule=angle, doc="(K1) Eq. (21b) across the event step")
     top.eq_event_swing = pyo.Constraint(idx, rule=swing, doc="(K1) Eq. (21c) across the event step")
@@ -273,7 +285,7 @@ def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Lim
     base = top.base
     dt = float(base.dt_D.value)
     positions = list(range(len(blocks) + 1))
-    first_event = (event_times(case) or [0.0])[0]
+    first_event = base_event_time(case)
 
     def dw(p, g, k):
         if p == 0 or k < cons[p - 1].k:
@@ -341,7 +353,6 @@ def build_security_model(case: Case, cons: list[Contingency], formulation: str =
     limits = limits_of(case)
     base_data = to_pyomo_data(case, loss_penalty=loss_penalty, theta_bar_at_least=theta_bar_at_least)
     top = pyo.ConcreteModel(name="security-constrained dynamics-aware OPF")
-    top._mg_options = ModelOptions(formulation=formulation)
     with PauseGC():
         top.base = build_model(ModelOptions(formulation=formulation)).create_instance(base_data)
         linked = build_model(ModelOptions(formulation=formulation, initial_state="linked", electrical_limits=False))
@@ -420,7 +431,7 @@ def solve_security(case: Case, solver: str | None = None, method: str | None = N
     considered contingencies and limits.  ``loss_penalty`` and ``theta_bar_at_least`` are those Case 0's
     solve settled on (opf.solve.solve_opf's repairs; the study passes them); ``nadir_margin`` (position
     -> Hz, 0 the base) raises f_min there (add_frequency_limits)."""
-    from .solve import workbook_options
+    from .solve import DOMAIN_WARN, workbook_options
 
     s = case.settings
     solver = solver or s["solver"]
@@ -480,7 +491,7 @@ def solve_security(case: Case, solver: str | None = None, method: str | None = N
     warnings = list(notes)
     for c, r in zip(cons, scen):
         used = r.summary.get("loss_domain_max_used", 0.0)
-        if used >= 0.999:
+        if used >= DOMAIN_WARN:
             warnings.append(f"contingency {c.id}: a line's loss-linearization domain binds in the scenario "
                             f"(used {used:.3f}); its losses are understated there")
     timings = {**spent, "extract": stages.timings_s[stages.prefix + "extract"]}

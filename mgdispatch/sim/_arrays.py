@@ -13,3 +13,12 @@ def vec(x, n=None, name="array", dtype=float):
         raise ValueError(f"{name}: expected {n} entries, got {a.size}")
     return a
 
+
+
+def coi_weights(M, on):
+    """Centre-of-inertia weights ``M_g / sum(M)`` over the machines with ``on`` true (exactly
+    ``M / M.sum()`` while all are online): the simulator's frame and the AGC's ACE after a trip."""
+    if on.all():
+        return M / M.sum()
+    Mon = np.where(on, M, 0.0)
+    return Mon / Mon.sum()

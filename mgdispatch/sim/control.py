@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._arrays import TIME_TOL, vec as _vec
+from ._arrays import TIME_TOL, coi_weights, vec as _vec
 
 logger = logging.getLogger(__name__)
 
@@ -104,8 +104,7 @@ class SetpointLaw:
         if self.mode != "agc":
             return
         on = np.asarray(mask, dtype=bool)
-        Mon = np.where(on, self.M, 0.0)
-        self.wM = Mon / Mon.sum()
+        self.wM = coi_weights(self.M, on)
         self.part = (self.alpha > 0) & on
 
     def begin_segment(self, t, dw):

@@ -56,7 +56,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..errors import SimulationError
-from ._arrays import TIME_TOL, vec as _vec
+from ._arrays import TIME_TOL, coi_weights, vec as _vec
 from .control import AGCSettings, SetpointLaw, SetpointSchedule
 from .machines import InitialState, SimMachines, _gen_index
 from .network import LoadProfile, NetworkSolver, SimNetwork
@@ -233,21 +233,12 @@ def _online_at(trips, a, n_gen):
     return on
 
 
-def _coi_weights(M, on):
-    """Centre-of-inertia weights ``M_g / sum(M)`` over the online machines (exactly
-    ``M / M.sum()`` while all are online)."""
-    if on.all():
-        return M / M.sum()
-    Mon = np.where(on, M, 0.0)
-    return Mon / Mon.sum()
-
-
 def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on):
     """Right-hand side of Eqs. (18)-(20) (+ AGC integrator) on one segment; the machines with
     ``on`` false are tripped: their derivatives are 0 (states frozen)."""
     ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
     M, D, tau, inv_R = machines.M, machines.D, machines.tau, machines.inv_R
-    wM = _coi_weights(M, on)
+    wM = coi_weights(M, on)
     off = np.flatnonzero(~on)
     frozen = np.concatenate([off, ng + off, 2 * ng + off])
 
@@ -276,7 +267,7 @@ def _record(solver, machines, law, E_mag, Y, on):
     """Algebraic outputs for the states in columns of ``Y`` (one segment); a tripped machine
     (``on`` false) has P_e = Q_e = P_r = 0."""
     ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
-    wM = _coi_weights(machines.M, on)
+    wM = coi_weights(machines.M, on)
     tripped = not on.all()
     rows = {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z")}
     for y in Y.T:
