@@ -222,36 +222,27 @@ def _save_json(path, out) -> None:
     write_text(path, to_json(out))
 
 
-def _bench_realtime(args) -> int:
+def _bench_suite(args, suite: str) -> int:
+    """``--suite realtime`` (mgdispatch.tools.bench_realtime: --repeat = re-solves, at least 10) or
+    ``--suite security`` (mgdispatch.tools.bench_security): run it, print its table, write --json."""
     import json
 
     from ._fs import write_text
-    from .tools import bench_realtime as rt
+    from .tools import bench_realtime, bench_security
 
     if args.config or args.from_json:
-        print("error: --suite realtime takes no --config or --from-json", file=sys.stderr)
+        print(f"error: --suite {suite} takes no --config or --from-json", file=sys.stderr)
         return EXIT_BAD_INPUT
     say = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    out = rt.run(args.workbook, resolves=max(args.repeat, 10), timeout=args.timeout, report=say)
+    if suite == "realtime":
+        mod = bench_realtime
+        out = mod.run(args.workbook, resolves=max(args.repeat, 10), timeout=args.timeout, report=say)
+    else:
+        mod = bench_security
+        out = mod.run(args.workbook, repeat=args.repeat, report=say)
     if args.json:
         write_text(args.json, json.dumps(out, indent=2, default=float))
-    return _bench_section(args, rt.render_markdown(out), rt.BEGIN, rt.END)
-
-
-def _bench_security(args) -> int:
-    import json
-
-    from ._fs import write_text
-    from .tools import bench_security as bs
-
-    if args.config or args.from_json:
-        print("error: --suite security takes no --config or --from-json", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    say = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    out = bs.run(args.workbook, repeat=args.repeat, report=say)
-    if args.json:
-        write_text(args.json, json.dumps(out, indent=2, default=float))
-    return _bench_section(args, bs.render_markdown(out), bs.BEGIN, bs.END)
+    return _bench_section(args, mod.render_markdown(out), mod.BEGIN, mod.END)
 
 
 def _bench_section(args, section: str, *markers: str) -> int:
@@ -278,10 +269,8 @@ def _cmd_bench(args) -> int:
     if args.json and Path(args.json).exists() and not args.force:  # checked before a long run, not after
         print(f"error: {args.json} exists; pass --force to replace it", file=sys.stderr)
         return EXIT_BAD_INPUT
-    if args.suite == "realtime":  # the persistent re-solve engine (mgdispatch.tools.bench_realtime)
-        return _bench_realtime(args)
-    if args.suite == "security":  # the security LP with 0, 1, 4, 8 contingencies (mgdispatch.tools.bench_security)
-        return _bench_security(args)
+    if args.suite in ("realtime", "security"):  # the re-solve engine; the security LP with 0, 1, 4, 8 contingencies
+        return _bench_suite(args, args.suite)
     if args.from_json:  # render saved runs again (no solving), merged into one table
         if args.config or args.suite != "targets" or args.workbook != str(BUNDLED):
             print("error: --from-json renders saved runs: it takes no workbook, --config or --suite", file=sys.stderr)

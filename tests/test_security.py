@@ -288,12 +288,15 @@ def test_a_tripped_reference_unit_hands_the_loss_mismatch_to_a_unit_left():
     first unit left carries it in the intervals starting at or after the trip."""
     from types import SimpleNamespace
 
-    from mgdispatch.studies.security import _schedule
+    import pandas as pd
+
+    from mgdispatch.sim.from_case import lp_schedule
 
     case = read_case(SHIP)
     c = next(c for c in sec.contingencies(case) if c.tripped == case.ref_gen)
-    P_r = np.ones((case.n_slow, len(case.generators)))
-    sched = _schedule(case, P_r, SimpleNamespace(slack_mismatch=0.01), c)
+    idx = pd.MultiIndex.from_product([list(case.generators.index), list(sec.fast_times(case))], names=["gen", "t"])
+    gen = pd.DataFrame({"P_r": 1.0}, index=idx)
+    sched = lp_schedule(case, gen, SimpleNamespace(slack_mismatch=0.01), (c.t, c.tripped))
     gens = list(case.generators.index)
     ref, left = gens.index(case.ref_gen), next(j for j, g in enumerate(gens) if g != c.tripped)
     for n, start in enumerate(sched.times):

@@ -22,9 +22,10 @@ import pandas as pd
 from .. import __version__
 from ..data.case import PROVENANCE_KINDS, Case, Reference
 from ..data.schema import SHEETS
-from ..data.profiles import event_times, slow_of_fast, slow_times
+from ..data.profiles import slow_of_fast, slow_times
 from ..studies.metrics import trajectory_cost
 from ..studies.run import OPF_KEY, RunSummary
+from ..opf.security import base_event_time
 from ..studies.security import BASE_ID, STRATEGIES, TOLERANCE
 from ..versions import DEPENDENCIES, version
 
@@ -270,11 +271,6 @@ def yes_no(flag: bool) -> str:
     return "yes" if flag else "no"
 
 
-def base_event_time(case: Case) -> float:
-    """When the base scenario is judged from: its first event (0 without events), as the study does."""
-    return (event_times(case) or [0.0])[0]
-
-
 def scenario_heads(case: Case, study) -> list[list[Any]]:
     """[id, kind, element, t] of each scenario of the security study, base first (the order of
     ``study.outcomes[strategy]``); the base case is "no contingency" at its first event."""
@@ -301,8 +297,8 @@ def security_limits_table(summary: RunSummary) -> Table:
     cols = [Col("limit"), Col("setting"), Col("value", ".6g", missing="not enforced"), Col("unit"),
             Col("tolerance of the verdict", ".6g")]
     note = ("Settings of the system sheet. A scenario is secure when its simulation meets every enforced limit "
-            "within the tolerance (the agreement of the LP's linearized trajectory with the nonlinear simulation, "
-            "docs/validation.md); the LP prices a violation instead of failing.")
+            "within the tolerance (the margin of the simulated verdict, not the LP's accuracy: docs/validation.md); "
+            "where the limits cannot all be met, the LP prices a violation instead of failing.")
     return Table("security_limits", "Frequency-security limits in force", cols, rows, note=note)
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..data.case import Case
 from ..data.profiles import bus_loads, event_times
-from .control import AGCSettings
+from .control import AGCSettings, SetpointSchedule
 from .machines import InitialState, SimMachines, initialize
 from .network import LoadProfile, SimNetwork
 
@@ -76,3 +76,21 @@ def initial_state(case: Case, results, net: SimNetwork | None = None, mach: SimM
     P_e = gen0.loc[gens, "P_e"].to_numpy(float)
     V_gen = np.array([1.0 + bus0.loc[case.generators.loc[g, "bus"], "dV"] for g in gens])
     return initialize(net, mach, prof.P0, prof.Q0, P_e, V_gen, slack_gen=gens.index(case.ref_gen))
+
+
+def lp_schedule(case: Case, gen, init: InitialState, trip: tuple[float, str] | None = None) -> SetpointSchedule:
+    """The set-points of an LP's fast-grid gen table (``Results.gen``, or a contingency scenario's
+    merged one: a tripped unit has no rows after its trip, its set-point reads 0) per interval of T^S,
+    with the reference unit's t0 loss mismatch added (it absorbs the difference between the LP's
+    linearized losses and the AC losses, :func:`initial_state`).  Where ``trip = (t, gen)`` trips the
+    reference unit, the first unit left takes the mismatch in the intervals that start at or after t."""
+    gens = list(case.generators.index)
+    per = int(round(case.settings["dt_S"] / case.settings["dt_D"]))
+    P_r = gen["P_r"].unstack("gen").reindex(columns=gens).fillna(0.0).to_numpy()[::per].copy()
+    starts = np.arange(len(P_r)) * float(case.settings["dt_S"])
+    after = np.zeros(len(P_r), dtype=bool)
+    if trip is not None and trip[1] == case.ref_gen:
+        after = starts >= trip[0] - 1e-9
+        P_r[after, next(j for j, g in enumerate(gens) if g != trip[1])] += init.slack_mismatch
+    P_r[~after, gens.index(case.ref_gen)] += init.slack_mismatch
+    return SetpointSchedule(times=starts, P_r=P_r)

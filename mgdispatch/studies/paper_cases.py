@@ -22,7 +22,7 @@ from ..data.case import Case
 from ..data.profiles import fast_times
 from ..opf.solve import Dispatch, solve_opf
 from ..sim import SetpointSchedule, SimResult, simulate
-from ..sim.from_case import agc_settings, initial_state, load_profile, machines, network
+from ..sim.from_case import agc_settings, initial_state, load_profile, lp_schedule, machines, network
 from ..stages import Stages
 from .metrics import frequency_metrics, trajectory_cost
 from .paper import CASE_KEYS, CASE_MODES, CASE_NAMES
@@ -77,17 +77,7 @@ def _simulate(case: Case, key: str, dispatch: Dispatch, schedule_from_lp: bool,
     with stages("simulate", f"Case {key}: {CASE_NAMES[key]} ({mode} mode)") as st:
         net, mach = network(case), machines(case)
         init = initial_state(case, dispatch.results, net, mach)
-        gens = list(case.generators.index)
-        slack = gens.index(case.ref_gen)
-        setpoints = None
-        if schedule_from_lp:
-            P_r = dispatch.results.gen["P_r"].unstack("gen")[gens]
-            per = int(round(case.settings["dt_S"] / case.settings["dt_D"]))
-            P_r = P_r.to_numpy()[::per].copy()
-            # the reference unit absorbs the AC-vs-linearized loss difference at t0 in every interval
-            P_r[:, slack] += init.slack_mismatch
-            times = np.arange(len(P_r)) * case.settings["dt_S"]
-            setpoints = SetpointSchedule(times=times, P_r=P_r)
+        setpoints = lp_schedule(case, dispatch.results.gen, init) if schedule_from_lp else None
         grid_t = fast_times(case)
         sim = simulate(net, mach, load_profile(case), init, mode, setpoints=setpoints,
                        agc=agc_settings(case) if mode == "agc" else None, t_end=float(case.settings["T"]),

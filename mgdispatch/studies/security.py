@@ -14,7 +14,7 @@ Strategies (:data:`STRATEGIES`):
 Every scenario is judged by the simulation: its nadir (exact, on the integrator's dense output,
 :mod:`mgdispatch.sim.extrema`), RoCoF over rocof_window, and the largest deviation from
 t + qss_time on, against the limits of the system sheet, each with the tolerance
-:data:`TOLERANCE` (the LP-against-simulation agreement, docs/validation.md).  The cost of a scenario
+:data:`TOLERANCE` (the verdict's margin; docs/validation.md for how close the LP comes).  The cost of a scenario
 is Table II's cost of its simulated P_m plus its shed energy at the value of lost load.  The cost of
 security is the secured base case's cost minus Case 0's.
 """
@@ -28,10 +28,11 @@ import numpy as np
 import pandas as pd
 
 from ..data.case import Case
-from ..data.profiles import bus_loads, contingency_loads, event_times, fast_times, pulse_on
-from ..opf.security import BASE_ID, Contingency, Limits, SecurityDispatch, limits_of, solve_security
-from ..sim import LoadProfile, SetpointSchedule, SimResult, extrema, simulate
-from ..sim.from_case import agc_settings, initial_state, machines, network
+from ..data.profiles import contingency_loads, event_times, fast_times, pulse_on
+from ..opf.security import (BASE_ID, Contingency, Limits, SecurityDispatch, base_event_time, limits_of,
+                            reactive_share, solve_security)
+from ..sim import LoadProfile, SimResult, extrema, simulate
+from ..sim.from_case import agc_settings, initial_state, load_profile, lp_schedule, machines, network
 from ..stages import Stages
 from .metrics import trajectory_cost
 from .paper import CASE_MODES, CASE_NAMES
@@ -116,34 +117,33 @@ class SecurityStudy:
 
 
 def scenario_profile(case: Case, c: Contingency | None, shed_mw: dict[str, float] | None = None) -> LoadProfile:
-    """The bus loads (pu) of a scenario as the simulator's LoadProfile: the base case's events, the
-    contingency's step or pulses, and the shed loads from the event plus ufls_delay on."""
+    """The bus loads (pu) of a scenario as the simulator's LoadProfile: the base case's events
+    (:func:`sim.from_case.load_profile` for the base case), the contingency's step or pulses, and the
+    shed loads from the event plus ufls_delay on."""
+    if c is None:
+        return load_profile(case)
     s = case.settings
     S_base, T = float(s["S_base"]), float(s["T"])
-    times = {0.0, *event_times(case)}
+    times = {0.0, *event_times(case), c.t}
     t_shed = None
-    if c is not None:
-        times.add(c.t)
-        if c.kind == "load_pulse":  # every edge of every pulse in the horizon
-            grid = fast_times(case)
-            on = pulse_on(c.row, grid, 1e-9 * max(1.0, T))
-            times.update(float(grid[k]) for k in range(1, grid.size) if on[k] != on[k - 1])
-        if shed_mw and any(v > 0 for v in shed_mw.values()):
-            t_shed = c.t + float(s["ufls_delay"])
-            if t_shed < T:
-                times.add(t_shed)
+    if c.kind == "load_pulse":  # every edge of every pulse in the horizon
+        grid = fast_times(case)
+        on = pulse_on(c.row, grid, 1e-9 * max(1.0, T))
+        times.update(float(grid[k]) for k in range(1, grid.size) if on[k] != on[k - 1])
+    if shed_mw and any(v > 0 for v in shed_mw.values()):
+        t_shed = c.t + float(s["ufls_delay"])
+        if t_shed < T:
+            times.add(t_shed)
     times = np.array(sorted(t for t in times if t < T))
-    P, Q = bus_loads(case, times) if c is None else contingency_loads(case, c.row, times)
+    P, Q = contingency_loads(case, c.row, times)
     P, Q = P.to_numpy() / S_base, Q.to_numpy() / S_base
     if t_shed is not None:
         buses = list(case.buses.index)
         after = times >= t_shed - 1e-9
         for load, mw in shed_mw.items():
-            row = case.loads.loc[load]
-            j = buses.index(row["bus"])
-            ratio = float(row["Q_d"]) / float(row["P_d"]) if float(row["P_d"]) else 0.0
+            j = buses.index(case.loads.at[load, "bus"])
             P[after, j] -= mw / S_base
-            Q[after, j] -= ratio * mw / S_base
+            Q[after, j] -= reactive_share(case, load) * mw / S_base
     return LoadProfile(P0=P[0], Q0=Q[0], events=[(float(times[i]), P[i], Q[i]) for i in range(1, len(times))])
 
 
@@ -195,30 +195,6 @@ def merged_gen(base: pd.DataFrame, scen: pd.DataFrame, t_event: float) -> pd.Dat
     return pd.concat([before, scen]).sort_index()
 
 
-def _schedule(case: Case, P_r_by_interval: np.ndarray, init, c: Contingency | None = None) -> SetpointSchedule:
-    """P_r per interval (interval x gen, pu) with the reference unit's t0 loss mismatch added, as in
-    the paper's Case 0 replay (paper_cases); where contingency ``c`` trips the reference unit, the
-    first unit left takes the mismatch in the intervals that start at or after the trip."""
-    P_r = P_r_by_interval.copy()
-    gens = list(case.generators.index)
-    ref = gens.index(case.ref_gen)
-    starts = np.arange(len(P_r)) * float(case.settings["dt_S"])
-    after = np.zeros(len(P_r), dtype=bool)
-    if c is not None and c.tripped == case.ref_gen:
-        after = starts >= c.t - 1e-9
-        P_r[after, next(j for j, g in enumerate(gens) if g != c.tripped)] += init.slack_mismatch
-    P_r[~after, ref] += init.slack_mismatch
-    return SetpointSchedule(times=starts, P_r=P_r)
-
-
-def _intervals(case: Case, gen: pd.DataFrame) -> np.ndarray:
-    """P_r per interval of T^S (interval x gen) from a fast-grid gen table (a tripped unit: 0)."""
-    gens = list(case.generators.index)
-    P_r = gen["P_r"].unstack("gen").reindex(columns=gens).fillna(0.0).to_numpy()
-    per = int(round(case.settings["dt_S"] / case.settings["dt_D"]))
-    return P_r[::per]
-
-
 def _shed_cost(case: Case, c: Contingency, shed_mw: dict[str, float]) -> float:
     """The shed energy of a scenario at the loads' value of lost load [$]."""
     s = case.settings
@@ -227,12 +203,14 @@ def _shed_cost(case: Case, c: Contingency, shed_mw: dict[str, float]) -> float:
     return float(sum(float(case.loads.at[l, "voll"]) * mw * hours for l, mw in shed_mw.items() if mw > 0))
 
 
-def _simulate(case, mode, init, loads, setpoints, c: Contingency | None, dense=True) -> SimResult:
+def _simulate(case, net, mach, mode, init, loads, setpoints, c: Contingency | None) -> SimResult:
+    """One scenario in the simulation, with its trip, on the fast grid and with the dense output the
+    exact extrema need."""
     s = case.settings
     trips = [(c.t, c.tripped)] if c is not None and c.tripped is not None else None
-    return simulate(network(case), machines(case), loads, init, mode, setpoints=setpoints,
+    return simulate(net, mach, loads, init, mode, setpoints=setpoints,
                     agc=agc_settings(case) if mode == "agc" else None, t_end=float(s["T"]),
-                    f_nom=float(s["f_nom"]), output_times=fast_times(case), trips=trips, dense=dense)
+                    f_nom=float(s["f_nom"]), output_times=fast_times(case), trips=trips, dense=True)
 
 
 def _secured(case: Case, lim: Limits, disp: SecurityDispatch, first_event: float, net, mach) -> list[Outcome]:
@@ -246,8 +224,9 @@ def _secured(case: Case, lim: Limits, disp: SecurityDispatch, first_event: float
         shed_total = float(sum(shed.values()))
         shed_cost = 0.0 if c is None else _shed_cost(case, c, shed)
         gen = base if c is None else merged_gen(base, disp.scenarios[p - 1].gen, c.t)
-        sim = _simulate(case, "dynopf", init, scenario_profile(case, c, shed),
-                        _schedule(case, _intervals(case, gen), init, c), c)
+        trip = (c.t, c.tripped) if c is not None and c.tripped is not None else None
+        sim = _simulate(case, net, mach, "dynopf", init, scenario_profile(case, c, shed),
+                        lp_schedule(case, gen, init, trip), c)
         grid = sim.on_grid(fast_times(case))
         j = _judge(case, lim, sim, t_event)
         lp = _lp_judgement(case, lim, gen, t_event, disp.violations[p], shed_total, shed_cost)
@@ -279,7 +258,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     cases = cases or run_case_studies(case, solver=solver, method=method, tee=tee, stages=stages)
     lim = limits_of(case)
     c0 = cases["0"].dispatch.results.summary
-    first_event = (event_times(case) or [0.0])[0]
+    first_event = base_event_time(case)
     net, mach = network(case), machines(case)
     sub = stages.sub("security")
     margins: dict[int, float] = {}
@@ -305,13 +284,12 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     cons = disp.contingencies
     outcomes: dict[str, list[Outcome]] = {"secure": secured, **{k: [] for k in ("0", "1", "2")}}
     with sub("simulate", f"security: {len(cons) + 1} scenarios under Cases 0, 1, 2") as st:
+        inits = {key: initial_state(case, cases[key].dispatch.results, net, mach) for key in ("0", "1", "2")}
         for c in [None, *cons]:
             t_event = first_event if c is None else c.t
             for key in ("0", "1", "2"):
-                r = cases[key]
-                init = initial_state(case, r.dispatch.results, net, mach)
-                sched = r.setpoints if key == "0" else None
-                sim = _simulate(case, CASE_MODES[key], init, scenario_profile(case, c), sched, c)
+                sched = cases[key].setpoints if key == "0" else None
+                sim = _simulate(case, net, mach, CASE_MODES[key], inits[key], scenario_profile(case, c), sched, c)
                 grid = sim.on_grid(fast_times(case))
                 j = _judge(case, lim, sim, t_event)
                 outcomes[key].append(Outcome(BASE_ID if c is None else c.id, key, sim, j["nadir_hz"], j["nadir_t_s"],
