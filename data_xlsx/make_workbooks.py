@@ -19,7 +19,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
-from mgdispatch.data.records import case_from_records, write_case  # noqa: E402
+from mgdispatch.data.records import case_from_records, write_case, write_study  # noqa: E402
 
 #: Table I of the paper (M [s], D, tau [s], 1/R), per-unit on the system base.
 TABLE_I = {
@@ -226,13 +226,39 @@ def keep_calibrated(records: dict, existing: Path) -> list[str]:
     return kept
 
 
+def shipboard18_sweep_records() -> dict:
+    """The bundled scenario study of the shipboard case (docs/sweep.md): the paper's load step from
+    10 % to 80 % in 5 % steps, and a small Monte Carlo of the load level under the paper's 40 % step.
+    Both are study choices, not data: the step range brackets the paper's 40 %, and the load-level
+    spread (sigma 5 %, truncated at +-15 %) is a planning assumption, not a measured forecast error."""
+    return {
+        "study": {"case_workbook": "shipboard18.xlsx", "studies": "0,1,2"},
+        "sweep": [
+            {"axis": "step", "part": "step", "sheet": "events", "key": "step", "column": "scale_P",
+             "values": "1.1:1.8:0.05",
+             "notes": "the paper's step (scale_P = 1.4 at t = 2.5 s) from +10 % to +80 % in 5 % steps"},
+            {"axis": "load_level", "part": "monte_carlo", "sheet": "system", "column": "load_scale", "mode": "scale",
+             "distribution": "truncnormal", "mean": 1.0, "std": 0.05, "low": 0.85, "high": 1.15, "samples": 20,
+             "seed": 2026, "notes": "assumed: the calibrated load level times a factor, sigma 5 %, within +-15 % "
+                                    "(a planning spread, not a measured forecast error); the paper's 40 % step"},
+        ],
+    }
+
+
+#: Study workbooks (sheets study and sweep only), each naming its case workbook.
+STUDIES = {"shipboard18_sweep": shipboard18_sweep_records}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--force", action="store_true",
                     help="overwrite existing workbooks (keeping their calibrated settings)")
-    ap.add_argument("which", nargs="*", default=["tiny2", "shipboard18"])
+    ap.add_argument("which", nargs="*", default=["tiny2", "shipboard18", *STUDIES])
     args = ap.parse_args()
     for name in args.which:
+        if name in STUDIES:
+            print(f"wrote {write_study(STUDIES[name](), HERE / f'{name}.xlsx', overwrite=args.force)}")
+            continue
         records = {"tiny2": tiny2_records, "shipboard18": shipboard18_records}[name]()
         target = HERE / f"{name}.xlsx"
         if args.force and target.exists():

@@ -1,7 +1,8 @@
 """The ``mgdispatch`` command: thin subcommands over the library.
 
 Exit codes: 0 ok, 1 bad input (workbook, arguments, files), 2 solver failure,
-3 missing backend; 130 interrupted (Ctrl-C, SIGINT), 143 terminated (SIGTERM).
+3 missing backend, 4 a sweep with failed or invalid scenarios; 130 interrupted (Ctrl-C, SIGINT),
+143 terminated (SIGTERM).
 """
 from __future__ import annotations
 
@@ -14,12 +15,13 @@ import sys
 from pathlib import Path
 
 from . import __version__, interrupts
-from .errors import EXIT_BAD_INPUT, EXIT_OK, MgdispatchError
+from .errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_SCENARIOS_FAILED, MgdispatchError
 from .limits import ENV, Limits
 
 BUNDLED = Path(__file__).resolve().parent.parent / "data_xlsx" / "shipboard18.xlsx"
+BUNDLED_STUDY = BUNDLED.with_name("shipboard18_sweep.xlsx")
 
-EPILOG = """exit codes: 0 ok, 1 bad input, 2 solver failure, 3 missing backend"""
+EPILOG = """exit codes: 0 ok, 1 bad input, 2 solver failure, 3 missing backend, 4 a sweep with failed scenarios"""
 
 
 def _cmd_validate(args) -> int:
@@ -52,10 +54,10 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_template(args) -> int:
-    from .data.records import write_template
+    from .data.records import write_study_template, write_template
 
     try:
-        path = write_template(args.out, overwrite=args.force)
+        path = (write_study_template if args.study else write_template)(args.out, overwrite=args.force)
     except FileExistsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -202,6 +204,46 @@ def _cmd_report(args) -> int:
     return EXIT_OK
 
 
+def _cmd_sweep(args) -> int:
+    from .data.study import read_study
+    from .studies.sweep import define_sweep
+    from .studies.sweep_run import Progress, check_folder, run_sweep
+
+    if args.workers is not None and args.workers < 0:
+        print("error: --workers must be 0 (in-process) or more", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.workers is not None and args.scheduler:
+        print("error: --workers and --scheduler exclude each other (the scheduler's cluster has its own workers)",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    book, case = read_study(args.workbook)
+    defn = define_sweep(book, case)
+    for w in defn.warnings + case.warnings:
+        print(w, file=sys.stderr)
+    invalid = sum(bool(s.invalid) for s in defn.scenarios)
+    if args.check:
+        print(f"{defn.name}: {len(defn.scenarios)} scenario(s) x {len(defn.studies)} study(ies), {invalid} invalid")
+        for s in defn.scenarios:
+            if s.invalid:
+                print(f"  invalid {s.id} {s.values}: {s.invalid}")
+        return EXIT_OK
+    out = Path(args.out) if args.out else Path("reports") / Path(args.workbook).stem
+    check_folder(out)
+    summary = run_sweep(defn, out, workers=args.workers, scheduler=args.scheduler, solver=args.solver,
+                        retry_failed=args.retry_failed, progress=Progress(0, enabled=not args.quiet))
+    if not args.no_report and len(summary.rows):
+        from .report.sweep_report import write_sweep_report
+
+        print(f"wrote {write_sweep_report(summary.rows, summary.info, out)}")
+    for study, c in summary.counts.items():
+        print(f"study {study}: {c['ok']} ok, {c['failed']} failed, {c['invalid']} invalid")
+    print(f"{summary.computed} scenario(s) computed, {summary.present} row(s) already there; dataset {out / 'rows'}")
+    if summary.failed:
+        print(f"error: {summary.failed} row(s) failed or invalid (status and message in the dataset)", file=sys.stderr)
+        return EXIT_SCENARIOS_FAILED
+    return EXIT_OK
+
+
 def _cmd_synth(args) -> int:
     from .tools.synth import write_synth
 
@@ -340,6 +382,8 @@ def build_parser() -> argparse.ArgumentParser:
              "mgdispatch template my_case.xlsx")
     sp.add_argument("out", help="file to create (.xlsx)")
     sp.add_argument("--force", action="store_true", help="overwrite an existing file")
+    sp.add_argument("--study", action="store_true", help="a study workbook instead (sheets study and sweep, for "
+                                                         "mgdispatch sweep)")
 
     sp = add("import", _cmd_import, "write a MATPOWER case file (.m) as a workbook (dynamics by documented rules; "
                                     "docs/matpower_import.md)",
@@ -385,6 +429,26 @@ def build_parser() -> argparse.ArgumentParser:
                                   "replaced atomically, a folder holding other files is refused")
     sp.add_argument("--solver", help="LP solver (default: the workbook's system.solver)")
     sp.add_argument("--method", choices=("auto", "ipm", "simplex", "pdlp"), help="LP method (default: the workbook's)")
+
+    sp = add("sweep", _cmd_sweep,
+             "run a scenario study (the workbook's sweep sheet) on Dask and write a resumable Parquet dataset "
+             "and the sweep report (docs/sweep.md)",
+             "mgdispatch sweep data_xlsx/shipboard18_sweep.xlsx --out reports/shipboard18_sweep --workers 2")
+    sp.add_argument("workbook", nargs="?", default=str(BUNDLED_STUDY),
+                    help="study workbook (.xlsx with a sweep sheet); default: the bundled shipboard study")
+    sp.add_argument("--out", help="sweep folder (default: reports/<workbook stem>); a rerun into it computes only "
+                                  "the rows missing")
+    sp.add_argument("--workers", type=int, metavar="N",
+                    help="worker processes of the local Dask cluster (default: one per core); 0 = in this "
+                         "process, one scenario after the other (debugging)")
+    sp.add_argument("--scheduler", metavar="ADDRESS",
+                    help="an existing Dask scheduler (tcp://host:8786) instead of a local cluster; its workers "
+                         "need mgdispatch installed")
+    sp.add_argument("--solver", help="LP solver (default: the case workbook's system.solver)")
+    sp.add_argument("--retry-failed", action="store_true", help="compute the failed rows again")
+    sp.add_argument("--check", action="store_true",
+                    help="check the definition and every scenario, print the scenario count, run nothing")
+    sp.add_argument("--no-report", action="store_true", help="the dataset only (no report.html)")
 
     sp = add("solvers", _cmd_solvers, "list the LP solvers mgdispatch knows and whether they are installed",
              "mgdispatch solvers")

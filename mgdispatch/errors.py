@@ -12,6 +12,7 @@ EXIT_OK = 0
 EXIT_BAD_INPUT = 1
 EXIT_SOLVER_FAILURE = 2
 EXIT_MISSING_BACKEND = 3
+EXIT_SCENARIOS_FAILED = 4  # mgdispatch sweep: it ran, and some (scenario, study) rows failed or were invalid
 
 
 class MgdispatchError(Exception):

@@ -16,7 +16,7 @@ from openpyxl.utils import get_column_letter, range_boundaries
 
 from ..errors import Issue
 from .case import Case, Locator, empty_table
-from .schema import BLANK, MAGNITUDE_MAX, MAGNITUDE_MIN, SCHEMA_SHEET, SHEETS, Column, Sheet
+from .schema import BLANK, MAGNITUDE_MAX, MAGNITUDE_MIN, SCHEMA_SHEET, SHEETS, STUDY_SHEETS, Column, Sheet
 from .xlsx import RawSheet, RawWorkbook
 
 EXCEL_ERRORS = ("#DIV/0!", "#N/A", "#NAME?", "#NULL!", "#NUM!", "#REF!", "#VALUE!", "#SPILL!", "#CALC!")
@@ -257,6 +257,11 @@ def _parse_settings(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue
     return out
 
 
+def parse_sheet(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue]):
+    """One sheet by its spec: a settings dict or a table DataFrame (issues appended, cells in ``loc``)."""
+    return (_parse_settings if spec.kind == "settings" else _parse_table)(raw, spec, loc, issues)
+
+
 def parse(raw: RawWorkbook) -> tuple[Case, list[Issue]]:
     """Typed parsing of every sheet; returns the Case (possibly partial) and all issues found."""
     issues: list[Issue] = list(raw.notes)
@@ -279,7 +284,7 @@ def parse(raw: RawWorkbook) -> tuple[Case, list[Issue]]:
         else:
             tables[spec.name] = _parse_table(sheet, spec, loc, issues)
     for title in raw.sheets:
-        if title not in SHEETS and title != SCHEMA_SHEET:
+        if title not in SHEETS and title not in STUDY_SHEETS and title != SCHEMA_SHEET:
             issues.append(Issue(title, None, f"unknown sheet {title!r} is ignored"
                                              f"{did_you_mean(title, list(SHEETS))}", "warning"))
     return Case(settings, tables, source=raw.path, locator=loc), issues

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from .case import Case
-from .schema import SHEETS
+from .schema import SHEETS, STUDY_SHEETS
 from .validate import read_case
 from .xlsx_write import build_workbook, cell_value, save_workbook
 
@@ -55,3 +55,16 @@ def write_template(path: str | os.PathLike, overwrite: bool = False) -> Path:
     """An empty workbook: every sheet with its header (the system sheet with defaults) and a
     ``_schema`` sheet documenting every column, unit, default and bound."""
     return save_workbook(build_workbook({}, schema_sheet=True), path, overwrite)
+
+
+def write_study(records: dict[str, Any], path: str | os.PathLike, overwrite: bool = False,
+                with_case: dict[str, Any] | None = None) -> Path:
+    """A study workbook from records ``{"study": {name: value}, "sweep": [row dicts]}``; with
+    ``with_case`` (a case's records) the case's sheets are written into the same workbook."""
+    sheets = {**SHEETS, **STUDY_SHEETS} if with_case is not None else STUDY_SHEETS
+    return save_workbook(build_workbook({**(with_case or {}), **records}, sheets=sheets), path, overwrite)
+
+
+def write_study_template(path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """An empty study workbook: sheets ``study`` (defaults) and ``sweep`` (header), and ``_schema``."""
+    return save_workbook(build_workbook({}, schema_sheet=True, sheets=STUDY_SHEETS), path, overwrite)

@@ -335,6 +335,72 @@ PROVENANCE = Sheet(
 SHEETS: dict[str, Sheet] = {s.name: s for s in (SYSTEM, BUSES, LINES, LOADS, GENERATORS, EVENTS, CONTINGENCIES, AGC,
                                                 REFERENCES, PROVENANCE)}
 
+#: The sheets a sweep may change a value of (``sweep`` column ``sheet``): the system settings and the
+#: table sheets that describe the plant.
+SWEEP_TARGETS = ("system", "buses", "lines", "loads", "generators", "events", "contingencies", "agc")
+
+STUDY = Sheet(
+    "study",
+    "settings",
+    "A scenario study (`mgdispatch sweep`): which case it varies and which studies it runs per scenario.",
+    (
+        Column("case_workbook", "str", "-", "File name of the case workbook, in the folder of this workbook (a name "
+               "only: a study never points into another folder); blank = this workbook holds the case too.",
+               default=""),
+        Column("studies", "str", "-", "Studies per scenario, a comma list of 0 (dynamics-aware OPF), 1 (standard OPF, "
+               "primary control and AGC), 2 (standard OPF and primary control) and security (the security study of "
+               "the case's contingencies).", default="0,1,2"),
+        Column("f_min", "float", "Hz", "Nadir limit the sweep report judges every scenario by (breach probability, "
+               "largest load step); blank = the case's own system f_min.", default=BLANK, gt=0),
+        Column("max_scenarios", "int", "-", "A definition with more scenarios than this is refused before anything "
+               "runs.", default=10_000, ge=1),
+    ),
+    required=False,
+)
+
+SWEEP = Sheet(
+    "sweep",
+    "table",
+    "One row per axis of a scenario study: the value it changes, the values it takes (a list, a range or a "
+    "distribution) and how it combines with the axes above it. A scenario is the case with one value of every "
+    "axis of its part applied.",
+    (
+        Column("axis", "str", "-", "Name of the axis: its column in the results (a letter, then letters, digits "
+               "or _)."),
+        Column("part", "str", "-", "Sub-study the axis belongs to: the scenarios of every part are run side by side, "
+               "not combined with those of another part.", default="1"),
+        Column("combine", "str", "-", "grid: every value with every scenario of the part's axes above; zip: walks "
+               "along with the axis on the row above (of the same part, with as many values).", default="grid",
+               choices=("grid", "zip")),
+        Column("sheet", "str", "-", "Sheet of the value changed.", choices=SWEEP_TARGETS),
+        Column("key", "str", "-", 'Row key of the value ("*" = every row of the sheet); blank on sheet system.',
+               default=""),
+        Column("column", "str", "-", "Column of the value (on sheet system: the setting's name); a numeric one."),
+        Column("mode", "str", "-", "set: the axis value replaces the workbook's value; scale: multiplies it.",
+               default="set", choices=("set", "scale")),
+        Column("values", "str", "-", 'A list ("1.1, 1.2, 1.4") or a range start:stop:step ("1.1:1.8:0.05", stop '
+               "included when the steps land on it); blank for a distribution.", default=""),
+        Column("distribution", "str", "-", "Monte Carlo: the values are samples of this distribution (blank = the "
+               "values column).", default=BLANK, choices=("uniform", "normal", "truncnormal")),
+        Column("low", "float", "-", "uniform: lower end; truncnormal: lower truncation (blank = none).", default=BLANK),
+        Column("high", "float", "-", "uniform: upper end; truncnormal: upper truncation (blank = none).",
+               default=BLANK),
+        Column("mean", "float", "-", "normal, truncnormal: mean (before truncation).", default=BLANK),
+        Column("std", "float", "-", "normal, truncnormal: standard deviation (before truncation).", default=BLANK,
+               gt=0),
+        Column("samples", "int", "-", "Number of samples of the distribution.", default=BLANK, ge=1),
+        Column("seed", "int", "-", "Seed of the samples (required: a rerun draws the same samples, so it resumes; "
+               "give every distribution its own).", default=BLANK, ge=0),
+        _notes,
+    ),
+    key="axis",
+    required=False,
+)
+
+#: The sheets of a scenario study (``mgdispatch sweep``): in a case workbook beside its sheets, or in a
+#: study workbook of their own that names the case workbook.  A case reader passes over them.
+STUDY_SHEETS: dict[str, Sheet] = {s.name: s for s in (STUDY, SWEEP)}
+
 #: Sheet written by ``mgdispatch template`` to document the schema; ignored when reading.
 SCHEMA_SHEET = "_schema"
 
@@ -348,6 +414,19 @@ PYOMO_RESERVED = frozenset(
 
 def all_column_names() -> list[str]:
     return [c.name for s in SHEETS.values() for c in s.columns]
+
+
+def _sheet_markdown(sheet: Sheet, level: str = "##") -> list[str]:
+    req = "required" if sheet.required else "optional"
+    set_txt = f" — the set {sheet.paper_set}" if sheet.paper_set else ""
+    out = [f"{level} `{sheet.name}` ({sheet.kind}, {req}){set_txt}", "", sheet.doc, ""]
+    if sheet.key:
+        out += [f"Key column: `{sheet.key}` (unique).", ""]
+    head = "setting" if sheet.kind == "settings" else "column"
+    out += [f"| {head} | type | unit | default | bounds | meaning |", "|---|---|---|---|---|---|"]
+    for c in sheet.columns:
+        out.append(f"| `{c.name}` | {c.dtype} | {c.unit} | {c.default_text()} | {c.bounds_text()} | {c.doc} |")
+    return out + [""]
 
 
 def render_markdown() -> str:
@@ -371,18 +450,7 @@ def render_markdown() -> str:
         "",
     ]
     for sheet in SHEETS.values():
-        req = "required" if sheet.required else "optional"
-        set_txt = f" — the set {sheet.paper_set}" if sheet.paper_set else ""
-        out += [f"## `{sheet.name}` ({sheet.kind}, {req}){set_txt}", "", sheet.doc, ""]
-        if sheet.key:
-            out += [f"Key column: `{sheet.key}` (unique).", ""]
-        head = "setting" if sheet.kind == "settings" else "column"
-        out += [f"| {head} | type | unit | default | bounds | meaning |", "|---|---|---|---|---|---|"]
-        for c in sheet.columns:
-            out.append(
-                f"| `{c.name}` | {c.dtype} | {c.unit} | {c.default_text()} | {c.bounds_text()} | {c.doc} |"
-            )
-        out.append("")
+        out += _sheet_markdown(sheet)
     out += [
         "## Checks made by `mgdispatch validate`",
         "",
@@ -422,6 +490,12 @@ def render_markdown() -> str:
         "  a spreadsheet's 1,048,576 rows.",
         "",
     ]
+    out += ["## Scenario studies (`mgdispatch sweep`)", "",
+            "A study is the sheets below, in the case workbook itself or in a workbook of their own whose",
+            "`study` sheet names the case workbook (docs/sweep.md). `mgdispatch validate` passes over them;",
+            "`mgdispatch sweep` checks them by cell before any scenario runs.", ""]
+    for sheet in STUDY_SHEETS.values():
+        out += _sheet_markdown(sheet, level="###")
     return "\n".join(out)
 
 

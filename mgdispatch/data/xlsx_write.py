@@ -66,19 +66,22 @@ def strings_as_text(wb):
     return wb
 
 
-def build_workbook(records: dict[str, Any] | None = None, schema_sheet: bool = False):
+def build_workbook(records: dict[str, Any] | None = None, schema_sheet: bool = False, sheets=None):
     """An openpyxl Workbook in the schema's layout from plain records (missing sheets empty,
-    missing settings at their defaults).  Used by write_case, write_template and case_from_records."""
+    missing settings at their defaults).  ``sheets`` (default: the case sheets, SHEETS) are the
+    sheets laid out, e.g. STUDY_SHEETS for a study workbook.  Used by write_case, write_template,
+    write_study and case_from_records."""
     import openpyxl
     from openpyxl.styles import Font
 
     records = records or {}
-    unknown = set(records) - set(SHEETS)
+    sheets = SHEETS if sheets is None else sheets
+    unknown = set(records) - set(sheets)
     if unknown:
-        raise ValueError(f"unknown sheet(s) {sorted(unknown)}; known: {list(SHEETS)}")
+        raise ValueError(f"unknown sheet(s) {sorted(unknown)}; known: {list(sheets)}")
     wb = openpyxl.Workbook()
     wb.remove(wb.active)
-    for sheet in SHEETS.values():
+    for sheet in sheets.values():
         ws = wb.create_sheet(sheet.name)
         if sheet.kind == "settings":
             ws.append(list(SETTINGS_HEADER))
@@ -100,7 +103,7 @@ def build_workbook(records: dict[str, Any] | None = None, schema_sheet: bool = F
     if schema_sheet:
         ws = wb.create_sheet(SCHEMA_SHEET)
         ws.append(["sheet", "column", "type", "unit", "default", "bounds", "doc"])
-        for sheet in SHEETS.values():
+        for sheet in sheets.values():
             for c in sheet.columns:
                 ws.append([sheet.name, c.name, c.dtype, c.unit, c.default_text(), c.bounds_text(), c.doc])
         for cell in ws[1]:

@@ -1,0 +1,438 @@
+"""A scenario study's definition: its axes, the scenarios they make, each applied to the case and checked.
+
+A ``sweep`` row is an axis: a value of the case (``sheet``, ``key`` or ``*``, ``column``; a system
+setting by name), the values it takes (a list, a range ``start:stop:step`` with stop included when
+the steps land on it, or ``samples`` draws of a distribution with a ``seed``) and how it combines with
+the axes above it in its ``part`` (``grid``: every combination; ``zip``: side by side with the row
+above).  The parts are sub-studies run side by side.  :func:`define_sweep` checks every row by cell
+and refuses a malformed definition before anything runs; it then applies every scenario to a copy of
+the case and runs the case's checks on it, so a scenario whose value is out of a bound or breaks a
+cross-sheet rule is known (``invalid``, with the message) before the first LP.
+
+A scenario's id is a hash of its inputs: the case's content (every sheet the plant is described by,
+not the study sheets, notes or provenance) and the values it sets.  A rerun of the same definition on
+the same case finds the same ids, which is what makes a sweep resumable.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..data.case import Case
+from ..data.schema import MAGNITUDE_MAX, MAGNITUDE_MIN, SHEETS, SWEEP
+from ..data.size import check_size
+from ..data.study import StudyBook
+from ..data.validate import check_case
+from ..errors import Issue, WorkbookError
+from ..limits import Limits
+
+#: The studies a scenario can run (``study`` sheet, ``studies``).
+STUDIES = ("0", "1", "2", "security")
+#: An axis name: it becomes a column of the results next to these.
+AXIS_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,39}$")
+#: Significant digits a range's values are rounded to (1.1 + 6 x 0.05 is 1.4, not 1.4000000000000001).
+RANGE_DIGITS = 12
+#: The most values one list or range may hold (the scenario count is limited by max_scenarios).
+MAX_VALUES = 100_000
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One ``sweep`` row: what it changes and the values it takes."""
+
+    name: str
+    part: str
+    combine: str
+    sheet: str
+    key: str
+    column: str
+    mode: str
+    values: tuple[float, ...]
+    distribution: dict[str, Any] | None = None  # name, low, high, mean, std, samples, seed
+
+    @property
+    def target(self) -> str:
+        """``events!step!scale_P`` (``system!load_scale`` for a setting)."""
+        return f"{self.sheet}!{self.column}" if self.sheet == "system" else f"{self.sheet}!{self.key}!{self.column}"
+
+    @property
+    def load_step(self) -> bool:
+        """An axis of an event's active-power step factor: the report finds the largest step taken."""
+        return self.sheet == "events" and self.column == "scale_P" and self.mode == "set"
+
+    def to_json(self) -> dict[str, Any]:
+        out = {"name": self.name, "part": self.part, "combine": self.combine, "target": self.target,
+               "sheet": self.sheet, "key": self.key, "column": self.column, "mode": self.mode,
+               "kind": "distribution" if self.distribution else "values", "values": list(self.values),
+               "load_step": self.load_step}
+        if self.distribution:
+            out["distribution"] = dict(self.distribution)
+        return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """The case with one value of every axis of a part applied."""
+
+    id: str
+    part: str
+    values: dict[str, float]  # axis -> value
+    invalid: str = ""  # why the scenario cannot run (a bound, a cross-sheet check), "" when it can
+
+
+@dataclass
+class SweepDefinition:
+    """A checked study: its axes, scenarios and studies, and the case they vary."""
+
+    name: str
+    book: StudyBook
+    case: Case
+    axes: list[Axis]
+    scenarios: list[Scenario]
+    studies: list[str]
+    f_min: float | None
+    case_fingerprint: str
+    warnings: list[Issue] = field(default_factory=list)
+
+    def axis(self, name: str) -> Axis:
+        return next(a for a in self.axes if a.name == name)
+
+    def info(self) -> dict[str, Any]:
+        """The definition as the sweep report and sweep.json read it."""
+        parts = {}
+        for a in self.axes:
+            parts.setdefault(a.part, []).append(a.name)
+        return {"name": self.name, "workbook": str(self.book.case_path).replace("\\", "/").rsplit("/", 1)[-1],
+                "studies": list(self.studies), "f_min_hz": self.f_min, "scenarios": len(self.scenarios),
+                "axes": [a.to_json() for a in self.axes], "sets": list(parts.values()),
+                "case_fingerprint": self.case_fingerprint}
+
+
+# ----------------------------------------------------------------------------- the rows, by cell
+
+
+def parse_values(text: str) -> list[float]:
+    """``"1.1, 1.2"`` (a list; ``;`` also separates) or ``"1.1:1.8:0.05"`` (a range, stop included when
+    the steps land on it within 1e-9 of a step).  ValueError says what is wrong."""
+    text = str(text).strip()
+    if ":" in text:
+        parts = [p.strip() for p in text.split(":")]
+        if len(parts) != 3:
+            raise ValueError(f"a range is start:stop:step (three numbers), got {text!r}")
+        start, stop, step = (_number(p) for p in parts)
+        if step == 0:
+            raise ValueError("the step of a range must not be 0")
+        n = (stop - start) / step
+        if n < -1e-9:
+            raise ValueError(f"the range {text!r} is empty: from {start:g} a step of {step:g} never reaches {stop:g} "
+                             "(the order is start:stop:step)")
+        count = int(math.floor(n + 1e-9)) + 1
+        if count > MAX_VALUES:
+            raise ValueError(f"the range {text!r} has {count:,} values, more than {MAX_VALUES:,}")
+        return [_rounded(start + k * step) for k in range(count)]
+    items = [p.strip() for p in re.split(r"[,;]", text) if p.strip()]
+    if not items:
+        raise ValueError("no values: give a list (1.1, 1.2) or a range (start:stop:step), or a distribution")
+    if len(items) > MAX_VALUES:
+        raise ValueError(f"{len(items):,} values, more than {MAX_VALUES:,}")
+    return [_number(p) for p in items]
+
+
+def _number(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{text!r} is not a finite number")
+    if v != 0 and not MAGNITUDE_MIN <= abs(v) <= MAGNITUDE_MAX:
+        raise ValueError(f"{text} is outside the magnitudes mgdispatch accepts: 0 or {MAGNITUDE_MIN:g} to "
+                         f"{MAGNITUDE_MAX:g} in absolute value")
+    return v
+
+
+def _rounded(v: float) -> float:
+    return 0.0 if v == 0 else float(f"{v:.{RANGE_DIGITS}g}")
+
+
+def draw(dist: dict[str, Any]) -> list[float]:
+    """The samples of a distribution row, from its own seed (numpy's PCG64: the same on every machine)."""
+    rng = np.random.default_rng(int(dist["seed"]))
+    n = int(dist["samples"])
+    if dist["name"] == "uniform":
+        x = rng.uniform(dist["low"], dist["high"], n)
+    elif dist["name"] == "normal":
+        x = rng.normal(dist["mean"], dist["std"], n)
+    else:
+        from scipy.stats import truncnorm
+
+        lo = -np.inf if dist["low"] is None else (dist["low"] - dist["mean"]) / dist["std"]
+        hi = np.inf if dist["high"] is None else (dist["high"] - dist["mean"]) / dist["std"]
+        x = truncnorm.rvs(lo, hi, loc=dist["mean"], scale=dist["std"], size=n, random_state=rng)
+    return [float(v) for v in np.atleast_1d(x)]
+
+
+def _given(v) -> bool:
+    return v is not None and not (isinstance(v, float) and math.isnan(v)) and v != ""
+
+
+def _target_issues(row, cell, case: Case) -> list[Issue]:
+    """The target (sheet, key, column) names a numeric value of the case."""
+    sheet, key, column = row["sheet"], str(row["key"] or "").strip(), str(row["column"]).strip()
+    spec = SHEETS[sheet]
+    cols = {c.name: c for c in spec.columns}
+    if column not in cols or column == spec.key:
+        from ..data.parse import did_you_mean
+
+        names = [c.name for c in spec.columns if c.name != spec.key and c.dtype != "str"]
+        what = "setting" if sheet == "system" else "column"
+        return [Issue(SWEEP.name, cell("column"), f"{sheet} has no numeric {what} {column!r}{did_you_mean(column, names)}")]
+    if cols[column].dtype == "str":
+        return [Issue(SWEEP.name, cell("column"), f"{sheet}!{column} is text; a sweep changes numbers only")]
+    if sheet == "system":
+        if key:
+            return [Issue(SWEEP.name, cell("key"), f"a system setting has no row key (got {key!r}); leave key blank")]
+        return []
+    if not key:
+        return [Issue(SWEEP.name, cell("key"), f'give the {spec.key} of the {sheet} row, or "*" for every row')]
+    table = case.tables.get(sheet)
+    rows = [] if table is None else [str(k) for k in table.index]
+    if key != "*" and key not in rows:
+        from ..data.parse import did_you_mean
+
+        return [Issue(SWEEP.name, cell("key"), f"{sheet} has no {spec.key} {key!r}{did_you_mean(key, rows)}")]
+    if key == "*" and not rows:
+        return [Issue(SWEEP.name, cell("key"), f"sheet {sheet} has no rows to change")]
+    return []
+
+
+def _axis_of(name: str, row, cell, case: Case) -> tuple[Axis | None, list[Issue]]:
+    issues = []
+    if not AXIS_NAME.match(name):
+        issues.append(Issue(SWEEP.name, cell("axis"), f"axis {name!r}: a name starts with a letter and holds letters, "
+                                                      "digits or _ (at most 40): it becomes a results column"))
+    elif name.lower() in RESERVED_COLUMNS:
+        issues.append(Issue(SWEEP.name, cell("axis"), f"axis {name!r} is the name of a results column; choose another"))
+    issues += _target_issues(row, cell, case)
+    values, dist = [], None
+    text = str(row["values"] or "").strip()
+    if not _given(row["distribution"]):
+        if not text:
+            issues.append(Issue(SWEEP.name, cell("values"), "no values: give a list (1.1, 1.2), a range "
+                                                            "(start:stop:step) or a distribution"))
+        else:
+            try:
+                values = parse_values(text)
+            except ValueError as exc:
+                issues.append(Issue(SWEEP.name, cell("values"), str(exc)))
+        for c in ("low", "high", "mean", "std", "samples", "seed"):
+            if _given(row[c]):
+                issues.append(Issue(SWEEP.name, cell(c), f"{c} is given but the axis has no distribution: it is "
+                                                         "ignored", "warning"))
+    else:
+        dist, more = _distribution(row, cell, text)
+        issues += more
+        if dist is not None and not more:
+            values = draw(dist)
+    spec_col = {c.name: c for c in SHEETS[row["sheet"]].columns}.get(str(row["column"]).strip())
+    if spec_col is not None and spec_col.dtype == "int" and row["mode"] == "set":
+        if dist is not None:
+            issues.append(Issue(SWEEP.name, cell("distribution"), f"{spec_col.name} takes whole numbers: a "
+                                                                  "distribution cannot set it"))
+        bad = [v for v in values if not float(v).is_integer()]
+        if bad:
+            issues.append(Issue(SWEEP.name, cell("values"), f"{spec_col.name} takes whole numbers (got {bad[0]:g})"))
+    if any(i.severity == "error" for i in issues):
+        return None, issues
+    ax = Axis(name, str(row["part"]).strip() or "1", row["combine"], row["sheet"], str(row["key"] or "").strip(),
+              str(row["column"]).strip(), row["mode"], tuple(values), dist)
+    return ax, issues
+
+
+def _distribution(row, cell, text: str) -> tuple[dict | None, list[Issue]]:
+    name = row["distribution"]
+    need = {"uniform": ("low", "high"), "normal": ("mean", "std"), "truncnormal": ("mean", "std")}[name]
+    issues = [Issue(SWEEP.name, cell(c), f"a {name} distribution needs {c}") for c in (*need, "samples", "seed")
+              if not _given(row[c])]
+    if text:
+        issues.append(Issue(SWEEP.name, cell("values"), "give values or a distribution, not both"))
+    for c in {"uniform": ("mean", "std"), "normal": ("low", "high"), "truncnormal": ()}[name]:
+        if _given(row[c]):
+            issues.append(Issue(SWEEP.name, cell(c), f"a {name} distribution has no {c}: it is ignored", "warning"))
+    lo, hi = (row[c] if _given(row[c]) else None for c in ("low", "high"))
+    if name != "normal" and lo is not None and hi is not None and not lo < hi:
+        issues.append(Issue(SWEEP.name, cell("high"), f"high ({hi:g}) must be greater than low ({lo:g})"))
+    if any(i.severity == "error" for i in issues):
+        return None, issues
+    dist = {"name": name, "low": lo if name != "normal" else None, "high": hi if name != "normal" else None,
+            "mean": row["mean"] if name != "uniform" else None, "std": row["std"] if name != "uniform" else None,
+            "samples": int(row["samples"]), "seed": int(row["seed"])}
+    return dist, issues
+
+
+# ----------------------------------------------------------------------------- scenarios
+
+
+#: Columns of the results an axis may not be named after (studies.sweep_run.ROW_COLUMNS and the part).
+RESERVED_COLUMNS = frozenset({"scenario_id", "study", "part", "status", "message", "cost_usd", "nadir_hz",
+                              "nadir_t_s", "rocof_max_hz_s", "settling_s", "df_t_mhz", "shed_mw", "secure",
+                              "solve_s", "simulate_s", "total_s", "worker", "mgdispatch"})
+
+
+def _combine(axes: list[Axis], cell_of) -> tuple[list[dict[str, float]], list[Issue]]:
+    """The scenarios of one part: zip chains side by side, the chains' product as the grid."""
+    chains: list[list[Axis]] = []
+    issues = []
+    for a in axes:
+        if a.combine == "zip" and chains:
+            if len(a.values) != len(chains[-1][0].values):
+                prev = chains[-1][-1]
+                issues.append(Issue(SWEEP.name, cell_of(a.name, "combine"),
+                                    f"axis {a.name!r} zips with {prev.name!r} above it, but has {len(a.values)} values "
+                                    f"against {len(prev.values)}"))
+                continue
+            chains[-1].append(a)
+        else:
+            if a.combine == "zip":
+                issues.append(Issue(SWEEP.name, cell_of(a.name, "combine"), f"axis {a.name!r} is the first of part "
+                                                                            f"{a.part!r}: there is no axis above "
+                                                                            "to zip with", "warning"))
+            chains.append([a])
+    out = []
+    for combo in itertools.product(*(range(len(c[0].values)) for c in chains)):
+        out.append({a.name: a.values[i] for c, i in zip(chains, combo) for a in c})
+    return out, issues
+
+
+def fingerprint(case: Case) -> str:
+    """A hash of everything in the case that can change a result: the settings and every plant sheet
+    (not notes or provenance, not the study sheets)."""
+    h = hashlib.sha256()
+    h.update(json.dumps({k: case.settings[k] for k in sorted(case.settings)}, default=repr, sort_keys=True).encode())
+    for name in sorted(case.tables):
+        if name == "provenance" or name not in SHEETS:
+            continue
+        df = case.tables[name]
+        df = df[[c for c in df.columns if c != "notes"]]
+        h.update(name.encode())
+        h.update(df.to_csv(float_format=repr).encode() if len(df) else b"")
+    return h.hexdigest()
+
+
+def scenario_id(case_fp: str, axes: dict[str, Axis], values: dict[str, float]) -> str:
+    """16 hex digits of a hash of the case and of what the scenario sets (not the axis names)."""
+    sets = sorted([axes[n].sheet, axes[n].key, axes[n].column, axes[n].mode, repr(float(v))] for n, v in values.items())
+    return hashlib.sha256(json.dumps([case_fp, sets]).encode()).hexdigest()[:16]
+
+
+def apply(case: Case, axes: dict[str, Axis], values: dict[str, float]) -> Case:
+    """A copy of ``case`` with the scenario's values set (or scaled)."""
+    work = case.copy()
+    for name, v in values.items():
+        a = axes[name]
+        if a.sheet == "system":
+            old = work.settings[a.column]
+            if a.mode == "scale" and old is None:
+                raise ValueError(f"system!{a.column} is blank: there is nothing to scale")
+            work.settings[a.column] = _typed(a, v * old if a.mode == "scale" else v)
+            continue
+        df = work.tables[a.sheet]
+        rows = list(df.index) if a.key == "*" else [a.key]
+        for r in rows:
+            old = df.at[r, a.column]
+            if a.mode == "scale" and (old is None or (isinstance(old, float) and math.isnan(old))):
+                raise ValueError(f"{a.sheet}!{a.column} of {r} is blank: there is nothing to scale")
+            df.at[r, a.column] = _typed(a, v * old if a.mode == "scale" else v)
+    return work
+
+
+def _typed(a: Axis, v: float):
+    spec = {c.name: c for c in SHEETS[a.sheet].columns}[a.column]
+    return int(round(v)) if spec.dtype == "int" else float(v)
+
+
+def scenario_problems(case: Case, axes: dict[str, Axis], values: dict[str, float], limits: Limits) -> str:
+    """Why the scenario cannot run ("" when it can): a value out of its column's bounds, a
+    cross-sheet check of the case, the size limits."""
+    try:
+        work = apply(case, axes, values)
+    except ValueError as exc:
+        return str(exc)
+    msgs = []
+    for name, v in values.items():
+        a = axes[name]
+        spec = {c.name: c for c in SHEETS[a.sheet].columns}[a.column]
+        vals = [work.settings[a.column]] if a.sheet == "system" else list(
+            work.tables[a.sheet][a.column] if a.key == "*" else [work.tables[a.sheet].at[a.key, a.column]])
+        for x in vals:
+            why = spec.bound_violation(float(x))
+            if why:
+                msgs.append(f"{a.target} = {float(x):g} {why}")
+                break
+    if not msgs:
+        msgs += [str(i) for i in check_case(work) + check_size(work, limits) if i.severity == "error"]
+    return "; ".join(msgs)
+
+
+def define_sweep(book: StudyBook, case: Case, limits: Limits | None = None) -> SweepDefinition:
+    """Check the study sheets by cell, expand the axes into scenarios and check each scenario on the
+    case (WorkbookError listing every malformed row; a scenario that breaks a bound is ``invalid``)."""
+    limits = limits or Limits.current()
+    issues = list(book.issues)
+    axes: list[Axis] = []
+    for name, row in book.sweep.iterrows():
+        if any(f[:2] == (SWEEP.name, name) for f in book.locator.failed):
+            continue  # a cell of the row is reported already (book.issues)
+        ax, more = _axis_of(str(name), row, lambda c, n=str(name): book.cell(n, c), case)
+        issues += more
+        if ax is not None:
+            axes.append(ax)
+    studies, more = _studies(book)
+    issues += more
+    f_min = book.settings.get("f_min")
+    f_min = float(f_min) if f_min is not None else case.settings.get("f_min")
+    if "security" in studies and not len(case.contingencies):
+        issues.append(Issue("study", book.locator.cell("study", "studies", "value"),
+                            "the security study needs contingencies; the case has none"))
+    if any(i.severity == "error" for i in issues):
+        raise WorkbookError(issues, path=book.path)
+    combos: list[tuple[str, dict[str, float]]] = []
+    for part in dict.fromkeys(a.part for a in axes):
+        made, more = _combine([a for a in axes if a.part == part], book.cell)
+        issues += more
+        combos += [(part, c) for c in made]
+    cap = int(book.settings.get("max_scenarios") or 10_000)
+    if len(combos) > cap:
+        issues.append(Issue("study", book.locator.cell("study", "max_scenarios", "value"),
+                            f"the sweep makes {len(combos):,} scenarios, more than max_scenarios = {cap:,}; raise it "
+                            "in the study sheet if that many are meant"))
+    if any(i.severity == "error" for i in issues):
+        raise WorkbookError(issues, path=book.path)
+    by_name = {a.name: a for a in axes}
+    fp = fingerprint(case)
+    scenarios, seen = [], set()
+    for part, values in combos:
+        sid = scenario_id(fp, by_name, values)
+        if sid in seen:  # the same values reached twice (two parts, or a list repeating a value): run once
+            continue
+        seen.add(sid)
+        scenarios.append(Scenario(sid, part, values, scenario_problems(case, by_name, values, limits)))
+    warnings = [i for i in issues if i.severity == "warning"]
+    return SweepDefinition(book.name, book, case, axes, scenarios, studies, f_min, fp, warnings)
+
+
+def _studies(book: StudyBook) -> tuple[list[str], list[Issue]]:
+    text = str(book.settings.get("studies") or "").strip()
+    got = [s.strip().lower() for s in re.split(r"[,;]", text) if s.strip()]
+    bad = [s for s in got if s not in STUDIES]
+    if bad or not got:
+        return [], [Issue("study", book.locator.cell("study", "studies", "value"),
+                          f"studies must be a comma list of {', '.join(STUDIES)} (got {text!r})")]
+    return [s for s in STUDIES if s in got], []

@@ -1,0 +1,188 @@
+"""One scenario's studies as result rows, and the Parquet dataset the rows live in.
+
+:func:`run_scenario` is the unit of work a sweep hands to an engine (in-process or a Dask worker): it
+applies the scenario to the case, runs each requested study and returns one row per study.  A study
+that fails (an infeasible LP, a simulation that breaks down, any error) is a row with ``status``
+``failed`` and the message; it never ends the sweep.
+
+The dataset is a folder of Parquet files, one per (scenario, study), each written to a temporary
+file and renamed into place (a crash never leaves a half-written part under a part's name; a
+temporary name starts with ``.``, which Parquet readers skip).  :func:`read_rows` reads every
+complete part; a part that cannot be read is reported and recomputed.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import socket
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .. import __version__
+from .._fs import atomic_write
+from ..data.case import Case
+from ..stages import Stages
+from .sweep import Axis, apply
+
+log = logging.getLogger(__name__)
+
+#: The value columns of a row, in order (the axis columns come after ``study``).
+METRICS = ("cost_usd", "nadir_hz", "nadir_t_s", "rocof_max_hz_s", "settling_s", "df_T_mhz", "shed_mw",
+           "solve_s", "simulate_s", "total_s")
+#: ``status`` values: computed, failed while computing, refused before computing (a bound, a check).
+STATUSES = ("ok", "failed", "invalid")
+#: Columns that differ between two runs of the same scenario (timings, where it ran): left out when two
+#: runs are compared.
+RUN_COLUMNS = ("solve_s", "simulate_s", "total_s", "worker", "mgdispatch")
+
+
+def empty_row(scenario_id: str, study: str, values: dict[str, float], status: str = "ok", message: str = "") -> dict:
+    row: dict[str, Any] = {"scenario_id": scenario_id, "study": study, **{k: float(v) for k, v in values.items()},
+                           "status": status, "message": message}
+    row.update({m: math.nan for m in METRICS})
+    row["secure"] = None
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    row["mgdispatch"] = __version__
+    return row
+
+
+def _metrics_of(cr) -> dict[str, float]:
+    """A case study's cost and frequency metrics over its generators (the lowest nadir, the largest
+    |RoCoF|, the latest settling (NaN when one never settles), the largest |deviation at T|)."""
+    m = cr.metrics
+    i = m["nadir_hz"].to_numpy().argmin()
+    settle = m["settling_s"].to_numpy(dtype=float)
+    return {"cost_usd": float(cr.cost_usd), "nadir_hz": float(m["nadir_hz"].iloc[i]),
+            "nadir_t_s": float(m["nadir_t_s"].iloc[i]), "rocof_max_hz_s": float(m["rocof_max_hz_s"].max()),
+            "settling_s": math.nan if np.isnan(settle).any() else float(settle.max()),
+            "df_T_mhz": float(m["df_T_mhz"].abs().max())}
+
+
+def _seconds(timings: dict[str, float], prefixes: tuple[str, ...], stage: str) -> float:
+    return float(sum(v for k, v in timings.items() if k.startswith(prefixes) and k.endswith(stage)))
+
+
+def _failed(row: dict, exc: BaseException) -> dict:
+    row["status"] = "failed"
+    row["message"] = f"{type(exc).__name__}: {exc}"[:2000]
+    return row
+
+
+def run_scenario(case: Case, axes: dict[str, Axis], scenario_id: str, values: dict[str, float],
+                 studies: list[str], solver: str | None = None) -> list[dict]:
+    """The rows of one scenario: one per study of ``studies`` (module docstring)."""
+    from .paper_cases import case0, case1, case2
+    from ..opf.solve import solve_opf
+
+    try:
+        work = apply(case, axes, values)
+    except ValueError as exc:
+        return [_failed(empty_row(scenario_id, s, values), exc) for s in studies]
+    rows, results = {}, {}
+    timings: dict[str, float] = {}
+    stages = Stages(timings_s=timings)
+    opf, opf_error = None, None
+    if any(s in studies for s in ("1", "2", "security")):
+        try:
+            opf = solve_opf(work, dynamics=False, solver=solver, stages=stages.sub("opf"))
+        except Exception as exc:  # noqa: BLE001 - a scenario's failure is its row, not the sweep's end
+            opf_error = exc
+    for key, run in (("0", case0), ("1", case1), ("2", case2)):
+        if key not in studies and not ("security" in studies):
+            continue
+        row = empty_row(scenario_id, key, values)
+        t0 = time.perf_counter()
+        try:
+            if key != "0" and opf_error is not None:
+                raise opf_error
+            kw = {"solver": solver} if key == "0" else {"opf": opf}
+            results[key] = run(work, stages=stages.sub(f"case{key}"), **kw)
+            row.update(_metrics_of(results[key]))
+            pre = ("case0_",) if key == "0" else ("opf_",)
+            row["solve_s"] = _seconds(timings, pre, "solve")
+            row["simulate_s"] = _seconds(timings, (f"case{key}_",), "simulate")
+        except Exception as exc:  # noqa: BLE001
+            _failed(row, exc)
+        row["total_s"] = time.perf_counter() - t0 if row["status"] == "ok" else math.nan
+        rows[key] = row
+    if "security" in studies:
+        rows["security"] = _security_row(work, scenario_id, values, results, solver)
+    return [rows[s] for s in studies]
+
+
+def _security_row(work: Case, scenario_id: str, values: dict[str, float], results: dict, solver) -> dict:
+    """The security study: the secured dispatch's base-case cost, and over the base case and every
+    contingency (simulated): the lowest nadir, the largest RoCoF, the largest load shed, all secure."""
+    from .security import run_security_study
+
+    row = empty_row(scenario_id, "security", values)
+    t0 = time.perf_counter()
+    try:
+        missing = [k for k in ("0", "1", "2") if k not in results]
+        if missing:
+            raise RuntimeError(f"the security study needs Cases 0, 1 and 2, and Case(s) {', '.join(missing)} failed")
+        study = run_security_study(work, solver=solver, cases=results)
+        out = study.outcomes["secure"]
+        worst = min(out, key=lambda o: o.nadir_hz)
+        rocofs = [o.rocof_hz_s for o in out if o.rocof_hz_s is not None]
+        row.update(cost_usd=float(out[0].cost_usd), nadir_hz=float(worst.nadir_hz), nadir_t_s=float(worst.nadir_t_s),
+                   rocof_max_hz_s=float(max(rocofs)) if rocofs else math.nan,
+                   shed_mw=float(max(o.shed_mw for o in out)), secure=bool(all(o.secure for o in out)),
+                   solve_s=_seconds(study.timings_s, ("",), "solve"),
+                   simulate_s=float(study.timings_s.get("simulate", math.nan)))
+        row["total_s"] = time.perf_counter() - t0
+    except Exception as exc:  # noqa: BLE001
+        _failed(row, exc)
+    return row
+
+
+# ----------------------------------------------------------------------------- the dataset
+
+
+ROWS_DIR = "rows"
+
+
+def frame(rows: list[dict], axes: list[str]) -> pd.DataFrame:
+    """Rows as a DataFrame with the dataset's columns and types (the same in every part)."""
+    cols = ["scenario_id", "study", *axes, "status", "message", *METRICS, "secure", "worker", "mgdispatch"]
+    df = pd.DataFrame([{c: r.get(c, math.nan if c in axes else None) for c in cols} for r in rows], columns=cols)
+    for c in ("scenario_id", "study", "status", "message", "worker", "mgdispatch"):
+        df[c] = df[c].astype(str)
+    for c in (*axes, *METRICS):
+        df[c] = pd.to_numeric(df[c], errors="coerce").astype("float64")
+    df["secure"] = df["secure"].astype("boolean")
+    return df
+
+
+def part_path(out: Path, scenario_id: str, study: str) -> Path:
+    return out / ROWS_DIR / f"{scenario_id}-{study}.parquet"
+
+
+def write_part(out: Path, row: dict, axes: list[str]) -> Path:
+    """One (scenario, study) row as its own Parquet part, atomically."""
+    df = frame([row], axes)
+    return atomic_write(part_path(out, row["scenario_id"], row["study"]),
+                        lambda tmp: df.to_parquet(tmp, engine="pyarrow", index=False), suffix=".parquet")
+
+
+def read_rows(out: Path) -> tuple[pd.DataFrame, list[str]]:
+    """Every complete part of the dataset (a DataFrame, possibly empty) and the parts that could not
+    be read (their names; a rerun computes them again)."""
+    folder = out / ROWS_DIR
+    frames, broken = [], []
+    for p in sorted(folder.glob("*.parquet")) if folder.is_dir() else ():
+        if p.name.startswith("."):
+            continue
+        try:
+            frames.append(pd.read_parquet(p, engine="pyarrow"))
+        except Exception as exc:  # noqa: BLE001 - an unreadable part is recomputed, not fatal
+            log.warning("sweep: part %s cannot be read (%s); it is computed again", p.name, exc)
+            broken.append(p.name)
+    if not frames:
+        return pd.DataFrame(columns=["scenario_id", "study", "status"]), broken
+    return pd.concat(frames, ignore_index=True), broken

@@ -1,0 +1,289 @@
+"""``mgdispatch sweep``: every scenario of a definition, on Dask or in-process, into a resumable dataset.
+
+:func:`run_sweep` finds which (scenario, study) rows the output folder already holds, writes the rows
+of the scenarios refused before computing (``invalid``), and hands every other scenario to an engine:
+
+* ``workers=0``: in this process, one after the other (for debugging: breakpoints, profilers);
+* default: a Dask ``LocalCluster`` on this machine (worker processes, one per core, one thread and
+  one solver thread each), started and closed here;
+* ``scheduler="tcp://host:8786"``: an existing Dask scheduler (a cluster of dask-jobqueue on SLURM or
+  PBS, or of dask-kubernetes; docs/sweep.md).
+
+Each finished scenario's rows are written by this process as they arrive (one part per row,
+atomically), so Ctrl-C, a killed worker or a crash loses at most the scenarios in flight, and a rerun
+computes exactly the rows missing.  A worker that dies is replaced and its scenario run again by
+Dask; a scenario that kills workers repeatedly ends as a ``failed`` row.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, TextIO
+
+import pandas as pd
+
+from .. import __version__
+from .._fs import pid_alive, unwritable_reason, write_json
+from ..errors import OutputError
+from .sweep import SweepDefinition
+from .sweep_rows import ROWS_DIR, empty_row, read_rows, run_scenario, write_part
+
+log = logging.getLogger(__name__)
+
+#: What a sweep folder holds; a folder with anything else is not written into.
+SWEEP_ENTRIES = frozenset({ROWS_DIR, "sweep.json", "report.html", "figures", ".sweep.lock"})
+#: One solver and BLAS thread per worker process: the cores are shared by processes, not by threads.
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+LOCK = ".sweep.lock"
+
+
+@dataclass
+class SweepSummary:
+    """What a sweep run did (sweep.json): rows by status, rows computed now and found already there."""
+
+    info: dict[str, Any]
+    engine: str
+    workers: int | None
+    counts: dict[str, dict[str, int]]  # study -> status -> rows (of this definition)
+    computed: int  # scenarios computed by this run
+    present: int  # (scenario, study) rows found in the folder before this run
+    refused: int  # invalid scenarios (written as rows without computing)
+    pending: int  # scenarios still missing (an interrupted run)
+    seconds: float
+    interrupted: bool = False
+    dashboard: str | None = None
+    broken_parts: list[str] = field(default_factory=list)
+    rows: pd.DataFrame = field(default=None, repr=False)
+
+    @property
+    def failed(self) -> int:
+        """Rows of this definition that are not ok (failed or invalid)."""
+        return sum(n for c in self.counts.values() for s, n in c.items() if s != "ok")
+
+    def to_json(self) -> dict[str, Any]:
+        return {"mgdispatch": __version__, **self.info, "engine": self.engine, "workers": self.workers,
+                "counts": self.counts, "computed_scenarios": self.computed, "rows_present_before": self.present,
+                "invalid_scenarios": self.refused, "pending_scenarios": self.pending, "seconds": self.seconds,
+                "interrupted": self.interrupted, "failed_rows": self.failed, "unreadable_parts": self.broken_parts}
+
+
+class Progress:
+    """Scenarios done and failed, the rate and the time left, on stderr at most every ``every`` s."""
+
+    def __init__(self, total: int, stream: TextIO | None = None, enabled: bool = True, every: float = 2.0):
+        self.total, self.enabled, self.every = total, enabled, every
+        self.stream = stream
+        self.done = self.failed = 0
+        self.t0 = time.perf_counter()
+        self._last = -math.inf
+
+    def say(self, text: str) -> None:
+        if self.enabled:
+            print(f"sweep: {text}", file=self.stream or sys.stderr, flush=True)
+
+    def step(self, failed: bool) -> None:
+        self.done += 1
+        self.failed += bool(failed)
+        now = time.perf_counter()
+        if now - self._last < self.every and self.done < self.total:
+            return
+        self._last = now
+        rate = self.done / max(now - self.t0, 1e-9) * 60.0
+        left = (self.total - self.done) / rate * 60.0 if rate > 0 else math.nan
+        self.say(f"{self.done}/{self.total} scenarios done ({self.failed} with a failed study), {rate:.1f}/min"
+                 + (f", about {_duration(left)} left" if self.done < self.total else ""))
+
+
+def _duration(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    m, sec = divmod(int(round(s)), 60)
+    return f"{m} min {sec:02d} s" if m else f"{sec} s"
+
+
+def check_folder(out: Path) -> None:
+    """Refuse a folder a sweep would damage or cannot write: a file, a folder holding other things
+    than a sweep's (a report folder, the user's files), an unwritable place, one another live sweep
+    writes to."""
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise OutputError(f"{out} exists and is not a folder; choose another --out")
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in SWEEP_ENTRIES and not p.name.startswith("."))
+        if foreign:
+            raise OutputError(f"{out} holds files that are not a sweep's ({', '.join(foreign[:5])}); choose another "
+                              "--out (a sweep writes only rows/, sweep.json, report.html and figures/)")
+    why = unwritable_reason(out)
+    if why:
+        raise OutputError(f"cannot write the sweep to {out}: {why}")
+
+
+def _lock(out: Path) -> Path:
+    """One live sweep per folder: a lock file holding this process's id (a dead owner's is taken over)."""
+    out.mkdir(parents=True, exist_ok=True)
+    lock = out / LOCK
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and pid_alive(pid):
+                raise OutputError(f"another sweep (process {pid}) is writing to {out}; wait for it or choose "
+                                  "another --out") from None
+            lock.unlink(missing_ok=True)
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        return lock
+    raise OutputError(f"cannot take the lock {lock}")
+
+
+def _invalid_rows(defn: SweepDefinition, scenario, studies) -> list[dict]:
+    return [empty_row(scenario.id, s, scenario.values, "invalid", scenario.invalid) for s in studies]
+
+
+def _counts(rows: pd.DataFrame, studies: list[str]) -> dict[str, dict[str, int]]:
+    out = {}
+    for s in studies:
+        sel = rows[rows["study"] == s] if len(rows) else rows
+        out[s] = {k: int((sel["status"] == k).sum()) if len(sel) else 0 for k in ("ok", "failed", "invalid")}
+    return out
+
+
+def _serial(tasks, defn: SweepDefinition, solver, on_rows: Callable) -> None:
+    axes = {a.name: a for a in defn.axes}
+    for sc, studies in tasks:
+        on_rows(sc, run_scenario(defn.case, axes, sc.id, sc.values, studies, solver))
+
+
+def _dask(tasks, defn: SweepDefinition, solver, on_rows: Callable, workers: int | None, scheduler: str | None,
+          progress: Progress) -> tuple[str | None, int | None]:
+    """The tasks on Dask (module docstring); returns the dashboard link and the number of workers."""
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError as exc:  # pragma: no cover - a dependency of the package
+        raise OutputError(f"Dask distributed is not installed ({exc}); pip install 'dask[distributed]'") from None
+    for name in ("distributed", "tornado", "bokeh"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+    cluster = None
+    os.environ.update({k: os.environ.get(k, v) for k, v in THREAD_ENV.items()})  # inherited by the workers
+    try:
+        if scheduler:
+            client = Client(scheduler, timeout="30s")
+        else:
+            dashboard = ":0" if _has_bokeh() else None
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=dashboard, silence_logs=logging.ERROR)
+            client = Client(cluster)
+    except OSError as exc:
+        raise OutputError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+    futures = {}
+    try:
+        link = client.dashboard_link if (scheduler or _has_bokeh()) else None
+        n = len(client.scheduler_info().get("workers", {}))
+        progress.say(f"Dask: {n} worker(s)" + (f", dashboard {link}" if link else "")
+                     + (f" at {scheduler}" if scheduler else " on this machine (LocalCluster)"))
+        axes = {a.name: a for a in defn.axes}
+        for sc, studies in tasks:
+            fut = client.submit(run_scenario, defn.case, axes, sc.id, sc.values, studies, solver,
+                                key=f"scenario-{sc.id}", pure=False, retries=0)
+            futures[fut] = (sc, studies)
+        for fut in as_completed(list(futures)):
+            sc, studies = futures.pop(fut)
+            if fut.status == "finished":
+                rows = fut.result()
+            else:  # the task itself failed: a worker died under it too often, or it was lost
+                exc = fut.exception()
+                rows = [empty_row(sc.id, s, sc.values, "failed", f"{type(exc).__name__}: {exc}"[:2000])
+                        for s in studies]
+            on_rows(sc, rows)
+        return link, n
+    finally:
+        if futures:
+            client.cancel(list(futures), force=True)
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _has_bokeh() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("bokeh") is not None
+
+
+def run_sweep(defn: SweepDefinition, out: str | os.PathLike, workers: int | None = None,
+              scheduler: str | None = None, solver: str | None = None, retry_failed: bool = False,
+              progress: Progress | None = None) -> SweepSummary:
+    """Run every missing row of ``defn`` into ``out`` (module docstring) and write sweep.json (the
+    sweep report is the report layer's: mgdispatch.report.sweep_report)."""
+    out = Path(out)
+    check_folder(out)
+    t0 = time.perf_counter()
+    lock = _lock(out)
+    try:
+        return _run(defn, out, workers, scheduler, solver, retry_failed, progress, t0)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _run(defn, out, workers, scheduler, solver, retry_failed, progress, t0) -> SweepSummary:
+    axis_names = [a.name for a in defn.axes]
+    have, broken = read_rows(out)
+    ids = {s.id for s in defn.scenarios}
+    keep = have[have["scenario_id"].isin(ids)] if len(have) else have
+    if retry_failed and len(keep):
+        keep = keep[keep["status"] != "failed"]
+    done = set(zip(keep["scenario_id"], keep["study"])) if len(keep) else set()
+    present = len(done)
+    tasks, refused = [], 0
+    for sc in defn.scenarios:
+        missing = [s for s in defn.studies if (sc.id, s) not in done]
+        if not missing:
+            continue
+        if sc.invalid:
+            for row in _invalid_rows(defn, sc, missing):
+                write_part(out, row, axis_names)
+            refused += 1
+            continue
+        tasks.append((sc, missing))
+    progress = progress or Progress(len(tasks))
+    progress.total = len(tasks)
+    progress.say(f"{defn.name}: {len(defn.scenarios)} scenario(s) x {len(defn.studies)} study(ies); "
+                 f"{present} row(s) already in {out}, {refused} scenario(s) refused (invalid), "
+                 f"{len(tasks)} to compute")
+
+    def on_rows(sc, rows):
+        for row in rows:
+            write_part(out, row, axis_names)
+        progress.step(any(r["status"] != "ok" for r in rows))
+
+    engine = "serial" if workers == 0 else ("dask:" + (scheduler or "LocalCluster"))
+    link, n_workers, interrupted = None, (0 if workers == 0 else workers), False
+    try:
+        if tasks and workers == 0:
+            _serial(tasks, defn, solver, on_rows)
+        elif tasks:
+            link, n_workers = _dask(tasks, defn, solver, on_rows, workers, scheduler, progress)
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:
+        rows, broken_now = read_rows(out)
+        rows = rows[rows["scenario_id"].isin(ids)] if len(rows) else rows
+        pending = len(ids - set(rows["scenario_id"])) if len(rows) else len(ids)
+        summary = SweepSummary(defn.info(), engine, n_workers, _counts(rows, defn.studies), progress.done, present,
+                               refused, pending, time.perf_counter() - t0, interrupted, link,
+                               sorted(set(broken) | set(broken_now)), rows)
+        write_json(out / "sweep.json", summary.to_json())
+        if interrupted:
+            progress.say(f"interrupted: {progress.done} scenario(s) computed, {pending} still missing; the rows "
+                         f"written so far are in {out / ROWS_DIR}; run the same command again to go on")
+    return summary

@@ -1,0 +1,295 @@
+"""mgdispatch sweep: the definition by cell, scenarios and their ids, the engines, resume and failures.
+
+The sweeps here run on tiny2 (a 2-bus case whose three studies take about a second per scenario);
+the bundled shipboard study is checked at its 40 % point against a plain `mgdispatch run`.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from mgdispatch.cli import main
+from mgdispatch.data.records import write_study
+from mgdispatch.data.study import read_study
+from mgdispatch.errors import EXIT_SCENARIOS_FAILED, WorkbookError
+from mgdispatch.studies.run import run_cases
+from mgdispatch.studies.sweep import define_sweep, draw, parse_values
+from mgdispatch.studies.sweep_rows import RUN_COLUMNS, read_rows
+from mgdispatch.studies.sweep_run import check_folder, run_sweep
+from mgdispatch.errors import OutputError
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = ROOT / "data_xlsx" / "tiny2.xlsx"
+SHIP_STUDY = ROOT / "data_xlsx" / "shipboard18_sweep.xlsx"
+STEP = {"axis": "step", "sheet": "events", "key": "*", "column": "scale_P"}
+
+
+def study(tmp_path: Path, sweep: list[dict], name: str = "study.xlsx", **settings) -> Path:
+    """A study workbook beside a copy of tiny2."""
+    shutil.copy(TINY, tmp_path / "tiny2.xlsx")
+    return write_study({"study": {"case_workbook": "tiny2.xlsx", **settings}, "sweep": sweep}, tmp_path / name,
+                       overwrite=True)
+
+
+def definition(path: Path):
+    book, case = read_study(path)
+    return define_sweep(book, case)
+
+
+def comparable(rows: pd.DataFrame) -> pd.DataFrame:
+    """The rows without what differs between two runs of a scenario (timings, the worker)."""
+    return rows.drop(columns=list(RUN_COLUMNS)).sort_values(["scenario_id", "study"]).reset_index(drop=True)
+
+
+# ----------------------------------------------------------------------------- the definition
+
+
+def test_ranges_include_stop_and_round_to_the_decimal_value():
+    v = parse_values("1.1:1.8:0.05")
+    assert len(v) == 15 and v[0] == 1.1 and v[-1] == 1.8
+    assert v[6] == 1.4  # 1.1 + 6 x 0.05 in floating point is 1.4000000000000001; rounded, it is the cell 1.4
+    assert parse_values("0:1:0.3") == [0.0, 0.3, 0.6, 0.9]  # 1.0 is not on the steps: not included
+    assert parse_values("1.2, 1.4; 2") == [1.2, 1.4, 2.0]
+    with pytest.raises(ValueError, match="start:stop:step"):
+        parse_values("1.1:0.05:1.8")  # MATLAB's order: from 1.1 a step of 1.8 never reaches 0.05
+    with pytest.raises(ValueError, match="not a number"):
+        parse_values("1.1, abc")
+
+
+def test_distributions_are_seeded_and_truncated():
+    d = {"name": "truncnormal", "mean": 1.0, "std": 0.05, "low": 0.95, "high": 1.02, "samples": 500, "seed": 5}
+    x = draw(d)
+    assert x == draw(d)  # the same seed draws the same samples: a rerun finds the same scenarios
+    assert min(x) >= 0.95 and max(x) <= 1.02 and len(x) == 500
+    assert draw({**d, "seed": 6}) != x
+    u = draw({"name": "uniform", "low": 2.0, "high": 3.0, "samples": 200, "seed": 1, "mean": None, "std": None})
+    assert 2.0 <= min(u) and max(u) < 3.0
+
+
+def test_grid_zip_and_parts_make_the_scenarios(tmp_path):
+    path = study(tmp_path, [
+        {**STEP, "values": "1.1, 1.2, 1.3"},
+        {"axis": "kappa", "sheet": "system", "column": "kappa", "values": "10, 20"},  # grid: 3 x 2
+        {"axis": "ls", "combine": "zip", "sheet": "system", "column": "load_scale", "values": "0.9, 1.0"},  # with kappa
+        {"axis": "mc", "part": "mc", "sheet": "system", "column": "load_scale", "mode": "scale",
+         "distribution": "uniform", "low": 0.9, "high": 1.1, "samples": 4, "seed": 1},
+    ])
+    d = definition(path)
+    main_part = [s.values for s in d.scenarios if s.part == "1"]
+    assert len(main_part) == 6 and len([s for s in d.scenarios if s.part == "mc"]) == 4
+    assert {(v["step"], v["kappa"], v["ls"]) for v in main_part} == {
+        (s, k, ls) for s in (1.1, 1.2, 1.3) for k, ls in ((10.0, 0.9), (20.0, 1.0))}
+    assert len({s.id for s in d.scenarios}) == 10
+    assert definition(path).scenarios == d.scenarios  # ids are stable
+
+
+def test_scenario_ids_follow_the_case_not_the_notes(tmp_path):
+    from openpyxl import load_workbook
+
+    path = study(tmp_path, [{**STEP, "values": "1.2"}])
+    first = definition(path).scenarios[0].id
+    wb = load_workbook(tmp_path / "tiny2.xlsx")
+    ws = wb["loads"]
+    col = [c.value for c in ws[1]].index("notes") + 1
+    ws.cell(2, col).value = "edited note"
+    wb.save(tmp_path / "tiny2.xlsx")
+    assert definition(path).scenarios[0].id == first  # notes do not change a result
+    col = [c.value for c in ws[1]].index("P_d") + 1
+    ws.cell(2, col).value = float(ws.cell(2, col).value) * 1.01
+    wb.save(tmp_path / "tiny2.xlsx")
+    assert definition(path).scenarios[0].id != first  # a load does
+
+
+def test_bad_sweep_rows_are_errors_at_their_cells_before_anything_runs(tmp_path):
+    path = study(tmp_path, [
+        {**STEP, "values": "1.1:0.05:1.8"},  # row 2: empty range (MATLAB order)
+        {"axis": "b", "sheet": "generatrs", "key": "*", "column": "P_g_max", "values": "1"},  # row 3: sheet
+        {"axis": "c", "sheet": "generators", "key": "*", "column": "P_gmax", "values": "1"},  # row 4: column
+        {"axis": "d", "sheet": "loads", "key": "nope", "column": "P_d", "values": "1"},  # row 5: key
+        {"axis": "e", "sheet": "system", "column": "kappa", "distribution": "normal", "mean": 20, "std": 2,
+         "samples": 3},  # row 6: no seed
+        {"axis": "cost_usd", "sheet": "system", "column": "kappa", "values": "1"},  # row 7: a results column
+        {"axis": "g", "sheet": "system", "column": "kappa", "values": "1, 2"},
+        {"axis": "h", "combine": "zip", "sheet": "system", "column": "dt_D", "values": "0.05"},  # row 9: 1 vs 2
+        {"axis": "i", "sheet": "system", "column": "S", "values": "4.5"},  # row 10: a whole number
+    ], studies="0,3")
+    with pytest.raises(WorkbookError) as exc:
+        definition(path)
+    where = {i.where for i in exc.value.errors}
+    assert {"sweep!H2", "sweep!D3", "sweep!F4", "sweep!E5", "sweep!O6", "sweep!A7", "study!B3"} <= where, where
+    msgs = "\n".join(str(i) for i in exc.value.errors)
+    assert "did you mean 'P_g_max'" in msgs and "start:stop:step" in msgs and "whole numbers" in msgs
+    assert "sweep!H10" in where
+    # the zip check needs the rows above it well-formed: it is reported once those are fixed
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "0"]) == 1
+    assert not out.exists()  # nothing ran, nothing was written
+
+
+def test_zip_length_mismatch_and_case_workbook_outside_the_folder(tmp_path):
+    path = study(tmp_path, [{"axis": "g", "sheet": "system", "column": "kappa", "values": "1, 2"},
+                            {"axis": "h", "combine": "zip", "sheet": "system", "column": "dt_D", "values": "0.05"}])
+    with pytest.raises(WorkbookError, match=r"sweep!C3: axis 'h' zips with 'g' above it, but has 1 values against 2"):
+        definition(path)
+    bad = write_study({"study": {"case_workbook": "../tiny2.xlsx"}, "sweep": [{**STEP, "values": "1.2"}]},
+                      tmp_path / "bad.xlsx")
+    with pytest.raises(WorkbookError, match=r"study!B2: case_workbook '../tiny2.xlsx' must be the file name"):
+        read_study(bad)
+
+
+def test_a_case_workbook_may_hold_its_own_sweep(tmp_path):
+    from mgdispatch.data.records import records_of
+    from mgdispatch.data.validate import read_case
+
+    case = read_case(TINY)
+    path = write_study({"sweep": [{**STEP, "values": "1.2, 1.3"}]}, tmp_path / "both.xlsx",
+                       with_case=records_of(case))
+    again = read_case(path)
+    assert not [w for w in again.warnings if "unknown sheet" in w.message]  # the study sheets are known
+    d = definition(path)
+    assert len(d.scenarios) == 2 and d.book.case_path == str(path)
+
+
+@pytest.mark.skipif(shutil.which("soffice") is None, reason="LibreOffice (soffice) not installed")
+def test_libreoffice_round_trip_reads_the_same_study(tmp_path):
+    path = study(tmp_path, [{**STEP, "values": "1.1:1.3:0.1"},
+                            {"axis": "mc", "part": "mc", "sheet": "system", "column": "load_scale", "mode": "scale",
+                             "distribution": "truncnormal", "mean": 1.0, "std": 0.05, "low": 0.9, "high": 1.1,
+                             "samples": 3, "seed": 11}])
+    conv = tmp_path / "converted"
+    cmd = ["soffice", f"-env:UserInstallation={(tmp_path / 'lo-profile').as_uri()}", "--headless",
+           "--convert-to", "xlsx", "--outdir", str(conv), str(path)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and (conv / "study.xlsx").exists(), proc.stderr
+    shutil.copy(TINY, conv / "tiny2.xlsx")
+    assert definition(conv / "study.xlsx").scenarios == definition(path).scenarios
+
+
+def test_study_template_is_a_study_without_axes(tmp_path):
+    assert main(["template", str(tmp_path / "t.xlsx"), "--study"]) == 0
+    with pytest.raises(WorkbookError) as exc:
+        read_study(tmp_path / "t.xlsx")
+    text = str(exc.value)
+    assert "sweep: the sweep sheet has no axis rows" in text and "study!B2: case_workbook is blank" in text
+
+
+def test_a_report_folder_is_not_a_sweep_folder(tmp_path):
+    (tmp_path / "rep").mkdir()
+    (tmp_path / "rep" / "report.md").write_text("mine")
+    with pytest.raises(OutputError, match="not a sweep's"):
+        check_folder(tmp_path / "rep")
+
+
+# ----------------------------------------------------------------------------- running
+
+
+def test_failed_and_invalid_scenarios_are_rows_and_the_exit_code_says_so(tmp_path, capsys):
+    path = study(tmp_path, [{"axis": "ls", "sheet": "system", "column": "load_scale", "values": "1, 30"},
+                            {"axis": "kap", "part": "bad", "sheet": "system", "column": "kappa", "values": "-5"}],
+                 studies="0,2")
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "0", "--no-report"]) == EXIT_SCENARIOS_FAILED
+    rows, _ = read_rows(out)
+    assert len(rows) == 6  # 3 scenarios x 2 studies
+    ls30 = rows[rows["ls"] == 30.0]
+    assert set(ls30["status"]) == {"failed"} and ls30["message"].str.contains("nfeasib").all()  # 30 x the load
+    kap = rows[rows["kap"] == -5.0]
+    assert set(kap["status"]) == {"invalid"} and kap["message"].str.contains("kappa = -5 must be >= 0").all()
+    ok = rows[rows["ls"] == 1.0]
+    assert set(ok["status"]) == {"ok"} and ok["nadir_hz"].notna().all()
+    summary = json.loads((out / "sweep.json").read_text())
+    assert summary["failed_rows"] == 4 and summary["counts"]["0"] == {"ok": 1, "failed": 1, "invalid": 1}
+    text = capsys.readouterr()
+    assert "study 0: 1 ok, 1 failed, 1 invalid" in text.out and "4 row(s) failed or invalid" in text.err
+
+
+def test_serial_and_local_cluster_give_identical_rows(tmp_path):
+    path = study(tmp_path, [{**STEP, "values": "1.1, 1.3, 1.5"},
+                            {"axis": "kappa", "sheet": "system", "column": "kappa", "values": "10, 40"}])
+    d = definition(path)
+    serial = run_sweep(d, tmp_path / "serial", workers=0)
+    dask = run_sweep(d, tmp_path / "dask", workers=2)
+    assert serial.engine == "serial" and dask.engine == "dask:LocalCluster" and dask.workers == 2
+    assert len(serial.rows) == 18 and (serial.rows["status"] == "ok").all()
+    pd.testing.assert_frame_equal(comparable(serial.rows), comparable(dask.rows), check_exact=True)
+    assert dask.rows["worker"].nunique() == 2  # both workers took scenarios
+
+
+def test_killing_a_worker_mid_sweep_loses_no_scenario_and_duplicates_none(tmp_path):
+    from distributed import Client, LocalCluster
+
+    path = study(tmp_path, [{**STEP, "values": "1.05:1.6:0.05"}], studies="0,1,2")
+    d = definition(path)
+    out = tmp_path / "out"
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        pids = client.run(os.getpid)  # worker address -> process id
+        result = {}
+        t = threading.Thread(target=lambda: result.update(s=run_sweep(d, out, scheduler=cluster.scheduler_address)))
+        t.start()
+        deadline = time.time() + 120
+        while not list((out / "rows").glob("*.parquet")) and time.time() < deadline:
+            time.sleep(0.1)
+        victim = sorted(pids.values())[0]
+        os.kill(victim, signal.SIGKILL)  # mid-sweep: the first rows are in, the rest are running or queued
+        t.join(timeout=300)
+        assert not t.is_alive()
+    s = result["s"]
+    rows, broken = read_rows(out)
+    assert broken == []
+    assert len(rows) == 12 * 3 and not rows.duplicated(["scenario_id", "study"]).any()
+    assert set(rows["scenario_id"]) == {sc.id for sc in d.scenarios}
+    assert (rows["status"] == "ok").all(), rows.loc[rows["status"] != "ok", "message"].tolist()
+    assert s.computed == 12 and s.pending == 0
+
+
+def test_an_interrupted_sweep_resumes_with_only_the_missing_scenarios(tmp_path):
+    path = study(tmp_path, [{**STEP, "values": "1.05:1.6:0.05"}], studies="0,2")  # 12 scenarios
+    out = tmp_path / "out"
+    exe = [sys.executable, "-m", "mgdispatch", "sweep", str(path), "--out", str(out), "--workers", "0", "--no-report"]
+    proc = subprocess.Popen(exe, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while len(list((out / "rows").glob("*.parquet"))) < 4 and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "still missing" in err and "run the same command again" in err
+    before, _ = read_rows(out)
+    complete = before.groupby("scenario_id").size().eq(2).sum()
+    assert 2 <= complete < 12
+    meta = json.loads((out / "sweep.json").read_text())
+    assert meta["interrupted"] and meta["pending_scenarios"] == 12 - before["scenario_id"].nunique()
+    again = run_sweep(definition(path), out, workers=0)
+    assert again.present == len(before)
+    assert again.computed == 12 - complete  # a scenario with one of its two rows in computes only the other
+    rows, _ = read_rows(out)
+    assert len(rows) == 24 and not rows.duplicated(["scenario_id", "study"]).any()
+    third = run_sweep(definition(path), out, workers=0)
+    assert third.computed == 0 and third.present == 24
+
+
+@pytest.mark.slow
+def test_the_example_sweeps_40_percent_point_is_todays_run_exactly(tmp_path):
+    d = definition(SHIP_STUDY)
+    assert len(d.scenarios) == 35 and d.studies == ["0", "1", "2"]
+    d.scenarios = [s for s in d.scenarios if s.values.get("step") == 1.4]  # the paper's step, as in the workbook
+    assert len(d.scenarios) == 1
+    s = run_sweep(d, tmp_path / "out", workers=0)
+    ref = run_cases(ROOT / "data_xlsx" / "shipboard18.xlsx", cases="all")
+    for key in ("0", "1", "2"):
+        row = s.rows[s.rows["study"] == key].iloc[0]
+        case = ref.cases[key]
+        assert row["cost_usd"] == case["cost_usd"]  # bit for bit: the same LP and simulation
+        assert row["nadir_hz"] == min(case["nadir_hz"].values())
+        assert row["rocof_max_hz_s"] == max(case["rocof_max_hz_s"].values())
