@@ -265,12 +265,13 @@ def _save_json(path, out) -> None:
 
 
 def _bench_suite(args, suite: str) -> int:
-    """``--suite realtime`` (mgdispatch.tools.bench_realtime: --repeat = re-solves, at least 10) or
-    ``--suite security`` (mgdispatch.tools.bench_security): run it, print its table, write --json."""
+    """``--suite realtime`` (mgdispatch.tools.bench_realtime: --repeat = re-solves, at least 10),
+    ``--suite security`` (mgdispatch.tools.bench_security) or ``--suite sweep``
+    (mgdispatch.tools.bench_sweep, on a study workbook): run it, print its table, write --json."""
     import json
 
     from ._fs import write_text
-    from .tools import bench_realtime, bench_security
+    from .tools import bench_realtime, bench_security, bench_sweep
 
     if args.config or args.from_json:
         print(f"error: --suite {suite} takes no --config or --from-json", file=sys.stderr)
@@ -279,6 +280,10 @@ def _bench_suite(args, suite: str) -> int:
     if suite == "realtime":
         mod = bench_realtime
         out = mod.run(args.workbook, resolves=max(args.repeat, 10), timeout=args.timeout, report=say)
+    elif suite == "sweep":
+        mod = bench_sweep
+        study = BUNDLED_STUDY if args.workbook == str(BUNDLED) else args.workbook
+        out = mod.run(study, repeat=args.repeat, report=say)
     else:
         mod = bench_security
         out = mod.run(args.workbook, repeat=args.repeat, report=say)
@@ -311,7 +316,7 @@ def _cmd_bench(args) -> int:
     if args.json and Path(args.json).exists() and not args.force:  # checked before a long run, not after
         print(f"error: {args.json} exists; pass --force to replace it", file=sys.stderr)
         return EXIT_BAD_INPUT
-    if args.suite in ("realtime", "security"):  # the re-solve engine; the security LP with 0, 1, 4, 8 contingencies
+    if args.suite in ("realtime", "security", "sweep"):  # the re-solve engine; the security LP; the sweep engines
         return _bench_suite(args, args.suite)
     if args.from_json:  # render saved runs again (no solving), merged into one table
         if args.config or args.suite != "targets" or args.workbook != str(BUNDLED):
@@ -473,11 +478,14 @@ def build_parser() -> argparse.ArgumentParser:
              "mgdispatch bench data_xlsx/shipboard18.xlsx --repeat 5 --write-doc docs/performance.md")
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
     sp.add_argument("--repeat", type=int, default=5, help="runs per configuration; medians are reported (default 5)")
-    sp.add_argument("--suite", default="targets", choices=("quick", "targets", "methods", "realtime", "security"),
+    sp.add_argument("--suite", default="targets",
+                    choices=("quick", "targets", "methods", "realtime", "security", "sweep"),
                     help="configurations to run (default: targets; see mgdispatch/tools/bench.py); realtime: the "
                          "persistent re-solve engine, mgdispatch/tools/bench_realtime.py (--repeat = re-solves, "
                          "at least 10); security: the security LP with 0, 1, 4 and 8 contingencies, "
-                         "mgdispatch/tools/bench_security.py")
+                         "mgdispatch/tools/bench_security.py; sweep: mgdispatch sweep with 1 and 2 Dask workers "
+                         "against a bare loop on a study workbook (default the bundled study), "
+                         "mgdispatch/tools/bench_sweep.py")
     sp.add_argument("--config", action="append", metavar="SPEC",
                     help="instead of a suite: case:scope:formulation:solver:method[:key=value;...], e.g. "
                          "workbook:case0:compact:clarabel:ipm (repeatable)")

@@ -211,6 +211,29 @@ def test_failed_and_invalid_scenarios_are_rows_and_the_exit_code_says_so(tmp_pat
     assert summary["failed_rows"] == 4 and summary["counts"]["0"] == {"ok": 1, "failed": 1, "invalid": 1}
     text = capsys.readouterr()
     assert "study 0: 1 ok, 1 failed, 1 invalid" in text.out and "4 row(s) failed or invalid" in text.err
+    assert len(list((out / "rows").glob("part-*.parquet"))) == 1  # the parts folded into one at the end
+    # --retry-failed computes the failed scenario again (only it); its new rows replace the old ones
+    again = run_sweep(definition(path), out, workers=0, retry_failed=True)
+    assert again.computed == 1 and again.present == 4
+    rows, _ = read_rows(out)
+    assert len(rows) == 6 and not rows.duplicated(["scenario_id", "study"]).any()
+
+
+def test_half_written_and_unreadable_parts_are_never_counted(tmp_path):
+    path = study(tmp_path, [{**STEP, "values": "1.2, 1.3"}], studies="2")
+    out = tmp_path / "out"
+    first = run_sweep(definition(path), out, workers=0)
+    assert first.computed == 2
+    (out / "rows" / ".part-00000000000000000001-1-000000.parquet.tmp").write_bytes(b"PAR1 half")  # a crash's
+    part = next((out / "rows").glob("part-*.parquet"))
+    garbage = out / "rows" / "part-00000000000000000000-1-000000.parquet"
+    garbage.write_bytes(part.read_bytes()[:100])  # a truncated part (a disk that lost the rename's data)
+    rows, broken = read_rows(out)
+    assert broken == [garbage.name] and len(rows) == 2
+    part.unlink()  # now only the broken part and the temporary are left: nothing counts
+    again = run_sweep(definition(path), out, workers=0)
+    assert again.present == 0 and again.computed == 2 and again.broken_parts == [garbage.name]
+    assert garbage.exists()  # reported, not deleted: it is not the sweep's to throw away
 
 
 def test_serial_and_local_cluster_give_identical_rows(tmp_path):
@@ -259,7 +282,7 @@ def test_an_interrupted_sweep_resumes_with_only_the_missing_scenarios(tmp_path):
     exe = [sys.executable, "-m", "mgdispatch", "sweep", str(path), "--out", str(out), "--workers", "0", "--no-report"]
     proc = subprocess.Popen(exe, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while len(list((out / "rows").glob("*.parquet"))) < 4 and time.time() < deadline:
+    while (not (out / "rows").is_dir() or len(read_rows(out)[0]) < 4) and time.time() < deadline:
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)

@@ -5,13 +5,17 @@ applies the scenario to the case, runs each requested study and returns one row 
 that fails (an infeasible LP, a simulation that breaks down, any error) is a row with ``status``
 ``failed`` and the message; it never ends the sweep.
 
-The dataset is a folder of Parquet files, one per (scenario, study), each written to a temporary
-file and renamed into place (a crash never leaves a half-written part under a part's name; a
-temporary name starts with ``.``, which Parquet readers skip).  :func:`read_rows` reads every
-complete part; a part that cannot be read is reported and recomputed.
+The dataset is a folder of Parquet parts, each holding the rows that finished in a few seconds of a
+sweep, written to a temporary file and renamed into place (a crash never leaves a half-written part
+under a part's name; a temporary name starts with ``.``, which Parquet readers skip).  Part names
+grow with the time they are written; :func:`read_rows` reads every complete part and keeps the last
+row of each (scenario, study), so a row computed again (``--retry-failed``) replaces the earlier
+one.  A part that cannot be read is reported and its rows computed again.  :func:`compact` folds the
+parts into one at the end of a sweep.
 """
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import os
@@ -159,30 +163,62 @@ def frame(rows: list[dict], axes: list[str]) -> pd.DataFrame:
     return df
 
 
-def part_path(out: Path, scenario_id: str, study: str) -> Path:
-    return out / ROWS_DIR / f"{scenario_id}-{study}.parquet"
+_sequence = itertools.count()
 
 
-def write_part(out: Path, row: dict, axes: list[str]) -> Path:
-    """One (scenario, study) row as its own Parquet part, atomically."""
-    df = frame([row], axes)
-    return atomic_write(part_path(out, row["scenario_id"], row["study"]),
-                        lambda tmp: df.to_parquet(tmp, engine="pyarrow", index=False), suffix=".parquet")
+def _part_name() -> str:
+    """``part-<ns since the epoch>-<pid>-<n>.parquet``: later parts sort after earlier ones."""
+    return f"part-{time.time_ns():020d}-{os.getpid()}-{next(_sequence):06d}.parquet"
+
+
+def write_part(out: Path, rows: list[dict], axes: list[str]) -> Path:
+    """Rows as one new Parquet part of the dataset, atomically."""
+    df = frame(rows, axes)
+    return atomic_write(out / ROWS_DIR / _part_name(), lambda tmp: df.to_parquet(tmp, engine="pyarrow", index=False),
+                        suffix=".parquet")
+
+
+def _parts(out: Path) -> list[Path]:
+    folder = out / ROWS_DIR
+    return sorted(p for p in folder.glob("part-*.parquet")) if folder.is_dir() else []
+
+
+def _read(out: Path) -> tuple[list[pd.DataFrame], list[Path], list[str]]:
+    frames, read, broken = [], [], []
+    for p in _parts(out):
+        try:
+            frames.append(pd.read_parquet(p, engine="pyarrow"))
+            read.append(p)
+        except Exception as exc:  # noqa: BLE001 - an unreadable part is recomputed, not fatal
+            log.warning("sweep: part %s cannot be read (%s); its rows are computed again", p.name, exc)
+            broken.append(p.name)
+    return frames, read, broken
+
+
+def _latest(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    if not frames:
+        return pd.DataFrame(columns=["scenario_id", "study", "status"])
+    rows = pd.concat(frames, ignore_index=True)
+    return rows.drop_duplicates(["scenario_id", "study"], keep="last").reset_index(drop=True)
 
 
 def read_rows(out: Path) -> tuple[pd.DataFrame, list[str]]:
-    """Every complete part of the dataset (a DataFrame, possibly empty) and the parts that could not
-    be read (their names; a rerun computes them again)."""
-    folder = out / ROWS_DIR
-    frames, broken = [], []
-    for p in sorted(folder.glob("*.parquet")) if folder.is_dir() else ():
-        if p.name.startswith("."):
-            continue
-        try:
-            frames.append(pd.read_parquet(p, engine="pyarrow"))
-        except Exception as exc:  # noqa: BLE001 - an unreadable part is recomputed, not fatal
-            log.warning("sweep: part %s cannot be read (%s); it is computed again", p.name, exc)
-            broken.append(p.name)
-    if not frames:
-        return pd.DataFrame(columns=["scenario_id", "study", "status"]), broken
-    return pd.concat(frames, ignore_index=True), broken
+    """The dataset's rows, the last of each (scenario, study) (a DataFrame, possibly empty), and the
+    parts that could not be read (their names)."""
+    frames, _, broken = _read(out)
+    return _latest(frames), broken
+
+
+def compact(out: Path) -> Path | None:
+    """Fold every readable part into one (written first, atomically; the parts it replaces are then
+    deleted, an unreadable one is left where it is).  Rows of scenarios outside the current
+    definition are kept.  Returns the new part, or None with fewer than two parts."""
+    frames, read, _ = _read(out)
+    if len(read) < 2:
+        return None
+    rows = _latest(frames)
+    new = atomic_write(out / ROWS_DIR / _part_name(), lambda tmp: rows.to_parquet(tmp, engine="pyarrow", index=False),
+                       suffix=".parquet")
+    for p in read:
+        p.unlink(missing_ok=True)
+    return new

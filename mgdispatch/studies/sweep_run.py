@@ -9,9 +9,10 @@ of the scenarios refused before computing (``invalid``), and hands every other s
 * ``scheduler="tcp://host:8786"``: an existing Dask scheduler (a cluster of dask-jobqueue on SLURM or
   PBS, or of dask-kubernetes; docs/sweep.md).
 
-Each finished scenario's rows are written by this process as they arrive (one part per row,
-atomically), so Ctrl-C, a killed worker or a crash loses at most the scenarios in flight, and a rerun
-computes exactly the rows missing.  A worker that dies is replaced and its scenario run again by
+The finished scenarios' rows are written by this process as they arrive (a part at least every
+FLUSH_S seconds, atomically), so Ctrl-C or a killed worker loses at most the scenarios in flight, a
+crash of this process also the rows of the last FLUSH_S seconds, and a rerun computes exactly the rows
+missing.  At the end the parts are folded into one (sweep_rows.compact).  A worker that dies is replaced and its scenario run again by
 Dask; a scenario that kills workers repeatedly ends as a ``failed`` row.
 """
 from __future__ import annotations
@@ -31,7 +32,7 @@ from .. import __version__
 from .._fs import pid_alive, unwritable_reason, write_json
 from ..errors import OutputError
 from .sweep import SweepDefinition
-from .sweep_rows import ROWS_DIR, empty_row, read_rows, run_scenario, write_part
+from .sweep_rows import ROWS_DIR, compact, empty_row, read_rows, run_scenario, write_part
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +41,8 @@ SWEEP_ENTRIES = frozenset({ROWS_DIR, "sweep.json", "report.html", "figures", ".s
 #: One solver and BLAS thread per worker process: the cores are shared by processes, not by threads.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 LOCK = ".sweep.lock"
+#: Rows are written at least this often (seconds) and at most this many at a time.
+FLUSH_S, FLUSH_ROWS = 2.0, 500
 
 
 @dataclass
@@ -243,26 +246,37 @@ def _run(defn, out, workers, scheduler, solver, retry_failed, progress, t0) -> S
         keep = keep[keep["status"] != "failed"]
     done = set(zip(keep["scenario_id"], keep["study"])) if len(keep) else set()
     present = len(done)
-    tasks, refused = [], 0
+    tasks, refused, invalid = [], 0, []
     for sc in defn.scenarios:
         missing = [s for s in defn.studies if (sc.id, s) not in done]
         if not missing:
             continue
         if sc.invalid:
-            for row in _invalid_rows(defn, sc, missing):
-                write_part(out, row, axis_names)
+            invalid += _invalid_rows(defn, sc, missing)
             refused += 1
             continue
         tasks.append((sc, missing))
+    if invalid:
+        write_part(out, invalid, axis_names)
     progress = progress or Progress(len(tasks))
     progress.total = len(tasks)
     progress.say(f"{defn.name}: {len(defn.scenarios)} scenario(s) x {len(defn.studies)} study(ies); "
                  f"{present} row(s) already in {out}, {refused} scenario(s) refused (invalid), "
                  f"{len(tasks)} to compute")
 
+    buffer: list[dict] = []
+    flushed = [time.perf_counter()]
+
+    def flush():
+        if buffer:
+            write_part(out, buffer, axis_names)
+            buffer.clear()
+        flushed[0] = time.perf_counter()
+
     def on_rows(sc, rows):
-        for row in rows:
-            write_part(out, row, axis_names)
+        buffer.extend(rows)
+        if len(buffer) >= FLUSH_ROWS or time.perf_counter() - flushed[0] >= FLUSH_S:
+            flush()
         progress.step(any(r["status"] != "ok" for r in rows))
 
     engine = "serial" if workers == 0 else ("dask:" + (scheduler or "LocalCluster"))
@@ -276,6 +290,9 @@ def _run(defn, out, workers, scheduler, solver, retry_failed, progress, t0) -> S
         interrupted = True
         raise
     finally:
+        flush()
+        if not interrupted:
+            compact(out)
         rows, broken_now = read_rows(out)
         rows = rows[rows["scenario_id"].isin(ids)] if len(rows) else rows
         pending = len(ids - set(rows["scenario_id"])) if len(rows) else len(ids)
