@@ -177,6 +177,8 @@ def shipboard18_records() -> dict:
                   notes=r.get("description", "")) for r in d.LOADS]
     contingencies = [{k: v for k, v in r.items() if k != "description"} | {"notes": r.get("description", "")}
                      for r in d.CONTINGENCIES]
+    storage = [{k: v for k, v in r.items() if k != "description"} | {"notes": r.get("description", "")}
+               for r in d.STORAGE]
     system = dict(d.SETTINGS) | SEC_IV_SETTINGS | MODEL_SETTINGS | d.SECURITY
     known_settings = set(system) | {"S", "H", "theta_bar", "kappa", "load_scale"}
     prov = []
@@ -201,6 +203,7 @@ def shipboard18_records() -> dict:
         "generators": gens,
         "events": [SEC_IV_EVENT],
         "contingencies": contingencies,
+        "storage": storage,
         "agc": AGC_RULE,
         "references": PAPER_REFERENCES,
         "provenance": prov,
@@ -245,6 +248,21 @@ def shipboard18_sweep_records() -> dict:
     }
 
 
+def shipboard18_bess_records() -> dict:
+    """The shipboard case with its battery in service: shipboard18.xlsx as it is on disk (its
+    calibrated cells included), with the storage row switched on; nothing else differs."""
+    from mgdispatch.data.records import records_of
+    from mgdispatch.data.validate import read_case
+
+    records = records_of(read_case(HERE / "shipboard18.xlsx"))
+    for row in records["storage"]:
+        row["in_service"] = "yes"
+    for row in records["provenance"]:
+        if row["sheet"] == "storage" and row["column"] == "in_service":
+            row["source"] = "reconstructed: on here (shipboard18.xlsx keeps it off: the paper's table unchanged)"
+    return records
+
+
 #: Study workbooks (sheets study and sweep only), each naming its case workbook.
 STUDIES = {"shipboard18_sweep": shipboard18_sweep_records}
 
@@ -253,15 +271,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--force", action="store_true",
                     help="overwrite existing workbooks (keeping their calibrated settings)")
-    ap.add_argument("which", nargs="*", default=["tiny2", "shipboard18", *STUDIES])
+    ap.add_argument("which", nargs="*", default=["tiny2", "shipboard18", "shipboard18_bess", *STUDIES])
     args = ap.parse_args()
     for name in args.which:
         if name in STUDIES:
             print(f"wrote {write_study(STUDIES[name](), HERE / f'{name}.xlsx', overwrite=args.force)}")
             continue
-        records = {"tiny2": tiny2_records, "shipboard18": shipboard18_records}[name]()
+        records = {"tiny2": tiny2_records, "shipboard18": shipboard18_records,
+                   "shipboard18_bess": shipboard18_bess_records}[name]()
         target = HERE / f"{name}.xlsx"
-        if args.force and target.exists():
+        if args.force and target.exists() and name != "shipboard18_bess":
             for k in keep_calibrated(records, target):
                 print(f"{name}: kept calibrated {k} = {records['system'][k]!r}")
         case = case_from_records(records, name=name)

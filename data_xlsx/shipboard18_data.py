@@ -272,6 +272,37 @@ CONTINGENCIES = (
 )
 
 # ---------------------------------------------------------------------------
+# Battery energy storage (optional: in_service "no" in shipboard18.xlsx, "yes" in shipboard18_bess.xlsx)
+# ---------------------------------------------------------------------------
+# Sized by rules a ship engineer would accept, not from the paper (it names storage as future work):
+STEP_MW = 8.0  # the paper's +40 % step of the calibrated 20.2 MW load is 8.1 MW
+STORAGE = [{
+    "storage": "BESS1", "bus": "3", "P_dis_max": STEP_MW, "P_ch_max": STEP_MW, "E_max": STEP_MW * 15 / 60,
+    "SoC_min": 0.2, "SoC_max": 0.9, "SoC_0": 0.5, "eta_ch": 0.95, "eta_dis": 0.95, "tau_b": 0.05,
+    "K_b": (STEP_MW / 10.0) / 0.02, "M_b": 2 * 2.0 * STEP_MW / 10.0, "throughput_cost": 43.0,
+    "SoC_T_rule": "at_least_initial", "in_service": "no",
+    "description": "Li-ion battery on switchboard 3 (beside unit 3, the least inertia and the softest droop)"}]
+STORAGE_RULES = {
+    "bus": "switchboard 3, beside unit 3: the least inertia (M = 3.01 s) and the softest droop (1/R = 25)",
+    "P_dis_max": "rated to the paper's design disturbance: its +40 % step of the calibrated load is 8.1 MW",
+    "P_ch_max": "a symmetric converter (charge rating = discharge rating)",
+    "E_max": "15 minutes at rated power: ride-through until a standby diesel is started, synchronised and "
+             "loaded (5-15 min on ships)",
+    "SoC_min": "20 % floor for cell life (typical Li-ion operating window 20-90 %)",
+    "SoC_max": "90 % ceiling for cell life (typical Li-ion operating window 20-90 %)",
+    "SoC_0": "mid-window, able to absorb and to give",
+    "eta_ch": "95 % per way (about 90 % round trip: Li-ion cells with a two-level converter)",
+    "eta_dis": "95 % per way (about 90 % round trip: Li-ion cells with a two-level converter)",
+    "tau_b": "50 ms: a grid-following converter's power loop with its PLL (tens of milliseconds)",
+    "K_b": "2 % droop on its own 8 MW rating: (8 / 10 MVA) / 0.02 = 40 pu on the system base",
+    "M_b": "virtual inertia of H = 2 s on its 8 MW rating: 2 H x 8 / 10 = 3.2 pu s on the system base",
+    "throughput_cost": "cell wear: 300 $/kWh pack / (5000 cycles x 2 x 0.7 depth) = 43 $/MWh of energy charged "
+                       "or discharged",
+    "SoC_T_rule": "the horizon borrows no energy: SoC(T) >= SoC_0",
+    "in_service": "off in shipboard18.xlsx (the paper's table unchanged); on in shipboard18_bess.xlsx",
+}
+
+# ---------------------------------------------------------------------------
 # Provenance
 # ---------------------------------------------------------------------------
 _RECON = "reconstructed: "
@@ -398,12 +429,16 @@ PROVENANCE = (
            "(P 1.4 -> 1.8 x base; Q, which the paper's step leaves unchanged, is stepped with P to 1.8 x base)",
            "a typical pulsed sensor duty (2 x base P, 0.25 s every 1 s) on the sonar and pulsed-sensor load, "
            "from t = 5 s"])]
+    + [{"sheet": "storage", "key": "BESS1", "column": "*", "source": _RECON + "an optional battery (the paper names "
+        "energy storage as future work; not in its case study), sized by the rules of its columns"}]
+    + [{"sheet": "storage", "key": "BESS1", "column": col, "source": _RECON + rule}
+       for col, rule in STORAGE_RULES.items()]
 )
 
 
 def _key_field(sheet):
     return {"buses": "bus", "lines": "line", "loads": "load", "generators": "gen",
-            "contingencies": "contingency"}[sheet]
+            "contingencies": "contingency", "storage": "storage"}[sheet]
 
 
 def _sheet_rows(sheet):
@@ -413,7 +448,7 @@ def _sheet_rows(sheet):
         vals.update(SECURITY)
         return [{"key": k, "value": v} for k, v in vals.items()], "key"
     table = {"buses": BUSES, "lines": LINES, "loads": LOADS, "generators": GENERATORS,
-             "contingencies": CONTINGENCIES}[sheet]
+             "contingencies": CONTINGENCIES, "storage": STORAGE}[sheet]
     return table, _key_field(sheet)
 
 
@@ -526,14 +561,14 @@ def check():
     # provenance coverage of every (sheet, key, column)
     for p in PROVENANCE:
         assert set(p) == {"sheet", "key", "column", "source"} and p["source"]
-        assert p["sheet"] in ("buses", "lines", "loads", "generators", "system", "contingencies")
+        assert p["sheet"] in ("buses", "lines", "loads", "generators", "system", "contingencies", "storage")
         assert (p["source"].startswith(("paper Table I", "paper Table II", "paper Sec.",
                                         "reconstructed: ", "calibrated: "))), p
-    for sheet in ("buses", "lines", "loads", "generators", "system", "contingencies"):
+    for sheet in ("buses", "lines", "loads", "generators", "system", "contingencies", "storage"):
         rows, kf = _sheet_rows(sheet)
         for row in rows:
             for col in row:
-                if col == kf:
+                if col in (kf, "description"):  # the key, and the free text (the workbook's notes)
                     continue
                 assert source_for(sheet, row[kf], col), (sheet, row[kf], col)
     return True

@@ -205,7 +205,9 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
+    from .data.solver_options import check_solver_settings
     from .data.study import read_study
+    from .errors import WorkbookError
     from .studies.sweep import define_sweep
     from .studies.sweep_run import Progress, check_folder, run_sweep
 
@@ -217,7 +219,13 @@ def _cmd_sweep(args) -> int:
               file=sys.stderr)
         return EXIT_BAD_INPUT
     book, case = read_study(args.workbook)
-    defn = define_sweep(book, case)
+    if args.solver:  # a setting of the case: it is part of every scenario's id, so a rerun with another
+        case.settings["solver"] = args.solver  # solver computes its own rows
+        bad = [i for i in check_solver_settings(case) if i.severity == "error"]
+        if bad:
+            raise WorkbookError(bad, path=args.workbook)
+    say = None if args.quiet else (lambda line: print(f"sweep: {line}", file=sys.stderr, flush=True))
+    defn = define_sweep(book, case, progress=say)
     for w in defn.warnings + case.warnings:
         print(w, file=sys.stderr)
     invalid = sum(bool(s.invalid) for s in defn.scenarios)
@@ -229,8 +237,8 @@ def _cmd_sweep(args) -> int:
         return EXIT_OK
     out = Path(args.out) if args.out else Path("reports") / Path(args.workbook).stem
     check_folder(out)
-    summary = run_sweep(defn, out, workers=args.workers, scheduler=args.scheduler, solver=args.solver,
-                        retry_failed=args.retry_failed, progress=Progress(0, enabled=not args.quiet))
+    summary = run_sweep(defn, out, workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed,
+                        progress=Progress(0, enabled=not args.quiet))
     if not args.no_report and len(summary.rows):
         from .report.sweep_report import write_sweep_report
 
@@ -449,7 +457,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scheduler", metavar="ADDRESS",
                     help="an existing Dask scheduler (tcp://host:8786) instead of a local cluster; its workers "
                          "need mgdispatch installed")
-    sp.add_argument("--solver", help="LP solver (default: the case workbook's system.solver)")
+    sp.add_argument("--solver", help="LP solver (default: the case workbook's system.solver; part of every "
+                                     "scenario's id)")
     sp.add_argument("--retry-failed", action="store_true", help="compute the failed rows again")
     sp.add_argument("--check", action="store_true",
                     help="check the definition and every scenario, print the scenario count, run nothing")

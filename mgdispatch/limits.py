@@ -34,6 +34,7 @@ class Limits:
     lp_memory_gib: float = 8.0  # estimated memory to build and solve the Case 0 LP
     sim_memory_gib: float = 4.0  # estimated memory of the three simulations' trajectories
     sim_restarts: int = 5_000  # integrator restarts per simulation (events, set-point intervals, AGC samples)
+    sweep_scenarios: int = 10_000  # scenarios of one sweep (each an LP and simulations: about 3-7 s on one core)
 
     @classmethod
     def names(cls) -> list[str]:

@@ -59,7 +59,10 @@ def test_ranges_include_stop_and_round_to_the_decimal_value():
     assert len(v) == 15 and v[0] == 1.1 and v[-1] == 1.8
     assert v[6] == 1.4  # 1.1 + 6 x 0.05 in floating point is 1.4000000000000001; rounded, it is the cell 1.4
     assert parse_values("0:1:0.3") == [0.0, 0.3, 0.6, 0.9]  # 1.0 is not on the steps: not included
-    assert parse_values("1.2, 1.4; 2") == [1.2, 1.4, 2.0]
+    assert parse_values("1.2, 1.4, 2") == [1.2, 1.4, 2.0]
+    assert parse_values("1,2; 1,4; 2") == [1.2, 1.4, 2.0]  # with ";" between the values, "," is a decimal comma
+    with pytest.raises(ValueError, match="not a number"):
+        parse_values("1.2, 1.4; 2")  # ";" separates: "1.2, 1.4" is one (malformed) value
     with pytest.raises(ValueError, match="start:stop:step"):
         parse_values("1.1:0.05:1.8")  # MATLAB's order: from 1.1 a step of 1.8 never reaches 0.05
     with pytest.raises(ValueError, match="not a number"):
@@ -186,8 +189,12 @@ def test_study_template_is_a_study_without_axes(tmp_path):
 def test_a_report_folder_is_not_a_sweep_folder(tmp_path):
     (tmp_path / "rep").mkdir()
     (tmp_path / "rep" / "report.md").write_text("mine")
-    with pytest.raises(OutputError, match="not a sweep's"):
+    with pytest.raises(OutputError, match=r"rep is not a sweep folder \(it holds report.md\)"):
         check_folder(tmp_path / "rep")
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "report.html").write_text("my own report")  # a name a sweep writes, but no sweep.json
+    with pytest.raises(OutputError, match=r"mine is not a sweep folder \(it holds report.html\)"):
+        check_folder(tmp_path / "mine")
 
 
 # ----------------------------------------------------------------------------- running
@@ -204,7 +211,7 @@ def test_failed_and_invalid_scenarios_are_rows_and_the_exit_code_says_so(tmp_pat
     ls30 = rows[rows["ls"] == 30.0]
     assert set(ls30["status"]) == {"failed"} and ls30["message"].str.contains("nfeasib").all()  # 30 x the load
     kap = rows[rows["kap"] == -5.0]
-    assert set(kap["status"]) == {"invalid"} and kap["message"].str.contains("kappa = -5 must be >= 0").all()
+    assert set(kap["status"]) == {"invalid"} and kap["message"].str.contains("system!kappa = -5: -5 is out of bounds: kappa must be >= 0").all()
     ok = rows[rows["ls"] == 1.0]
     assert set(ok["status"]) == {"ok"} and ok["nadir_hz"].notna().all()
     summary = json.loads((out / "sweep.json").read_text())
@@ -214,7 +221,7 @@ def test_failed_and_invalid_scenarios_are_rows_and_the_exit_code_says_so(tmp_pat
     assert len(list((out / "rows").glob("part-*.parquet"))) == 1  # the parts folded into one at the end
     # --retry-failed computes the failed scenario again (only it); its new rows replace the old ones
     again = run_sweep(definition(path), out, workers=0, retry_failed=True)
-    assert again.computed == 1 and again.present == 4
+    assert again.computed == 1 and again.present == 2  # the ok rows (an invalid one is checked again every run)
     rows, _ = read_rows(out)
     assert len(rows) == 6 and not rows.duplicated(["scenario_id", "study"]).any()
 
@@ -263,7 +270,9 @@ def test_killing_a_worker_mid_sweep_loses_no_scenario_and_duplicates_none(tmp_pa
         deadline = time.time() + 120
         while not list((out / "rows").glob("*.parquet")) and time.time() < deadline:
             time.sleep(0.1)
-        victim = sorted(pids.values())[0]
+        processing = client.processing()  # worker address -> keys it runs (or holds queued)
+        address = next(a for a in pids if processing.get(a))
+        victim, victim_busy = pids[address], bool(processing[address])
         os.kill(victim, signal.SIGKILL)  # mid-sweep: the first rows are in, the rest are running or queued
         t.join(timeout=300)
         assert not t.is_alive()
@@ -274,6 +283,7 @@ def test_killing_a_worker_mid_sweep_loses_no_scenario_and_duplicates_none(tmp_pa
     assert set(rows["scenario_id"]) == {sc.id for sc in d.scenarios}
     assert (rows["status"] == "ok").all(), rows.loc[rows["status"] != "ok", "message"].tolist()
     assert s.computed == 12 and s.pending == 0
+    assert victim_busy, "the killed worker was running a scenario"
 
 
 def test_an_interrupted_sweep_resumes_with_only_the_missing_scenarios(tmp_path):
@@ -292,7 +302,7 @@ def test_an_interrupted_sweep_resumes_with_only_the_missing_scenarios(tmp_path):
     complete = before.groupby("scenario_id").size().eq(2).sum()
     assert 2 <= complete < 12
     meta = json.loads((out / "sweep.json").read_text())
-    assert meta["interrupted"] and meta["pending_scenarios"] == 12 - before["scenario_id"].nunique()
+    assert meta["interrupted"] and meta["state"] == "interrupted" and meta["pending_rows"] == 24 - len(before)
     again = run_sweep(definition(path), out, workers=0)
     assert again.present == len(before)
     assert again.computed == 12 - complete  # a scenario with one of its two rows in computes only the other
@@ -316,3 +326,98 @@ def test_the_example_sweeps_40_percent_point_is_todays_run_exactly(tmp_path):
         assert row["cost_usd"] == case["cost_usd"]  # bit for bit: the same LP and simulation
         assert row["nadir_hz"] == min(case["nadir_hz"].values())
         assert row["rocof_max_hz_s"] == max(case["rocof_max_hz_s"].values())
+
+
+def test_the_scenario_count_is_checked_before_anything_is_drawn_or_built(tmp_path):
+    big = [{"axis": f"a{i}", "sheet": "system", "column": "kappa", "values": "1:100000:1"} for i in range(3)]
+    for a, col in zip(big, ("kappa", "loss_penalty", "theta_bar_margin")):
+        a["column"] = col
+    path = study(tmp_path, big)
+    t0 = time.perf_counter()
+    with pytest.raises(WorkbookError, match=r"makes 1,000,000,000,000,000 scenarios, more than the limit of 10,000; "
+                                            r"if this machine can take it, raise the limit: --limit sweep_scenarios"):
+        definition(path)
+    assert time.perf_counter() - t0 < 30  # counted, not built (building would not end)
+    path = study(tmp_path, [{"axis": "mc", "sheet": "system", "column": "kappa", "distribution": "uniform",
+                             "low": 1, "high": 2, "samples": 50, "seed": 1}], max_scenarios=20)
+    with pytest.raises(WorkbookError, match=r"study!B5: the sweep makes 50 scenarios, more than the limit of 20"):
+        definition(path)
+    path = study(tmp_path, [{"axis": "mc", "sheet": "system", "column": "kappa", "distribution": "uniform",
+                             "low": 1, "high": 2, "samples": 50, "seed": 1}], max_scenarios=10**6)
+    book, case = read_study(path)
+    from mgdispatch.limits import Limits
+
+    with pytest.raises(WorkbookError, match="more than the limit of 40"):  # the workbook cannot raise the user's limit
+        define_sweep(book, case, limits=Limits(sweep_scenarios=40))
+
+
+def test_overlapping_targets_missing_headers_and_scaled_whole_numbers(tmp_path):
+    path = study(tmp_path, [{**STEP, "values": "1.1"},
+                            {"axis": "b", "sheet": "events", "key": "step", "column": "scale_P", "values": "1.3"}])
+    with pytest.raises(WorkbookError, match=r"sweep!F3: axis 'b' changes events!step!scale_P, which axis 'step' of "
+                                            r"the same part changes too"):
+        definition(path)
+    from openpyxl import load_workbook
+
+    wb = load_workbook(path)
+    wb["sweep"].delete_cols(4)  # no "sheet" header
+    wb.save(path)
+    with pytest.raises(WorkbookError, match="missing column 'sheet'"):
+        definition(path)
+    path = study(tmp_path, [{"axis": "s", "sheet": "system", "column": "S", "mode": "scale", "values": "1, 1.3"},
+                            {"axis": "p", "part": "big", "sheet": "loads", "key": "*", "column": "P_d",
+                             "mode": "scale", "values": "1e12"}])
+    d = definition(path)
+    msgs = {tuple(s.values.items()): s.invalid for s in d.scenarios}
+    assert msgs[(("s", 1.0),)] == ""
+    assert "S = 5.2" in msgs[(("s", 1.3),)] and "whole number" in msgs[(("s", 1.3),)]  # S = 4 x 1.3, not rounded
+    assert "outside the magnitudes" in msgs[(("p", 1e12),)]
+
+
+def test_a_renamed_axis_keeps_its_rows_and_the_new_name(tmp_path):
+    path = study(tmp_path, [{**STEP, "values": "1.1, 1.2"}], studies="2")
+    out = tmp_path / "out"
+    run_sweep(definition(path), out, workers=0)
+    path = study(tmp_path, [{**STEP, "axis": "load_step", "values": "1.1, 1.2, 1.3"}], studies="2")
+    s = run_sweep(definition(path), out, workers=0)
+    assert s.computed == 1 and s.present == 2  # the ids hold the values set, not the axis names
+    assert "step" not in s.rows.columns and sorted(s.rows["load_step"]) == [1.1, 1.2, 1.3]
+
+
+def test_one_sweep_per_folder(tmp_path):
+    from mgdispatch.studies.sweep_run import _lock
+
+    fd = _lock(tmp_path / "out")
+    try:
+        with pytest.raises(OutputError, match=r"another sweep \(.*:\d+\) is writing to"):
+            _lock(tmp_path / "out")
+    finally:
+        os.close(fd)
+    os.close(_lock(tmp_path / "out"))  # released with its descriptor (or with its process, however it ends)
+
+
+def test_a_lost_scheduler_writes_no_failed_rows(tmp_path):
+    from distributed import LocalCluster
+
+    path = study(tmp_path, [{**STEP, "values": "1.05:1.6:0.05"}], studies="0,2")
+    d = definition(path)
+    out = tmp_path / "out"
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None)
+    result = {}
+
+    def run():
+        try:
+            run_sweep(d, out, scheduler=cluster.scheduler_address)
+        except OutputError as exc:
+            result["error"] = str(exc)
+
+    t = threading.Thread(target=run)
+    t.start()
+    deadline = time.time() + 120
+    while not ((out / "rows").is_dir() and len(read_rows(out)[0])) and time.time() < deadline:
+        time.sleep(0.1)
+    cluster.close()  # the cluster goes away mid-sweep
+    t.join(timeout=120)
+    rows, _ = read_rows(out)
+    assert "lost" in result.get("error", "") and "run the same command again" in result["error"]
+    assert (rows["status"] == "ok").all() and len(rows) < 24  # what finished is kept; nothing lost is a "failed" row

@@ -1,7 +1,9 @@
 """The sweep report (mgdispatch.report.sweep_report) from synthetic sweep rows: the largest load step
 against its analytic value, the Wilson interval against a hand computation, the Monte Carlo
-breach probability against the count, grids with parts (NaN axes of the other part), escaping of
-untrusted text, the files written, and the page in a real headless browser."""
+breach probability against the count (and its upper bound counting the not-ok samples as
+breaches), grids with parts (NaN axes of the other part), no heatmap of zipped axes, escaping of
+untrusted text, the files written, the report of a real tiny sweep, and the page in a real
+headless browser."""
 from __future__ import annotations
 
 import hashlib
@@ -9,11 +11,13 @@ import html
 import json
 import math
 import re
+import shutil
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import TINY
 from mgdispatch import __version__
 from mgdispatch.report import sweep_report as sr
 from test_report import CONSOLE, CSP, HARNESS, PNG_MAGIC, find_browser, headless, html_tables
@@ -44,13 +48,15 @@ def frame(records: list[dict], axes: list[str]) -> pd.DataFrame:
     return df
 
 
-def values_axis(name: str, values, load_step: bool = False, part: str = "a") -> dict:
-    return {"name": name, "target": f"system!{name}", "mode": "set", "group": part, "kind": "values",
-            "values": list(values), "load_step": load_step}
+def values_axis(name: str, values, load_step: bool = False, part: str = "a", combine: str = "grid",
+                chain: int | None = None) -> dict:
+    axis = {"name": name, "target": f"system!{name}", "mode": "set", "part": part, "combine": combine,
+            "kind": "values", "values": list(values), "load_step": load_step}
+    return axis if chain is None else {**axis, "chain": chain}
 
 
 def dist_axis(name: str, samples: int, part: str = "mc") -> dict:
-    return {"name": name, "target": "system!load_scale", "mode": "scale", "group": part, "kind": "distribution",
+    return {"name": name, "target": "system!load_scale", "mode": "scale", "part": part, "kind": "distribution",
             "distribution": {"name": "normal", "mean": 1.0, "std": 0.05, "low": None, "high": None,
                              "samples": samples, "seed": 7}, "load_step": False}
 
@@ -174,18 +180,47 @@ def test_monte_carlo_breach_probability_is_the_share_below_f_min(mc_sweep):
     for study in ("0", "2"):
         nadir = ok.loc[ok["study"] == study, "nadir_hz"].to_numpy()
         (axes, _, n_ok, n_bad, mean, std, lo, p5, cost_mean, cost_std,
-         k, p, w_low, w_high) = mc[sr.study_label(study)]
+         k, p, w_low, w_high, p_all, w_all) = mc[sr.study_label(study)]
         assert axes == "load" and n_ok == 20 and n_bad == (1 if study == "2" else 0)
         assert k == int((nadir < 59.5).sum()) and p == k / 20
         assert (mean, lo) == (pytest.approx(nadir.mean()), nadir.min())
         assert std == pytest.approx(nadir.std(ddof=1)) and p5 == pytest.approx(np.percentile(nadir, 5))
         assert (w_low, w_high) == sr.wilson_interval(k, 20)
+        # the upper bound counts the failed sample as a breach, over all samples
+        assert p_all == (k + n_bad) / (20 + n_bad) and w_all == sr.wilson_interval(k + n_bad, 20 + n_bad)[1]
     row0 = mc[sr.study_label("0")]
     assert row0[10:12] == [3, 0.15]
     assert row0[12] == pytest.approx(0.05236874589621661, abs=1e-12)  # the hand-computed interval above
     assert row0[13] == pytest.approx(0.36041886474075694, abs=1e-12)
     # the sampled axis has no figure against it (only axes of listed values have)
     assert "sweep_axis_0.png" not in pngs
+
+
+def test_monte_carlo_upper_bound_counts_the_failed_samples_as_breaches():
+    # 10 samples of the load: 8 ok (two of them below f_min = 59.5 Hz), the 2 highest loads failed (an
+    # infeasible LP: the likely breaches, which the share over the ok samples leaves out)
+    loads = [0.92, 0.95, 0.97, 0.99, 1.0, 1.01, 1.03, 1.05, 1.12, 1.15]
+    nadirs = [59.8, 59.75, 59.7, 59.66, 59.62, 59.58, 59.45, 59.4]
+    records = [{"study": "0", "load": v, "nadir_hz": f} for v, f in zip(loads, nadirs)]
+    records += [{"study": "0", "load": v, "status": "failed", "message": "LP infeasible"} for v in loads[8:]]
+    rows = frame(records, ["load"])
+    _, _, tables = sr.build_sweep_report(rows, make_info([dist_axis("load", 10)], ["0"]))
+    mc = table(tables, "montecarlo")
+    labels = [c.label for c in mc.columns]
+    assert labels[-2:] == [sr.BREACH_OR_NOT_OK, "95 % upper limit, not-ok counted as breaches"]
+    (row,) = mc.rows
+    got = dict(zip(labels, row))
+    # today's columns: over the 8 ok samples, 2 breaches: 2/8 = 0.25, Wilson interval [0.0715, 0.5907]
+    assert (got["samples ok"], got["not ok"], got["nadir < f_min"], got["P(nadir < f_min)"]) == (8, 2, 2, 0.25)
+    assert got["95 % interval, low"] == pytest.approx(0.0714792127521090, abs=1e-12)
+    assert got["95 % interval, high"] == pytest.approx(0.5907245696898311, abs=1e-12)
+    # the upper bound: (2 breaches + 2 not ok) / 10 samples = 0.4; its Wilson upper limit, by hand:
+    # p = 0.4, n = 10, z^2 = 3.841458820694125; den = 1 + z^2/n = 1.3841458820694125;
+    # centre (0.4 + 0.19207294103470625) / den = 0.42775327998628892;
+    # half z sqrt(0.024 + 0.0096036470517353) / den = 0.25957295028005278; high 0.68732623026634170
+    assert got[sr.BREACH_OR_NOT_OK] == 0.4
+    assert got["95 % upper limit, not-ok counted as breaches"] == pytest.approx(0.6873262302663417, abs=1e-12)
+    assert "counts every not-ok sample as a breach" in mc.note and "(breaches + not ok) / all samples" in mc.note
 
 
 # ----------------------------------------------------------------------------- a grid beside a Monte Carlo part
@@ -233,6 +268,65 @@ def test_a_grid_makes_a_heatmap_and_the_other_parts_nan_axes_are_ignored(grid_sw
     # study 2 at kappa = 20: slope 1.0, f_min 59.5 reached at step 1.5: 1.4 still holds
     assert got[sr.study_label("2")][4] == pytest.approx(grid_nadir(1.4, 20.0, "2"))
     assert "Failed scenarios" not in page
+
+
+# ----------------------------------------------------------------------------- zipped axes
+
+ZIPPED = [(1.1, 20.0), (1.2, 10.0), (1.3, 5.0)]  # step and kappa side by side: one pair per scenario
+LAGS = [0.1, 0.2, 0.4]  # a grid with them
+
+
+@pytest.fixture(scope="module")
+def zip_rows():
+    records = [{"study": st, "step": s, "kappa": k, "lag": g, "nadir_hz": 60.0 - 0.5 * (s - 1.0) - 0.1 * g}
+               for s, k in ZIPPED for g in LAGS for st in ("0", "2")]
+    return frame(records, ["step", "kappa", "lag"])
+
+
+def zip_info(chains: bool = True, combine: bool = True) -> dict:
+    """step and kappa zipped (one chain), lag gridded with them, in one part; without ``chains`` (or
+    also without ``combine``) as older info has them."""
+    axes = [values_axis("step", [s for s, _ in ZIPPED], load_step=True, part="z", chain=1),
+            values_axis("kappa", [k for _, k in ZIPPED], part="z", combine="zip", chain=1),
+            values_axis("lag", LAGS, part="z", chain=2)]
+    for a in axes:
+        if not chains:
+            a.pop("chain")
+        if not combine:
+            a.pop("combine")
+    return make_info(axes, ["0", "2"])
+
+
+def test_zipped_axes_get_no_heatmap(zip_rows):
+    info = zip_info()
+    # the data alone would pair step with kappa (three values each where both are set): the chain does not
+    assert sr.grid_pairs(zip_rows, info) == [("step", "lag"), ("kappa", "lag")]
+    page, pngs, _ = sr.build_sweep_report(zip_rows, info)
+    assert sorted(n for n in pngs if "heatmap" in n) == ["sweep_heatmap_0.png", "sweep_heatmap_1.png"]
+    assert "step (3 values) x lag (3 values)" in page and "kappa (3 values) x lag (3 values)" in page
+    assert "step (3 values) x kappa" not in page
+
+
+def test_without_chain_the_combine_column_says_which_axes_are_zipped(zip_rows):
+    # the chains follow the definition: a zip axis joins the chain of the axis above it in its part
+    derived = sr.chains(zip_info(chains=False))
+    assert derived["step"] == derived["kappa"] != derived["lag"]
+    assert sr.grid_pairs(zip_rows, zip_info(chains=False)) == [("step", "lag"), ("kappa", "lag")]
+    # info with neither key: every axis its own chain (no guessing from the data)
+    assert sr.grid_pairs(zip_rows, zip_info(chains=False, combine=False)) == [("step", "kappa"), ("step", "lag"),
+                                                                             ("kappa", "lag")]
+
+
+def test_a_chain_number_is_one_parts_own():
+    info = make_info([values_axis("a", [1, 2], part="p", chain=1), values_axis("b", [1, 2], part="p", chain=1),
+                      values_axis("c", [1, 2], part="q", chain=1), values_axis("d", [1, 2], part="q", chain=2)], ["0"])
+    got = sr.chains(info)
+    assert got["a"] == got["b"] != got["c"] != got["d"]
+    # a zip first in its part has nothing above it to zip with: its own chain, not the previous part's
+    info = make_info([values_axis("a", [1, 2], part="p"), values_axis("c", [1, 2], part="q", combine="zip"),
+                      values_axis("d", [1, 2], part="q", combine="zip")], ["0"])
+    got = sr.chains(info)
+    assert got["a"] != got["c"] == got["d"]
 
 
 def test_a_sweep_where_every_row_failed_lists_them_without_figures():
@@ -289,6 +383,40 @@ def test_write_writes_the_page_and_pngs_and_removes_only_its_own_stale_figures(s
     assert sorted(p.name for p in figs.iterdir()) == ["mine.png", "sweep_axis_0.png", "sweep_load_step.png",
                                                       "sweep_notes.txt"]
     assert sorted(p.name for p in folder.iterdir()) == ["figures", "report.html"]  # no temporaries left
+
+
+# ----------------------------------------------------------------------------- a real sweep
+
+
+def test_the_report_of_a_real_sweep_shows_its_axis_and_counts(tmp_path):
+    """The contract end to end: the rows and info a real (tiny) sweep writes are what the report reads."""
+    from mgdispatch.data.records import write_study
+    from mgdispatch.data.study import read_study
+    from mgdispatch.studies.sweep import define_sweep
+    from mgdispatch.studies.sweep_run import run_sweep
+
+    shutil.copy(TINY, tmp_path / "tiny2.xlsx")
+    path = write_study({"study": {"case_workbook": "tiny2.xlsx", "studies": "0,2"},
+                        "sweep": [{"axis": "step", "sheet": "events", "key": "*", "column": "scale_P",
+                                   "values": "1.1, 1.3"}]}, tmp_path / "study.xlsx")
+    book, case = read_study(path)
+    s = run_sweep(define_sweep(book, case), tmp_path / "out", workers=0)
+    page_path = sr.write_sweep_report(s.rows, s.info, tmp_path / "out")
+    page = page_path.read_text(encoding="utf-8")
+    assert (tmp_path / "out" / "figures" / "sweep_axis_0.png").read_bytes().startswith(PNG_MAGIC)
+    assert 'id="sweep_axis_0"' in page and "against step" in page
+    assert re.findall(r"<h2>(.*?)</h2>", page)[:2] == ["Overview", "Against each axis"]
+    parsed, images = html_tables(page)
+    assert len(images) == 1
+    overview = {r["item"][0]: r["value"][0] for r in parsed["overview"]}
+    assert (overview["scenarios"], overview["scenarios with results"], overview["case workbook"]) == ("2", "2",
+                                                                                                     "tiny2.xlsx")
+    status = {r["study"][0]: [r[k][0] for k in (*sr.STATUSES, "rows")] for r in parsed["overview_status"]}
+    assert status == {sr.study_label("0"): ["2", "0", "0", "2"], sr.study_label("2"): ["2", "0", "0", "2"]}
+    (axis,) = parsed["axes"]
+    assert (axis["axis"][0], axis["target"][0], axis["values tested"][0], axis["load step"][0]) == (
+        "step", "events!*!scale_P", "1.1, 1.3", "yes")
+    assert "Failed scenarios" not in page and CSP in page
 
 
 @pytest.mark.optional

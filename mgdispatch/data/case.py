@@ -101,6 +101,16 @@ class Case:
         return self.tables["contingencies"] if "contingencies" in self.tables else empty_table("contingencies")
 
     @property
+    def storage(self) -> pd.DataFrame:
+        """The batteries of the plant: the ``storage`` sheet's rows in service that can charge or
+        discharge (P_dis_max or P_ch_max > 0: a converter whose output is clipped to 0 does nothing),
+        indexed by ``storage``; empty, with the schema's columns, when there are none."""
+        df = self.tables["storage"] if "storage" in self.tables else empty_table("storage")
+        if not len(df):
+            return df
+        return df[(df["in_service"] == "yes") & ((df["P_dis_max"] > 0) | (df["P_ch_max"] > 0))]
+
+    @property
     def provenance(self) -> pd.DataFrame:
         return self.tables["provenance"]
 

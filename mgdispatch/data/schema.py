@@ -289,6 +289,48 @@ CONTINGENCIES = Sheet(
     required=False,
 )
 
+#: The rules for a battery's state of charge at the end of the horizon (``storage`` column ``SoC_T_rule``).
+SOC_T_RULES = ("at_least_initial", "equal_initial", "free")
+
+STORAGE = Sheet(
+    "storage",
+    "table",
+    "Battery energy storage behind a converter, the set B (docs/model.md, \"Storage\"): a net injection P_b "
+    "on the fast grid that follows a set-point chosen on the slow grid, with frequency droop and virtual "
+    "inertia through the converter's lag tau_b, within its power and energy limits.",
+    (
+        Column("storage", "str", "-", "Storage identifier (key)."),
+        Column("bus", "str", "-", "Bus of the converter.", fk="buses"),
+        Column("P_dis_max", "float", "MW", "Largest discharge (injection into the network).", ge=0),
+        Column("P_ch_max", "float", "MW", "Largest charge (drawn from the network).", ge=0),
+        Column("E_max", "float", "MWh", "Usable energy capacity (SoC = 1).", gt=0),
+        Column("SoC_min", "float", "-", "Lowest state of charge, a share of E_max.", default=0.1, ge=0, le=1),
+        Column("SoC_max", "float", "-", "Highest state of charge, a share of E_max.", default=0.9, ge=0, le=1),
+        Column("SoC_0", "float", "-", "State of charge at t0, between SoC_min and SoC_max.", default=0.5, ge=0, le=1),
+        Column("eta_ch", "float", "-", "Charge efficiency: the energy stored per energy drawn.", default=0.95, gt=0,
+               le=1),
+        Column("eta_dis", "float", "-", "Discharge efficiency: the energy injected per energy taken from the "
+               "cells.", default=0.95, gt=0, le=1),
+        Column("tau_b", "float", "s", "Time constant of the converter's power response (measurement and "
+               "current control).", default=0.05, gt=0),
+        Column("K_b", "float", "pu", "Frequency droop gain on the system base: -K_b dw of injection per pu of "
+               "frequency deviation (like a generator's 1/R); 0 = no droop.", default=0.0, ge=0),
+        Column("M_b", "float", "pu*s", "Virtual-inertia gain on the system base: -M_b d(dw)/dt of injection "
+               "(like a generator's M); 0 = none.", default=0.0, ge=0),
+        Column("throughput_cost", "float", "$/MWh", "Cost of the energy charged plus discharged (cell wear).",
+               default=0.0, ge=0),
+        Column("SoC_T_rule", "str", "-", "State of charge at the end of the horizon: at_least_initial (SoC(T) >= "
+               "SoC_0: the horizon borrows no energy), equal_initial, or free.", default="at_least_initial",
+               choices=SOC_T_RULES),
+        Column("in_service", "str", "-", 'The switch per row: only "yes" rows are in the plant.', default="yes",
+               choices=("yes", "no")),
+        _notes,
+    ),
+    key="storage",
+    required=False,
+    paper_set="B",
+)
+
 AGC = Sheet(
     "agc",
     "table",
@@ -332,12 +374,12 @@ PROVENANCE = Sheet(
 )
 
 #: Sheets in workbook order.
-SHEETS: dict[str, Sheet] = {s.name: s for s in (SYSTEM, BUSES, LINES, LOADS, GENERATORS, EVENTS, CONTINGENCIES, AGC,
-                                                REFERENCES, PROVENANCE)}
+SHEETS: dict[str, Sheet] = {s.name: s for s in (SYSTEM, BUSES, LINES, LOADS, GENERATORS, STORAGE, EVENTS,
+                                                CONTINGENCIES, AGC, REFERENCES, PROVENANCE)}
 
 #: The sheets a sweep may change a value of (``sweep`` column ``sheet``): the system settings and the
 #: table sheets that describe the plant.
-SWEEP_TARGETS = ("system", "buses", "lines", "loads", "generators", "events", "contingencies", "agc")
+SWEEP_TARGETS = ("system", "buses", "lines", "loads", "generators", "storage", "events", "contingencies", "agc")
 
 STUDY = Sheet(
     "study",
@@ -353,7 +395,8 @@ STUDY = Sheet(
         Column("f_min", "float", "Hz", "Nadir limit the sweep report judges every scenario by (breach probability, "
                "largest load step); blank = the case's own system f_min.", default=BLANK, gt=0),
         Column("max_scenarios", "int", "-", "A definition with more scenarios than this is refused before anything "
-               "runs.", default=10_000, ge=1),
+               "runs; it can only lower the user's limit sweep_scenarios (docs/untrusted_workbooks.md).",
+               default=BLANK, ge=1),
     ),
     required=False,
 )
@@ -378,8 +421,9 @@ SWEEP = Sheet(
         Column("column", "str", "-", "Column of the value (on sheet system: the setting's name); a numeric one."),
         Column("mode", "str", "-", "set: the axis value replaces the workbook's value; scale: multiplies it.",
                default="set", choices=("set", "scale")),
-        Column("values", "str", "-", 'A list ("1.1, 1.2, 1.4") or a range start:stop:step ("1.1:1.8:0.05", stop '
-               "included when the steps land on it); blank for a distribution.", default=""),
+        Column("values", "str", "-", 'A list ("1.1, 1.2, 1.4"; with ";" between the values a "," is a decimal '
+               'comma: "1,1; 1,2") or a range start:stop:step ("1.1:1.8:0.05", stop included when the steps land '
+               "on it); blank for a distribution.", default=""),
         Column("distribution", "str", "-", "Monte Carlo: the values are samples of this distribution (blank = the "
                "values column).", default=BLANK, choices=("uniform", "normal", "truncnormal")),
         Column("low", "float", "-", "uniform: lower end; truncnormal: lower truncation (blank = none).", default=BLANK),

@@ -341,6 +341,40 @@ def check_load_shedding(case: Case) -> list[Issue]:
     return out
 
 
+def check_storage(case: Case) -> list[Issue]:
+    """Every battery row (in service or not): SoC_min <= SoC_0 <= SoC_max; a battery that can neither
+    charge nor discharge is a warning (it does nothing); one whose droop asks for its rating within
+    the nadir limit's band is a warning (the LP keeps the frequency within that band)."""
+    out = []
+    df = case.tables.get("storage")
+    if df is None or not len(df):
+        return out
+    for key, row in df.iterrows():
+        lo, s0, hi = row["SoC_min"], row["SoC_0"], row["SoC_max"]
+        cell = lambda c: case.locator.cell("storage", key, c)  # noqa: E731
+        if _given(lo, hi) and lo > hi:
+            out.append(Issue("storage", cell("SoC_min"), f"SoC_min = {lo:g} is greater than SoC_max = {hi:g} for "
+                                                         f"storage {key!r}"))
+        elif _given(lo, s0, hi) and not lo <= s0 <= hi:
+            out.append(Issue("storage", cell("SoC_0"), f"SoC_0 = {s0:g} is outside [SoC_min, SoC_max] = [{lo:g}, "
+                                                       f"{hi:g}] for storage {key!r}"))
+        if _given(row["P_dis_max"], row["P_ch_max"]) and row["P_dis_max"] == 0 and row["P_ch_max"] == 0:
+            out.append(Issue("storage", cell("P_dis_max"), f"storage {key!r} can neither charge nor discharge "
+                                                           "(P_dis_max = P_ch_max = 0): it does nothing and is left "
+                                                           "out", "warning"))
+            continue
+        f_min, f_nom, S_base = case.settings.get("f_min"), case.settings.get("f_nom"), case.settings.get("S_base")
+        if _given(row["K_b"], row["P_dis_max"], f_min, f_nom, S_base) and row["K_b"] > 0 and row["in_service"] == "yes":
+            band = row["P_dis_max"] / S_base / row["K_b"] * f_nom  # Hz at which the droop asks for the rating
+            if band < f_nom - f_min:
+                out.append(Issue("storage", cell("K_b"), f"storage {key!r}: its droop asks for its whole P_dis_max "
+                                 f"at {1e3 * band:.0f} mHz below nominal, less than the nadir limit's "
+                                 f"{1e3 * (f_nom - f_min):.0f} mHz; the LP states the converter without saturation "
+                                 "(as the governors), so it keeps the frequency within that band (docs/model.md, "
+                                 "\"Storage\")", "warning"))
+    return out
+
+
 def check_agc(case: Case) -> list[Issue]:
     """Participation factors sum to 1 (when the agc sheet has rows)."""
     df = case.tables["agc"]
@@ -461,6 +495,7 @@ CHECKS: tuple[Callable[[Case], list[Issue]], ...] = (
     check_contingencies,
     check_security_settings,
     check_load_shedding,
+    check_storage,
     check_agc,
     check_provenance,
     check_assumed,

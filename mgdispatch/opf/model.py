@@ -88,6 +88,7 @@ def build_model(options: ModelOptions | None = None) -> pyo.AbstractModel:
     add_apparent_power_limits(m)  # Eq. (6S), beyond the paper
     add_line_losses(m)  # Eqs. (8)-(13)
     add_load_shedding(m)  # Eq. (S1), beyond the paper (contingency scenarios only)
+    add_storage(m)  # Eqs. (B1)-(B6), beyond the paper (batteries with fast frequency response)
     add_nodal_balances(m)  # Eqs. (14)-(15)
     add_generator_output(m)  # Eq. (16) (compact: with the limits (17))
     if o.dynamics:
@@ -111,6 +112,7 @@ def add_sets(m):
     m.H = pyo.Set(ordered=True, within=pyo.PositiveIntegers, doc="H: cost-linearization segments")
     m.TD = pyo.Set(ordered=True, within=pyo.NonNegativeIntegers, doc="T^D: fast steps t0 + k dt^D")
     m.TS = pyo.Set(ordered=True, within=pyo.NonNegativeIntegers, doc="T^S: set-point intervals t0 + n dt^S")
+    m.B = pyo.Set(ordered=True, doc="B: batteries in service (beyond the paper; empty in the standard OPF)")
 
 
 def add_params(m):
@@ -497,6 +499,94 @@ def _shed_at(m, i, k, active: bool):
     return sum(m.shed_q[l] * m.P_shed[l] for l in m.L_shed_at[i])
 
 
+def add_storage(m):
+    """Eqs. (B1)-(B6), batteries behind converters (beyond the paper; docs/model.md, "Storage"):
+
+    P_b = P_dis - P_ch,  0 <= P_dis <= P_dis_max,  0 <= P_ch <= P_ch_max           (B1)
+    tau_b (P_b[t+1] - P_b[t]) = dt (P_b_r[t'] - K_b dw_coi - P_b) - M_b (dw_coi[t+1] - dw_coi[t])  (B2)
+    SoC[t+1] - SoC[t] = -dt (P_dis / eta_dis - eta_ch P_ch) / E_max,  SoC_min <= SoC <= SoC_max  (B3)
+    P_b(t0) = P_b_r(t0), SoC(t0) = SoC_0 (steady; measured: P_b(t0) = P_b_0)       (B4)
+    SoC_T_lo <= SoC(T) <= SoC_T_hi (the terminal rule)                             (B5)
+    storage_cost = dt sum throughput_cost (P_dis + P_ch)                            (B6)
+
+    (B2) is the converter's control law: droop K_b and virtual inertia M_b on the centre-of-inertia
+    frequency deviation dw_coi = sum_g M_g dw_g / sum_g M_g (the LP has no bus frequency), through
+    the lag tau_b, around a set-point P_b_r held over each interval of T^S as the generators' P_r;
+    its right-hand side reads step t + dt as (21b)-(21d) do (backward Euler; t with
+    ``discretization="explicit"``).  (B3) reads the same step.  P_b enters the nodal balance (14) at
+    the battery's bus.  With B empty every family is empty and the LP is stated exactly as without it."""
+    mut = m._mg_options.mutable
+    m.bus_b = pyo.Param(m.B, within=m.N, doc="bus of battery b")
+    m.B_at = pyo.Set(m.N, within=m.B, initialize=_incidence("bus_b", "B"), doc="B_i: batteries at bus i")
+    m.P_dis_max = pyo.Param(m.B, within=pyo.NonNegativeReals, doc="Eq. (B1) largest discharge [pu]")
+    m.P_ch_max = pyo.Param(m.B, within=pyo.NonNegativeReals, doc="Eq. (B1) largest charge [pu]")
+    m.E_max = pyo.Param(m.B, within=pyo.PositiveReals, doc="Eq. (B3) energy capacity [pu s]")
+    m.SoC_min = pyo.Param(m.B, doc="Eq. (B3) lowest state of charge [-]")
+    m.SoC_max = pyo.Param(m.B, doc="Eq. (B3) highest state of charge [-]")
+    m.SoC_0 = pyo.Param(m.B, mutable=mut, doc="Eq. (B4) state of charge at t0 [-]")
+    m.SoC_T_lo = pyo.Param(m.B, doc="Eq. (B5) lowest state of charge at T [-]")
+    m.SoC_T_hi = pyo.Param(m.B, doc="Eq. (B5) highest state of charge at T [-]")
+    m.eta_ch = pyo.Param(m.B, doc="Eq. (B3) charge efficiency [-]")
+    m.eta_dis = pyo.Param(m.B, doc="Eq. (B3) discharge efficiency [-]")
+    m.tau_b = pyo.Param(m.B, doc="Eq. (B2) converter time constant [s]")
+    m.K_b = pyo.Param(m.B, doc="Eq. (B2) frequency droop gain [pu]")
+    m.M_b = pyo.Param(m.B, doc="Eq. (B2) virtual-inertia gain [pu s]")
+    m.throughput_cost = pyo.Param(m.B, doc="Eq. (B6) cost of the energy charged plus discharged [$/(pu s)]")
+    m.P_b_0 = pyo.Param(m.B, default=0.0, mutable=mut, doc="measured injection at t0 [pu]")
+    m.P_b = pyo.Var(m.B, m.TD, bounds=lambda m, b, k: (-m.P_ch_max[b], m.P_dis_max[b]),
+                    doc="Eq. (B1) net injection of battery b (discharge > 0) [pu]")
+    m.P_dis = pyo.Var(m.B, m.TD, bounds=lambda m, b, k: (0.0, m.P_dis_max[b]), doc="Eq. (B1) discharge [pu]")
+    m.P_ch = pyo.Var(m.B, m.TD, bounds=lambda m, b, k: (0.0, m.P_ch_max[b]), doc="Eq. (B1) charge [pu]")
+    m.SoC = pyo.Var(m.B, m.TD, bounds=lambda m, b, k: (m.SoC_min[b], m.SoC_max[b]), doc="Eq. (B3) state of charge [-]")
+    m.P_b_r = pyo.Var(m.B, m.TS, bounds=lambda m, b, n: (-m.P_ch_max[b], m.P_dis_max[b]),
+                      doc="Eq. (B2) set-point of battery b, constant over each interval of T^S [pu]")
+    m.dw_coi = pyo.Expression(m.TD, rule=lambda m, k: sum(m.M[g] * m.dw[g, k] for g in m.G) / sum(m.M[g] for g in m.G)
+                              if len(m.B) else 0.0, doc="Eq. (B2) centre-of-inertia frequency deviation [pu]")
+    m.eq_storage_split = pyo.Constraint(m.B, m.TD, rule=lambda m, b, k: m.P_b[b, k] == m.P_dis[b, k] - m.P_ch[b, k],
+                                        doc="Eq. (B1) net injection = discharge - charge")
+    if m._mg_options.dynamics:
+        explicit = m._mg_options.discretization == "explicit"
+
+        def lag(m, b, k):
+            nxt = m.TD_next[k]
+            r = k if explicit else nxt
+            return storage_lag_row(m, b, m.P_b[b, nxt], m.P_b[b, k], m.P_b_r[b, m.ts_of[k]], m.P_b[b, r],
+                                   m.dw_coi[r], m.dw_coi[nxt], m.dw_coi[k])
+
+        def soc(m, b, k):
+            nxt = m.TD_next[k]
+            r = k if explicit else nxt
+            return soc_row(m, b, m.SoC[b, nxt], m.SoC[b, k], m.P_dis[b, r], m.P_ch[b, r])
+
+        m.eq_storage_lag = pyo.Constraint(m.B, m.TD_step, rule=lag,
+                                          doc="Eq. (B2) converter lag with droop and virtual inertia")
+        m.eq_soc = pyo.Constraint(m.B, m.TD_step, rule=soc, doc="Eq. (B3) state of charge")
+    t0, s0, tT = (lambda m: m.TD.first()), (lambda m: m.TS.first()), (lambda m: m.TD.last())
+    state = m._mg_options.initial_state
+    if state != "linked":
+        m.eq_storage_initial = pyo.Constraint(
+            m.B, rule=lambda m, b: m.P_b[b, t0(m)] == (m.P_b_0[b] if state == "measured" else m.P_b_r[b, s0(m)]),
+            doc="Eq. (B4) injection at t0: the set-point (steady), or the measured one")
+        m.eq_soc_initial = pyo.Constraint(m.B, rule=lambda m, b: m.SoC[b, t0(m)] == m.SoC_0[b],
+                                          doc="Eq. (B4) state of charge at t0")
+        m.ineq_soc_terminal = pyo.Constraint(m.B, rule=lambda m, b: (m.SoC_T_lo[b], m.SoC[b, tT(m)], m.SoC_T_hi[b]),
+                                             doc="Eq. (B5) the terminal rule on the state of charge")
+    m.storage_cost = pyo.Expression(rule=lambda m: m.dt_D * sum(
+        m.throughput_cost[b] * (m.P_dis[b, k] + m.P_ch[b, k]) for b in m.B for k in m.TD),
+        doc="Eq. (B6) throughput cost of the batteries [$]")
+
+
+def storage_lag_row(m, b, P_next, P_now, P_r, P_rhs, dw_rhs, dw_next, dw_now):
+    """Eq. (B2) over one fast step: tau_b (P_b[t+1] - P_b[t]) = dt (P_b_r - K_b dw_coi - P_b)
+    - M_b (dw_coi[t+1] - dw_coi[t]), the right-hand side read where the discretization says."""
+    return m.tau_b[b] * (P_next - P_now) == m.dt_D * (P_r - m.K_b[b] * dw_rhs - P_rhs) - m.M_b[b] * (dw_next - dw_now)
+
+
+def soc_row(m, b, soc_next, soc_now, P_dis, P_ch):
+    """Eq. (B3) over one fast step: SoC[t+1] - SoC[t] = -dt (P_dis / eta_dis - eta_ch P_ch) / E_max."""
+    return m.E_max[b] * (soc_next - soc_now) == -m.dt_D * (P_dis / m.eta_dis[b] - m.eta_ch[b] * P_ch)
+
+
 def add_nodal_balances(m):
     """Eqs. (14)-(15): -P^d_i + sum_{G_i} P^e = sum over the line ends at i of (P + P_loss / 2),
     and the same for Q without losses; a bus shunt (beyond the paper's network) draws
@@ -507,10 +597,13 @@ def add_nodal_balances(m):
         inn = sum(m.P_ji[e, k] + 0.5 * m.P_loss[e, k] for e in m.E_in[i])
         if m.G_s[i] != 0:  # the shunt draws G_s V^2 ~ G_s (1 + 2 dV_i)
             inn = inn + m.G_s[i] + 2.0 * m.G_s[i] * m.dV[i, k]
+        made = sum(m.P_e[g, k] for g in m.G_at[i])
+        if m.B_at[i]:  # Eq. (B1): a battery's net injection (no term at a bus without one)
+            made = made + sum(m.P_b[b, k] for b in m.B_at[i])
         served = _shed_at(m, i, k, active=True)  # Eq. (S1): a shed load draws less (contingency scenarios only)
         if served is not None:
-            return sum(m.P_e[g, k] for g in m.G_at[i]) - m.P_d[i, k] + served == out + inn
-        return sum(m.P_e[g, k] for g in m.G_at[i]) - m.P_d[i, k] == out + inn
+            return made - m.P_d[i, k] + served == out + inn
+        return made - m.P_d[i, k] == out + inn
 
     def q_bal(m, i, k):
         out = sum(m.Q_ij[e, k] for e in m.E_out[i]) + sum(m.Q_ji[e, k] for e in m.E_in[i])
@@ -687,7 +780,8 @@ def add_objective(m):
         cost = sum(m.cost_rate[g, k] for g in m.G for k in m.TD) * m.dt_D / 3600.0
         penalty = m.kappa / n_g * m.dt_D * sum(m.dw_pos[g, k] + m.dw_neg[g, k] for g in m.G for k in m.TD)
         losses = m.loss_penalty * m.dt_D * sum(m.P_loss[e, k] for e in m.E for k in m.TD)
-        return cost + penalty + losses
+        total = cost + penalty + losses
+        return total + m.storage_cost if len(m.B) else total  # Eq. (B6) (no term without batteries)
 
     m.operation = pyo.Expression(rule=obj, doc="Eq. (21a) operation cost [$] plus frequency-deviation penalty "
                                                "(and the loss weight)")
@@ -726,6 +820,12 @@ EQUATIONS = {
     "23": ("add_generator_cost", ("eq_P_m_segments",), "P_m as the sum of segments"),
     "24": ("add_generator_variables", ("p_m",), "segment widths (bounds)"),
     "S1": ("add_load_shedding", ("P_shed", "shed_cost"), "under-frequency load shedding (contingency scenarios)"),
+    "B1": ("add_storage", ("eq_storage_split", "P_b", "P_dis", "P_ch"), "battery net injection and its power limits"),
+    "B2": ("add_storage", ("eq_storage_lag", "P_b_r", "dw_coi"), "converter lag with droop and virtual inertia"),
+    "B3": ("add_storage", ("eq_soc", "SoC"), "state of charge and its limits"),
+    "B4": ("add_storage", ("eq_storage_initial", "eq_soc_initial"), "battery state at t0"),
+    "B5": ("add_storage", ("ineq_soc_terminal",), "terminal state-of-charge rule"),
+    "B6": ("add_storage", ("storage_cost",), "throughput cost"),
 }
 
 #: The compact formulation's components per equation (the same families; docs/model.md has the

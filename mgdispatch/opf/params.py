@@ -277,6 +277,28 @@ class MeasuredState:
                 raise ValueError(f"measured state: {name} of generator(s) {', '.join(map(str, bad))} not finite")
 
 
+def storage_data(case: Case) -> dict[str, Any]:
+    """Eqs. (B1)-(B6): the in-service batteries in model units (powers pu, energy pu s, the
+    throughput cost $/(pu s)) and the terminal rule as bounds on SoC(T)."""
+    st = case.storage
+    S_base = float(case.settings["S_base"])
+    B = [str(b) for b in st.index]
+    rule_lo = {"at_least_initial": "SoC_0", "equal_initial": "SoC_0", "free": "SoC_min"}
+    rule_hi = {"at_least_initial": "SoC_max", "equal_initial": "SoC_0", "free": "SoC_max"}
+    col = lambda c, f=float: {b: f(v) for b, v in zip(B, st[c])}  # noqa: E731
+    return {
+        "B": B, "bus_b": col("bus", str),
+        "P_dis_max": {b: v / S_base for b, v in col("P_dis_max").items()},
+        "P_ch_max": {b: v / S_base for b, v in col("P_ch_max").items()},
+        "E_max": {b: v * 3600.0 / S_base for b, v in col("E_max").items()},
+        "SoC_min": col("SoC_min"), "SoC_max": col("SoC_max"), "SoC_0": col("SoC_0"),
+        "SoC_T_lo": {b: float(st.at[b, rule_lo[st.at[b, "SoC_T_rule"]]]) for b in st.index},
+        "SoC_T_hi": {b: float(st.at[b, rule_hi[st.at[b, "SoC_T_rule"]]]) for b in st.index},
+        "eta_ch": col("eta_ch"), "eta_dis": col("eta_dis"), "tau_b": col("tau_b"), "K_b": col("K_b"),
+        "M_b": col("M_b"), "throughput_cost": {b: v * S_base / 3600.0 for b, v in col("throughput_cost").items()},
+    }
+
+
 def loss_penalty_of(case: Case) -> float:
     """The workbook's loss_penalty, or :func:`default_loss_penalty` where it is blank."""
     v = case.settings.get("loss_penalty")
@@ -284,7 +306,7 @@ def loss_penalty_of(case: Case) -> float:
 
 
 #: The keys of the data dict that are Sets (given as ``{None: [members]}``).
-SETS = ("N", "E", "G", "S", "H", "TD", "TS", "S_side", "E_dV", "L_shed")
+SETS = ("N", "E", "G", "S", "H", "TD", "TS", "S_side", "E_dV", "L_shed", "B")
 
 
 def to_pyomo_data(case: Case, dynamics: bool = True, theta_bar_at_least: dict[str, float] | None = None,
@@ -359,6 +381,7 @@ def to_pyomo_data(case: Case, dynamics: bool = True, theta_bar_at_least: dict[st
         "beta": {(g, h): segs[g]["slopes"][h - 1] for g in gens.index for h in Hset},
         "C_min": {g: segs[g]["C_min"] for g in gens.index},
     }
+    d.update(storage_data(case) if dynamics else {"B": []})  # the standard OPF: batteries idle (set-point 0)
     if measured is not None:
         measured.check(list(gens.index))
         d.update(dw_0={g: float(measured.dw[g]) for g in gens.index},

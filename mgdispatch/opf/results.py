@@ -27,17 +27,29 @@ UNITS = {
     "P_m_MW": "MW", "f_Hz": "Hz", "cost": "$/h (Table II quadratic of P_m)", "cost_rate": "$/h (linearized, Eq. 22)",
     "theta": "rad", "dV": "pu", "P_d": "pu", "Q_d": "pu",
     "P_ij": "pu", "P_ji": "pu", "Q_ij": "pu", "Q_ji": "pu", "P_loss": "pu", "P_loss_exact": "pu (g theta^2, Eq. 8)",
+    "P_b": "pu (battery net injection, discharge > 0)", "P_dis": "pu", "P_ch": "pu", "SoC": "share of E_max",
+    "P_b_r": "pu (battery set-point)",
 }
+
+
+#: The battery table's columns (``Results.storage``, sheet ``res_storage``; Eqs. (B1)-(B3)).
+STORAGE_COLUMNS = ("P_b", "P_dis", "P_ch", "SoC", "P_b_r")
+
+
+def empty_storage() -> pd.DataFrame:
+    return pd.DataFrame(columns=list(STORAGE_COLUMNS), index=pd.MultiIndex.from_tuples([], names=["storage", "t"]),
+                        dtype=float)
 
 
 @dataclass
 class Results:
-    """gen x t, bus x t and line x t tables plus a summary dict."""
+    """gen x t, bus x t, line x t and storage x t tables plus a summary dict."""
 
     gen: pd.DataFrame
     bus: pd.DataFrame
     line: pd.DataFrame
     summary: dict[str, Any] = field(default_factory=dict)
+    storage: pd.DataFrame = field(default_factory=empty_storage)
 
     def to_excel(self, path: str | os.PathLike, extra: dict[str, pd.DataFrame] | None = None) -> Path:
         """``res_gen``, ``res_bus``, ``res_line``, ``res_summary`` and ``res_units`` sheets (atomic write).
@@ -50,6 +62,8 @@ class Results:
         self.gen.to_excel(xw, sheet_name="res_gen")
         self.bus.to_excel(xw, sheet_name="res_bus")
         self.line.to_excel(xw, sheet_name="res_line")
+        if len(self.storage):
+            self.storage.to_excel(xw, sheet_name="res_storage")
         flat = {k: (json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in self.summary.items()}
         pd.Series(flat, name="value").rename_axis("quantity").to_frame().to_excel(xw, sheet_name="res_summary")
         pd.Series(UNITS, name="unit").rename_axis("column").to_frame().to_excel(xw, sheet_name="res_units")
@@ -64,6 +78,8 @@ class Results:
         self.gen.to_csv(folder / "res_gen.csv")
         self.bus.to_csv(folder / "res_bus.csv")
         self.line.to_csv(folder / "res_line.csv")
+        if len(self.storage):
+            self.storage.to_csv(folder / "res_storage.csv")
         write_json(folder / "res_summary.json", self.summary)
         return folder
 
@@ -100,7 +116,7 @@ def _table(inst, index_set, names: list[str], values: dict | None = None) -> pd.
 
 
 def _level(s) -> str:
-    return {"G": "gen", "N": "bus", "E": "line"}[s.local_name]
+    return {"G": "gen", "N": "bus", "E": "line", "B": "storage"}[s.local_name]
 
 
 def _set_points(inst) -> dict:
@@ -185,7 +201,24 @@ def extract(inst, case, values: dict | None = None) -> Results:
         summary["loss_domain_max_used"] = float(line["loss_domain_used"].max())
         if "u_domain_used" in line:
             summary["loss_domain_max_used"] = max(summary["loss_domain_max_used"], float(line["u_domain_used"].max()))
-    return Results(gen, bus, line, summary)
+    storage = empty_storage()
+    if len(getattr(inst, "B", ())):
+        storage = _table(inst, inst.B, ["P_b", "P_dis", "P_ch", "SoC"], values)
+        storage["P_b_r"] = [_interval_value(inst.P_b_r, b, inst.ts_of[k], inst.TS) for b in inst.B for k in inst.TD]
+        both = np.minimum(storage["P_dis"].to_numpy(), storage["P_ch"].to_numpy())
+        # Eq. (B3)'s losses make charging and discharging at once a waste of energy: the LP uses it only
+        # to lose energy it must not keep (docs/model.md); checked here, not assumed
+        summary["storage_simultaneous_MW"] = float(both.max() * S_base)
+        summary["storage_cost_usd"] = float(pyo.value(inst.storage_cost))
+    return Results(gen, bus, line, summary, storage)
+
+
+def _interval_value(var, b, n, TS) -> float:
+    """A set-point's value in interval n, or the last one before it with a value (as _set_points)."""
+    for m in reversed([s for s in TS if s <= n]):
+        if var[b, m].value is not None:
+            return float(var[b, m].value)
+    return math.nan
 
 
 def _loss_relaxation_gap(inst, line: pd.DataFrame) -> float:

@@ -9,9 +9,9 @@ generator, and with the load shedding of Eq. (S1).  Its first step continues the
 
 * (K1) :func:`add_event_transition`: Eqs. (21b)-(21d) from the base's state at k_c - 1 to the
   scenario's at k_c (backward Euler, as the model's own rows), and the constant EMF dE of every
-  machine left equal to the base's;
-* (K2) :func:`add_setpoint_links`: the scenario's set-points equal the base's in every interval of
-  T^S (preventive security), except the intervals that start at or after t_c + detection_delay
+  machine left equal to the base's; a battery's lag (B2) and state of charge (B3) likewise;
+* (K2) :func:`add_setpoint_links`: the scenario's set-points (the generators' and the batteries')
+  equal the base's in every interval of T^S (preventive security), except the intervals that start at or after t_c + detection_delay
   where a delay is given (corrective: the scenario's own set-points);
 * (F1)-(F3) :func:`add_frequency_limits`: the nadir, RoCoF and quasi-steady limits of the system
   sheet as bounds on the frequency variables of the base and of every scenario, each softened by one
@@ -38,7 +38,7 @@ from ..data.size import check_security_size
 from ..errors import Issue, WorkbookError
 from ..stages import Stages
 from .backends import SolveStatus, preferred_formulation, solve
-from .model import ModelOptions, angle_row, build_model, governor_row, swing_row
+from .model import ModelOptions, angle_row, build_model, governor_row, soc_row, storage_lag_row, swing_row
 from .params import chords, dc_flow_bound, line_admittance, loss_segments, to_pyomo_data, voltage_loss_domain
 from .results import Results, extract
 
@@ -254,6 +254,19 @@ def add_event_transition(top, blocks: list, cons: list[Contingency]) -> None:
     top.eq_event_governor = pyo.Constraint(idx, rule=governor, doc="(K1) Eq. (21d) across the event step")
     top.eq_event_dE = pyo.Constraint(idx, rule=lambda top, n, g: blocks[n].dE[g] == base.dE[g],
                                      doc="(K1) the constant EMF of each machine left is the base's")
+    bidx = [(n, j) for n, b in enumerate(blocks) for j in b.B]
+
+    def lag(top, n, j):  # Eq. (B2): the battery's lag, from the base's state at k_c - 1
+        b, k = blocks[n], cons[n].k
+        return storage_lag_row(base, j, b.P_b[j, k], base.P_b[j, k - 1], base.P_b_r[j, base.ts_of[k - 1]], b.P_b[j, k],
+                               b.dw_coi[k], b.dw_coi[k], base.dw_coi[k - 1])
+
+    def soc(top, n, j):  # Eq. (B3)
+        b, k = blocks[n], cons[n].k
+        return soc_row(base, j, b.SoC[j, k], base.SoC[j, k - 1], b.P_dis[j, k], b.P_ch[j, k])
+
+    top.eq_event_storage_lag = pyo.Constraint(bidx, rule=lag, doc="(K1) Eq. (B2) across the event step")
+    top.eq_event_soc = pyo.Constraint(bidx, rule=soc, doc="(K1) Eq. (B3) across the event step")
 
 
 def add_setpoint_links(top, blocks: list, cons: list[Contingency]) -> None:
@@ -264,6 +277,11 @@ def add_setpoint_links(top, blocks: list, cons: list[Contingency]) -> None:
     top.eq_setpoint_link = pyo.Constraint(
         idx, rule=lambda top, n, g, s: blocks[n].P_r[g, s] == top.base.P_r[g, s],
         doc="(K2) set-points shared with the base case up to the detection of the event")
+    bidx = [(n, j, s) for n, b in enumerate(blocks) for j in b.B for s in b.TS
+            if cons[n].corrective_from is None or s < cons[n].corrective_from]
+    top.eq_storage_setpoint_link = pyo.Constraint(
+        bidx, rule=lambda top, n, j, s: blocks[n].P_b_r[j, s] == top.base.P_b_r[j, s],
+        doc="(K2) battery set-points shared with the base case up to the detection of the event")
 
 
 def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Limits, case: Case,

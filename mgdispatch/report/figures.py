@@ -20,6 +20,8 @@ from ..studies.run import RunSummary
 CASE_LETTER = {"0": "a", "1": "b", "2": "c"}
 #: The security study's figure (``--case security``).
 SECURITY_FIGURE = "fig5_frequency_per_contingency.png"
+#: The batteries' figure (a workbook with batteries in service).
+STORAGE_FIGURE = "fig6_batteries.png"
 
 
 
@@ -81,6 +83,39 @@ def fig_setpoints(case: Case, cr0):
     for ax in axes[len(gens):]:
         ax.set_visible(False)
     fig.suptitle("Fig. 3: Case 0 mechanical power and set-points")
+    return fig
+
+
+def fig_storage(case: Case, summary: RunSummary):
+    """The batteries beside the generators: (a) Case 0's P_m of every generator (simulation) and each
+    battery's injection P_b, LP (solid) and simulation (dashed), with Cases 1 and 2's idle batteries
+    (dotted); (b) the state of charge, LP and simulation, in MW and shares of E_max."""
+    S_base = float(case.settings["S_base"])
+    r0 = summary.results["0"]
+    fig = _new_figure(10, 6.4)
+    ax_p, ax_s = fig.subplots(2, 1, sharex=True)
+    sim = r0.sim
+    for j, g in enumerate(sim.gen_ids):
+        ax_p.plot(sim.t, sim.P_m[:, j] * S_base, lw=1.0, alpha=0.6, label=f"P_m generator {_text(g)}")
+    lp = r0.dispatch.results.storage
+    for j, b in enumerate(sim.storage_ids):
+        rows = lp.xs(b, level="storage")
+        t = rows.index.to_numpy(dtype=float)
+        ax_p.plot(t, rows["P_b"].to_numpy() * S_base, color="black", lw=1.8, label=f"P_b {_text(b)}, LP")
+        ax_p.plot(sim.t, sim.P_b[:, j] * S_base, color="tab:red", ls="--", lw=1.5, label=f"P_b {_text(b)}, simulation")
+        ax_s.plot(t, rows["SoC"].to_numpy(), color="black", lw=1.8, label=f"SoC {_text(b)}, LP")
+        ax_s.plot(sim.t, sim.SoC[:, j], color="tab:red", ls="--", lw=1.5, label=f"SoC {_text(b)}, simulation")
+        for k in ("1", "2"):
+            if k in summary.results:
+                other = summary.results[k].sim
+                ax_p.plot(other.t, other.P_b[:, j] * S_base, ls=":", lw=1.2, label=f"P_b {_text(b)}, Case {k}")
+    ax_p.set(ylabel="power [MW]", title="(a) Case 0: the generators' P_m and the batteries' injection P_b")
+    ax_s.set(xlabel="time t [s]", ylabel="state of charge [-]", title="(b) state of charge",
+             xlim=(0.0, float(case.settings["T"])))
+    for ax in (ax_p, ax_s):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8, ncols=2)
+    fig.suptitle("Batteries with fast frequency response")
     return fig
 
 
@@ -211,6 +246,8 @@ def build_figures(case: Case, summary: RunSummary) -> dict[str, Any]:
     if "0" in results:
         figs["fig3_case0_power_setpoints.png"] = fig_setpoints(case, results["0"])
     figs["fig4_case_comparison.png"] = fig_comparison(summary, case)
+    if "0" in results and len(results["0"].grid.storage_ids):
+        figs[STORAGE_FIGURE] = fig_storage(case, summary)
     if summary.security is not None:
         figs[SECURITY_FIGURE] = fig_security(case, summary.security)
     return figs
@@ -229,6 +266,9 @@ FIGURE_CAPTIONS = {
     "fig3": "Fig. 3: Case 0 per generator: P_m (solid black) and set-points P_r (dashed black) from the LP, "
             "simulated P_m (dashed red).",
     "fig4": "Case comparison: the cost of each case and the deepest frequency nadir.",
+    "fig6": "Batteries: (a) Case 0's mechanical power of every generator and each battery's injection P_b from the "
+            "LP (black) and the simulation (dashed red), with the idle batteries of Cases 1 and 2 answering by droop "
+            "and virtual inertia (dotted); (b) the state of charge, LP and simulation.",
     "fig5": "Frequency per contingency: in each scenario (base case first) the lowest frequency of the machines "
             "online (the one the security verdict judges, not the centre of inertia) under the secured dispatch "
             "(black) and Cases 0, 1 and 2; dashed red: f_min (where enforced); dotted: the contingency's event.",

@@ -4,6 +4,9 @@
 file-name prefix).  Every string from a workbook is escaped for the format it lands in: HTML by
 :func:`html.escape`, Markdown by :func:`md_text` (the text renders as itself: no tags, links,
 emphasis or table breaks).
+
+The HTML markup (:data:`CSP`, :func:`html_page`, :func:`html_table`, :func:`html_cell`,
+:func:`html_figure`) is shared with the sweep report (:mod:`mgdispatch.report.sweep_report`).
 """
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ import html
 import math
 import re
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -30,6 +33,7 @@ SECTIONS = (
     ("Standard OPF", ("opf", "opf_dispatch"), ()),
     ("Operation cost", ("costs", "savings"), ("fig4",)),
     ("Frequency", ("nadir",), ("fig2a", "fig2b", "fig2c")),
+    ("Batteries", ("storage",), ("fig6",)),
     ("Frequency security", ("security_limits", "security", "security_baselines", "security_cost", "security_lp"),
      ("fig5",)),
     ("Case 0: LP against simulation", ("lp_vs_sim",), ("fig3",)),
@@ -154,44 +158,73 @@ figcaption{font-size:.85rem;color:#444}
 """
 
 
+#: The Content-Security-Policy of every HTML page: no fetch but data: images and inline style, no scripts.
+CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
+
+
+def html_cell(col: Col, v: Any) -> str:
+    """One ``<td>``: the value as ``col`` formats it, escaped; a number (with a format) right-aligned
+    with its exact value in ``data-value`` (empty for NaN)."""
+    text = html.escape(col.text(v))
+    if _is_number(v) and col.fmt:
+        raw = "" if (isinstance(v, float) and math.isnan(v)) else repr(float(v))
+        return f'<td class="num" data-value="{raw}">{text}</td>'
+    return f"<td>{text}</td>"
+
+
+def html_table(table: Table, cell: Callable[[Col, Any], str] = html_cell) -> str:
+    """A table's ``<h3>`` title, ``<table id=key>`` (one row "(none)" when it has no rows) and note;
+    ``cell`` writes each ``<td>``."""
+    esc = html.escape
+    parts = [f'<h3>{esc(table.title)}</h3><table id="{esc(table.key)}"><thead><tr>'
+             + "".join(f"<th>{esc(c)}</th>" for c in table.labels) + "</tr></thead><tbody>"]
+    parts += ["<tr>" + "".join(cell(c, v) for c, v in zip(table.columns, r)) + "</tr>" for r in table.rows]
+    if not table.rows:
+        parts.append(f'<tr><td colspan="{len(table.columns)}">(none)</td></tr>')
+    parts.append("</tbody></table>")
+    if table.note:
+        parts.append(f'<p class="note">{esc(table.note)}</p>')
+    return "\n".join(parts)
+
+
+def html_figure(name: str, png: bytes, caption: str) -> str:
+    """A ``<figure id=name>`` with the PNG as a data: URI and ``caption`` as its alt text and caption."""
+    esc = html.escape
+    b64 = base64.b64encode(png).decode("ascii")
+    return (f'<figure id="{esc(name)}"><img src="data:image/png;base64,{b64}" '
+            f'alt="{esc(caption)}"><figcaption>{esc(caption)}</figcaption></figure>')
+
+
+def html_page(title: str, intro: str, body_parts: list[str], footer: str) -> str:
+    """One HTML file with everything inside: CSS inline, no scripts, :data:`CSP`.  ``title`` and
+    ``intro`` are plain text (escaped here); ``body_parts`` and ``footer`` are HTML, already escaped."""
+    esc = html.escape
+    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+             '<meta name="viewport" content="width=device-width, initial-scale=1">',
+             f'<meta http-equiv="Content-Security-Policy" content="{CSP}">',
+             f"<title>{esc(title)}</title><style>{CSS}</style></head><body>",
+             f"<h1>{esc(title)}</h1>", f"<p>{esc(intro)}</p>", *body_parts, footer + "</body></html>"]
+    return "\n".join(parts)
+
+
 def render_html(title: str, intro: str, tables: dict[str, Table], figures: dict[str, bytes]) -> str:
     """One HTML file with everything inside: CSS inline, PNG figures as data: URIs, no scripts.
     The Content-Security-Policy forbids any fetch but data: images, so it renders offline."""
     esc = html.escape
 
     def cell(col: Col, v: Any) -> str:
-        text = esc(col.text(v))
-        if _is_number(v) and col.fmt:
-            raw = "" if (isinstance(v, float) and math.isnan(v)) else repr(float(v))
-            return f'<td class="num" data-value="{raw}">{text}</td>'
-        if col.label == "ours is":
+        if col.label == "ours is" and not (_is_number(v) and col.fmt):
+            text = esc(col.text(v))
             kind = "calibrated" if text.startswith("calibrated") else "predicted"
             return f'<td><span class="tag {kind}">{text}</span></td>'
-        return f"<td>{text}</td>"
+        return html_cell(col, v)
 
-    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-             '<meta name="viewport" content="width=device-width, initial-scale=1">',
-             "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src data:; "
-             "style-src 'unsafe-inline'\">",
-             f"<title>{esc(title)}</title><style>{CSS}</style></head><body>",
-             f"<h1>{esc(title)}</h1>", f"<p>{esc(intro)}</p>"]
+    parts = []
     for head, ts, fs in _sections(tables, list(figures)):
         parts.append(f"<h2>{esc(head)}</h2>")
-        for t in ts:
-            parts.append(f'<h3>{esc(t.title)}</h3><table id="{t.key}"><thead><tr>'
-                         + "".join(f"<th>{esc(c)}</th>" for c in t.labels) + "</tr></thead><tbody>")
-            for r in t.rows:
-                parts.append("<tr>" + "".join(cell(c, v) for c, v in zip(t.columns, r)) + "</tr>")
-            if not t.rows:
-                parts.append(f'<tr><td colspan="{len(t.columns)}">(none)</td></tr>')
-            parts.append("</tbody></table>")
-            if t.note:
-                parts.append(f'<p class="note">{esc(t.note)}</p>')
-        for n in fs:
-            b64 = base64.b64encode(figures[n]).decode("ascii")
-            parts.append(f'<figure id="{esc(n.split("_", 1)[0])}"><img src="data:image/png;base64,{b64}" '
-                         f'alt="{esc(caption(n))}"><figcaption>{esc(caption(n))}</figcaption></figure>')
+        parts += [html_table(t, cell) for t in ts]
+        parts += [html_figure(n.split("_", 1)[0], figures[n], caption(n)) for n in fs]
     beside = "report.md, summary.json, results.xlsx" + (", figures/" if figures else "")
-    parts.append(f'<p class="note">Made by mgdispatch {esc(__version__)} (<code>mgdispatch report</code>). '
-                 f"Files beside this one: {beside}.</p></body></html>")
-    return "\n".join(parts)
+    footer = (f'<p class="note">Made by mgdispatch {esc(__version__)} (<code>mgdispatch report</code>). '
+              f"Files beside this one: {beside}.</p>")
+    return html_page(title, intro, parts, footer)

@@ -4,8 +4,9 @@ A sweep runs many scenarios (the case workbook with some values overridden: the 
 scenario one or more studies ("0", "1", "2", "security"); ``rows`` holds one row per (scenario,
 study) with the scenario's axis values, its status and message, and its metrics (cost, nadir,
 ...; NaN where the status is not "ok").  ``info`` describes the sweep (name, workbook, studies,
-f_min, axes, and optionally its independent parts, ``sets``).  The report shows, in order, the
-sections with something to show:
+f_min, axes, and optionally its independent parts, ``sets``); each axis names its ``part`` and how
+it combines there (``combine``; ``chain``: axes of one part with the same chain are zipped).  The
+report shows, in order, the sections with something to show:
 
 Overview
     the sweep's name, workbook, scenarios, f_min and axes; per study the rows ok, failed and invalid.
@@ -13,11 +14,13 @@ Against each axis
     per axis of listed values: the cost and the lowest nadir against the value, one line per study;
     where other axes vary in the same rows, their mean with the min-max as a band.
 Two axes
-    per grid of two such axes (the first :data:`MAX_HEATMAPS`): the mean nadir as a heatmap per study.
+    per grid of two such axes (the first :data:`MAX_HEATMAPS`; never two axes zipped into one chain,
+    whose values walk side by side): the mean nadir as a heatmap per study.
 Monte Carlo
     per population sampled from distributions: histograms and empirical CDFs of the nadir and the
     cost, their statistics, and the probability that the nadir falls below f_min with its 95 %
-    Wilson score interval.
+    Wilson score interval (over the ok samples); and its upper bound counting every not-ok sample
+    as a breach, with its 95 % Wilson upper limit.
 Largest load step
     per load-step axis (with f_min): the largest step that, with every smaller one, keeps the nadir at
     or above f_min, and the first step that does not.
@@ -30,7 +33,6 @@ for HTML (:func:`html.escape`) and for figures (``figures._text``), and never pa
 """
 from __future__ import annotations
 
-import base64
 import html
 import math
 from pathlib import Path
@@ -42,7 +44,7 @@ import pandas as pd
 from .. import __version__
 from .._fs import atomic_write, write_text
 from .figures import _new_figure, _text, figure_png
-from .render import CSS, FIGURES_DIR, _is_number
+from .render import FIGURES_DIR, _is_number, html_figure, html_page, html_table
 from .tables import Col, Table
 
 STUDY_LABELS = {"0": "Case 0: dynamics-aware OPF", "1": "Case 1: standard OPF + primary control + AGC",
@@ -62,9 +64,10 @@ MAX_FAILED_ROWS = 200
 MAX_LISTED = 20
 #: Every figure file of the sweep report starts with this; only such files are removed as stale.
 PREFIX = "sweep_"
-CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
 COST = _text("cost [$]")
 NADIR = "lowest nadir [Hz]"
+#: The Monte Carlo table's upper bound of the breach probability.
+BREACH_OR_NOT_OK = "P(nadir < f_min), not-ok counted as breaches"
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -156,7 +159,7 @@ def _tested(axis: dict) -> str:
 
 def axes_table(info: dict) -> Table:
     cols = [Col("axis"), Col("target"), Col("mode"), Col("part"), Col("values tested"), Col("load step")]
-    out = [[a["name"], a.get("target", ""), a.get("mode", ""), a.get("part", a.get("group", "")), _tested(a),
+    out = [[a["name"], a.get("target", ""), a.get("mode", ""), a.get("part", ""), _tested(a),
             "yes" if a.get("load_step") else "no"] for a in info.get("axes", [])]
     return Table("axes", "Axes", cols, out)
 
@@ -216,12 +219,36 @@ def axis_section(rows: pd.DataFrame, info: dict, studies: list[str]) -> list[tup
 # ----------------------------------------------------------------------------- two axes
 
 
+def chains(info: dict) -> dict[str, tuple[str, int]]:
+    """Axis name -> (part, chain): axes with the same pair walk side by side (``combine = "zip"``: one
+    value of each per scenario).  From each axis's ``chain`` where the info has it; else as the
+    definition combines them (a ``zip`` axis joins the chain of the axis above it in its part); an
+    axis with neither key is its own chain."""
+    out: dict[str, tuple[str, int]] = {}
+    last: dict[str, int] = {}  # part -> the chain of its last axis
+    for i, a in enumerate(info.get("axes", [])):
+        part = str(a.get("part", ""))
+        if "chain" in a:
+            chain = int(a["chain"])
+        elif a.get("combine") == "zip" and part in last:
+            chain = last[part]
+        else:
+            chain = -1 - i  # its own (negative: never a given chain number)
+        out[a["name"]] = (part, chain)
+        last[part] = chain
+    return out
+
+
 def grid_pairs(rows: pd.DataFrame, info: dict) -> list[tuple[str, str]]:
-    """Pairs of axes of listed values forming a grid (each two or more values where both are set), the first few."""
+    """Pairs of axes of listed values forming a grid (each two or more values where both are set; never
+    two zipped axes of one chain, whose values only make a diagonal), the first few."""
     names = [a["name"] for a in _axes(info, "values")]
+    chain = chains(info)
     pairs = []
     for i, a in enumerate(names):
         for b in names[i + 1:]:
+            if chain[a] == chain[b]:
+                continue
             both = rows.dropna(subset=[a, b])
             if len(_values(both, a)) >= 2 and len(_values(both, b)) >= 2:
                 pairs.append((a, b))
@@ -301,7 +328,9 @@ def populations(rows: pd.DataFrame, info: dict) -> list[tuple[list[str], pd.Data
 
 def _stats(rows: pd.DataFrame, f_min: float | None) -> list[Any]:
     """Samples ok and not; nadir mean, std, min, 5th percentile; cost mean, std; with f_min the breaches,
-    their share and its Wilson interval.  The std is the sample's (n - 1)."""
+    their share and its Wilson interval (over the ok samples), then the share counting every sample
+    without a nadir (failed, invalid) as a breach, over all samples, and its Wilson upper limit.  The
+    std is the sample's (n - 1)."""
     ok = _ok(rows)
     nadir, cost = ok["nadir_hz"].dropna().to_numpy(dtype=float), ok["cost_usd"].dropna().to_numpy(dtype=float)
     out: list[Any] = [len(ok), len(rows) - len(ok)]
@@ -311,6 +340,8 @@ def _stats(rows: pd.DataFrame, f_min: float | None) -> list[Any]:
     if f_min is not None:
         k = int((nadir < f_min).sum())
         out += [k, k / nadir.size, *wilson_interval(k, nadir.size)] if nadir.size else [None] * 4
+        n, k_all = len(rows), k + len(rows) - nadir.size
+        out += [k_all / n, wilson_interval(k_all, n)[1]] if n else [None] * 2
     return out
 
 
@@ -320,14 +351,17 @@ def montecarlo_table(pops, studies: list[str], f_min: float | None) -> Table:
             Col("nadir 5th percentile [Hz]", ".4f"), Col("cost mean [$]", ".6f"), Col("cost std [$]", ".6f")]
     if f_min is not None:
         cols += [Col("nadir < f_min", ".0f"), Col("P(nadir < f_min)", ".4f"), Col("95 % interval, low", ".4f"),
-                 Col("95 % interval, high", ".4f")]
+                 Col("95 % interval, high", ".4f"), Col(BREACH_OR_NOT_OK, ".4f"),
+                 Col("95 % upper limit, not-ok counted as breaches", ".4f")]
     out = [[", ".join(names), study_label(s), *_stats(part[part["study"] == s], f_min)]
            for names, part in pops for s in studies if (part["study"] == s).any()]
     note = ("Over the ok samples of each population (a failed or invalid sample counts in neither the statistics "
-            "nor the probability); std: the sample standard deviation; percentile: linear interpolation.")
+            "nor the breach probability, only in its upper bound); std: the sample standard deviation; percentile: linear interpolation.")
     if f_min is not None:
         note += (f" Breach probability: the share of ok samples whose nadir is below f_min = {f_min:g} Hz, with its "
-                 "95 % Wilson score interval.")
+                 "95 % Wilson score interval. Leaving the not-ok samples out biases it low (a failed sample, e.g. an "
+                 "infeasible LP at a high load, is the likely breach): its upper bound counts every not-ok sample "
+                 "as a breach, (breaches + not ok) / all samples, with its own 95 % Wilson upper limit.")
     return Table("montecarlo", "Monte Carlo: nadir and cost per study", cols, out, note=note)
 
 
@@ -490,50 +524,18 @@ def failed_table(rows: pd.DataFrame, info: dict) -> Table:
 # ----------------------------------------------------------------------------- the page
 
 
-def _cell(col: Col, v: Any) -> str:
-    text = html.escape(col.text(v))
-    if _is_number(v) and col.fmt:
-        raw = "" if (isinstance(v, float) and math.isnan(v)) else repr(float(v))
-        return f'<td class="num" data-value="{raw}">{text}</td>'
-    return f"<td>{text}</td>"
-
-
-def _table_html(t: Table) -> str:
-    esc = html.escape
-    parts = [f'<h3>{esc(t.title)}</h3><table id="{esc(t.key)}"><thead><tr>'
-             + "".join(f"<th>{esc(c)}</th>" for c in t.labels) + "</tr></thead><tbody>"]
-    parts += ["<tr>" + "".join(_cell(c, v) for c, v in zip(t.columns, r)) + "</tr>" for r in t.rows]
-    if not t.rows:
-        parts.append(f'<tr><td colspan="{len(t.columns)}">(none)</td></tr>')
-    parts.append("</tbody></table>")
-    if t.note:
-        parts.append(f'<p class="note">{esc(t.note)}</p>')
-    return "\n".join(parts)
-
-
-def _figure_html(name: str, cap: str, png: bytes) -> str:
-    b64 = base64.b64encode(png).decode("ascii")
-    return (f'<figure id="{html.escape(name.removesuffix(".png"))}"><img src="data:image/png;base64,{b64}" '
-            f'alt="{html.escape(cap)}"><figcaption>{html.escape(cap)}</figcaption></figure>')
-
-
 def render_page(title: str, intro: str, sections, pngs: dict[str, bytes]) -> str:
-    """One HTML file with everything inside (CSS inline, figures as data: URIs, no scripts), as
-    :func:`mgdispatch.report.render.render_html`; ``sections``: (heading, tables, [(file, caption)])."""
+    """One HTML file with everything inside (CSS inline, figures as data: URIs, no scripts), in the
+    markup of :func:`mgdispatch.report.render.render_html`; ``sections``: (heading, tables, [(file, caption)])."""
     esc = html.escape
-    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-             '<meta name="viewport" content="width=device-width, initial-scale=1">',
-             f'<meta http-equiv="Content-Security-Policy" content="{CSP}">',
-             f"<title>{esc(title)}</title><style>{CSS}</style></head><body>",
-             f"<h1>{esc(title)}</h1>", f"<p>{esc(intro)}</p>"]
+    parts = []
     for head, tables, figs in sections:
         parts.append(f"<h2>{esc(head)}</h2>")
-        parts += [_table_html(t) for t in tables]
-        parts += [_figure_html(name, cap, pngs[name]) for name, cap in figs]
+        parts += [html_table(t) for t in tables]
+        parts += [html_figure(name.removesuffix(".png"), pngs[name], cap) for name, cap in figs]
     beside = f" Files beside this one: {FIGURES_DIR}/ (the figures as PNG)." if pngs else ""
-    parts.append(f'<p class="note">Made by mgdispatch {esc(__version__)} (sweep report).{esc(beside)}</p>'
-                 "</body></html>")
-    return "\n".join(parts)
+    footer = f'<p class="note">Made by mgdispatch {esc(__version__)} (sweep report).{esc(beside)}</p>'
+    return html_page(title, intro, parts, footer)
 
 
 def _intro(rows: pd.DataFrame, info: dict, studies: list[str]) -> str:

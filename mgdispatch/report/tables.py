@@ -157,6 +157,9 @@ def cost_table(case: Case, summary: RunSummary) -> Table:
     cols = [Col("case"), Col("what")]
     cols += [Col(f"cost {a:g}-{b:g} s [$]", ".4f") for a, b, _ in spans]
     cols += [Col("cost total [$]", ".4f")]
+    batteries = any("storage_cost_usd" in summary.cases[r.key] for r in crs)
+    if batteries:  # the storage column: the batteries' throughput cost inside the total
+        cols += [Col("of it, batteries [$]", ".4f")]
     ref_cols, ref_cells = reference_columns([r.reference for r in crs], "$", [col.label for col in cols]
                                              + ["difference [$]", "difference [%]", "ours is"])
     compared = bool(ref_cols)
@@ -164,10 +167,14 @@ def cost_table(case: Case, summary: RunSummary) -> Table:
         cols += ref_cols + [Col("difference [$]", "+.4f"), Col("difference [%]", "+.2f")]
     cols += [Col("ours is")]
     rows = [[r.key, r.name, *r.interval_costs_usd, r.cost_usd]
+            + ([summary.cases[r.key].get("storage_cost_usd")] if batteries else [])
             + (cells + [r.diff_usd, r.diff_pct] if compared else []) + [r.status]
             for r, cells in zip(crs, ref_cells)]
     note = ("Cost of a case: sum over the 0.05 s grid and the generators of C_g(P_m) dt / 3600 with "
             "Table II's coefficients and the simulated mechanical power. ")
+    if batteries:
+        note += ("With batteries in service the total includes their throughput cost (the storage sheet's "
+                 "throughput_cost on the energy charged and discharged in the simulation, Eq. (B6)). ")
     if compared:
         note += ("A reference column (headed by its source) holds the published costs of the workbook's "
                  "references sheet; the differences are ours minus the case's reference. ")
@@ -236,16 +243,44 @@ def nadir_table(case: Case, summary: RunSummary) -> Table:
     cols = [Col("case"), Col("generator"), Col("nadir [Hz]", ".3f"), Col("nadir at [s]", ".2f"),
             Col("largest |RoCoF| [Hz/s]", ".3f"), Col("deviation at T [mHz]", "+.2f"),
             Col("settling time [s]", ".2f", missing="not settled")]
+    batteries = any("storage" in c for c in summary.cases.values())
+    if batteries:  # the storage column: what the batteries gave at most while the frequency fell
+        cols.append(Col("batteries' largest discharge [MW]", ".3f"))
     rows = []
     for k, c in summary.cases.items():
         if "nadir_hz" not in c:
             continue
+        peak = sum(v["P_dis_max_MW"] for v in c.get("storage", {}).values())
         for g in c["nadir_hz"]:
             rows.append([k, g, c["nadir_hz"][g], c["nadir_t_s"][g], c["rocof_max_hz_s"][g], c["df_T_mhz"][g],
-                         c["settling_s"][g]])
-    return Table("nadir", "Frequency of every generator after the load step", cols, rows,
-                 note=f"From the fine simulation. Settling time: after the first event, until the frequency stays "
-                      f"within +-{band:g} mHz of nominal ('not settled' if it is outside at T).")
+                         c["settling_s"][g]] + ([peak] if batteries else []))
+    note = (f"From the fine simulation. Settling time: after the first event, until the frequency stays "
+            f"within +-{band:g} mHz of nominal ('not settled' if it is outside at T).")
+    if batteries:
+        note += " Batteries' largest discharge: the sum over the batteries of each one's largest injection."
+    return Table("nadir", "Frequency of every generator after the load step", cols, rows, note=note)
+
+
+def storage_table(case: Case, summary: RunSummary) -> Table | None:
+    """Per case and battery (simulation): the largest discharge and charge, the net energy given, the
+    lowest and final state of charge, the throughput cost; and for Case 0 the LP's check that no
+    battery charges and discharges at once.  None without batteries."""
+    rows = [[k, b, v["P_dis_max_MW"], v["P_ch_max_MW"], 1e3 * v["energy_MWh"], v["SoC_min"], v["SoC_T"], v["cost_usd"]]
+            for k, c in summary.cases.items() for b, v in c.get("storage", {}).items()]
+    if not rows:
+        return None
+    cols = [Col("case"), Col("battery"), Col("largest discharge [MW]", ".3f"), Col("largest charge [MW]", ".3f"),
+            Col("energy given [kWh]", "+.3f"), Col("lowest SoC", ".4f"), Col("SoC at T", ".4f"),
+            Col("throughput cost [$]", ".4f")]
+    note = ("From the simulation: Case 0 follows the LP's battery set-points; Cases 1 and 2 keep the batteries idle "
+            "at set-point 0, answering the frequency by their droop and virtual inertia only (docs/model.md, "
+            "\"Storage\").")
+    lp = summary.results.get("0")
+    if lp is not None and "storage_simultaneous_MW" in lp.dispatch.results.summary:
+        both = lp.dispatch.results.summary["storage_simultaneous_MW"]
+        note += (f" Case 0's LP charges and discharges a battery at once by at most {both:.2g} MW (max over time of "
+                 "min(P_dis, P_ch): the losses of Eq. (B3) make it a waste, checked here rather than assumed).")
+    return Table("storage", "Batteries", cols, rows, note=note)
 
 
 def lp_vs_sim_table(case: Case, summary: RunSummary) -> Table:
@@ -489,6 +524,7 @@ def build_tables(case: Case, workbook: Path, summary: RunSummary, options: dict,
         if summary.savings_pct is not None:
             tables.append(savings_table(case, summary))
         tables.append(nadir_table(case, summary))
+        tables += [t for t in (storage_table(case, summary),) if t is not None]
         tables += security_tables(case, summary)
         if "0" in summary.results:
             tables.append(lp_vs_sim_table(case, summary))

@@ -11,6 +11,7 @@ from ..data.profiles import bus_loads, event_times
 from .control import AGCSettings, SetpointSchedule
 from .machines import InitialState, SimMachines, initialize
 from .network import LoadProfile, SimNetwork
+from .storage import SimStorage, StorageSchedule
 
 
 def network(case: Case) -> SimNetwork:
@@ -63,10 +64,73 @@ def agc_settings(case: Case) -> AGCSettings:
                        T_sample=float(s["agc_T_sample"]))
 
 
+def storage(case: Case, net: SimNetwork | None = None) -> SimStorage | None:
+    """The in-service rows of the storage sheet (``case.storage``) on the system base, or None when
+    there are none: powers MW / S_base, ``E_max`` MWh * 3600 / S_base [pu s], the shares and
+    gains as they are (``K_b`` [pu], ``M_b`` [pu s] are on the system base already).  ``bus`` is
+    the position in ``net.bus_ids`` (default: :func:`network`'s order, the buses sheet's)."""
+    B = case.storage
+    if not len(B):
+        return None
+    S_base = float(case.settings["S_base"])
+    buses = list(net.bus_ids) if net is not None else [str(b) for b in case.buses.index]
+    pos = {b: i for i, b in enumerate(buses)}
+    missing = [str(b) for b in B["bus"] if str(b) not in pos]
+    if missing:
+        raise ValueError(f"storage: bus(es) {missing} not in the network's buses")
+    col = {c: B[c].to_numpy(float) for c in ("P_dis_max", "P_ch_max", "E_max", "SoC_min", "SoC_max",
+                                              "SoC_0", "eta_ch", "eta_dis", "tau_b", "K_b", "M_b")}
+    return SimStorage(
+        ids=[str(b) for b in B.index], bus=np.array([pos[str(b)] for b in B["bus"]], dtype=int),
+        P_dis_max=col["P_dis_max"] / S_base, P_ch_max=col["P_ch_max"] / S_base,
+        E_max=col["E_max"] * 3600.0 / S_base,
+        **{c: col[c] for c in ("SoC_min", "SoC_max", "SoC_0", "eta_ch", "eta_dis", "tau_b", "K_b", "M_b")})
+
+
+def storage_schedule(case: Case, table) -> StorageSchedule:
+    """The batteries' set-points from an LP's storage table (a DataFrame indexed by (``storage``,
+    ``t``), ``t`` in seconds on the fast grid like ``Results.gen``'s, column ``P_b_r`` in pu): the
+    value at each set-point interval's start, every ``dt_S / dt_D`` fast steps (as
+    :func:`lp_schedule` takes the generators'), columns in the order of :func:`storage`.
+    ValueError if an in-service battery has no rows or a set-point is missing."""
+    ids = [str(b) for b in case.storage.index]
+    per = int(round(case.settings["dt_S"] / case.settings["dt_D"]))
+    wide = table["P_b_r"].unstack("storage")
+    wide.columns = [str(c) for c in wide.columns]
+    absent = [b for b in ids if b not in wide.columns]
+    if absent:
+        raise ValueError(f"storage_schedule: no rows for battery(ies) {absent} in the storage table")
+    P_b_r = wide.sort_index()[ids].to_numpy(float)[::per].copy()
+    if not np.all(np.isfinite(P_b_r)):
+        raise ValueError("storage_schedule: a set-point P_b_r is missing at an interval start")
+    starts = np.arange(len(P_b_r)) * float(case.settings["dt_S"])
+    return StorageSchedule(times=starts, P_b_r=P_b_r.reshape(len(starts), len(ids)))
+
+
+def _storage_t0_injection(case: Case, results, net: SimNetwork):
+    """Per bus the batteries' injection ``P_b`` at t0 from ``results.storage`` (pu), or None when
+    the results carry no storage table (or an empty one)."""
+    table = getattr(results, "storage", None)
+    if table is None or not len(table):
+        return None
+    st = storage(case, net)
+    if st is None:
+        return None
+    P0 = table["P_b"].xs(0.0, level="t")
+    P0.index = [str(b) for b in P0.index]
+    absent = [b for b in st.ids if b not in P0.index]
+    if absent:
+        raise ValueError(f"initial_state: no t0 row for battery(ies) {absent} in results.storage")
+    return st.bus_injection(P0.loc[st.ids].to_numpy(float), net.n_bus)
+
+
 def initial_state(case: Case, results, net: SimNetwork | None = None, mach: SimMachines | None = None) -> InitialState:
     """The t0 equilibrium of the simulator from an LP solution: generator P_e and terminal voltages
     1 + dV from the LP at t0, the reference generator's bus as slack (it absorbs the difference
-    between the LP's linearized losses and the AC losses)."""
+    between the LP's linearized losses and the AC losses).  If ``results`` has a non-empty
+    ``storage`` table, the batteries' t0 injections ``P_b`` enter the t0 power flow
+    (``initialize(..., P_inj0=...)``); results without one (or without the attribute) give the
+    power flow without storage, as before."""
     net = net or network(case)
     mach = mach or machines(case)
     gen0 = results.gen.xs(0.0, level="t")
@@ -75,7 +139,9 @@ def initial_state(case: Case, results, net: SimNetwork | None = None, mach: SimM
     gens = list(case.generators.index)
     P_e = gen0.loc[gens, "P_e"].to_numpy(float)
     V_gen = np.array([1.0 + bus0.loc[case.generators.loc[g, "bus"], "dV"] for g in gens])
-    return initialize(net, mach, prof.P0, prof.Q0, P_e, V_gen, slack_gen=gens.index(case.ref_gen))
+    P_inj0 = _storage_t0_injection(case, results, net)
+    return initialize(net, mach, prof.P0, prof.Q0, P_e, V_gen, slack_gen=gens.index(case.ref_gen),
+                      P_inj0=P_inj0)
 
 
 def lp_schedule(case: Case, gen, init: InitialState, trip: tuple[float, str] | None = None) -> SetpointSchedule:

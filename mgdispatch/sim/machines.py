@@ -72,6 +72,7 @@ class InitialState:
     power_flow: PowerFlowResult
     loads_P0: np.ndarray
     loads_Q0: np.ndarray
+    P_inj0: np.ndarray | None = None   # per-bus battery injection at t0 in the power flow (None: none)
 
 
 
@@ -86,7 +87,8 @@ def _gen_index(machines: SimMachines, gen) -> int:
 
 
 def initialize(net: SimNetwork, machines: SimMachines, loads_P0, loads_Q0, P_e_target,
-               V_gen_target, slack_gen, *, q_share="equal", tol: float = 1e-10) -> InitialState:
+               V_gen_target, slack_gen, *, q_share="equal", tol: float = 1e-10,
+               P_inj0=None) -> InitialState:
     """Equilibrium operating point at t0 from an AC power flow (Eqs. (1)-(2)).
 
     Generator buses are PV with ``P = sum(P_e_target at the bus) - P_load`` and
@@ -96,7 +98,12 @@ def initialize(net: SimNetwork, machines: SimMachines, loads_P0, loads_Q0, P_e_t
     Newton residuals elsewhere are split equally); the bus reactive generation is split by
     ``q_share``: ``"equal"`` or per-generator weights (array, >= 0).  Then
     ``I_g = conj(S_g / V_bus)``, ``E_g = V_bus + j X_g I_g``, ``delta_g = angle(E_g)``, and the
-    state ``dw = 0``, ``P_m = P_r0 = P_e`` is an exact equilibrium of Eqs. (18)-(20)."""
+    state ``dw = 0``, ``P_m = P_r0 = P_e`` is an exact equilibrium of Eqs. (18)-(20).
+
+    ``P_inj0`` (per bus, pu, default None): constant-power injections at t0 (the batteries'
+    ``P_b(0)``, :mod:`mgdispatch.sim.storage`), subtracted from the buses' active loads in the
+    power flow; ``InitialState.loads_P0`` stays the loads themselves and ``P_inj0`` is kept.
+    ``None`` is exactly the power flow without injections."""
     n, ng = net.n_bus, machines.n_gen
     PL, QL = _vec(loads_P0, n, "loads_P0"), _vec(loads_Q0, n, "loads_Q0")
     Pt, Vt = _vec(P_e_target, ng, "P_e_target"), _vec(V_gen_target, ng, "V_gen_target")
@@ -112,8 +119,12 @@ def initialize(net: SimNetwork, machines: SimMachines, loads_P0, loads_Q0, P_e_t
         if np.ptp(vb) > 1e-9:
             raise ValueError(f"generators at bus {net.bus_ids[b]!r} have different V targets")
         V_spec[b] = vb[0]
-    pf = ac_power_flow(net, C @ Pt - PL, -QL, V_spec, codes, tol=tol)
-    S_gen_bus = pf.P + PL + 1j * (pf.Q + QL)
+    PLn = PL
+    if P_inj0 is not None:
+        P_inj0 = _vec(P_inj0, n, "P_inj0")
+        PLn = PL - P_inj0
+    pf = ac_power_flow(net, C @ Pt - PLn, -QL, V_spec, codes, tol=tol)
+    S_gen_bus = pf.P + PLn + 1j * (pf.Q + QL)
 
     equal = isinstance(q_share, str) and q_share == "equal"
     w = np.ones(ng) if equal else _vec(q_share, ng, "q_share")
@@ -136,4 +147,5 @@ def initialize(net: SimNetwork, machines: SimMachines, loads_P0, loads_Q0, P_e_t
     logger.info("initialized: slack %s mismatch %.4g pu", machines.gen_ids[s], mismatch)
     return InitialState(V=pf.V, E=E, E_mag=np.abs(E), delta=np.angle(E), P_e=P_e, Q_e=Q_e,
                         P_m=P_e.copy(), P_r0=P_e.copy(), dw=np.zeros(ng), slack_gen=s,
-                        slack_mismatch=mismatch, power_flow=pf, loads_P0=PL, loads_Q0=QL)
+                        slack_mismatch=mismatch, power_flow=pf, loads_P0=PL, loads_Q0=QL,
+                        P_inj0=P_inj0)

@@ -254,7 +254,8 @@ class NetworkSolver:
 
     Newton with a reused inverse Jacobian (chord steps), refreshed when convergence slows;
     warm-started from the last solution.  :meth:`set_online` disconnects machines (a trip): their
-    ``1/(j X_g)`` leaves ``Y_aug`` and their EMF leaves ``I_src``."""
+    ``1/(j X_g)`` leaves ``Y_aug`` and their EMF leaves ``I_src``; :meth:`set_injection` adds
+    constant-power active injections (batteries) to the loads of :meth:`set_load`."""
 
     def __init__(self, net, machines, V0, phi0=0.0, tol=1e-11, max_iter=30):
         n = net.n_bus
@@ -266,6 +267,7 @@ class NetworkSolver:
         self._assemble(self.yg)
         self.V = np.asarray(V0, dtype=complex) * np.exp(-1j * phi0)   # rotated frame
         self.SLc = np.zeros(n, dtype=complex)
+        self._SLc_load = self.SLc
         self.Jinv = None
         self.iterations = 0
         self.refreshes = 0
@@ -295,7 +297,15 @@ class NetworkSolver:
 
     def set_load(self, P, Q):
         self.SLc = np.asarray(P, float) - 1j * np.asarray(Q, float)   # conj(S_L)
+        self._SLc_load = self.SLc
         self.Jinv = None
+
+    def set_injection(self, P_inj):
+        """Constant-power active injections per bus (batteries, unity power factor) on top of the
+        loads of :meth:`set_load`: the network sees the load ``P - P_inj``.  Called at every
+        right-hand-side evaluation, so the reused Jacobian is kept (the chord steps refresh it
+        when convergence slows); never called without storage, which leaves the load as set."""
+        self.SLc = self._SLc_load - np.asarray(P_inj, float)
 
     def _refresh(self, V):
         n = self.n

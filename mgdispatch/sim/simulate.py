@@ -1,7 +1,8 @@
 """Nonlinear time-domain simulation of an islanded microgrid.
 
 Classical machines (constant EMF behind ``j X_g``), first-order governors, optional AGC, and
-the full nonlinear AC network of the paper's Eqs. (1)-(2) with constant-power loads.  This
+the full nonlinear AC network of the paper's Eqs. (1)-(2) with constant-power loads, and
+optionally batteries with fast frequency response (:mod:`mgdispatch.sim.storage`).  This
 replaces the paper's PSAT simulation; it is independent of Pyomo (numpy/scipy only).
 
 Conventions (docs/model.md, "Units and the per-unit decision"): per-unit on the system base, angles in
@@ -17,6 +18,14 @@ Per generator ``g`` (paper Eqs. (18)-(20), with Eq. (18) scaled by ``omega_s``):
 
 ``P_e,g = Re(E_g conj(I_g))`` with ``I_g = (E_g - V_bus(g)) / (j X_g)``; the bus voltages solve
 the network equations at every right-hand-side evaluation (Newton, warm-started).
+
+Per battery ``b`` (:mod:`mgdispatch.sim.storage`; the LP states the same law)::
+
+    tau_b dP_b/dt = P_b_r(t) - K_b dw_coi - M_b d(dw_coi)/dt - P_b
+    P_inj = clip(P_b, lo, hi),   dSoC/dt = -(max(P_inj, 0)/eta_dis + min(P_inj, 0) eta_ch) / E_max
+
+with ``hi = P_dis_max`` (0 once SoC <= SoC_min), ``lo = -P_ch_max`` (0 once SoC >= SoC_max) and
+anti-windup on ``P_b``; ``P_inj`` is a constant-power injection at its bus (unity power factor).
 
 Decisions (also in the docstrings below):
 
@@ -38,9 +47,21 @@ Decisions (also in the docstrings below):
   are P_e = Q_e = P_m = P_r = 0 and dw = f_hz = NaN, ``online`` = 0, and ``dw_coi`` weighs the
   machines still online.  Under AGC a tripped unit's participation is lost
   (:class:`SetpointLaw`).
+- Storage: each battery adds the states ``P_b`` and ``SoC`` after the machines' (and the AGC
+  integrator's); its measured frequency is the centre-of-inertia speed of the machines online
+  (the LP has no bus frequency), with ``d(dw_coi)/dt`` from the Eq. (19) rates of the same
+  right-hand-side call (``P_b`` is a state: no algebraic loop).  Its set-points
+  (:class:`StorageSchedule`, 0 without one) apply in every mode and their boundaries are restart
+  instants.  ``P_inj`` enters the network solve as ``load - P_inj`` at its bus
+  (``NetworkSolver.set_injection``); ``P_b(0) = P_b_r(0)``, ``SoC(0) = SoC_0``, and the t0
+  equilibrium holds those injections (``initialize(..., P_inj0=...)``; a mismatch is logged).
+  The SoC limits switch the right-hand side; they are located by the step control (SoC passes
+  a limit by ~1e-8), not by event functions.  ``storage=None`` is the run without storage, bit
+  for bit.
 
 Public API of :mod:`mgdispatch.sim`: :class:`SimNetwork`, :class:`SimMachines`,
-:class:`LoadProfile`, :class:`AGCSettings`, :class:`SetpointSchedule`, :class:`InitialState`,
+:class:`LoadProfile`, :class:`AGCSettings`, :class:`SetpointSchedule`, :class:`SimStorage`,
+:class:`StorageSchedule`, :class:`InitialState`,
 :class:`PowerFlowResult`, :func:`ac_power_flow`, :func:`line_flows`, :func:`initialize`,
 :func:`simulate`, :data:`MODES`, :class:`SimResult`, :class:`SimulationError`, and the exact
 frequency extrema of :mod:`mgdispatch.sim.extrema`: :func:`nadir`, :func:`rocof`,
@@ -60,6 +81,7 @@ from ._arrays import TIME_TOL, coi_weights, vec as _vec
 from .control import AGCSettings, SetpointLaw, SetpointSchedule
 from .machines import InitialState, SimMachines, _gen_index
 from .network import LoadProfile, NetworkSolver, SimNetwork
+from .storage import SimStorage, StorageSchedule
 
 logger = logging.getLogger(__name__)
 
@@ -67,7 +89,7 @@ MODES = ("dynopf", "primary", "agc")
 
 
 _SERIES = ("dw", "f_hz", "P_m", "P_e", "Q_e", "delta", "P_r", "V", "theta", "z", "dw_coi",
-           "online")
+           "online", "P_b", "P_b_r", "SoC")
 
 
 @dataclass
@@ -86,10 +108,15 @@ class SimResult:
     instant the left row is 1, the right row 0).  After a trip its ``dw`` and ``f_hz`` are NaN,
     ``P_e``, ``Q_e``, ``P_m``, ``P_r`` are 0 and ``delta`` holds its value at the trip.
 
+    Per battery (time x battery, :mod:`mgdispatch.sim.storage`; ``storage_ids`` their order):
+    ``P_b`` the injection actually delivered, ``clip(P_b, lo, hi)`` [pu], ``P_b_r`` its set-point
+    [pu], ``SoC`` its state of charge [share of E_max].  Without storage they are empty
+    (n_t x 0) and ``storage_ids`` is ``[]``.
+
     ``dense``: with ``simulate(..., dense=True)`` one ``(a, b, OdeSolution)`` per segment
     ``[a, b]`` between restarts (the integrator's continuous extension of the state
-    ``(delta, dw, P_m[, z])``, used by :mod:`mgdispatch.sim.extrema`); empty otherwise, and
-    empty in the result of :meth:`on_grid`."""
+    ``(delta, dw, P_m[, z][, P_b, SoC])``, used by :mod:`mgdispatch.sim.extrema`); empty
+    otherwise, and empty in the result of :meth:`on_grid`."""
 
     t: np.ndarray
     dw: np.ndarray
@@ -113,10 +140,17 @@ class SimResult:
     wall_time: float = 0.0
     online: np.ndarray | None = None
     dense: list = field(default_factory=list)
+    storage_ids: list = field(default_factory=list)
+    P_b: np.ndarray | None = None
+    P_b_r: np.ndarray | None = None
+    SoC: np.ndarray | None = None
 
     def __post_init__(self):
         if self.online is None:           # a result built without trips: every machine online
             self.online = np.ones(np.shape(self.dw))
+        for name in ("P_b", "P_b_r", "SoC"):    # a result built without storage: n_t x 0
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros((np.size(self.t), len(self.storage_ids))))
 
     def on_grid(self, times) -> "SimResult":
         """Values at the given instants.  At a restart instant (within ``TIME_TOL``) the
@@ -125,8 +159,9 @@ class SimResult:
         right after a step is only ~1e-5 pu accurate at 10 ms spacing: for exact values at
         off-grid instants pass them to :func:`simulate` as ``output_times``.  The LP's fast grid
         (multiples of 0.05 s) lies on the default 0.01 s grid, so it is sampled exactly.
-        ``online`` is carried like the other series (0 from a trip instant on); the result holds
-        no dense output, so :mod:`mgdispatch.sim.extrema` uses its samples."""
+        ``online`` is carried like the other series (0 from a trip instant on), and so are the
+        batteries' ``P_b``, ``P_b_r``, ``SoC``; the result holds no dense output, so
+        :mod:`mgdispatch.sim.extrema` uses its samples."""
         q = np.atleast_1d(np.asarray(times, dtype=float))
         t = self.t
         if q.size and (q.min() < t[0] - TIME_TOL or q.max() > t[-1] + TIME_TOL):
@@ -144,14 +179,15 @@ class SimResult:
         return SimResult(t=q, gen_ids=self.gen_ids, bus_ids=self.bus_ids, mode=self.mode,
                          f_nom=self.f_nom, restart_times=self.restart_times,
                          rhs_evals=self.rhs_evals, net_iterations=self.net_iterations,
-                         wall_time=self.wall_time, **out)
+                         wall_time=self.wall_time, storage_ids=list(self.storage_ids), **out)
 
 
 
 
-def _breakpoints(loads, setpoints, agc, mode, t_end, trip_times=()):
-    """Restart instants in (0, t_end): load events, set-point boundaries, AGC samples, trips."""
-    pts = [te for te, _, _ in loads.events] + list(trip_times)
+def _breakpoints(loads, setpoints, agc, mode, t_end, trip_times=(), storage_times=()):
+    """Restart instants in (0, t_end): load events, set-point boundaries, AGC samples, trips and
+    the batteries' set-point boundaries."""
+    pts = [te for te, _, _ in loads.events] + list(trip_times) + list(storage_times)
     if setpoints is not None and mode in ("dynopf", "agc"):
         pts += list(setpoints.times[1:])
     if mode == "agc" and agc.T_sample > 0:
@@ -224,6 +260,38 @@ def _check_trips(trips, machines, t_end):
     return sorted(out)
 
 
+def _check_storage(storage, schedule, net, init):
+    """The storage of a run, or None (also for a SimStorage of no battery).  ValueError for a
+    schedule without storage, a schedule of the wrong width or a bus index outside the
+    network; a warning when the initial state's t0 injections (``init.P_inj0``) are not those
+    of ``P_b(0) = P_b_r(0)``: the start is then not an equilibrium."""
+    if storage is None or storage.n == 0:
+        if schedule is not None and (storage is None or schedule.P_b_r.shape[1] != 0):
+            raise ValueError("storage_setpoints given without storage")
+        if init.P_inj0 is not None and np.max(np.abs(init.P_inj0), initial=0.0) > 1e-9:
+            logger.warning("the initial state holds battery injections (P_inj0) but the run has "
+                           "no storage: the start is not an equilibrium")
+        return None
+    if schedule is not None and schedule.P_b_r.shape[1] != storage.n:
+        raise ValueError(f"StorageSchedule.P_b_r needs {storage.n} columns (one per battery "
+                         f"{storage.ids})")
+    if np.any(storage.bus >= net.n_bus):
+        k = int(np.argmax(storage.bus >= net.n_bus))
+        raise ValueError(f"SimStorage: battery {storage.ids[k]!r}: bus index {storage.bus[k]} "
+                         f"out of range 0..{net.n_bus - 1}")
+    P0 = schedule.at(0.0) if schedule is not None else np.zeros(storage.n)
+    lo, hi = storage.limits(storage.SoC_0)
+    if np.any((P0 < lo - 1e-9) | (P0 > hi + 1e-9)):
+        logger.warning("storage: the t0 set-points P_b_r(0) lie outside the batteries' limits; "
+                       "the delivered injection is clipped and the start is not an equilibrium")
+    expected = storage.bus_injection(storage.injection(P0, storage.SoC_0), net.n_bus)
+    have = np.zeros(net.n_bus) if init.P_inj0 is None else init.P_inj0
+    if np.max(np.abs(expected - have)) > 1e-9:
+        logger.warning("the batteries' t0 injections differ from the initial state's P_inj0 "
+                       "(initialize(..., P_inj0=...)): the start is not an equilibrium")
+    return storage
+
+
 def _online_at(trips, a, n_gen):
     """Machines connected on the segment starting at ``a`` (trips at ``t <= a`` applied)."""
     on = np.ones(n_gen, dtype=bool)
@@ -233,9 +301,41 @@ def _online_at(trips, a, n_gen):
     return on
 
 
-def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on):
-    """Right-hand side of Eqs. (18)-(20) (+ AGC integrator) on one segment; the machines with
-    ``on`` false are tripped: their derivatives are 0 (states frozen)."""
+class _Batteries:
+    """The batteries of one run (:mod:`mgdispatch.sim.storage`): their place in the state vector
+    (``P_b`` then ``SoC``, after the machines' states and the AGC integrator) and the set-points
+    in force on the current segment (0 without a schedule)."""
+
+    def __init__(self, storage: SimStorage, schedule: StorageSchedule | None, n_bus: int,
+                 k0: int):
+        self.st, self.sched, self.n_bus = storage, schedule, n_bus
+        nb = storage.n
+        self.iP, self.iS = slice(k0, k0 + nb), slice(k0 + nb, k0 + 2 * nb)
+        self.P_b_r = self.at(0.0)
+
+    def at(self, t):
+        return self.sched.at(t).copy() if self.sched is not None else np.zeros(self.st.n)
+
+    def begin_segment(self, t):
+        self.P_b_r = self.at(t)
+
+    def y0(self):
+        """``P_b(0) = P_b_r(0)`` (at rest) and ``SoC(0) = SoC_0``."""
+        return [self.at(0.0), self.st.SoC_0]
+
+    def inject(self, solver, y):
+        """Put the delivered injections of the state ``y`` into ``solver``; returns them."""
+        P_inj = self.st.injection(y[self.iP], y[self.iS])
+        solver.set_injection(self.st.bus_injection(P_inj, self.n_bus))
+        return P_inj
+
+
+def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on, bat=None):
+    """Right-hand side of Eqs. (18)-(20) (+ AGC integrator, + the batteries' ``P_b`` and ``SoC``)
+    on one segment; the machines with ``on`` false are tripped: their derivatives are 0 (states
+    frozen).  The batteries' injections enter the network solve; their measured ``dw_coi`` and
+    ``d(dw_coi)/dt`` weigh the machines online (``coi_weights``), the latter from the Eq. (19)
+    rates just computed."""
     ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
     M, D, tau, inv_R = machines.M, machines.D, machines.tau, machines.inv_R
     wM = coi_weights(M, on)
@@ -246,6 +346,8 @@ def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on):
         counter[0] += 1
         delta, dw, Pm = y[:ng], y[ng:2 * ng], y[2 * ng:3 * ng]
         E = E_mag * np.exp(1j * delta)
+        if bat is not None:
+            bat.inject(solver, y)
         V = solver.solve(E, t, wM @ delta)
         Pe = (E * np.conj((E - V[bus]) * yg)).real
         out = np.empty_like(y)
@@ -258,20 +360,30 @@ def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on):
         out[2 * ng:3 * ng] = (Pr - Pm - inv_R * dw) / tau   # (20)
         if frozen.size:
             out[frozen] = 0.0
+        if bat is not None:
+            out[bat.iP], out[bat.iS], _ = bat.st.rates(
+                y[bat.iP], y[bat.iS], bat.P_b_r, wM @ dw, wM @ out[ng:2 * ng])
         return out
 
     return rhs
 
 
-def _record(solver, machines, law, E_mag, Y, on):
+def _record(solver, machines, law, E_mag, Y, on, bat=None):
     """Algebraic outputs for the states in columns of ``Y`` (one segment); a tripped machine
-    (``on`` false) has P_e = Q_e = P_r = 0."""
+    (``on`` false) has P_e = Q_e = P_r = 0.  With batteries also their delivered injection,
+    set-point and state of charge."""
     ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
     wM = coi_weights(machines.M, on)
     tripped = not on.all()
     rows = {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z")}
+    if bat is not None:
+        rows.update(P_b=[], P_b_r=[], SoC=[])
     for y in Y.T:
         E = E_mag * np.exp(1j * y[:ng])
+        if bat is not None:
+            rows["P_b"].append(bat.inject(solver, y))
+            rows["P_b_r"].append(bat.P_b_r)
+            rows["SoC"].append(y[bat.iS])
         V = solver.solve(E, phi=wM @ y[:ng])
         I_g = (E - V[bus]) * yg
         Pe, Qe = (E * np.conj(I_g)).real, (V[bus] * np.conj(I_g)).imag
@@ -319,7 +431,8 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
              t_end: float = 7.5, rtol: float = 1e-8, atol: float = 1e-10,
              max_step: float = 0.01, method: str = "RK45", output_dt: float = 0.01, *,
              f_nom: float = 60.0, output_times=None, net_tol: float = 1e-11, trips=None,
-             dense: bool = False) -> SimResult:
+             dense: bool = False, storage: SimStorage | None = None,
+             storage_setpoints: StorageSchedule | None = None) -> SimResult:
     """Time-domain simulation of Eqs. (18)-(20) on the nonlinear network of Eqs. (1)-(2).
 
     ``mode``: ``"dynopf"`` (P_r from ``setpoints``, piecewise constant), ``"primary"`` (P_r
@@ -333,6 +446,15 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
     outside (0, t_end), an unknown or twice-tripped generator, or tripping every machine.
     ``dense``: keep each segment's continuous extension in ``SimResult.dense`` (for
     :mod:`mgdispatch.sim.extrema`); it does not change any stored sample.
+
+    ``storage``: batteries with fast frequency response (:mod:`mgdispatch.sim.storage`): two
+    states each (``P_b``, ``SoC``) appended to the state vector, their delivered injection a
+    constant-power injection at their bus.  ``storage_setpoints``: their set-points ``P_b_r``,
+    piecewise constant, in every mode (its boundaries are restart instants); ``None`` means 0
+    for every battery (idle: frequency response only).  ``P_b(0) = P_b_r(0)`` and
+    ``SoC(0) = SoC_0``; the initial state must hold those t0 injections
+    (``initialize(..., P_inj0=...)``) to start at an equilibrium.  ``storage=None`` is the run
+    without storage, bit for bit.
     Raises :class:`SimulationError` if the network solve fails (voltage collapse) or the
     integrator fails."""
     wall0 = time.perf_counter()
@@ -341,18 +463,27 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
     omega_s = 2.0 * np.pi * f_nom
     ng = machines.n_gen
     law = SetpointLaw(mode, machines, init, setpoints, agc)
-    bps = _breakpoints(loads, setpoints, agc, mode, t_end, [t for t, _ in trip_list])
+    storage = _check_storage(storage, storage_setpoints, net, init)
+    bps = _breakpoints(loads, setpoints, agc, mode, t_end, [t for t, _ in trip_list],
+                       [] if storage is None else
+                       ([] if storage_setpoints is None else storage_setpoints.times[1:]))
     edges = [0.0] + bps + [float(t_end)]
     grid = _output_grid(t_end, output_dt, output_times)
     phi0 = float(machines.M @ init.delta / machines.M.sum())
     solver = NetworkSolver(net, machines, init.V, phi0, tol=net_tol)
     out_solver = NetworkSolver(net, machines, init.V, phi0, tol=net_tol)
     y = np.concatenate([init.delta, init.dw, init.P_m] + ([[law.z]] if law.continuous else []))
+    bat = None
+    if storage is not None:
+        bat = _Batteries(storage, storage_setpoints, net.n_bus, y.size)
+        y = np.concatenate([y] + bat.y0())
     E_mag = init.E_mag
     counter = [0]
     on = np.ones(ng, dtype=bool)
     ts, states, online, segments = [], [], [], []
     rec = {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z")}
+    if bat is not None:
+        rec.update(P_b=[], P_b_r=[], SoC=[])
     for a, b in zip(edges[:-1], edges[1:]):
         P, Q = loads.at(a)
         solver.set_load(P, Q)
@@ -363,9 +494,11 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
             for part in (solver, out_solver, law):
                 part.set_online(on)
         law.begin_segment(a, y[ng:2 * ng])
+        if bat is not None:
+            bat.begin_segment(a)
         inner = grid[(grid > a + TIME_TOL) & (grid < b - TIME_TOL)]
         t_eval = np.concatenate([[a], inner, [b]])
-        rhs = _make_rhs(solver, machines, law, E_mag, omega_s, counter, on)
+        rhs = _make_rhs(solver, machines, law, E_mag, omega_s, counter, on, bat)
         sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
                         max_step=max_step, dense_output=dense)
         if sol.status != 0:
@@ -376,7 +509,7 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
         online.append(np.tile(on.astype(float), (t_eval.size, 1)))
         if dense:
             segments.append((float(a), float(b), sol.sol))
-        for k, v in _record(out_solver, machines, law, E_mag, sol.y, on).items():
+        for k, v in _record(out_solver, machines, law, E_mag, sol.y, on, bat).items():
             rec[k].extend(v)
         logger.debug("segment [%g, %g] s: %d rhs evaluations", a, b, sol.nfev)
     Yall = np.concatenate(states, axis=1).T
@@ -384,6 +517,10 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
     dw_coi = _coi_series(Yall[:, ng:2 * ng], online, machines.M)
     dw, P_m = _mask_tripped(Yall[:, ng:2 * ng], Yall[:, 2 * ng:3 * ng], online)
     Vc = np.array(rec["Vc"])
+    extra = {}
+    if bat is not None:
+        extra = dict(storage_ids=list(storage.ids), P_b=np.array(rec["P_b"]),
+                     P_b_r=np.array(rec["P_b_r"]), SoC=np.array(rec["SoC"]))
     res = SimResult(
         t=np.concatenate(ts), dw=dw, f_hz=f_nom * (1.0 + dw), P_m=P_m,
         P_e=np.array(rec["P_e"]), Q_e=np.array(rec["Q_e"]), delta=Yall[:, :ng],
@@ -392,7 +529,7 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
         dw_coi=dw_coi, gen_ids=list(machines.gen_ids),
         bus_ids=list(net.bus_ids), mode=mode, f_nom=f_nom, restart_times=np.array(bps),
         rhs_evals=counter[0], net_iterations=solver.iterations,
-        wall_time=time.perf_counter() - wall0, online=online, dense=segments)
+        wall_time=time.perf_counter() - wall0, online=online, dense=segments, **extra)
     logger.info("simulate(%s): %d segments, %d rhs evaluations, %.3f s", mode, len(edges) - 1,
                 counter[0], res.wall_time)
     return res

@@ -22,6 +22,31 @@ def trajectory_cost(case: Case, P_m_pu: np.ndarray) -> float:
     return float(rate.sum() * case.settings["dt_D"] / 3600.0)
 
 
+def storage_cost(case: Case, grid: SimResult) -> float:
+    """The batteries' throughput cost of a simulation on the fast grid, as Eq. (B6) counts it:
+    sum_k sum_b throughput_cost_b |P_b[k, b]| S_base dt^D / 3600 in $ (0 without batteries; the
+    simulator never charges and discharges at once, so |P_b| = P_dis + P_ch)."""
+    if not len(grid.storage_ids):
+        return 0.0
+    price = case.storage.loc[grid.storage_ids, "throughput_cost"].to_numpy(float)  # $/MWh
+    S_base, dt = float(case.settings["S_base"]), float(case.settings["dt_D"])
+    return float((np.abs(grid.P_b) * price).sum() * S_base * dt / 3600.0)
+
+
+def storage_metrics(case: Case, grid: SimResult) -> dict[str, dict[str, float]]:
+    """Per battery of a simulation on the fast grid: the largest discharge and charge [MW], the net
+    energy given [MWh], the lowest and the final state of charge, and its throughput cost [$]."""
+    S_base, dt = float(case.settings["S_base"]), float(case.settings["dt_D"])
+    out = {}
+    for j, b in enumerate(grid.storage_ids):
+        P = grid.P_b[:, j] * S_base
+        price = float(case.storage.at[b, "throughput_cost"])
+        out[b] = {"P_dis_max_MW": float(max(P.max(), 0.0)), "P_ch_max_MW": float(max(-P.min(), 0.0)),
+                  "energy_MWh": float(P.sum() * dt / 3600.0), "SoC_min": float(grid.SoC[:, j].min()),
+                  "SoC_T": float(grid.SoC[-1, j]), "cost_usd": float(np.abs(P).sum() * price * dt / 3600.0)}
+    return out
+
+
 def frequency_metrics(case: Case, sim: SimResult) -> pd.DataFrame:
     """Per generator: nadir (Hz) and its time, largest |RoCoF| (Hz/s), deviation at T (mHz),
     settling time (s after the first event) into +- settle_band (NaN if it never settles)."""

@@ -6,8 +6,12 @@
 * Case 2: the standard OPF's set-points and primary control only (``primary`` mode).
 
 The cost of a case is ``sum_k sum_g C_g(P_m,g(t_k)) dt^D / 3600`` with Table II's quadratic
-cost and the simulated P_m in MW on the fast grid T^D; for Case 0 the LP-predicted cost is
-reported beside it.
+cost and the simulated P_m in MW on the fast grid T^D, plus the batteries' throughput cost (Eq.
+(B6), 0 without batteries); for Case 0 the LP-predicted cost is reported beside it.
+
+Batteries in service (the ``storage`` sheet) are in every case's simulation: Case 0 replays the
+LP's battery set-points; Cases 1 and 2 (the standard OPF has no batteries) keep them idle at
+set-point 0, answering the frequency with their droop and virtual inertia only.
 """
 from __future__ import annotations
 
@@ -22,9 +26,10 @@ from ..data.case import Case
 from ..data.profiles import fast_times
 from ..opf.solve import Dispatch, solve_opf
 from ..sim import SetpointSchedule, SimResult, simulate
-from ..sim.from_case import agc_settings, initial_state, load_profile, lp_schedule, machines, network
+from ..sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
+                             storage_schedule)
 from ..stages import Stages
-from .metrics import frequency_metrics, trajectory_cost
+from .metrics import frequency_metrics, storage_cost, storage_metrics, trajectory_cost
 from .paper import CASE_KEYS, CASE_MODES, CASE_NAMES
 
 log = logging.getLogger(__name__)
@@ -42,6 +47,7 @@ class CaseResult:
     dispatch: Dispatch
     setpoints: SetpointSchedule | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
+    storage: dict[str, dict[str, float]] = field(default_factory=dict)  # battery -> metrics.storage_metrics
 
     @property
     def name(self) -> str:
@@ -60,6 +66,9 @@ class CaseResult:
             "settling_s": {g: (None if np.isnan(v) else v) for g, v in m["settling_s"].items()},
             "timings_s": self.timings_s,
         }
+        if len(self.grid.storage_ids):
+            out["storage"] = self.storage
+            out["storage_cost_usd"] = float(sum(v["cost_usd"] for v in self.storage.values()))
         if self.key == "0":
             s = self.dispatch.results.summary
             out.update(cost_lp_usd=s["cost_usd"], objective=s["objective"], status=s["status"], solver=s["solver"],
@@ -78,15 +87,19 @@ def _simulate(case: Case, key: str, dispatch: Dispatch, schedule_from_lp: bool,
         net, mach = network(case), machines(case)
         init = initial_state(case, dispatch.results, net, mach)
         setpoints = lp_schedule(case, dispatch.results.gen, init) if schedule_from_lp else None
+        bat = storage(case, net)
+        bat_setpoints = storage_schedule(case, dispatch.results.storage) if bat and schedule_from_lp else None
         grid_t = fast_times(case)
         sim = simulate(net, mach, load_profile(case), init, mode, setpoints=setpoints,
                        agc=agc_settings(case) if mode == "agc" else None, t_end=float(case.settings["T"]),
-                       f_nom=float(case.settings["f_nom"]), output_times=grid_t)
+                       f_nom=float(case.settings["f_nom"]), output_times=grid_t, storage=bat,
+                       storage_setpoints=bat_setpoints)
         grid = sim.on_grid(grid_t)
-        cost = trajectory_cost(case, grid.P_m)
+        cost = trajectory_cost(case, grid.P_m) + storage_cost(case, grid)
         st.detail = f"Case {key}: ${cost:.4f}"
     timings = {**(dispatch.timings_s if schedule_from_lp else {}), "simulate": st.seconds}
-    return CaseResult(key, sim, grid, cost, frequency_metrics(case, sim), dispatch, setpoints, timings)
+    return CaseResult(key, sim, grid, cost, frequency_metrics(case, sim), dispatch, setpoints, timings,
+                      storage_metrics(case, grid))
 
 
 def case0(case: Case, dispatch: Dispatch | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:

@@ -32,9 +32,10 @@ from ..data.profiles import contingency_loads, event_times, fast_times, pulse_on
 from ..opf.security import (BASE_ID, Contingency, Limits, SecurityDispatch, base_event_time, limits_of,
                             reactive_share, solve_security)
 from ..sim import LoadProfile, SimResult, extrema, simulate
-from ..sim.from_case import agc_settings, initial_state, load_profile, lp_schedule, machines, network
+from ..sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
+                             storage_schedule)
 from ..stages import Stages
-from .metrics import trajectory_cost
+from .metrics import storage_cost, trajectory_cost
 from .paper import CASE_MODES, CASE_NAMES
 from .paper_cases import CaseResult, run_case_studies
 
@@ -189,8 +190,8 @@ def _lp_judgement(case: Case, lim: Limits, gen: pd.DataFrame, t_event: float, vi
 
 
 def merged_gen(base: pd.DataFrame, scen: pd.DataFrame, t_event: float) -> pd.DataFrame:
-    """A scenario's gen x t table over the whole horizon: the base's rows before its event, its own
-    from the event on (a tripped machine has no rows after its trip)."""
+    """A scenario's gen x t (or storage x t) table over the whole horizon: the base's rows before its
+    event, its own from the event on (a tripped machine has no rows after its trip)."""
     before = base[base.index.get_level_values("t") < t_event - 1e-9]
     return pd.concat([before, scen]).sort_index()
 
@@ -203,14 +204,19 @@ def _shed_cost(case: Case, c: Contingency, shed_mw: dict[str, float]) -> float:
     return float(sum(float(case.loads.at[l, "voll"]) * mw * hours for l, mw in shed_mw.items() if mw > 0))
 
 
-def _simulate(case, net, mach, mode, init, loads, setpoints, c: Contingency | None) -> SimResult:
+def _simulate(case, net, mach, mode, init, loads, setpoints, c: Contingency | None,
+              storage_table: pd.DataFrame | None = None) -> SimResult:
     """One scenario in the simulation, with its trip, on the fast grid and with the dense output the
-    exact extrema need."""
+    exact extrema need; the batteries follow ``storage_table``'s set-points (an LP's storage table),
+    or are idle at set-point 0 without one (the standard OPF's cases)."""
     s = case.settings
     trips = [(c.t, c.tripped)] if c is not None and c.tripped is not None else None
+    bat = storage(case, net)
+    bat_setpoints = storage_schedule(case, storage_table) if bat and storage_table is not None else None
     return simulate(net, mach, loads, init, mode, setpoints=setpoints,
                     agc=agc_settings(case) if mode == "agc" else None, t_end=float(s["T"]),
-                    f_nom=float(s["f_nom"]), output_times=fast_times(case), trips=trips, dense=True)
+                    f_nom=float(s["f_nom"]), output_times=fast_times(case), trips=trips, dense=True,
+                    storage=bat, storage_setpoints=bat_setpoints)
 
 
 def _secured(case: Case, lim: Limits, disp: SecurityDispatch, first_event: float, net, mach) -> list[Outcome]:
@@ -224,14 +230,17 @@ def _secured(case: Case, lim: Limits, disp: SecurityDispatch, first_event: float
         shed_total = float(sum(shed.values()))
         shed_cost = 0.0 if c is None else _shed_cost(case, c, shed)
         gen = base if c is None else merged_gen(base, disp.scenarios[p - 1].gen, c.t)
+        bat = disp.results.storage if c is None else merged_gen(disp.results.storage, disp.scenarios[p - 1].storage,
+                                                                c.t)
         trip = (c.t, c.tripped) if c is not None and c.tripped is not None else None
         sim = _simulate(case, net, mach, "dynopf", init, scenario_profile(case, c, shed),
-                        lp_schedule(case, gen, init, trip), c)
+                        lp_schedule(case, gen, init, trip), c, bat)
         grid = sim.on_grid(fast_times(case))
         j = _judge(case, lim, sim, t_event)
         lp = _lp_judgement(case, lim, gen, t_event, disp.violations[p], shed_total, shed_cost)
         out.append(Outcome(BASE_ID if c is None else c.id, "secure", sim, j["nadir_hz"], j["nadir_t_s"],
-                           j["rocof_hz_s"], j["qss_mhz"], shed_total, trajectory_cost(case, grid.P_m) + shed_cost,
+                           j["rocof_hz_s"], j["qss_mhz"], shed_total,
+                           trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + shed_cost,
                            j["secure"], lp))
     return out
 
@@ -289,11 +298,13 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
             t_event = first_event if c is None else c.t
             for key in ("0", "1", "2"):
                 sched = cases[key].setpoints if key == "0" else None
-                sim = _simulate(case, net, mach, CASE_MODES[key], inits[key], scenario_profile(case, c), sched, c)
+                bat = cases[key].dispatch.results.storage if key == "0" else None
+                sim = _simulate(case, net, mach, CASE_MODES[key], inits[key], scenario_profile(case, c), sched, c, bat)
                 grid = sim.on_grid(fast_times(case))
                 j = _judge(case, lim, sim, t_event)
                 outcomes[key].append(Outcome(BASE_ID if c is None else c.id, key, sim, j["nadir_hz"], j["nadir_t_s"],
-                                             j["rocof_hz_s"], j["qss_mhz"], 0.0, trajectory_cost(case, grid.P_m),
+                                             j["rocof_hz_s"], j["qss_mhz"], 0.0,
+                                             trajectory_cost(case, grid.P_m) + storage_cost(case, grid),
                                              j["secure"]))
         st.detail = f"security: {sum(o.secure for o in secured)} of {len(secured)} scenarios secure"
     timings = {**disp.timings_s, "simulate": simulate_s + st.seconds}

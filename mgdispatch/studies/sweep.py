@@ -20,18 +20,20 @@ import itertools
 import json
 import math
 import re
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from ..data.case import Case
-from ..data.schema import MAGNITUDE_MAX, MAGNITUDE_MIN, SHEETS, SWEEP
+from ..data.parse import convert, did_you_mean
+from ..data.schema import SHEETS, SWEEP
 from ..data.size import check_size
 from ..data.study import StudyBook
-from ..data.validate import check_case
+from ..data.validate import _given, check_case
 from ..errors import Issue, WorkbookError
-from ..limits import Limits
+from ..limits import Limits, how_to_raise
 
 #: The studies a scenario can run (``study`` sheet, ``studies``).
 STUDIES = ("0", "1", "2", "security")
@@ -39,7 +41,7 @@ STUDIES = ("0", "1", "2", "security")
 AXIS_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,39}$")
 #: Significant digits a range's values are rounded to (1.1 + 6 x 0.05 is 1.4, not 1.4000000000000001).
 RANGE_DIGITS = 12
-#: The most values one list or range may hold (the scenario count is limited by max_scenarios).
+#: The most values one list, range or distribution may hold (the scenarios are limited by sweep_scenarios).
 MAX_VALUES = 100_000
 
 
@@ -56,6 +58,11 @@ class Axis:
     mode: str
     values: tuple[float, ...]
     distribution: dict[str, Any] | None = None  # name, low, high, mean, std, samples, seed
+    chain: int = 0  # axes of one part with the same chain are zipped (one value of each per scenario)
+
+    @property
+    def size(self) -> int:
+        return int(self.distribution["samples"]) if self.distribution else len(self.values)
 
     @property
     def target(self) -> str:
@@ -68,7 +75,8 @@ class Axis:
         return self.sheet == "events" and self.column == "scale_P" and self.mode == "set"
 
     def to_json(self) -> dict[str, Any]:
-        out = {"name": self.name, "part": self.part, "combine": self.combine, "target": self.target,
+        out = {"name": self.name, "part": self.part, "combine": self.combine, "chain": self.chain,
+               "target": self.target,
                "sheet": self.sheet, "key": self.key, "column": self.column, "mode": self.mode,
                "kind": "distribution" if self.distribution else "values", "values": list(self.values),
                "load_step": self.load_step}
@@ -101,9 +109,6 @@ class SweepDefinition:
     case_fingerprint: str
     warnings: list[Issue] = field(default_factory=list)
 
-    def axis(self, name: str) -> Axis:
-        return next(a for a in self.axes if a.name == name)
-
     def info(self) -> dict[str, Any]:
         """The definition as the sweep report and sweep.json read it."""
         parts = {}
@@ -119,8 +124,10 @@ class SweepDefinition:
 
 
 def parse_values(text: str) -> list[float]:
-    """``"1.1, 1.2"`` (a list; ``;`` also separates) or ``"1.1:1.8:0.05"`` (a range, stop included when
-    the steps land on it within 1e-9 of a step).  ValueError says what is wrong."""
+    """``"1.1, 1.2"`` (a list; with ``;`` between the values, ``,`` is a decimal comma: ``"1,1; 1,2"``)
+    or ``"1.1:1.8:0.05"`` (a range, stop included when the steps land on it within 1e-9 of a step).
+    ValueError says what is wrong.  Only the syntax is checked here: every value a scenario sets is
+    checked against its column (type, magnitude, bounds) when the scenario is applied."""
     text = str(text).strip()
     if ":" in text:
         parts = [p.strip() for p in text.split(":")]
@@ -137,12 +144,13 @@ def parse_values(text: str) -> list[float]:
         if count > MAX_VALUES:
             raise ValueError(f"the range {text!r} has {count:,} values, more than {MAX_VALUES:,}")
         return [_rounded(start + k * step) for k in range(count)]
-    items = [p.strip() for p in re.split(r"[,;]", text) if p.strip()]
+    semicolons = ";" in text
+    items = [p.strip() for p in (text.split(";") if semicolons else text.split(",")) if p.strip()]
     if not items:
         raise ValueError("no values: give a list (1.1, 1.2) or a range (start:stop:step), or a distribution")
     if len(items) > MAX_VALUES:
         raise ValueError(f"{len(items):,} values, more than {MAX_VALUES:,}")
-    return [_number(p) for p in items]
+    return [_number(p.replace(",", ".") if semicolons and p.count(",") == 1 and "." not in p else p) for p in items]
 
 
 def _number(text: str) -> float:
@@ -152,9 +160,6 @@ def _number(text: str) -> float:
         raise ValueError(f"{text!r} is not a number") from None
     if not math.isfinite(v):
         raise ValueError(f"{text!r} is not a finite number")
-    if v != 0 and not MAGNITUDE_MIN <= abs(v) <= MAGNITUDE_MAX:
-        raise ValueError(f"{text} is outside the magnitudes mgdispatch accepts: 0 or {MAGNITUDE_MIN:g} to "
-                         f"{MAGNITUDE_MAX:g} in absolute value")
     return v
 
 
@@ -179,18 +184,12 @@ def draw(dist: dict[str, Any]) -> list[float]:
     return [float(v) for v in np.atleast_1d(x)]
 
 
-def _given(v) -> bool:
-    return v is not None and not (isinstance(v, float) and math.isnan(v)) and v != ""
-
-
 def _target_issues(row, cell, case: Case) -> list[Issue]:
     """The target (sheet, key, column) names a numeric value of the case."""
-    sheet, key, column = row["sheet"], str(row["key"] or "").strip(), str(row["column"]).strip()
+    sheet, key, column = row["sheet"], _text(row["key"]), _text(row["column"])
     spec = SHEETS[sheet]
     cols = {c.name: c for c in spec.columns}
     if column not in cols or column == spec.key:
-        from ..data.parse import did_you_mean
-
         names = [c.name for c in spec.columns if c.name != spec.key and c.dtype != "str"]
         what = "setting" if sheet == "system" else "column"
         return [Issue(SWEEP.name, cell("column"), f"{sheet} has no numeric {what} {column!r}{did_you_mean(column, names)}")]
@@ -205,8 +204,6 @@ def _target_issues(row, cell, case: Case) -> list[Issue]:
     table = case.tables.get(sheet)
     rows = [] if table is None else [str(k) for k in table.index]
     if key != "*" and key not in rows:
-        from ..data.parse import did_you_mean
-
         return [Issue(SWEEP.name, cell("key"), f"{sheet} has no {spec.key} {key!r}{did_you_mean(key, rows)}")]
     if key == "*" and not rows:
         return [Issue(SWEEP.name, cell("key"), f"sheet {sheet} has no rows to change")]
@@ -222,7 +219,7 @@ def _axis_of(name: str, row, cell, case: Case) -> tuple[Axis | None, list[Issue]
         issues.append(Issue(SWEEP.name, cell("axis"), f"axis {name!r} is the name of a results column; choose another"))
     issues += _target_issues(row, cell, case)
     values, dist = [], None
-    text = str(row["values"] or "").strip()
+    text = _text(row["values"])
     if not _given(row["distribution"]):
         if not text:
             issues.append(Issue(SWEEP.name, cell("values"), "no values: give a list (1.1, 1.2), a range "
@@ -238,10 +235,8 @@ def _axis_of(name: str, row, cell, case: Case) -> tuple[Axis | None, list[Issue]
                                                          "ignored", "warning"))
     else:
         dist, more = _distribution(row, cell, text)
-        issues += more
-        if dist is not None and not more:
-            values = draw(dist)
-    spec_col = {c.name: c for c in SHEETS[row["sheet"]].columns}.get(str(row["column"]).strip())
+        issues += more  # drawn once the scenarios are counted (define_sweep)
+    spec_col = {c.name: c for c in SHEETS[row["sheet"]].columns}.get(_text(row["column"]))
     if spec_col is not None and spec_col.dtype == "int" and row["mode"] == "set":
         if dist is not None:
             issues.append(Issue(SWEEP.name, cell("distribution"), f"{spec_col.name} takes whole numbers: a "
@@ -251,9 +246,14 @@ def _axis_of(name: str, row, cell, case: Case) -> tuple[Axis | None, list[Issue]
             issues.append(Issue(SWEEP.name, cell("values"), f"{spec_col.name} takes whole numbers (got {bad[0]:g})"))
     if any(i.severity == "error" for i in issues):
         return None, issues
-    ax = Axis(name, str(row["part"]).strip() or "1", row["combine"], row["sheet"], str(row["key"] or "").strip(),
-              str(row["column"]).strip(), row["mode"], tuple(values), dist)
+    ax = Axis(name, _text(row["part"]) or "1", row["combine"], row["sheet"], _text(row["key"]),
+              _text(row["column"]), row["mode"], tuple(values), dist)
     return ax, issues
+
+
+def _text(v) -> str:
+    """A text cell as text ("" when blank: None, NaN or "")."""
+    return str(v).strip() if _given(v) else ""
 
 
 def _distribution(row, cell, text: str) -> tuple[dict | None, list[Issue]]:
@@ -269,6 +269,8 @@ def _distribution(row, cell, text: str) -> tuple[dict | None, list[Issue]]:
     lo, hi = (row[c] if _given(row[c]) else None for c in ("low", "high"))
     if name != "normal" and lo is not None and hi is not None and not lo < hi:
         issues.append(Issue(SWEEP.name, cell("high"), f"high ({hi:g}) must be greater than low ({lo:g})"))
+    if _given(row["samples"]) and int(row["samples"]) > MAX_VALUES:
+        issues.append(Issue(SWEEP.name, cell("samples"), f"{int(row['samples']):,} samples, more than {MAX_VALUES:,}"))
     if any(i.severity == "error" for i in issues):
         return None, issues
     dist = {"name": name, "low": lo if name != "normal" else None, "high": hi if name != "normal" else None,
@@ -280,23 +282,25 @@ def _distribution(row, cell, text: str) -> tuple[dict | None, list[Issue]]:
 # ----------------------------------------------------------------------------- scenarios
 
 
-#: Columns of the results an axis may not be named after (studies.sweep_run.ROW_COLUMNS and the part).
-RESERVED_COLUMNS = frozenset({"scenario_id", "study", "part", "status", "message", "cost_usd", "nadir_hz",
-                              "nadir_t_s", "rocof_max_hz_s", "settling_s", "df_t_mhz", "shed_mw", "secure",
-                              "solve_s", "simulate_s", "total_s", "worker", "mgdispatch"})
+#: Columns of the results an axis may not be named after (lower case; sweep_rows.frame's columns).
+RESERVED_COLUMNS = frozenset({"scenario_id", "study", "status", "message", "cost_usd", "nadir_hz", "nadir_t_s",
+                              "rocof_max_hz_s", "rocof_windowed_hz_s", "settling_s", "df_t_mhz", "shed_mw",
+                              "storage_cost_usd", "secure", "solve_s", "simulate_s", "total_s", "worker",
+                              "mgdispatch"})
 
 
-def _combine(axes: list[Axis], cell_of) -> tuple[list[dict[str, float]], list[Issue]]:
-    """The scenarios of one part: zip chains side by side, the chains' product as the grid."""
+def _chains(axes: list[Axis], cell_of) -> tuple[list[list[Axis]], list[Issue]]:
+    """The zip chains of one part, in order: an axis with ``combine = zip`` joins the chain of the
+    row above (as many values), any other starts a chain; the chains combine as a grid."""
     chains: list[list[Axis]] = []
     issues = []
     for a in axes:
         if a.combine == "zip" and chains:
-            if len(a.values) != len(chains[-1][0].values):
-                prev = chains[-1][-1]
+            prev = chains[-1][-1]
+            if a.size != prev.size:
                 issues.append(Issue(SWEEP.name, cell_of(a.name, "combine"),
-                                    f"axis {a.name!r} zips with {prev.name!r} above it, but has {len(a.values)} values "
-                                    f"against {len(prev.values)}"))
+                                    f"axis {a.name!r} zips with {prev.name!r} above it, but has {a.size} values "
+                                    f"against {prev.size}"))
                 continue
             chains[-1].append(a)
         else:
@@ -305,10 +309,27 @@ def _combine(axes: list[Axis], cell_of) -> tuple[list[dict[str, float]], list[Is
                                                                             f"{a.part!r}: there is no axis above "
                                                                             "to zip with", "warning"))
             chains.append([a])
-    out = []
-    for combo in itertools.product(*(range(len(c[0].values)) for c in chains)):
-        out.append({a.name: a.values[i] for c, i in zip(chains, combo) for a in c})
-    return out, issues
+    return chains, issues
+
+
+def _combine(chains: list[list[Axis]]) -> list[dict[str, float]]:
+    """The scenarios of one part: the chains' product, each chain's axes side by side."""
+    return [{a.name: a.values[i] for c, i in zip(chains, combo) for a in c}
+            for combo in itertools.product(*(range(c[0].size) for c in chains))]
+
+
+def _overlaps(axes: list[Axis], cell_of) -> list[Issue]:
+    """Two axes of one part changing the same value (the same sheet and column, the same key or "*")."""
+    out, seen = [], []
+    for a in axes:
+        for b in seen:
+            if (a.part, a.sheet, a.column) == (b.part, b.sheet, b.column) and (
+                    a.sheet == "system" or "*" in (a.key, b.key) or a.key == b.key):
+                out.append(Issue(SWEEP.name, cell_of(a.name, "column"), f"axis {a.name!r} changes {a.target}, which "
+                                                                        f"axis {b.name!r} of the same part changes too"))
+                break
+        seen.append(a)
+    return out
 
 
 def fingerprint(case: Case) -> str:
@@ -333,97 +354,108 @@ def scenario_id(case_fp: str, axes: dict[str, Axis], values: dict[str, float]) -
 
 
 def apply(case: Case, axes: dict[str, Axis], values: dict[str, float]) -> Case:
-    """A copy of ``case`` with the scenario's values set (or scaled)."""
+    """A copy of ``case`` with the scenario's values set (or scaled), each checked as the workbook's
+    reader checks a cell (a number of the column's type and magnitude, within its bounds): a
+    ValueError names the value that is not."""
     work = case.copy()
     for name, v in values.items():
         a = axes[name]
+        spec = {c.name: c for c in SHEETS[a.sheet].columns}[a.column]
         if a.sheet == "system":
-            old = work.settings[a.column]
-            if a.mode == "scale" and old is None:
-                raise ValueError(f"system!{a.column} is blank: there is nothing to scale")
-            work.settings[a.column] = _typed(a, v * old if a.mode == "scale" else v)
+            work.settings[a.column] = _checked(a, spec, a.column, work.settings[a.column], v)
             continue
         df = work.tables[a.sheet]
-        rows = list(df.index) if a.key == "*" else [a.key]
-        for r in rows:
-            old = df.at[r, a.column]
-            if a.mode == "scale" and (old is None or (isinstance(old, float) and math.isnan(old))):
-                raise ValueError(f"{a.sheet}!{a.column} of {r} is blank: there is nothing to scale")
-            df.at[r, a.column] = _typed(a, v * old if a.mode == "scale" else v)
+        for r in (list(df.index) if a.key == "*" else [a.key]):
+            df.at[r, a.column] = _checked(a, spec, f"{a.column} of {r}", df.at[r, a.column], v)
     return work
 
 
-def _typed(a: Axis, v: float):
-    spec = {c.name: c for c in SHEETS[a.sheet].columns}[a.column]
-    return int(round(v)) if spec.dtype == "int" else float(v)
+def _checked(a: Axis, spec, what: str, old, v: float):
+    if a.mode == "scale":
+        if not _given(old):
+            raise ValueError(f"{a.sheet}!{what} is blank: there is nothing to scale")
+        v = float(old) * v
+    value, err, _ = convert(float(v), spec)
+    if err:
+        raise ValueError(f"{a.sheet}!{what} = {float(v):g}: {err}")
+    return value
 
 
 def scenario_problems(case: Case, axes: dict[str, Axis], values: dict[str, float], limits: Limits) -> str:
-    """Why the scenario cannot run ("" when it can): a value out of its column's bounds, a
-    cross-sheet check of the case, the size limits."""
+    """Why the scenario cannot run ("" when it can): a value that is not one of its column (a bound,
+    a whole number, a magnitude), a cross-sheet check of the case, the size limits."""
     try:
         work = apply(case, axes, values)
     except ValueError as exc:
         return str(exc)
-    msgs = []
-    for name, v in values.items():
-        a = axes[name]
-        spec = {c.name: c for c in SHEETS[a.sheet].columns}[a.column]
-        vals = [work.settings[a.column]] if a.sheet == "system" else list(
-            work.tables[a.sheet][a.column] if a.key == "*" else [work.tables[a.sheet].at[a.key, a.column]])
-        for x in vals:
-            why = spec.bound_violation(float(x))
-            if why:
-                msgs.append(f"{a.target} = {float(x):g} {why}")
-                break
-    if not msgs:
-        msgs += [str(i) for i in check_case(work) + check_size(work, limits) if i.severity == "error"]
-    return "; ".join(msgs)
+    return "; ".join(str(i) for i in check_case(work) + check_size(work, limits) if i.severity == "error")
 
 
-def define_sweep(book: StudyBook, case: Case, limits: Limits | None = None) -> SweepDefinition:
-    """Check the study sheets by cell, expand the axes into scenarios and check each scenario on the
-    case (WorkbookError listing every malformed row; a scenario that breaks a bound is ``invalid``)."""
+def define_sweep(book: StudyBook, case: Case, limits: Limits | None = None, progress=None) -> SweepDefinition:
+    """Check the study sheets by cell, count the scenarios against the limit, draw the
+    distributions, expand the axes into scenarios and check each scenario on the case (WorkbookError
+    listing every malformed row; a scenario that breaks a bound is ``invalid``).  ``progress`` (a
+    callable taking a line) hears how the scenario checks go."""
     limits = limits or Limits.current()
     issues = list(book.issues)
     axes: list[Axis] = []
     for name, row in book.sweep.iterrows():
-        if any(f[:2] == (SWEEP.name, name) for f in book.locator.failed):
+        if any(f[:2] == (SWEEP.name, name) for f in book.locator.failed) or not _given(row["sheet"], row["column"]):
             continue  # a cell of the row is reported already (book.issues)
-        ax, more = _axis_of(str(name), row, lambda c, n=str(name): book.cell(n, c), case)
+        ax, more = _axis_of(str(name), row, lambda c, nm=str(name): book.cell(nm, c), case)
         issues += more
         if ax is not None:
             axes.append(ax)
+    issues += _overlaps(axes, book.cell)
     studies, more = _studies(book)
     issues += more
     f_min = book.settings.get("f_min")
     f_min = float(f_min) if f_min is not None else case.settings.get("f_min")
+    if book.settings.get("f_min") is not None and not f_min < float(case.settings["f_nom"]):
+        issues.append(Issue("study", book.locator.cell("study", "f_min", "value"),
+                            f"f_min = {f_min:g} Hz must be below the case's f_nom = {case.settings['f_nom']:g} Hz"))
     if "security" in studies and not len(case.contingencies):
         issues.append(Issue("study", book.locator.cell("study", "studies", "value"),
                             "the security study needs contingencies; the case has none"))
     if any(i.severity == "error" for i in issues):
         raise WorkbookError(issues, path=book.path)
-    combos: list[tuple[str, dict[str, float]]] = []
+    parts: dict[str, list[list[Axis]]] = {}
+    chain_no = 0
     for part in dict.fromkeys(a.part for a in axes):
-        made, more = _combine([a for a in axes if a.part == part], book.cell)
+        chains, more = _chains([a for a in axes if a.part == part], book.cell)
         issues += more
-        combos += [(part, c) for c in made]
-    cap = int(book.settings.get("max_scenarios") or 10_000)
-    if len(combos) > cap:
-        issues.append(Issue("study", book.locator.cell("study", "max_scenarios", "value"),
-                            f"the sweep makes {len(combos):,} scenarios, more than max_scenarios = {cap:,}; raise it "
-                            "in the study sheet if that many are meant"))
+        for c in chains:
+            chain_no += 1
+            for a in c:
+                axes[axes.index(a)] = replace(a, chain=chain_no)
+        parts[part] = [[next(x for x in axes if x.name == a.name) for a in c] for c in chains]
+    count = sum(math.prod(c[0].size for c in chains) for chains in parts.values())  # before anything is drawn
+    cap, own = limits.sweep_scenarios, book.settings.get("max_scenarios")
+    if own is not None and int(own) < cap:
+        cap = int(own)
+    if count > cap:
+        where = book.locator.cell("study", "max_scenarios", "value") if cap == own else None
+        issues.append(Issue("study" if where else SWEEP.name, where,
+                            f"the sweep makes {count:,} scenarios, more than the limit of {cap:,}"
+                            + ("" if where else f"; {how_to_raise('sweep_scenarios')}")))
     if any(i.severity == "error" for i in issues):
         raise WorkbookError(issues, path=book.path)
+    drawn = {a.name: replace(a, values=tuple(draw(a.distribution))) for a in axes if a.distribution}
+    axes = [drawn.get(a.name, a) for a in axes]
     by_name = {a.name: a for a in axes}
+    combos = [(part, v) for part, chains in parts.items()
+              for v in _combine([[by_name[a.name] for a in c] for c in chains])]
     fp = fingerprint(case)
     scenarios, seen = [], set()
-    for part, values in combos:
+    t0 = time.perf_counter()
+    for n, (part, values) in enumerate(combos):
         sid = scenario_id(fp, by_name, values)
         if sid in seen:  # the same values reached twice (two parts, or a list repeating a value): run once
             continue
         seen.add(sid)
         scenarios.append(Scenario(sid, part, values, scenario_problems(case, by_name, values, limits)))
+        if progress and (n + 1) % 500 == 0:
+            progress(f"checked {n + 1:,} of {len(combos):,} scenarios ({time.perf_counter() - t0:.0f} s)")
     warnings = [i for i in issues if i.severity == "warning"]
     return SweepDefinition(book.name, book, case, axes, scenarios, studies, f_min, fp, warnings)
 

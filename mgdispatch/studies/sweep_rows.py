@@ -36,10 +36,8 @@ from .sweep import Axis, apply
 log = logging.getLogger(__name__)
 
 #: The value columns of a row, in order (the axis columns come after ``study``).
-METRICS = ("cost_usd", "nadir_hz", "nadir_t_s", "rocof_max_hz_s", "settling_s", "df_T_mhz", "shed_mw",
-           "solve_s", "simulate_s", "total_s")
-#: ``status`` values: computed, failed while computing, refused before computing (a bound, a check).
-STATUSES = ("ok", "failed", "invalid")
+METRICS = ("cost_usd", "nadir_hz", "nadir_t_s", "rocof_max_hz_s", "rocof_windowed_hz_s", "settling_s", "df_T_mhz",
+           "shed_mw", "storage_cost_usd", "solve_s", "simulate_s", "total_s")
 #: Columns that differ between two runs of the same scenario (timings, where it ran): left out when two
 #: runs are compared.
 RUN_COLUMNS = ("solve_s", "simulate_s", "total_s", "worker", "mgdispatch")
@@ -64,7 +62,8 @@ def _metrics_of(cr) -> dict[str, float]:
     return {"cost_usd": float(cr.cost_usd), "nadir_hz": float(m["nadir_hz"].iloc[i]),
             "nadir_t_s": float(m["nadir_t_s"].iloc[i]), "rocof_max_hz_s": float(m["rocof_max_hz_s"].max()),
             "settling_s": math.nan if np.isnan(settle).any() else float(settle.max()),
-            "df_T_mhz": float(m["df_T_mhz"].abs().max())}
+            "df_T_mhz": float(m["df_T_mhz"].abs().max()),
+            "storage_cost_usd": float(sum(v["cost_usd"] for v in cr.storage.values())) if cr.storage else math.nan}
 
 
 def _seconds(timings: dict[str, float], prefixes: tuple[str, ...], stage: str) -> float:
@@ -78,8 +77,9 @@ def _failed(row: dict, exc: BaseException) -> dict:
 
 
 def run_scenario(case: Case, axes: dict[str, Axis], scenario_id: str, values: dict[str, float],
-                 studies: list[str], solver: str | None = None) -> list[dict]:
-    """The rows of one scenario: one per study of ``studies`` (module docstring)."""
+                 studies: list[str]) -> list[dict]:
+    """The rows of one scenario: one per study of ``studies`` (module docstring), each solved with
+    the case's own solver (system.solver: part of the scenario's id)."""
     from .paper_cases import case0, case1, case2
     from ..opf.solve import solve_opf
 
@@ -93,7 +93,7 @@ def run_scenario(case: Case, axes: dict[str, Axis], scenario_id: str, values: di
     opf, opf_error = None, None
     if any(s in studies for s in ("1", "2", "security")):
         try:
-            opf = solve_opf(work, dynamics=False, solver=solver, stages=stages.sub("opf"))
+            opf = solve_opf(work, dynamics=False, stages=stages.sub("opf"))
         except Exception as exc:  # noqa: BLE001 - a scenario's failure is its row, not the sweep's end
             opf_error = exc
     for key, run in (("0", case0), ("1", case1), ("2", case2)):
@@ -104,7 +104,7 @@ def run_scenario(case: Case, axes: dict[str, Axis], scenario_id: str, values: di
         try:
             if key != "0" and opf_error is not None:
                 raise opf_error
-            kw = {"solver": solver} if key == "0" else {"opf": opf}
+            kw = {} if key == "0" else {"opf": opf}
             results[key] = run(work, stages=stages.sub(f"case{key}"), **kw)
             row.update(_metrics_of(results[key]))
             pre = ("case0_",) if key == "0" else ("opf_",)
@@ -115,13 +115,15 @@ def run_scenario(case: Case, axes: dict[str, Axis], scenario_id: str, values: di
         row["total_s"] = time.perf_counter() - t0 if row["status"] == "ok" else math.nan
         rows[key] = row
     if "security" in studies:
-        rows["security"] = _security_row(work, scenario_id, values, results, solver)
+        rows["security"] = _security_row(work, scenario_id, values, results)
     return [rows[s] for s in studies]
 
 
-def _security_row(work: Case, scenario_id: str, values: dict[str, float], results: dict, solver) -> dict:
+def _security_row(work: Case, scenario_id: str, values: dict[str, float], results: dict) -> dict:
     """The security study: the secured dispatch's base-case cost, and over the base case and every
-    contingency (simulated): the lowest nadir, the largest RoCoF, the largest load shed, all secure."""
+    contingency (simulated): the lowest nadir, the largest RoCoF over the system's rocof_window
+    (``rocof_windowed_hz_s``: the study's own measure, not the instantaneous ``rocof_max_hz_s`` of the
+    cases), the largest load shed, all secure."""
     from .security import run_security_study
 
     row = empty_row(scenario_id, "security", values)
@@ -130,12 +132,12 @@ def _security_row(work: Case, scenario_id: str, values: dict[str, float], result
         missing = [k for k in ("0", "1", "2") if k not in results]
         if missing:
             raise RuntimeError(f"the security study needs Cases 0, 1 and 2, and Case(s) {', '.join(missing)} failed")
-        study = run_security_study(work, solver=solver, cases=results)
+        study = run_security_study(work, cases=results)
         out = study.outcomes["secure"]
         worst = min(out, key=lambda o: o.nadir_hz)
         rocofs = [o.rocof_hz_s for o in out if o.rocof_hz_s is not None]
         row.update(cost_usd=float(out[0].cost_usd), nadir_hz=float(worst.nadir_hz), nadir_t_s=float(worst.nadir_t_s),
-                   rocof_max_hz_s=float(max(rocofs)) if rocofs else math.nan,
+                   rocof_windowed_hz_s=float(max(rocofs)) if rocofs else math.nan,
                    shed_mw=float(max(o.shed_mw for o in out)), secure=bool(all(o.secure for o in out)),
                    solve_s=_seconds(study.timings_s, ("",), "solve"),
                    simulate_s=float(study.timings_s.get("simulate", math.nan)))

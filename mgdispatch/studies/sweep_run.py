@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import socket
 import sys
 import time
 from dataclasses import dataclass, field
@@ -29,7 +30,7 @@ from typing import Any, Callable, TextIO
 import pandas as pd
 
 from .. import __version__
-from .._fs import pid_alive, unwritable_reason, write_json
+from .._fs import unwritable_reason, write_json
 from ..errors import OutputError
 from .sweep import SweepDefinition
 from .sweep_rows import ROWS_DIR, compact, empty_row, read_rows, run_scenario, write_part
@@ -41,6 +42,8 @@ SWEEP_ENTRIES = frozenset({ROWS_DIR, "sweep.json", "report.html", "figures", ".s
 #: One solver and BLAS thread per worker process: the cores are shared by processes, not by threads.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 LOCK = ".sweep.lock"
+#: Imported by every local worker process at its start (studies.sweep_worker: Ctrl-C is the parent's).
+WORKER_SETUP = "mgdispatch.studies.sweep_worker"
 #: Rows are written at least this often (seconds) and at most this many at a time.
 FLUSH_S, FLUSH_ROWS = 2.0, 500
 
@@ -56,7 +59,7 @@ class SweepSummary:
     computed: int  # scenarios computed by this run
     present: int  # (scenario, study) rows found in the folder before this run
     refused: int  # invalid scenarios (written as rows without computing)
-    pending: int  # scenarios still missing (an interrupted run)
+    pending: int  # (scenario, study) rows still missing (an interrupted run)
     seconds: float
     interrupted: bool = False
     dashboard: str | None = None
@@ -71,7 +74,7 @@ class SweepSummary:
     def to_json(self) -> dict[str, Any]:
         return {"mgdispatch": __version__, **self.info, "engine": self.engine, "workers": self.workers,
                 "counts": self.counts, "computed_scenarios": self.computed, "rows_present_before": self.present,
-                "invalid_scenarios": self.refused, "pending_scenarios": self.pending, "seconds": self.seconds,
+                "invalid_scenarios": self.refused, "pending_rows": self.pending, "seconds": self.seconds,
                 "interrupted": self.interrupted, "failed_rows": self.failed, "unreadable_parts": self.broken_parts}
 
 
@@ -110,46 +113,44 @@ def _duration(s: float) -> str:
 
 
 def check_folder(out: Path) -> None:
-    """Refuse a folder a sweep would damage or cannot write: a file, a folder holding other things
-    than a sweep's (a report folder, the user's files), an unwritable place, one another live sweep
-    writes to."""
+    """Refuse a folder a sweep would damage or cannot write: a file, a folder that is not empty and
+    holds no sweep.json (a report folder, the user's files), a sweep folder holding other files too,
+    an unwritable place."""
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         raise OutputError(f"{out} exists and is not a folder; choose another --out")
     if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in SWEEP_ENTRIES and not p.name.startswith("."))
-        if foreign:
-            raise OutputError(f"{out} holds files that are not a sweep's ({', '.join(foreign[:5])}); choose another "
-                              "--out (a sweep writes only rows/, sweep.json, report.html and figures/)")
+        names = [p.name for p in out.iterdir() if not p.name.startswith(".")]
+        foreign = sorted(n for n in names if n not in SWEEP_ENTRIES)
+        if foreign or (names and "sweep.json" not in names):
+            shown = ", ".join((foreign or names)[:5])
+            raise OutputError(f"{out} is not a sweep folder (it holds {shown}); choose another --out (a sweep writes "
+                              "only rows/, sweep.json, report.html and figures/, into a new or empty folder or "
+                              "one a sweep made)")
     why = unwritable_reason(out)
     if why:
         raise OutputError(f"cannot write the sweep to {out}: {why}")
 
 
-def _lock(out: Path) -> Path:
-    """One live sweep per folder: a lock file holding this process's id (a dead owner's is taken over)."""
+def _lock(out: Path) -> int | None:
+    """One live sweep per folder: an exclusive ``flock`` on ``.sweep.lock`` held for the whole run (the
+    system releases it when the process ends, however it ends); the file names its holder
+    (host:pid).  Returns the open descriptor (None where flock does not exist: no lock)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        log.warning("sweep: no file locks on this system; do not run two sweeps into %s at once", out)
+        return None
     out.mkdir(parents=True, exist_ok=True)
-    lock = out / LOCK
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and pid_alive(pid):
-                raise OutputError(f"another sweep (process {pid}) is writing to {out}; wait for it or choose "
-                                  "another --out") from None
-            lock.unlink(missing_ok=True)
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(str(os.getpid()))
-        return lock
-    raise OutputError(f"cannot take the lock {lock}")
-
-
-def _invalid_rows(defn: SweepDefinition, scenario, studies) -> list[dict]:
-    return [empty_row(scenario.id, s, scenario.values, "invalid", scenario.invalid) for s in studies]
+    fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
+        os.close(fd)
+        raise OutputError(f"another sweep ({holder}) is writing to {out}; wait for it or choose another --out") from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{socket.gethostname()}:{os.getpid()}".encode(), 0)
+    return fd
 
 
 def _counts(rows: pd.DataFrame, studies: list[str]) -> dict[str, dict[str, int]]:
@@ -160,15 +161,17 @@ def _counts(rows: pd.DataFrame, studies: list[str]) -> dict[str, dict[str, int]]
     return out
 
 
-def _serial(tasks, defn: SweepDefinition, solver, on_rows: Callable) -> None:
+def _serial(tasks, defn: SweepDefinition, on_rows: Callable) -> None:
     axes = {a.name: a for a in defn.axes}
     for sc, studies in tasks:
-        on_rows(sc, run_scenario(defn.case, axes, sc.id, sc.values, studies, solver))
+        on_rows(sc, run_scenario(defn.case, axes, sc.id, sc.values, studies))
 
 
-def _dask(tasks, defn: SweepDefinition, solver, on_rows: Callable, workers: int | None, scheduler: str | None,
+def _dask(tasks, defn: SweepDefinition, on_rows: Callable, workers: int | None, scheduler: str | None,
           progress: Progress) -> tuple[str | None, int | None]:
-    """The tasks on Dask (module docstring); returns the dashboard link and the number of workers."""
+    """The tasks on Dask (module docstring); returns the dashboard link and the number of workers.
+    A task that raised (a worker died under it too often) is a failed row; a task the cluster lost
+    (the scheduler gone, the run cancelled) is not written, so a rerun computes it: OutputError."""
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:  # pragma: no cover - a dependency of the package
@@ -176,37 +179,47 @@ def _dask(tasks, defn: SweepDefinition, solver, on_rows: Callable, workers: int 
     for name in ("distributed", "tornado", "bokeh"):
         logging.getLogger(name).setLevel(logging.ERROR)
     cluster = None
-    os.environ.update({k: os.environ.get(k, v) for k, v in THREAD_ENV.items()})  # inherited by the workers
     try:
         if scheduler:
             client = Client(scheduler, timeout="30s")
         else:
-            dashboard = ":0" if _has_bokeh() else None
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=dashboard, silence_logs=logging.ERROR)
+            saved = {k: os.environ.get(k) for k in THREAD_ENV}
+            os.environ.update({k: saved[k] or v for k, v in THREAD_ENV.items()})  # the worker processes inherit it
+            try:
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=":0" if _has_bokeh() else None, silence_logs=logging.ERROR,
+                                       preload=[WORKER_SETUP])
+            finally:
+                for k, v in saved.items():
+                    os.environ.pop(k, None) if v is None else os.environ.__setitem__(k, v)
             client = Client(cluster)
-    except OSError as exc:
-        raise OutputError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
-    futures = {}
+    except (OSError, ValueError, TypeError) as exc:
+        where = f"the Dask scheduler {scheduler}" if scheduler else "a local Dask cluster"
+        raise OutputError(f"cannot reach {where}: {exc}") from None
+    futures, lost = {}, []
     try:
         link = client.dashboard_link if (scheduler or _has_bokeh()) else None
         n = len(client.scheduler_info().get("workers", {}))
         progress.say(f"Dask: {n} worker(s)" + (f", dashboard {link}" if link else "")
                      + (f" at {scheduler}" if scheduler else " on this machine (LocalCluster)"))
         axes = {a.name: a for a in defn.axes}
+        case = client.scatter(defn.case, broadcast=True, hash=False)  # once, not pickled into every task
         for sc, studies in tasks:
-            fut = client.submit(run_scenario, defn.case, axes, sc.id, sc.values, studies, solver,
-                                key=f"scenario-{sc.id}", pure=False, retries=0)
+            fut = client.submit(run_scenario, case, axes, sc.id, sc.values, studies, pure=False, retries=0)
             futures[fut] = (sc, studies)
         for fut in as_completed(list(futures)):
             sc, studies = futures.pop(fut)
             if fut.status == "finished":
-                rows = fut.result()
-            else:  # the task itself failed: a worker died under it too often, or it was lost
+                on_rows(sc, fut.result())
+            elif fut.status == "error":  # a worker died under it too often (KilledWorker), or it raised
                 exc = fut.exception()
-                rows = [empty_row(sc.id, s, sc.values, "failed", f"{type(exc).__name__}: {exc}"[:2000])
-                        for s in studies]
-            on_rows(sc, rows)
+                on_rows(sc, [empty_row(sc.id, s, sc.values, "failed", f"{type(exc).__name__}: {exc}"[:2000])
+                             for s in studies])
+            else:  # cancelled or lost with the scheduler: not a result, so not a row
+                lost.append(sc.id)
+        if lost:
+            raise OutputError(f"the Dask cluster lost {len(lost)} scenario(s) (the scheduler or its workers went "
+                              "away); they are not written: run the same command again")
         return link, n
     finally:
         if futures:
@@ -223,27 +236,54 @@ def _has_bokeh() -> bool:
 
 
 def run_sweep(defn: SweepDefinition, out: str | os.PathLike, workers: int | None = None,
-              scheduler: str | None = None, solver: str | None = None, retry_failed: bool = False,
+              scheduler: str | None = None, retry_failed: bool = False,
               progress: Progress | None = None) -> SweepSummary:
     """Run every missing row of ``defn`` into ``out`` (module docstring) and write sweep.json (the
-    sweep report is the report layer's: mgdispatch.report.sweep_report)."""
+    sweep report is the report layer's: mgdispatch.report.sweep_report).  The solver is the case's
+    (``system.solver``, part of every scenario's id)."""
     out = Path(out)
     check_folder(out)
     t0 = time.perf_counter()
-    lock = _lock(out)
+    fd = _lock(out)
     try:
-        return _run(defn, out, workers, scheduler, solver, retry_failed, progress, t0)
+        return _run(defn, out, workers, scheduler, retry_failed, progress, t0)
     finally:
-        lock.unlink(missing_ok=True)
+        if fd is not None:
+            os.close(fd)  # releases the lock; the file stays (removing it would race a waiting sweep)
 
 
-def _run(defn, out, workers, scheduler, solver, retry_failed, progress, t0) -> SweepSummary:
+def with_axes(rows: pd.DataFrame, defn: SweepDefinition) -> pd.DataFrame:
+    """The rows of ``defn``'s scenarios, their axis columns set from the definition (the id does not
+    hold the axis names: a renamed axis finds its rows; a column of an axis no longer defined is
+    dropped)."""
+    if not len(rows):
+        return rows
+    values = {s.id: s.values for s in defn.scenarios}
+    rows = rows[rows["scenario_id"].isin(values)].reset_index(drop=True)
+    names = [a.name for a in defn.axes]
+    fixed = [c for c in rows.columns if c in ("scenario_id", "study") or c not in _axis_like(rows, names)]
+    out = rows[fixed].copy()
+    for n in names:
+        out[n] = [float(values[i].get(n, math.nan)) for i in out["scenario_id"]]
+    order = ["scenario_id", "study", *names] + [c for c in fixed if c not in ("scenario_id", "study")]
+    return out[order]
+
+
+def _axis_like(rows: pd.DataFrame, names: list[str]) -> set[str]:
+    """Columns that are axes (today's or a former definition's): not one of frame()'s own."""
+    from .sweep_rows import METRICS
+
+    own = {"scenario_id", "study", "status", "message", "secure", "worker", "mgdispatch", *METRICS}
+    return {c for c in rows.columns if c not in own} | set(names)
+
+
+def _run(defn, out, workers, scheduler, retry_failed, progress, t0) -> SweepSummary:
     axis_names = [a.name for a in defn.axes]
     have, broken = read_rows(out)
     ids = {s.id for s in defn.scenarios}
     keep = have[have["scenario_id"].isin(ids)] if len(have) else have
-    if retry_failed and len(keep):
-        keep = keep[keep["status"] != "failed"]
+    if len(keep):  # an invalid row is checked again every run (the limits may have been raised)
+        keep = keep[~keep["status"].isin(["invalid", "failed"] if retry_failed else ["invalid"])]
     done = set(zip(keep["scenario_id"], keep["study"])) if len(keep) else set()
     present = len(done)
     tasks, refused, invalid = [], 0, []
@@ -252,10 +292,11 @@ def _run(defn, out, workers, scheduler, solver, retry_failed, progress, t0) -> S
         if not missing:
             continue
         if sc.invalid:
-            invalid += _invalid_rows(defn, sc, missing)
+            invalid += [empty_row(sc.id, s, sc.values, "invalid", sc.invalid) for s in missing]
             refused += 1
             continue
         tasks.append((sc, missing))
+    write_json(out / "sweep.json", {"mgdispatch": __version__, **defn.info(), "state": "running"})
     if invalid:
         write_part(out, invalid, axis_names)
     progress = progress or Progress(len(tasks))
@@ -263,7 +304,6 @@ def _run(defn, out, workers, scheduler, solver, retry_failed, progress, t0) -> S
     progress.say(f"{defn.name}: {len(defn.scenarios)} scenario(s) x {len(defn.studies)} study(ies); "
                  f"{present} row(s) already in {out}, {refused} scenario(s) refused (invalid), "
                  f"{len(tasks)} to compute")
-
     buffer: list[dict] = []
     flushed = [time.perf_counter()]
 
@@ -283,9 +323,9 @@ def _run(defn, out, workers, scheduler, solver, retry_failed, progress, t0) -> S
     link, n_workers, interrupted = None, (0 if workers == 0 else workers), False
     try:
         if tasks and workers == 0:
-            _serial(tasks, defn, solver, on_rows)
+            _serial(tasks, defn, on_rows)
         elif tasks:
-            link, n_workers = _dask(tasks, defn, solver, on_rows, workers, scheduler, progress)
+            link, n_workers = _dask(tasks, defn, on_rows, workers, scheduler, progress)
     except KeyboardInterrupt:
         interrupted = True
         raise
@@ -294,13 +334,15 @@ def _run(defn, out, workers, scheduler, solver, retry_failed, progress, t0) -> S
         if not interrupted:
             compact(out)
         rows, broken_now = read_rows(out)
-        rows = rows[rows["scenario_id"].isin(ids)] if len(rows) else rows
-        pending = len(ids - set(rows["scenario_id"])) if len(rows) else len(ids)
+        rows = with_axes(rows, defn)
+        have = set(zip(rows["scenario_id"], rows["study"])) if len(rows) else set()
+        pending = sum((s.id, st) not in have for s in defn.scenarios for st in defn.studies)
         summary = SweepSummary(defn.info(), engine, n_workers, _counts(rows, defn.studies), progress.done, present,
                                refused, pending, time.perf_counter() - t0, interrupted, link,
                                sorted(set(broken) | set(broken_now)), rows)
-        write_json(out / "sweep.json", summary.to_json())
+        write_json(out / "sweep.json", {**summary.to_json(), "state": "interrupted" if interrupted else "done"})
         if interrupted:
-            progress.say(f"interrupted: {progress.done} scenario(s) computed, {pending} still missing; the rows "
-                         f"written so far are in {out / ROWS_DIR}; run the same command again to go on")
+            progress.say(f"interrupted: {progress.done} scenario(s) computed, {pending} (scenario, study) row(s) still "
+                         f"missing; the rows written so far are in {out / ROWS_DIR}; run the same command again to "
+                         "go on")
     return summary
