@@ -185,3 +185,42 @@ def test_bad_storage_rows_are_errors_at_their_cells(tmp_path):
     assert "storage!I3: 1.2 is out of bounds: eta_ch must be <= 1" in text
     assert "storage!B4: bus 'nope' is not a bus of sheet 'buses'" in text
     assert "storage!F5: SoC_min = 0.8 is greater than SoC_max = 0.3 for storage 'd'" in text
+
+
+def test_the_battery_serves_the_contingencies_of_the_security_study():
+    """tiny2's unit 2 alone with a +40 % step as a contingency at 2.5 s (as tests/test_security.py):
+    the scenario's battery continues from the base's state (K1: its P_b and SoC across the event step
+    are the base's rows (B2), (B3)), and its droop and inertia lift the scenario's nadir in the LP
+    and in the simulation of the secured dispatch."""
+    from mgdispatch.opf import security as sec
+    from mgdispatch.studies.security import run_security_study
+
+    r = records_of(read_case(TINY))
+    r["generators"] = [g for g in r["generators"] if g["gen"] == "2"]
+    r["agc"] = [dict(gen="2", alpha=1.0)]
+    r["events"] = []
+    r["provenance"] = [p for p in r["provenance"] if p["sheet"] != "events"]
+    r["contingencies"] = [dict(contingency="step", kind="load_step", element="*", t=2.5, scale_P=1.4, scale_Q=1.0)]
+    plain = case_from_records(r)
+    r["storage"] = [dict(BESS, bus="1", SoC_T_rule="free")]
+    bess = case_from_records(r)
+    lp = {}
+    for name, case in (("plain", plain), ("bess", bess)):
+        d = sec.solve_security(case, solver="highs")
+        lp[name] = d
+    scen, base = lp["bess"].scenarios[0].storage, lp["bess"].results.storage
+    k = 2.5
+    before = base.xs("B1", level="storage")
+    after = scen.xs("B1", level="storage")
+    assert after.index.min() == pytest.approx(k)  # the scenario's own trajectory from the event step on
+    # (B3) across the event step, from the base's SoC at k - dt to the scenario's at k
+    dt, E_max = 0.05, 1.0 * 3600.0 / 10.0
+    soc_prev = float(before.loc[before.index < k - 1e-9, "SoC"].iloc[-1])
+    row = after.iloc[0]
+    assert row["SoC"] == pytest.approx(soc_prev - dt * (row["P_dis"] / 0.95 - 0.95 * row["P_ch"]) / E_max, abs=1e-9)
+    assert after["P_b"].max() > 0.05  # it discharges into the step (pu; K_b |dw| = 20 x 0.005 = 0.1 pu)
+    nadir = {n: float(d.scenarios[0].gen["f_Hz"].min()) for n, d in lp.items()}
+    assert nadir["bess"] > nadir["plain"] + 0.01, nadir  # Hz: the battery's share of the 0.4 pu step
+    sims = {n: run_security_study(c, solver="highs").outcomes["secure"][1].nadir_hz
+            for n, c in (("plain", plain), ("bess", bess))}
+    assert sims["bess"] > sims["plain"] + 0.01, sims
