@@ -596,19 +596,15 @@ window.addEventListener('load', () => {
 </script>"""
 
 
-@pytest.mark.optional
-def test_the_html_renders_in_a_headless_browser_without_errors(ship, tmp_path):
-    browser = find_browser()
-    if browser is None:
-        pytest.skip("no chromium/chrome on PATH (Debian: apt-get install chromium)")
-    rep, case, *_ = ship
-    page = (rep.out / "report.html").read_text()
-    # 1. the report as written: no console message at all (it has no script, so any would be an error)
-    res = headless(browser, (rep.out / "report.html").as_uri(), tmp_path / "profile1")
+def probe_in_browser(browser: str, page_path: Path, tmp_path: Path) -> tuple[str, dict]:
+    """Open a report as written (it must log nothing: it has no script, so any message is an error),
+    then a copy with HARNESS (the CSP relaxed for inline scripts only; images still data: only);
+    return what the first printed of the DOM and what the harness found (images, tables, errors)."""
+    page = page_path.read_text(encoding="utf-8")
+    res = headless(browser, page_path.as_uri(), tmp_path / "profile1")
     assert res.returncode == 0, res.stderr[-2000:]
     assert CONSOLE.findall(res.stderr) == []
-    assert "<table" in res.stdout and res.stdout.count("<img") == len(FIGURES)
-    # 2. a copy with the harness (the CSP relaxed for inline scripts only; images still data: only)
+    dom = res.stdout
     assert CSP in page
     probe = page.replace(CSP, CSP + "; script-src 'unsafe-inline'").replace("<head>", "<head>" + HARNESS, 1)
     (tmp_path / "probe.html").write_text(probe, encoding="utf-8")
@@ -617,7 +613,18 @@ def test_the_html_renders_in_a_headless_browser_without_errors(ship, tmp_path):
     m = re.search(r'<pre id="__check">(.*?)</pre>', res.stdout, flags=re.S)
     assert m, res.stdout[-2000:]
     found = json.loads(html.unescape(m.group(1)))
-    assert found["errors"] == []
+    assert found["errors"] == [] and CONSOLE.findall(res.stderr) == []
+    return dom, found
+
+
+@pytest.mark.optional
+def test_the_html_renders_in_a_headless_browser_without_errors(ship, tmp_path):
+    browser = find_browser()
+    if browser is None:
+        pytest.skip("no chromium/chrome on PATH (Debian: apt-get install chromium)")
+    rep, case, *_ = ship
+    dom, found = probe_in_browser(browser, rep.out / "report.html", tmp_path)
+    assert "<table" in dom and dom.count("<img") == len(FIGURES)
     assert len(found["images"]) == len(FIGURES)
     for complete, w, h in found["images"]:
         assert complete and w > 0 and h > 0
@@ -625,7 +632,6 @@ def test_the_html_renders_in_a_headless_browser_without_errors(ship, tmp_path):
     assert set(tables) == set(rep.tables)
     assert tables["nadir"][1] == 1 + 3 * len(case.generators)  # header + every (case, generator)
     assert all(height > 0 for _, _, height in found["tables"])
-    assert CONSOLE.findall(res.stderr) == []
 
 
 def test_the_readme_shows_a_picture_of_the_report():

@@ -24,6 +24,7 @@ from mgdispatch.sim import (AGCSettings, LoadProfile, SimMachines, SimNetwork, S
                             StorageSchedule, initialize, simulate)
 from mgdispatch.sim import from_case as simdata
 from mgdispatch.sim.simulate import _SERIES
+from test_sim_trips import three_machines  # the meshed 3-bus case (G1 slack at A), a load at every bus
 
 F_NOM = 60.0
 TINY = Path(__file__).resolve().parent.parent / "data_xlsx" / "tiny2.xlsx"
@@ -100,17 +101,7 @@ def linear_solution(ts, K_b, M_b, tau_b, P_r, P_b_r_steps, load_steps=((T_STEP, 
     return out, der
 
 
-def three_machines():
-    """Meshed 3-bus case of tests/test_sim_trips.py (G1 slack at A), a load at every bus."""
-    net = SimNetwork(["A", "B", "C"], [0, 1, 0], [1, 2, 2], [0.02, 0.03, 0.025],
-                     [0.10, 0.12, 0.10], [0.010, 0.015, 0.010])
-    mach = SimMachines(["G1", "G2", "G3"], [0, 1, 2], [0.20, 0.25, 0.30], [6.0, 4.0, 3.0],
-                       [2.0, 1.5, 1.0], [0.15, 0.10, 0.20], [25.0, 20.0, 15.0], [0, 0, 0],
-                       [3, 3, 3])
-    PL = np.array([0.4, 0.3, 0.5])
-    QL = 0.3 * PL
-    init = initialize(net, mach, PL, QL, [0.5, 0.4, 0.3], [1.02, 1.01, 1.0], "G1")
-    return net, mach, PL, QL, init
+
 
 
 # ---------------------------------------------------------------------------------------------

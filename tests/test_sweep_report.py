@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import html
-import json
 import math
 import re
 import shutil
@@ -20,7 +19,7 @@ import pytest
 from conftest import TINY
 from mgdispatch import __version__
 from mgdispatch.report import sweep_report as sr
-from test_report import CONSOLE, CSP, HARNESS, PNG_MAGIC, find_browser, headless, html_tables
+from test_report import CSP, PNG_MAGIC, find_browser, html_tables, probe_in_browser
 
 NAN = float("nan")
 METRICS = ("cost_usd", "nadir_hz", "nadir_t_s", "rocof_max_hz_s", "settling_s", "df_T_mhz", "shed_mw",
@@ -426,19 +425,7 @@ def test_the_sweep_report_renders_in_a_headless_browser_without_errors(grid_swee
         pytest.skip("no chromium/chrome on PATH (Debian: apt-get install chromium)")
     rows, info, _, pngs, tables = grid_sweep
     page_path = sr.write_sweep_report(rows, info, tmp_path / "report")
-    page = page_path.read_text(encoding="utf-8")
-    res = headless(browser, page_path.as_uri(), tmp_path / "profile1")
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert CONSOLE.findall(res.stderr) == []
-    assert CSP in page
-    probe = page.replace(CSP, CSP + "; script-src 'unsafe-inline'").replace("<head>", "<head>" + HARNESS, 1)
-    (tmp_path / "probe.html").write_text(probe, encoding="utf-8")
-    res = headless(browser, (tmp_path / "probe.html").as_uri(), tmp_path / "profile2")
-    assert res.returncode == 0, res.stderr[-2000:]
-    m = re.search(r'<pre id="__check">(.*?)</pre>', res.stdout, flags=re.S)
-    assert m, res.stdout[-2000:]
-    found = json.loads(html.unescape(m.group(1)))
-    assert found["errors"] == []
+    _, found = probe_in_browser(browser, page_path, tmp_path)
     assert len(found["images"]) == len(pngs)
     assert all(complete and w > 0 and h > 0 for complete, w, h in found["images"])
     assert {t[0] for t in found["tables"]} == {t.key for t in tables}
