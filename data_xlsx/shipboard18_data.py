@@ -277,7 +277,7 @@ CONTINGENCIES = (
 # Sized by rules a ship engineer would accept, not from the paper (it names storage as future work):
 STEP_MW = 8.0  # the paper's +40 % step of the calibrated 20.2 MW load is 8.1 MW
 STORAGE = [{
-    "storage": "BESS1", "bus": "3", "P_dis_max": STEP_MW, "P_ch_max": STEP_MW, "E_max": STEP_MW * 15 / 60,
+    "storage": "BESS1", "bus": "3", "P_dis_max": STEP_MW, "P_ch_max": STEP_MW, "E_max": STEP_MW * (9 / 60) / (0.5 - 0.2),
     "SoC_min": 0.2, "SoC_max": 0.9, "SoC_0": 0.5, "eta_ch": 0.95, "eta_dis": 0.95, "tau_b": 0.05,
     "K_b": (STEP_MW / 10.0) / 0.02, "M_b": 2 * 2.0 * STEP_MW / 10.0, "throughput_cost": 43.0,
     "SoC_T_rule": "at_least_initial", "in_service": "no",
@@ -286,8 +286,8 @@ STORAGE_RULES = {
     "bus": "switchboard 3, beside unit 3: the least inertia (M = 3.01 s) and the softest droop (1/R = 25)",
     "P_dis_max": "rated to the paper's design disturbance: its +40 % step of the calibrated load is 8.1 MW",
     "P_ch_max": "a symmetric converter (charge rating = discharge rating)",
-    "E_max": "15 minutes at rated power: ride-through until a standby diesel is started, synchronised and "
-             "loaded (5-15 min on ships)",
+    "E_max": "9 minutes at rated power from SoC_0 = 0.5 down to SoC_min = 0.2 (8 MW x 9 min / 0.3 = 4 MWh): "
+             "ride-through until a standby diesel is started, synchronised and loaded (5-15 min on ships)",
     "SoC_min": "20 % floor for cell life (typical Li-ion operating window 20-90 %)",
     "SoC_max": "90 % ceiling for cell life (typical Li-ion operating window 20-90 %)",
     "SoC_0": "mid-window, able to absorb and to give",

@@ -148,11 +148,16 @@ def test_lp_and_simulation_agree_on_the_battery(ship_bess):
     P_lp, P_sim = lp["P_b"].to_numpy() * S_base, r0.grid.P_b[:, 0] * S_base
     # today's LP-vs-simulation tolerance (issue 4: steady-state P_m within 1 %), here of the battery's rating
     assert abs(P_lp[-1] - P_sim[-1]) < 0.01 * rating
-    # the state of charge: the LP's backward Euler answers one 0.05 s step early after the load step (its
-    # (21c) and (B2) read the new frequency in the same step); the energy of that step's difference,
-    # |dP_b| <= 0.8 MW for 0.05 s, is 1.1e-5 MWh of the 2 MWh: 6e-6 of SoC, with the lag twice that
+    # the transient: the LP's backward Euler answers one 0.05 s step early after the load step (its (21c)
+    # and (B2) read the new frequency within that step), a shift in time: the difference stays within the
+    # LP's own excursion, and the two agree again within 0.5 s of the step (1 % of the rating)
+    assert np.abs(P_lp - P_sim).max() <= 1.05 * np.abs(P_lp).max()
+    late = lp.index.get_level_values("t") >= 3.0
+    assert np.abs(P_lp[late] - P_sim[late]).max() < 0.01 * rating
+    # the state of charge: at most one 0.05 s step at the full rating apart, 8 MW x 0.05 s / 3600 s/h over
+    # E_max and eta_dis = 2.9e-5 of SoC for the 4 MWh battery
     E_max = float(case.storage.at["BESS1", "E_max"])
-    bound = 2 * np.abs(P_lp - P_sim).max() * float(case.settings["dt_D"]) / 3600.0 / E_max / 0.95
+    bound = rating * float(case.settings["dt_D"]) / 3600.0 / E_max / 0.95
     assert np.abs(lp["SoC"].to_numpy() - r0.grid.SoC[:, 0]).max() < bound
     for k, r in res.items():  # the state of charge stays within its limits in the LP and the simulation
         lo, hi = (float(case.storage.at["BESS1", c]) for c in ("SoC_min", "SoC_max"))
@@ -224,3 +229,42 @@ def test_the_battery_serves_the_contingencies_of_the_security_study():
     sims = {n: run_security_study(c, solver="highs").outcomes["secure"][1].nadir_hz
             for n, c in (("plain", plain), ("bess", bess))}
     assert sims["bess"] > sims["plain"] + 0.01, sims
+
+
+def test_a_measured_state_carries_the_batteries(ship_bess):
+    """A re-solve from a measured state (the receding horizon: opf.persistent) starts each battery
+    where the plant is (Eq. (B4): P_b_0 and SoC_0 from MeasuredState), and the terminal rule
+    follows the measured SoC."""
+    from mgdispatch.opf.params import MeasuredState
+    from mgdispatch.opf.persistent import Dispatcher
+
+    case, res = ship_bess
+    state = MeasuredState.from_results(res["0"].dispatch.results, 3.0)
+    assert set(state.P_b) == set(state.SoC) == {"BESS1"}
+    disp = Dispatcher(case, measured=state)
+    first = disp.solve()
+    st = first.results.storage.xs(0.0, level="t")
+    assert st.at["BESS1", "P_b"] == pytest.approx(state.P_b["BESS1"], abs=1e-7)
+    assert st.at["BESS1", "SoC"] == pytest.approx(state.SoC["BESS1"], abs=1e-9)
+    low = MeasuredState(state.dw, state.delta, state.P_m, state.P_b, {"BESS1": 0.3})
+    disp.set_state(low)
+    again = disp.solve().results.storage
+    assert again.xs(0.0, level="t").at["BESS1", "SoC"] == pytest.approx(0.3, abs=1e-9)
+    assert again["SoC"].iloc[-1] >= 0.3 - 1e-9  # at_least_initial against the measured SoC, not the workbook's
+    with pytest.raises(ValueError, match=r"measured state: no SoC for battery\(s\) BESS1"):
+        disp.set_state(MeasuredState(state.dw, state.delta, state.P_m, state.P_b, {}))
+
+
+def test_battery_rows_the_lp_could_not_follow_are_errors_at_their_cells():
+    r = records_of(read_case(TINY))
+    r["storage"] = [dict(BESS, storage="a", P_ch_max=0.0),  # cannot recharge to SoC_0 after its droop discharges
+                    dict(BESS, storage="b", SoC_min=0.5, SoC_max=0.5),  # no energy window, but droop
+                    dict(BESS, storage="c", P_ch_max=0.0, SoC_T_rule="free"),  # fine: the rule lets it end lower
+                    dict(BESS, storage="d", P_dis_max=0.0, P_ch_max=0.0, in_service="no")]  # off: no warning
+    with pytest.raises(WorkbookError) as exc:
+        case_from_records(r)
+    errors = {i.where: i.message for i in exc.value.errors}
+    assert "cannot return to SoC_0 as at_least_initial asks" in errors["storage!O2"]
+    assert "has no energy window (SoC_min = SoC_max = 0.5)" in errors["storage!G3"]
+    assert not any(w.endswith(("4", "5")) for w in errors)
+    assert not any("'d'" in str(i) for i in exc.value.issues)

@@ -303,7 +303,8 @@ STORAGE = Sheet(
         Column("bus", "str", "-", "Bus of the converter.", fk="buses"),
         Column("P_dis_max", "float", "MW", "Largest discharge (injection into the network).", ge=0),
         Column("P_ch_max", "float", "MW", "Largest charge (drawn from the network).", ge=0),
-        Column("E_max", "float", "MWh", "Usable energy capacity (SoC = 1).", gt=0),
+        Column("E_max", "float", "MWh", "Energy capacity (SoC = 1); the usable part lies between SoC_min and "
+               "SoC_max.", gt=0),
         Column("SoC_min", "float", "-", "Lowest state of charge, a share of E_max.", default=0.1, ge=0, le=1),
         Column("SoC_max", "float", "-", "Highest state of charge, a share of E_max.", default=0.9, ge=0, le=1),
         Column("SoC_0", "float", "-", "State of charge at t0, between SoC_min and SoC_max.", default=0.5, ge=0, le=1),
@@ -312,7 +313,8 @@ STORAGE = Sheet(
         Column("eta_dis", "float", "-", "Discharge efficiency: the energy injected per energy taken from the "
                "cells.", default=0.95, gt=0, le=1),
         Column("tau_b", "float", "s", "Time constant of the converter's power response (measurement and "
-               "current control).", default=0.05, gt=0),
+               "current control); at least 1 ms (faster is instantaneous on the 0.05 s grid, and the simulation's "
+               "cost grows as 1/tau_b).", default=0.05, ge=0.001),
         Column("K_b", "float", "pu", "Frequency droop gain on the system base: -K_b dw of injection per pu of "
                "frequency deviation (like a generator's 1/R); 0 = no droop.", default=0.0, ge=0),
         Column("M_b", "float", "pu*s", "Virtual-inertia gain on the system base: -M_b d(dw)/dt of injection "

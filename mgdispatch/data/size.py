@@ -54,19 +54,20 @@ def estimate(case: Case) -> SizeEstimate | None:
     T, dD, dS, S, H = (s.get(k) for k in ("T", "dt_D", "dt_S", "S", "H"))
     if None in (T, dD, dS, S, H) or not (T > 0 and dD > 0 and dS > 0):
         return None
-    N, E, G = len(case.buses), len(case.lines), len(case.generators)
+    N, E, G, B = len(case.buses), len(case.lines), len(case.generators), len(case.storage)
     n, n_s = _count(T / dD), _count(T / dS)
-    cols = n * (2 * N + 7 * E + E * S + 7 * G + G * H) + G * n_s + G
-    rows = n * (2 * N + 7 * E + 7 * G) + 1
+    cols = n * (2 * N + 7 * E + E * S + 7 * G + G * H + 4 * B) + G * n_s + G + B * n_s  # B: P_b, P_dis, P_ch, SoC; P_b_r
+    rows = n * (2 * N + 7 * E + 7 * G + 3 * B) + 1  # B: (B1)-(B3)
     sample = s.get("agc_T_sample") or 0.0
     restarts = n_s + len(case.tables["events"]) + (_count(T / sample) if sample > 0 else 0)
     points = _count(T / SIM_STEP_S) + n + 2 * restarts
-    per_point = 7 * G + 2 * N + 3  # dw, f_hz, P_m, P_e, Q_e, delta, P_r per generator; V, theta per bus; t, z, dw_coi
+    per_point = 7 * G + 2 * N + 3 + 3 * B  # dw, f_hz, P_m, P_e, Q_e, delta, P_r per generator; V, theta per bus; t, z,
+    # dw_coi; P_b, P_b_r, SoC per battery
     return SizeEstimate(
         fast_steps=n, setpoint_intervals=n_s, lp_rows=rows, lp_columns=cols,
         lp_memory_bytes=float(LP_BYTES_PER_ENTRY) * (rows + cols) + BASE_BYTES,
         sim_points=points, sim_restarts=restarts, sim_memory_bytes=float(SIM_CASES * SIM_COPIES * 8) * points * per_point,
-        result_rows=max(N, E, G, 1) * n)
+        result_rows=max(N, E, G, B, 1) * n)
 
 
 def _gib(b: float) -> str:

@@ -342,13 +342,19 @@ def check_load_shedding(case: Case) -> list[Issue]:
 
 
 def check_storage(case: Case) -> list[Issue]:
-    """Every battery row (in service or not): SoC_min <= SoC_0 <= SoC_max; a battery that can neither
-    charge nor discharge is a warning (it does nothing); one whose droop asks for its rating within
-    the nadir limit's band is a warning (the LP keeps the frequency within that band)."""
+    """Every battery row: SoC_min <= SoC_0 <= SoC_max.  For the rows in service: one that can neither
+    charge nor discharge is a warning (it does nothing and is left out); one whose law the LP cannot
+    follow is an error (droop or virtual inertia with no energy window SoC_min = SoC_max; no charging
+    while the terminal rule asks for SoC_0 back, or no discharging under equal_initial: the first
+    frequency excursion would make the LP infeasible); one whose droop asks for its whole rating
+    within the expected deviation is a warning (the LP has no saturation: it keeps the frequency within
+    that band)."""
     out = []
     df = case.tables.get("storage")
     if df is None or not len(df):
         return out
+    s = case.settings
+    dip = _expected_deviation_hz(case)
     for key, row in df.iterrows():
         lo, s0, hi = row["SoC_min"], row["SoC_0"], row["SoC_max"]
         cell = lambda c: case.locator.cell("storage", key, c)  # noqa: E731
@@ -358,21 +364,54 @@ def check_storage(case: Case) -> list[Issue]:
         elif _given(lo, s0, hi) and not lo <= s0 <= hi:
             out.append(Issue("storage", cell("SoC_0"), f"SoC_0 = {s0:g} is outside [SoC_min, SoC_max] = [{lo:g}, "
                                                        f"{hi:g}] for storage {key!r}"))
-        if _given(row["P_dis_max"], row["P_ch_max"]) and row["P_dis_max"] == 0 and row["P_ch_max"] == 0:
+        if row["in_service"] != "yes" or not _given(row["P_dis_max"], row["P_ch_max"], row["K_b"], row["M_b"]):
+            continue
+        if row["P_dis_max"] == 0 and row["P_ch_max"] == 0:
             out.append(Issue("storage", cell("P_dis_max"), f"storage {key!r} can neither charge nor discharge "
                                                            "(P_dis_max = P_ch_max = 0): it does nothing and is left "
                                                            "out", "warning"))
             continue
-        f_min, f_nom, S_base = case.settings.get("f_min"), case.settings.get("f_nom"), case.settings.get("S_base")
-        if _given(row["K_b"], row["P_dis_max"], f_min, f_nom, S_base) and row["K_b"] > 0 and row["in_service"] == "yes":
-            band = row["P_dis_max"] / S_base / row["K_b"] * f_nom  # Hz at which the droop asks for the rating
-            if band < f_nom - f_min:
+        responds = row["K_b"] > 0 or row["M_b"] > 0
+        rule = row["SoC_T_rule"]
+        if responds and _given(lo, hi) and lo == hi:
+            out.append(Issue("storage", cell("SoC_max"), f"storage {key!r} answers the frequency (K_b or M_b > 0) but "
+                                                         f"has no energy window (SoC_min = SoC_max = {lo:g})"))
+        if responds and row["P_ch_max"] == 0 and rule in ("at_least_initial", "equal_initial"):
+            out.append(Issue("storage", cell("SoC_T_rule"), f"storage {key!r} cannot charge (P_ch_max = 0), so after "
+                                                            f"its droop or inertia discharges it cannot return to SoC_0 "
+                                                            f"as {rule} asks; give P_ch_max or SoC_T_rule = free"))
+        if responds and row["P_dis_max"] == 0 and rule == "equal_initial":
+            out.append(Issue("storage", cell("SoC_T_rule"), f"storage {key!r} cannot discharge (P_dis_max = 0), so "
+                                                            "after it charges it cannot return to SoC_0 as equal_initial "
+                                                            "asks; give P_dis_max or another SoC_T_rule"))
+        if row["K_b"] > 0 and dip is not None and _given(s.get("S_base"), s.get("f_nom")):
+            band = row["P_dis_max"] / s["S_base"] / row["K_b"] * s["f_nom"]  # Hz at which the droop asks for the rating
+            if band < dip:
                 out.append(Issue("storage", cell("K_b"), f"storage {key!r}: its droop asks for its whole P_dis_max "
-                                 f"at {1e3 * band:.0f} mHz below nominal, less than the nadir limit's "
-                                 f"{1e3 * (f_nom - f_min):.0f} mHz; the LP states the converter without saturation "
-                                 "(as the governors), so it keeps the frequency within that band (docs/model.md, "
-                                 "\"Storage\")", "warning"))
+                                 f"at {1e3 * band:.0f} mHz below nominal, within the {1e3 * dip:.0f} mHz the case's "
+                                 "frequency is expected to fall; the LP states the converter without saturation (as "
+                                 "the governors), so it holds the frequency within that band, or is infeasible "
+                                 "(docs/model.md, \"Storage\")", "warning"))
     return out
+
+
+def _expected_deviation_hz(case: Case) -> float | None:
+    """How far the frequency is expected to fall [Hz]: the nadir limit's band f_nom - f_min where one
+    is set, else the steady deviation of the largest load step, dP / (sum D + sum 1/R + sum K_b) x f_nom
+    (None without the data)."""
+    s = case.settings
+    if _given(s.get("f_min"), s.get("f_nom")):
+        return float(s["f_nom"] - s["f_min"])
+    gens, st, ev = case.generators, case.storage, case.events
+    if not len(ev) or not _given(s.get("S_base"), s.get("f_nom"), s.get("load_scale")):
+        return None
+    try:
+        P = float(case.loads["P_d"].sum()) * float(s["load_scale"]) / float(s["S_base"])
+        dP = P * max(0.0, float(ev["scale_P"].max()) - 1.0)
+        gain = float(gens["D"].sum() + gens["inv_R"].sum() + (st["K_b"].sum() if len(st) else 0.0))
+    except (TypeError, ValueError, KeyError):
+        return None
+    return dP / gain * float(s["f_nom"]) if gain > 0 and dP > 0 else None
 
 
 def check_agc(case: Case) -> list[Issue]:

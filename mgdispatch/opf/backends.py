@@ -229,7 +229,9 @@ def solve(instance, name: str = DEFAULT, method: str = "auto", time_limit: float
     else:
         hints = {
             TC.infeasible: "the LP is infeasible: check that generation limits cover the load after every event "
-                           "(P_g_max total vs load x load_scale x scale_P) and the line and voltage limits",
+                           "(P_g_max total vs load x load_scale x scale_P) and the line and voltage limits, and "
+                           "that a battery's droop stays within its power and state-of-charge limits (storage "
+                           "sheet: the LP has no converter saturation)",
             TC.infeasibleOrUnbounded: "the LP is infeasible or unbounded: check generation limits against the load",
             TC.unbounded: "the LP is unbounded: a variable lacks a bound (report this as a bug)",
             TC.maxTimeLimit: "the solver hit its time limit (system.time_limit, or a time_limit solver option)",

@@ -37,6 +37,8 @@ from dataclasses import dataclass
 import pyomo.environ as pyo
 
 INF = float("inf")
+#: Eq. (B6)'s tie-break [$/(pu s)] on the energy a battery cycles (add_storage).
+STORAGE_TIE_BREAK = 1e-6
 
 
 #: How (18)-(20) become (21b)-(21d): which step's state the right-hand sides read.
@@ -506,14 +508,14 @@ def add_storage(m):
     tau_b (P_b[t+1] - P_b[t]) = dt (P_b_r[t'] - K_b dw_coi - P_b) - M_b (dw_coi[t+1] - dw_coi[t])  (B2)
     SoC[t+1] - SoC[t] = -dt (P_dis / eta_dis - eta_ch P_ch) / E_max,  SoC_min <= SoC <= SoC_max  (B3)
     P_b(t0) = P_b_r(t0), SoC(t0) = SoC_0 (steady; measured: P_b(t0) = P_b_0)       (B4)
-    SoC_T_lo <= SoC(T) <= SoC_T_hi (the terminal rule)                             (B5)
+    SoC(T) >= SoC_0 (at_least_initial), = SoC_0 (equal_initial), or free           (B5)
     storage_cost = dt sum throughput_cost (P_dis + P_ch)                            (B6)
 
     (B2) is the converter's control law: droop K_b and virtual inertia M_b on the centre-of-inertia
     frequency deviation dw_coi = sum_g M_g dw_g / sum_g M_g (the LP has no bus frequency), through
     the lag tau_b, around a set-point P_b_r held over each interval of T^S as the generators' P_r;
-    its right-hand side reads step t + dt as (21b)-(21d) do (backward Euler; t with
-    ``discretization="explicit"``).  (B3) reads the same step.  P_b enters the nodal balance (14) at
+    its right-hand side reads step t + dt as (21c)-(21d) do (backward Euler; t with the
+    ``explicit`` and ``symplectic`` discretizations).  (B3) reads the same step.  P_b enters the nodal balance (14) at
     the battery's bus.  With B empty every family is empty and the LP is stated exactly as without it."""
     mut = m._mg_options.mutable
     m.bus_b = pyo.Param(m.B, within=m.N, doc="bus of battery b")
@@ -524,15 +526,15 @@ def add_storage(m):
     m.SoC_min = pyo.Param(m.B, doc="Eq. (B3) lowest state of charge [-]")
     m.SoC_max = pyo.Param(m.B, doc="Eq. (B3) highest state of charge [-]")
     m.SoC_0 = pyo.Param(m.B, mutable=mut, doc="Eq. (B4) state of charge at t0 [-]")
-    m.SoC_T_lo = pyo.Param(m.B, doc="Eq. (B5) lowest state of charge at T [-]")
-    m.SoC_T_hi = pyo.Param(m.B, doc="Eq. (B5) highest state of charge at T [-]")
+    m.SoC_T_rule = pyo.Param(m.B, within=pyo.Any, doc="Eq. (B5) the terminal rule: at_least_initial, equal_initial, free")
     m.eta_ch = pyo.Param(m.B, doc="Eq. (B3) charge efficiency [-]")
     m.eta_dis = pyo.Param(m.B, doc="Eq. (B3) discharge efficiency [-]")
     m.tau_b = pyo.Param(m.B, doc="Eq. (B2) converter time constant [s]")
     m.K_b = pyo.Param(m.B, doc="Eq. (B2) frequency droop gain [pu]")
     m.M_b = pyo.Param(m.B, doc="Eq. (B2) virtual-inertia gain [pu s]")
     m.throughput_cost = pyo.Param(m.B, doc="Eq. (B6) cost of the energy charged plus discharged [$/(pu s)]")
-    m.P_b_0 = pyo.Param(m.B, default=0.0, mutable=mut, doc="measured injection at t0 [pu]")
+    m.P_b_0 = pyo.Param(m.B, default=0.0, mutable=mut, doc="Eq. (B4) measured injection at t0 [pu] (initial_state "
+                                                             "measured: MeasuredState.P_b)")
     m.P_b = pyo.Var(m.B, m.TD, bounds=lambda m, b, k: (-m.P_ch_max[b], m.P_dis_max[b]),
                     doc="Eq. (B1) net injection of battery b (discharge > 0) [pu]")
     m.P_dis = pyo.Var(m.B, m.TD, bounds=lambda m, b, k: (0.0, m.P_dis_max[b]), doc="Eq. (B1) discharge [pu]")
@@ -545,17 +547,17 @@ def add_storage(m):
     m.eq_storage_split = pyo.Constraint(m.B, m.TD, rule=lambda m, b, k: m.P_b[b, k] == m.P_dis[b, k] - m.P_ch[b, k],
                                         doc="Eq. (B1) net injection = discharge - charge")
     if m._mg_options.dynamics:
-        explicit = m._mg_options.discretization == "explicit"
+        implicit = m._mg_options.discretization == "implicit"  # else the right-hand sides read t, as (21c)-(21d)
 
         def lag(m, b, k):
             nxt = m.TD_next[k]
-            r = k if explicit else nxt
+            r = nxt if implicit else k
             return storage_lag_row(m, b, m.P_b[b, nxt], m.P_b[b, k], m.P_b_r[b, m.ts_of[k]], m.P_b[b, r],
                                    m.dw_coi[r], m.dw_coi[nxt], m.dw_coi[k])
 
         def soc(m, b, k):
             nxt = m.TD_next[k]
-            r = k if explicit else nxt
+            r = nxt if implicit else k
             return soc_row(m, b, m.SoC[b, nxt], m.SoC[b, k], m.P_dis[b, r], m.P_ch[b, r])
 
         m.eq_storage_lag = pyo.Constraint(m.B, m.TD_step, rule=lag,
@@ -569,11 +571,21 @@ def add_storage(m):
             doc="Eq. (B4) injection at t0: the set-point (steady), or the measured one")
         m.eq_soc_initial = pyo.Constraint(m.B, rule=lambda m, b: m.SoC[b, t0(m)] == m.SoC_0[b],
                                           doc="Eq. (B4) state of charge at t0")
-        m.ineq_soc_terminal = pyo.Constraint(m.B, rule=lambda m, b: (m.SoC_T_lo[b], m.SoC[b, tT(m)], m.SoC_T_hi[b]),
-                                             doc="Eq. (B5) the terminal rule on the state of charge")
+        def terminal(m, b):
+            rule = m.SoC_T_rule[b]
+            if rule == "free":
+                return pyo.Constraint.Skip
+            return m.SoC[b, tT(m)] == m.SoC_0[b] if rule == "equal_initial" else m.SoC[b, tT(m)] >= m.SoC_0[b]
+
+        m.ineq_soc_terminal = pyo.Constraint(m.B, rule=terminal, doc="Eq. (B5) the terminal rule on the state of "
+                                                                     "charge, against SoC_0 (a measured one too)")
     m.storage_cost = pyo.Expression(rule=lambda m: m.dt_D * sum(
         m.throughput_cost[b] * (m.P_dis[b, k] + m.P_ch[b, k]) for b in m.B for k in m.TD),
         doc="Eq. (B6) throughput cost of the batteries [$]")
+    # a tie-break of 1e-6 $ per pu s cycled: with no throughput cost (or none binding) the split of P_b into
+    # P_dis and P_ch would be arbitrary; it moves the optimum by less than 1e-5 $ on the horizon
+    m.storage_tie_break = pyo.Expression(rule=lambda m: STORAGE_TIE_BREAK * m.dt_D * sum(
+        m.P_dis[b, k] + m.P_ch[b, k] for b in m.B for k in m.TD), doc="Eq. (B6) tie-break on the energy cycled [$]")
 
 
 def storage_lag_row(m, b, P_next, P_now, P_r, P_rhs, dw_rhs, dw_next, dw_now):
@@ -781,7 +793,7 @@ def add_objective(m):
         penalty = m.kappa / n_g * m.dt_D * sum(m.dw_pos[g, k] + m.dw_neg[g, k] for g in m.G for k in m.TD)
         losses = m.loss_penalty * m.dt_D * sum(m.P_loss[e, k] for e in m.E for k in m.TD)
         total = cost + penalty + losses
-        return total + m.storage_cost if len(m.B) else total  # Eq. (B6) (no term without batteries)
+        return total + m.storage_cost + m.storage_tie_break if len(m.B) else total  # Eq. (B6) (none without batteries)
 
     m.operation = pyo.Expression(rule=obj, doc="Eq. (21a) operation cost [$] plus frequency-deviation penalty "
                                                "(and the loss weight)")
@@ -825,7 +837,7 @@ EQUATIONS = {
     "B3": ("add_storage", ("eq_soc", "SoC"), "state of charge and its limits"),
     "B4": ("add_storage", ("eq_storage_initial", "eq_soc_initial"), "battery state at t0"),
     "B5": ("add_storage", ("ineq_soc_terminal",), "terminal state-of-charge rule"),
-    "B6": ("add_storage", ("storage_cost",), "throughput cost"),
+    "B6": ("add_storage", ("storage_cost", "storage_tie_break"), "throughput cost"),
 }
 
 #: The compact formulation's components per equation (the same families; docs/model.md has the

@@ -9,7 +9,7 @@ too.  :func:`to_pyomo_data` assembles the ``{None: {...}}`` dict of ``create_ins
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -253,38 +253,43 @@ def _per_bus_step(table, buses, S_base: float) -> dict:
 class MeasuredState:
     """The plant's state at t0 as data (``ModelOptions(initial_state="measured")``), in model units,
     per generator: frequency deviation dw [pu of omega_s], rotor angle delta [rad, any frame common
-    to all generators], mechanical power P_m [pu of S_base]."""
+    to all generators], mechanical power P_m [pu of S_base]; per battery (Eq. (B4)): its injection
+    P_b [pu] and state of charge SoC [-] (required when the case has batteries)."""
 
     dw: dict
     delta: dict
     P_m: dict
+    P_b: dict = field(default_factory=dict)
+    SoC: dict = field(default_factory=dict)
 
     @classmethod
     def from_results(cls, results, t: float) -> "MeasuredState":
         """The state an LP solution (opf.results.Results) has at time ``t`` [s] of its fast grid."""
         gen = results.gen.xs(float(t), level="t")
-        return cls(gen["dw"].to_dict(), gen["delta"].to_dict(), gen["P_m"].to_dict())
+        st = results.storage.xs(float(t), level="t") if len(results.storage) else None
+        return cls(gen["dw"].to_dict(), gen["delta"].to_dict(), gen["P_m"].to_dict(),
+                   {} if st is None else st["P_b"].to_dict(), {} if st is None else st["SoC"].to_dict())
 
-    def check(self, gens) -> None:
-        """ValueError unless every generator of ``gens`` has a finite value of each quantity."""
-        for name in ("dw", "delta", "P_m"):
+    def check(self, gens, batteries=()) -> None:
+        """ValueError unless every generator of ``gens`` and every battery of ``batteries`` has a finite
+        value of each of its quantities."""
+        for name, keys, what in (("dw", gens, "generator"), ("delta", gens, "generator"), ("P_m", gens, "generator"),
+                                 ("P_b", batteries, "battery"), ("SoC", batteries, "battery")):
             values = getattr(self, name)
-            missing = [g for g in gens if g not in values]
+            missing = [g for g in keys if g not in values]
             if missing:
-                raise ValueError(f"measured state: no {name} for generator(s) {', '.join(map(str, missing))}")
-            bad = [g for g in gens if not math.isfinite(float(values[g]))]
+                raise ValueError(f"measured state: no {name} for {what}(s) {', '.join(map(str, missing))}")
+            bad = [g for g in keys if not math.isfinite(float(values[g]))]
             if bad:
-                raise ValueError(f"measured state: {name} of generator(s) {', '.join(map(str, bad))} not finite")
+                raise ValueError(f"measured state: {name} of {what}(s) {', '.join(map(str, bad))} not finite")
 
 
 def storage_data(case: Case) -> dict[str, Any]:
-    """Eqs. (B1)-(B6): the in-service batteries in model units (powers pu, energy pu s, the
-    throughput cost $/(pu s)) and the terminal rule as bounds on SoC(T)."""
+    """Eqs. (B1)-(B6): the batteries of the plant (Case.storage) in model units (powers pu, energy
+    pu s, the throughput cost $/(pu s))."""
     st = case.storage
     S_base = float(case.settings["S_base"])
     B = [str(b) for b in st.index]
-    rule_lo = {"at_least_initial": "SoC_0", "equal_initial": "SoC_0", "free": "SoC_min"}
-    rule_hi = {"at_least_initial": "SoC_max", "equal_initial": "SoC_0", "free": "SoC_max"}
     col = lambda c, f=float: {b: f(v) for b, v in zip(B, st[c])}  # noqa: E731
     return {
         "B": B, "bus_b": col("bus", str),
@@ -292,8 +297,7 @@ def storage_data(case: Case) -> dict[str, Any]:
         "P_ch_max": {b: v / S_base for b, v in col("P_ch_max").items()},
         "E_max": {b: v * 3600.0 / S_base for b, v in col("E_max").items()},
         "SoC_min": col("SoC_min"), "SoC_max": col("SoC_max"), "SoC_0": col("SoC_0"),
-        "SoC_T_lo": {b: float(st.at[b, rule_lo[st.at[b, "SoC_T_rule"]]]) for b in st.index},
-        "SoC_T_hi": {b: float(st.at[b, rule_hi[st.at[b, "SoC_T_rule"]]]) for b in st.index},
+        "SoC_T_rule": col("SoC_T_rule", str),
         "eta_ch": col("eta_ch"), "eta_dis": col("eta_dis"), "tau_b": col("tau_b"), "K_b": col("K_b"),
         "M_b": col("M_b"), "throughput_cost": {b: v * S_base / 3600.0 for b, v in col("throughput_cost").items()},
     }
@@ -383,10 +387,12 @@ def to_pyomo_data(case: Case, dynamics: bool = True, theta_bar_at_least: dict[st
     }
     d.update(storage_data(case) if dynamics else {"B": []})  # the standard OPF: batteries idle (set-point 0)
     if measured is not None:
-        measured.check(list(gens.index))
+        measured.check(list(gens.index), d["B"])
         d.update(dw_0={g: float(measured.dw[g]) for g in gens.index},
                  delta_0={g: float(measured.delta[g]) for g in gens.index},
                  P_m_0={g: float(measured.P_m[g]) for g in gens.index})
+        if d["B"]:  # Eq. (B4): the batteries' measured injection and state of charge
+            d.update(P_b_0={b: float(measured.P_b[b]) for b in d["B"]}, SoC_0={b: float(measured.SoC[b]) for b in d["B"]})
     for col in ("P_g_min", "P_g_max", "Q_g_min", "Q_g_max"):
         d[col] = {g: float(v) / S_base for g, v in gens[col].items()}
     for col in ("X_g", "M", "D", "tau", "inv_R", "a", "b", "c"):

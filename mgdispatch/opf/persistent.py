@@ -44,7 +44,7 @@ log = logging.getLogger(__name__)
 #: when the optimum moves little: docs/performance.md).
 ENGINES = ("clarabel", "highs")
 #: The Params a re-solve may change (mutable with ``ModelOptions(mutable=True)``).
-DATA_PARAMS = ("P_d", "Q_d", "kappa", "loss_penalty", "dw_0", "delta_0", "P_m_0")
+DATA_PARAMS = ("P_d", "Q_d", "kappa", "loss_penalty", "dw_0", "delta_0", "P_m_0", "P_b_0", "SoC_0")
 
 
 @dataclass
@@ -193,10 +193,12 @@ class Dispatcher:
         if self.options.initial_state != "measured":
             raise ValueError("set_state: this Dispatcher was built for the steady state at t0; build it with "
                              "measured=MeasuredState(...)")
-        state.check(list(self.instance.G))
-        for name, values in (("dw_0", state.dw), ("delta_0", state.delta), ("P_m_0", state.P_m)):
+        state.check(list(self.instance.G), list(self.instance.B))
+        for name, values, keys in (("dw_0", state.dw, self.instance.G), ("delta_0", state.delta, self.instance.G),
+                                   ("P_m_0", state.P_m, self.instance.G), ("P_b_0", state.P_b, self.instance.B),
+                                   ("SoC_0", state.SoC, self.instance.B)):
             param = getattr(self.instance, name)
-            for g in self.instance.G:
+            for g in keys:
                 param[g] = float(values[g])
 
     def _scalar(self, name: str, value: float) -> None:

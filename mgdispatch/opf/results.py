@@ -32,6 +32,8 @@ UNITS = {
 }
 
 
+#: Above this, a battery charging and discharging at once is a warning of the solve [MW].
+SIMULTANEOUS_WARN_MW = 1e-3
 #: The battery table's columns (``Results.storage``, sheet ``res_storage``; Eqs. (B1)-(B3)).
 STORAGE_COLUMNS = ("P_b", "P_dis", "P_ch", "SoC", "P_b_r")
 
@@ -52,7 +54,8 @@ class Results:
     storage: pd.DataFrame = field(default_factory=empty_storage)
 
     def to_excel(self, path: str | os.PathLike, extra: dict[str, pd.DataFrame] | None = None) -> Path:
-        """``res_gen``, ``res_bus``, ``res_line``, ``res_summary`` and ``res_units`` sheets (atomic write).
+        """``res_gen``, ``res_bus``, ``res_line``, ``res_storage`` (with batteries), ``res_summary`` and
+        ``res_units`` sheets (atomic write).
 
         Every string is stored as text, never a formula (workbook ids and notes are echoed in
         ``extra``'s input_* sheets); the file is made in memory and written in one go."""
@@ -210,6 +213,13 @@ def extract(inst, case, values: dict | None = None) -> Results:
         # to lose energy it must not keep (docs/model.md); checked here, not assumed
         summary["storage_simultaneous_MW"] = float(both.max() * S_base)
         summary["storage_cost_usd"] = float(pyo.value(inst.storage_cost))
+        summary["cost_usd"] += summary["storage_cost_usd"]  # the operation cost, as the simulated one counts it
+        if summary["storage_simultaneous_MW"] > SIMULTANEOUS_WARN_MW:
+            worst = storage.index.get_level_values("storage")[int(np.argmax(both))]
+            summary.setdefault("storage_warnings", []).append(
+                f"battery {worst!r} charges and discharges at once, {summary['storage_simultaneous_MW']:.3g} MW: the LP "
+                "sheds energy it may not keep (a full battery under equal_initial, or SoC_max binding; "
+                "docs/model.md, \"Storage\")")
     return Results(gen, bus, line, summary, storage)
 
 

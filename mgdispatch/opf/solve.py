@@ -148,6 +148,7 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
                         "the LP uses losses as a dump load; " + (
                             f"still so with loss_penalty = {penalty:.4g}" if auto_penalty else
                             "raise system.loss_penalty or leave it blank (docs/decisions.md)"))
+    warnings += res.summary.pop("storage_warnings", [])
     for w in warnings:
         log.warning(w)
     res.summary.update(loss_penalty=penalty, loss_repairs=repairs)

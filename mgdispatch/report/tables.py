@@ -23,7 +23,7 @@ from .. import __version__
 from ..data.case import PROVENANCE_KINDS, Case, Reference
 from ..data.schema import SHEETS
 from ..data.profiles import slow_of_fast, slow_times
-from ..studies.metrics import trajectory_cost
+from ..studies.metrics import throughput_cost, trajectory_cost
 from ..studies.run import OPF_KEY, RunSummary
 from ..opf.security import base_event_time
 from ..studies.security import BASE_ID, STRATEGIES, TOLERANCE
@@ -90,12 +90,15 @@ def reference_columns(refs: list[Reference | None], unit: str, taken: list[str])
 
 
 def interval_costs(case: Case, cr) -> list[tuple[float, float, float]]:
-    """(start s, end s, cost $) of the case's simulated P_m in each set-point interval of T^S;
-    they add up to ``cr.cost_usd`` (the same sum over the fast grid, split by interval)."""
+    """(start s, end s, cost $) of the case's simulated P_m (and its batteries' throughput) in each
+    set-point interval of T^S; they add up to ``cr.cost_usd`` (the same sum over the fast grid, split
+    by interval)."""
     which = slow_of_fast(case)
     starts = slow_times(case)
     dt_S = float(case.settings["dt_S"])
-    return [(float(a), float(a + dt_S), trajectory_cost(case, cr.grid.P_m[which == j])) for j, a in enumerate(starts)]
+    g = cr.grid
+    return [(float(a), float(a + dt_S), trajectory_cost(case, g.P_m[which == j])
+             + throughput_cost(case, g.P_b[which == j], g.storage_ids)) for j, a in enumerate(starts)]
 
 
 def calibrated_cases(case: Case) -> dict[str, str]:

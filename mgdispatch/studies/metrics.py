@@ -26,11 +26,17 @@ def storage_cost(case: Case, grid: SimResult) -> float:
     """The batteries' throughput cost of a simulation on the fast grid, as Eq. (B6) counts it:
     sum_k sum_b throughput_cost_b |P_b[k, b]| S_base dt^D / 3600 in $ (0 without batteries; the
     simulator never charges and discharges at once, so |P_b| = P_dis + P_ch)."""
-    if not len(grid.storage_ids):
+    return throughput_cost(case, grid.P_b, grid.storage_ids)
+
+
+def throughput_cost(case: Case, P_b_pu: np.ndarray, ids: list[str]) -> float:
+    """sum_k sum_b throughput_cost_b |P_b[k, b]| S_base dt^D / 3600 in $, P_b on the fast grid (time x
+    battery, pu; any slice of it)."""
+    if not len(ids):
         return 0.0
-    price = case.storage.loc[grid.storage_ids, "throughput_cost"].to_numpy(float)  # $/MWh
+    price = case.storage.loc[ids, "throughput_cost"].to_numpy(float)  # $/MWh
     S_base, dt = float(case.settings["S_base"]), float(case.settings["dt_D"])
-    return float((np.abs(grid.P_b) * price).sum() * S_base * dt / 3600.0)
+    return float((np.abs(P_b_pu) * price).sum() * S_base * dt / 3600.0)
 
 
 def storage_metrics(case: Case, grid: SimResult) -> dict[str, dict[str, float]]:

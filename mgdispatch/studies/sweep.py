@@ -207,6 +207,13 @@ def _target_issues(row, cell, case: Case) -> list[Issue]:
         return [Issue(SWEEP.name, cell("key"), f"{sheet} has no {spec.key} {key!r}{did_you_mean(key, rows)}")]
     if key == "*" and not rows:
         return [Issue(SWEEP.name, cell("key"), f"sheet {sheet} has no rows to change")]
+    if sheet == "storage":  # a battery out of service (or without power) is not in the plant: nothing changes
+        plant = {str(b) for b in case.storage.index}
+        idle = [r for r in (rows if key == "*" else [key]) if r not in plant]
+        if idle and (key != "*" or not plant):
+            return [Issue(SWEEP.name, cell("key"), f"storage {', '.join(map(repr, idle))} is not in the plant "
+                                                   "(in_service no, or no power): this axis would change nothing",
+                          "warning")]
     return []
 
 
