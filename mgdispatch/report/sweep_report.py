@@ -43,17 +43,17 @@ import pandas as pd
 
 from .. import __version__
 from .._fs import atomic_write, write_text
+from ..studies.paper import CASE_NAMES
+from ..studies.sweep_rows import STATUSES
 from .figures import _new_figure, _text, figure_png
 from .render import FIGURES_DIR, _is_number, html_figure, html_page, html_table
 from .tables import Col, Table
 
-STUDY_LABELS = {"0": "Case 0: dynamics-aware OPF", "1": "Case 1: standard OPF + primary control + AGC",
-                "2": "Case 2: standard OPF + primary control", "security": "security-constrained dispatch"}
+STUDY_LABELS = {**{k: f"Case {k}: {name}" for k, name in CASE_NAMES.items()}, "security": "security-constrained dispatch"}
 STUDY_COLORS = {"0": "tab:green", "1": "tab:orange", "2": "tab:purple", "security": "black"}
 #: The colours of studies without one of their own, and every study's marker, by the study's position.
 OTHER_COLORS = ("tab:blue", "tab:red", "tab:brown", "tab:cyan")
 MARKERS = ("o", "s", "^", "D", "v")
-STATUSES = ("ok", "failed", "invalid")
 #: The standard normal quantile of a two-sided 95 % interval.
 Z95 = 1.959963984540054
 MAX_HEATMAPS = 3

@@ -38,6 +38,8 @@ log = logging.getLogger(__name__)
 #: The value columns of a row, in order (the axis columns come after ``study``).
 METRICS = ("cost_usd", "nadir_hz", "nadir_t_s", "rocof_max_hz_s", "rocof_windowed_hz_s", "settling_s", "df_T_mhz",
            "shed_mw", "storage_cost_usd", "solve_s", "simulate_s", "total_s")
+#: A row's ``status``: computed, failed while computing, refused before computing (a bound, a check).
+STATUSES = ("ok", "failed", "invalid")
 #: Columns that differ between two runs of the same scenario (timings, where it ran): left out when two
 #: runs are compared.
 RUN_COLUMNS = ("solve_s", "simulate_s", "total_s", "worker", "mgdispatch")

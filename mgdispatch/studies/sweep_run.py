@@ -33,7 +33,7 @@ from .. import __version__
 from .._fs import unwritable_reason, write_json
 from ..errors import OutputError
 from .sweep import SweepDefinition
-from .sweep_rows import ROWS_DIR, compact, empty_row, read_rows, run_scenario, write_part
+from .sweep_rows import ROWS_DIR, STATUSES, compact, empty_row, read_rows, run_scenario, write_part
 
 log = logging.getLogger(__name__)
 
@@ -157,7 +157,7 @@ def _counts(rows: pd.DataFrame, studies: list[str]) -> dict[str, dict[str, int]]
     out = {}
     for s in studies:
         sel = rows[rows["study"] == s] if len(rows) else rows
-        out[s] = {k: int((sel["status"] == k).sum()) if len(sel) else 0 for k in ("ok", "failed", "invalid")}
+        out[s] = {k: int((sel["status"] == k).sum()) if len(sel) else 0 for k in STATUSES}
     return out
 
 
