@@ -268,3 +268,23 @@ def test_battery_rows_the_lp_could_not_follow_are_errors_at_their_cells():
     assert "has no energy window (SoC_min = SoC_max = 0.5)" in errors["storage!G3"]
     assert not any(w.endswith(("4", "5")) for w in errors)
     assert not any("'d'" in str(i) for i in exc.value.issues)
+
+
+@pytest.mark.skipif(__import__("shutil").which("soffice") is None, reason="LibreOffice (soffice) not installed")
+def test_libreoffice_round_trip_reads_the_same_storage(tmp_path):
+    import subprocess
+
+    import pandas as pd
+
+    from mgdispatch.data.records import write_case
+
+    case = read_case(SHIP_BESS)
+    src = write_case(case, tmp_path / "bess.xlsx")
+    out = tmp_path / "converted"
+    cmd = ["soffice", f"-env:UserInstallation={(tmp_path / 'lo-profile').as_uri()}", "--headless",
+           "--convert-to", "xlsx", "--outdir", str(out), str(src)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and (out / "bess.xlsx").exists(), proc.stderr
+    again = read_case(out / "bess.xlsx")
+    pd.testing.assert_frame_equal(again.tables["storage"], case.tables["storage"], check_dtype=False)
+    assert list(again.storage.index) == ["BESS1"]
