@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import importlib
 import shutil
+import subprocess
 from pathlib import Path
 
 import openpyxl
@@ -12,6 +13,21 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "data_xlsx"
 TINY = DATA / "tiny2.xlsx"
 SHIP = DATA / "shipboard18.xlsx"
+
+#: Skips a test that needs LibreOffice (Debian: libreoffice-calc-nogui) where it is absent.
+needs_soffice = pytest.mark.skipif(shutil.which("soffice") is None, reason="LibreOffice (soffice) not installed")
+
+
+def libreoffice_copy(src: Path, tmp_path: Path) -> Path:
+    """``src`` opened and saved by LibreOffice (``soffice --headless --convert-to xlsx``, its own
+    profile under ``tmp_path``), as an engineer's spreadsheet program would: the converted file."""
+    out = tmp_path / "converted"
+    cmd = ["soffice", f"-env:UserInstallation={(tmp_path / 'lo-profile').as_uri()}", "--headless",
+           "--convert-to", "xlsx", "--outdir", str(out), str(src)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    converted = out / Path(src).name
+    assert proc.returncode == 0 and converted.exists(), proc.stderr
+    return converted
 
 
 @pytest.fixture

@@ -8,13 +8,11 @@ loads A load_id, ..., E shed_max, F voll; load D2 in row 3 (D1..D14 in order).
 """
 from __future__ import annotations
 
-import shutil
-import subprocess
 
 import pandas as pd
 import pytest
 
-from conftest import SHIP, TINY, find_row, header_col
+from conftest import SHIP, TINY, find_row, header_col, libreoffice_copy, needs_soffice
 from mgdispatch.data.case import empty_table
 from mgdispatch.data.records import case_from_records, records_of, write_case
 from mgdispatch.data.schema import SHEETS
@@ -313,17 +311,10 @@ def test_written_workbook_round_trips(tmp_path):
     pd.testing.assert_frame_equal(again.loads, case.loads)
 
 
-@pytest.mark.skipif(shutil.which("soffice") is None, reason="LibreOffice (soffice) not installed")
+@needs_soffice
 def test_libreoffice_round_trip_reads_the_same_contingencies(tmp_path):
     case = read_case(SHIP)
-    src = write_case(case, tmp_path / "ship.xlsx")
-    out = tmp_path / "converted"
-    cmd = ["soffice", f"-env:UserInstallation={(tmp_path / 'lo-profile').as_uri()}", "--headless",
-           "--convert-to", "xlsx", "--outdir", str(out), str(src)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    converted = out / "ship.xlsx"
-    assert proc.returncode == 0 and converted.exists(), proc.stderr
-    again = read_case(converted)
+    again = read_case(libreoffice_copy(write_case(case, tmp_path / "ship.xlsx"), tmp_path))
     pd.testing.assert_frame_equal(again.contingencies, case.contingencies, check_dtype=False)
     pd.testing.assert_frame_equal(again.loads, case.loads, check_dtype=False)
     for k in ("f_min", "rocof_max", "rocof_window", "qss_band", "qss_time", "ufls_delay", "security_penalty"):

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import openpyxl
 import pytest
+from conftest import libreoffice_copy, needs_soffice
 
 from conftest import TINY
 from mgdispatch.data.records import case_from_records, records_of, write_case, write_template
@@ -182,16 +183,10 @@ def test_results_xlsx_stores_workbook_text_as_text(hostile_report):
     assert_text_only(rep.out / "results.xlsx", SHEET_TEXT + [SCRIPT, IFRAME, MDLINK])
 
 
-@pytest.mark.skipif(shutil.which("soffice") is None, reason="LibreOffice (soffice) not installed")
+@needs_soffice
 def test_results_xlsx_text_survives_a_libreoffice_round_trip(hostile_report, tmp_path):
     rep, _ = hostile_report
-    out = tmp_path / "converted"
-    cmd = ["soffice", f"-env:UserInstallation={(tmp_path / 'lo-profile').as_uri()}", "--headless",
-           "--convert-to", "xlsx", "--outdir", str(out), str(rep.out / "results.xlsx")]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    converted = out / "results.xlsx"
-    assert proc.returncode == 0 and converted.exists(), proc.stderr
-    assert_text_only(converted, SHEET_TEXT)
+    assert_text_only(libreoffice_copy(rep.out / "results.xlsx", tmp_path), SHEET_TEXT)
 
 
 # ----------------------------------------------------------------------------- write failures

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pyomo.environ as pyo
 import pytest
+from conftest import libreoffice_copy, needs_soffice
 
 from mgdispatch.data.records import case_from_records, records_of
 from mgdispatch.data.validate import read_case
@@ -270,21 +271,13 @@ def test_battery_rows_the_lp_could_not_follow_are_errors_at_their_cells():
     assert not any("'d'" in str(i) for i in exc.value.issues)
 
 
-@pytest.mark.skipif(__import__("shutil").which("soffice") is None, reason="LibreOffice (soffice) not installed")
+@needs_soffice
 def test_libreoffice_round_trip_reads_the_same_storage(tmp_path):
-    import subprocess
-
     import pandas as pd
 
     from mgdispatch.data.records import write_case
 
     case = read_case(SHIP_BESS)
-    src = write_case(case, tmp_path / "bess.xlsx")
-    out = tmp_path / "converted"
-    cmd = ["soffice", f"-env:UserInstallation={(tmp_path / 'lo-profile').as_uri()}", "--headless",
-           "--convert-to", "xlsx", "--outdir", str(out), str(src)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0 and (out / "bess.xlsx").exists(), proc.stderr
-    again = read_case(out / "bess.xlsx")
+    again = read_case(libreoffice_copy(write_case(case, tmp_path / "bess.xlsx"), tmp_path))
     pd.testing.assert_frame_equal(again.tables["storage"], case.tables["storage"], check_dtype=False)
     assert list(again.storage.index) == ["BESS1"]

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import libreoffice_copy, needs_soffice
 
 from mgdispatch.cli import main
 from mgdispatch.data.records import write_study
@@ -163,19 +164,15 @@ def test_a_case_workbook_may_hold_its_own_sweep(tmp_path):
     assert len(d.scenarios) == 2 and d.book.case_path == str(path)
 
 
-@pytest.mark.skipif(shutil.which("soffice") is None, reason="LibreOffice (soffice) not installed")
+@needs_soffice
 def test_libreoffice_round_trip_reads_the_same_study(tmp_path):
     path = study(tmp_path, [{**STEP, "values": "1.1:1.3:0.1"},
                             {"axis": "mc", "part": "mc", "sheet": "system", "column": "load_scale", "mode": "scale",
                              "distribution": "truncnormal", "mean": 1.0, "std": 0.05, "low": 0.9, "high": 1.1,
                              "samples": 3, "seed": 11}])
-    conv = tmp_path / "converted"
-    cmd = ["soffice", f"-env:UserInstallation={(tmp_path / 'lo-profile').as_uri()}", "--headless",
-           "--convert-to", "xlsx", "--outdir", str(conv), str(path)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0 and (conv / "study.xlsx").exists(), proc.stderr
-    shutil.copy(TINY, conv / "tiny2.xlsx")
-    assert definition(conv / "study.xlsx").scenarios == definition(path).scenarios
+    converted = libreoffice_copy(path, tmp_path)
+    shutil.copy(TINY, converted.parent / "tiny2.xlsx")
+    assert definition(converted).scenarios == definition(path).scenarios
 
 
 def test_study_template_is_a_study_without_axes(tmp_path):
