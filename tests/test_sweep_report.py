@@ -19,11 +19,10 @@ import pytest
 from conftest import TINY
 from mgdispatch import __version__
 from mgdispatch.report import sweep_report as sr
+from mgdispatch.studies.sweep import METRICS  # the rows' value columns, as the sweep writes them
 from test_report import CSP, PNG_MAGIC, find_browser, html_tables, probe_in_browser
 
 NAN = float("nan")
-METRICS = ("cost_usd", "nadir_hz", "nadir_t_s", "rocof_max_hz_s", "settling_s", "df_T_mhz", "shed_mw",
-           "solve_s", "simulate_s", "total_s")
 STEPS = [round(1.1 + 0.05 * i, 2) for i in range(15)]  # 1.1, 1.15, ..., 1.8 (rounded: 1.5 is exactly 1.5)
 
 

@@ -61,6 +61,11 @@ class Axis:
     chain: int = 0  # axes of one part with the same chain are zipped (one value of each per scenario)
 
     @property
+    def spec(self):
+        """The schema's Column of the value the axis changes."""
+        return _column(self.sheet, self.column)
+
+    @property
     def size(self) -> int:
         return int(self.distribution["samples"]) if self.distribution else len(self.values)
 
@@ -168,7 +173,8 @@ def _rounded(v: float) -> float:
 
 
 def draw(dist: dict[str, Any]) -> list[float]:
-    """The samples of a distribution row, from its own seed (numpy's PCG64: the same on every machine)."""
+    """The samples of a distribution row, from its own seed (numpy's PCG64: the same samples with the
+    same numpy and scipy)."""
     rng = np.random.default_rng(int(dist["seed"]))
     n = int(dist["samples"])
     if dist["name"] == "uniform":
@@ -184,16 +190,20 @@ def draw(dist: dict[str, Any]) -> list[float]:
     return [float(v) for v in np.atleast_1d(x)]
 
 
+def _column(sheet: str, name: str):
+    """The schema's Column ``name`` of ``sheet``, or None."""
+    return next((c for c in SHEETS[sheet].columns if c.name == name), None)
+
+
 def _target_issues(row, cell, case: Case) -> list[Issue]:
     """The target (sheet, key, column) names a numeric value of the case."""
     sheet, key, column = row["sheet"], _text(row["key"]), _text(row["column"])
-    spec = SHEETS[sheet]
-    cols = {c.name: c for c in spec.columns}
-    if column not in cols or column == spec.key:
+    spec, col = SHEETS[sheet], _column(sheet, column)
+    if col is None or column == spec.key:
         names = [c.name for c in spec.columns if c.name != spec.key and c.dtype != "str"]
         what = "setting" if sheet == "system" else "column"
         return [Issue(SWEEP.name, cell("column"), f"{sheet} has no numeric {what} {column!r}{did_you_mean(column, names)}")]
-    if cols[column].dtype == "str":
+    if col.dtype == "str":
         return [Issue(SWEEP.name, cell("column"), f"{sheet}!{column} is text; a sweep changes numbers only")]
     if sheet == "system":
         if key:
@@ -243,7 +253,7 @@ def _axis_of(name: str, row, cell, case: Case) -> tuple[Axis | None, list[Issue]
     else:
         dist, more = _distribution(row, cell, text)
         issues += more  # drawn once the scenarios are counted (define_sweep)
-    spec_col = {c.name: c for c in SHEETS[row["sheet"]].columns}.get(_text(row["column"]))
+    spec_col = _column(row["sheet"], _text(row["column"]))
     if spec_col is not None and spec_col.dtype == "int" and row["mode"] == "set":
         if dist is not None:
             issues.append(Issue(SWEEP.name, cell("distribution"), f"{spec_col.name} takes whole numbers: a "
@@ -289,11 +299,14 @@ def _distribution(row, cell, text: str) -> tuple[dict | None, list[Issue]]:
 # ----------------------------------------------------------------------------- scenarios
 
 
-#: Columns of the results an axis may not be named after (lower case; sweep_rows.frame's columns).
-RESERVED_COLUMNS = frozenset({"scenario_id", "study", "status", "message", "cost_usd", "nadir_hz", "nadir_t_s",
-                              "rocof_max_hz_s", "rocof_windowed_hz_s", "settling_s", "df_t_mhz", "shed_mw",
-                              "storage_cost_usd", "secure", "solve_s", "simulate_s", "total_s", "worker",
-                              "mgdispatch"})
+#: The value columns of a result row (sweep_rows.frame), in order.
+METRICS = ("cost_usd", "nadir_hz", "nadir_t_s", "rocof_max_hz_s", "rocof_windowed_hz_s", "settling_s", "df_T_mhz",
+           "shed_mw", "storage_cost_usd", "solve_s", "simulate_s", "total_s")
+#: A result row's own columns: these before the axis columns, and the rest after them.
+KEY_COLUMNS = ("scenario_id", "study")
+ROW_COLUMNS = ("status", "message", *METRICS, "secure", "worker", "mgdispatch")
+#: What an axis may not be named (lower case): a column of the results.
+RESERVED_COLUMNS = frozenset(c.lower() for c in (*KEY_COLUMNS, *ROW_COLUMNS))
 
 
 def _chains(axes: list[Axis], cell_of) -> tuple[list[list[Axis]], list[Issue]]:
@@ -367,7 +380,7 @@ def apply(case: Case, axes: dict[str, Axis], values: dict[str, float]) -> Case:
     work = case.copy()
     for name, v in values.items():
         a = axes[name]
-        spec = {c.name: c for c in SHEETS[a.sheet].columns}[a.column]
+        spec = a.spec
         if a.sheet == "system":
             work.settings[a.column] = _checked(a, spec, a.column, work.settings[a.column], v)
             continue
@@ -426,17 +439,14 @@ def define_sweep(book: StudyBook, case: Case, limits: Limits | None = None, prog
                             "the security study needs contingencies; the case has none"))
     if any(i.severity == "error" for i in issues):
         raise WorkbookError(issues, path=book.path)
-    parts: dict[str, list[list[Axis]]] = {}
-    chain_no = 0
+    parts: dict[str, list[list[str]]] = {}  # part -> its zip chains, as axis names
     for part in dict.fromkeys(a.part for a in axes):
         chains, more = _chains([a for a in axes if a.part == part], book.cell)
         issues += more
-        for c in chains:
-            chain_no += 1
-            for a in c:
-                axes[axes.index(a)] = replace(a, chain=chain_no)
-        parts[part] = [[next(x for x in axes if x.name == a.name) for a in c] for c in chains]
-    count = sum(math.prod(c[0].size for c in chains) for chains in parts.values())  # before anything is drawn
+        parts[part] = [[a.name for a in c] for c in chains]
+    chain_of = {n: i for i, c in enumerate((c for cs in parts.values() for c in cs), 1) for n in c}
+    sizes = {a.name: a.size for a in axes}
+    count = sum(math.prod(sizes[c[0]] for c in chains) for chains in parts.values())  # before anything is drawn
     cap, own = limits.sweep_scenarios, book.settings.get("max_scenarios")
     if own is not None and int(own) < cap:
         cap = int(own)
@@ -447,11 +457,11 @@ def define_sweep(book: StudyBook, case: Case, limits: Limits | None = None, prog
                             + ("" if where else f"; {how_to_raise('sweep_scenarios')}")))
     if any(i.severity == "error" for i in issues):
         raise WorkbookError(issues, path=book.path)
-    drawn = {a.name: replace(a, values=tuple(draw(a.distribution))) for a in axes if a.distribution}
-    axes = [drawn.get(a.name, a) for a in axes]
+    axes = [replace(a, chain=chain_of[a.name], values=tuple(draw(a.distribution)) if a.distribution else a.values)
+            for a in axes]
     by_name = {a.name: a for a in axes}
     combos = [(part, v) for part, chains in parts.items()
-              for v in _combine([[by_name[a.name] for a in c] for c in chains])]
+              for v in _combine([[by_name[n] for n in c] for c in chains])]
     fp = fingerprint(case)
     scenarios, seen = [], set()
     t0 = time.perf_counter()

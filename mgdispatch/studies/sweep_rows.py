@@ -31,13 +31,10 @@ from .. import __version__
 from .._fs import atomic_write
 from ..data.case import Case
 from ..stages import Stages
-from .sweep import Axis, apply
+from .sweep import KEY_COLUMNS, METRICS, ROW_COLUMNS, Axis, apply
 
 log = logging.getLogger(__name__)
 
-#: The value columns of a row, in order (the axis columns come after ``study``).
-METRICS = ("cost_usd", "nadir_hz", "nadir_t_s", "rocof_max_hz_s", "rocof_windowed_hz_s", "settling_s", "df_T_mhz",
-           "shed_mw", "storage_cost_usd", "solve_s", "simulate_s", "total_s")
 #: A row's ``status``: computed, failed while computing, refused before computing (a bound, a check).
 STATUSES = ("ok", "failed", "invalid")
 #: Columns that differ between two runs of the same scenario (timings, where it ran): left out when two
@@ -157,7 +154,7 @@ ROWS_DIR = "rows"
 
 def frame(rows: list[dict], axes: list[str]) -> pd.DataFrame:
     """Rows as a DataFrame with the dataset's columns and types (the same in every part)."""
-    cols = ["scenario_id", "study", *axes, "status", "message", *METRICS, "secure", "worker", "mgdispatch"]
+    cols = [*KEY_COLUMNS, *axes, *ROW_COLUMNS]
     df = pd.DataFrame([{c: r.get(c, math.nan if c in axes else None) for c in cols} for r in rows], columns=cols)
     for c in ("scenario_id", "study", "status", "message", "worker", "mgdispatch"):
         df[c] = df[c].astype(str)

@@ -32,7 +32,7 @@ import pandas as pd
 from .. import __version__
 from .._fs import unwritable_reason, write_json
 from ..errors import OutputError
-from .sweep import SweepDefinition
+from .sweep import KEY_COLUMNS, ROW_COLUMNS, SweepDefinition
 from .sweep_rows import ROWS_DIR, STATUSES, compact, empty_row, read_rows, run_scenario, write_part
 
 log = logging.getLogger(__name__)
@@ -261,19 +261,17 @@ def with_axes(rows: pd.DataFrame, defn: SweepDefinition) -> pd.DataFrame:
     values = {s.id: s.values for s in defn.scenarios}
     rows = rows[rows["scenario_id"].isin(values)].reset_index(drop=True)
     names = [a.name for a in defn.axes]
-    fixed = [c for c in rows.columns if c in ("scenario_id", "study") or c not in _axis_like(rows, names)]
+    fixed = [c for c in rows.columns if c in KEY_COLUMNS or c not in _axis_like(rows, names)]
     out = rows[fixed].copy()
     for n in names:
         out[n] = [float(values[i].get(n, math.nan)) for i in out["scenario_id"]]
-    order = ["scenario_id", "study", *names] + [c for c in fixed if c not in ("scenario_id", "study")]
+    order = [*KEY_COLUMNS, *names] + [c for c in fixed if c not in KEY_COLUMNS]
     return out[order]
 
 
 def _axis_like(rows: pd.DataFrame, names: list[str]) -> set[str]:
     """Columns that are axes (today's or a former definition's): not one of frame()'s own."""
-    from .sweep_rows import METRICS
-
-    own = {"scenario_id", "study", "status", "message", "secure", "worker", "mgdispatch", *METRICS}
+    own = {*KEY_COLUMNS, *ROW_COLUMNS}
     return {c for c in rows.columns if c not in own} | set(names)
 
 
