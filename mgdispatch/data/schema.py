@@ -251,6 +251,8 @@ EVENTS = Sheet(
     required=False,
 )
 
+#: The answers of a switch column (contingencies ``considered``, storage ``in_service``).
+YES_NO = ("yes", "no")
 #: Kinds of contingency (column ``kind`` of sheet ``contingencies``).
 CONTINGENCY_KINDS = ("gen_trip", "load_step", "load_pulse")
 
@@ -282,7 +284,7 @@ CONTINGENCIES = Sheet(
                                                 "t + detection_delay the scenario has its own (corrective) set-points.",
                default=BLANK, ge=0),
         Column("considered", "str", "-", 'The switch per row: only "yes" rows are studied.', default="yes",
-               choices=("yes", "no")),
+               choices=YES_NO),
         _notes,
     ),
     key="contingency",
@@ -325,7 +327,7 @@ STORAGE = Sheet(
                "SoC_0: the horizon borrows no energy), equal_initial, or free.", default="at_least_initial",
                choices=SOC_T_RULES),
         Column("in_service", "str", "-", 'The switch per row: only "yes" rows are in the plant.', default="yes",
-               choices=("yes", "no")),
+               choices=YES_NO),
         _notes,
     ),
     key="storage",

@@ -14,6 +14,24 @@ def vec(x, n=None, name="array", dtype=float):
     return a
 
 
+def piecewise_rows(name: str, times, values) -> tuple[np.ndarray, np.ndarray]:
+    """A piecewise-constant schedule's start ``times`` (from 0, increasing) and its ``values``
+    (one row per start), checked (ValueError naming ``name``)."""
+    times = vec(times, None, "times")
+    values = np.atleast_2d(np.asarray(values, dtype=float))
+    if values.ndim != 2 or values.shape[0] != times.size:
+        raise ValueError(f"{name}: the values need one row per start time (shape n_intervals x n)")
+    if times.size == 0 or abs(times[0]) > TIME_TOL or np.any(np.diff(times) <= 0):
+        raise ValueError(f"{name}.times must start at 0 and increase")
+    return times, values
+
+
+def piecewise_at(times: np.ndarray, values: np.ndarray, t: float) -> np.ndarray:
+    """The row of a piecewise-constant schedule in force at ``t`` (a boundary at ``t_k`` applies
+    for t >= t_k; the last row to the end)."""
+    k = int(np.searchsorted(times, t + TIME_TOL, side="right")) - 1
+    return values[max(k, 0)]
+
 
 def coi_weights(M, on):
     """Centre-of-inertia weights ``M_g / sum(M)`` over the machines with ``on`` true (exactly

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._arrays import TIME_TOL, coi_weights, vec as _vec
+from ._arrays import TIME_TOL, coi_weights, piecewise_at, piecewise_rows, vec as _vec
 
 logger = logging.getLogger(__name__)
 
@@ -46,17 +46,10 @@ class SetpointSchedule:
     P_r: np.ndarray
 
     def __post_init__(self):
-        self.times = _vec(self.times, None, "times")
-        self.P_r = np.atleast_2d(np.asarray(self.P_r, dtype=float))
-        if self.P_r.shape[0] != self.times.size:
-            raise ValueError("SetpointSchedule: P_r needs one row per start time")
-        t = self.times
-        if t.size == 0 or abs(t[0]) > TIME_TOL or np.any(np.diff(t) <= 0):
-            raise ValueError("SetpointSchedule.times must start at 0 and increase")
+        self.times, self.P_r = piecewise_rows("SetpointSchedule", self.times, self.P_r)
 
     def at(self, t: float) -> np.ndarray:
-        k = int(np.searchsorted(self.times, t + TIME_TOL, side="right")) - 1
-        return self.P_r[max(k, 0)]
+        return piecewise_at(self.times, self.P_r, t)
 
 
 

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._arrays import TIME_TOL, vec as _vec
+from ._arrays import piecewise_at, piecewise_rows, vec as _vec
 
 _PARAMS = ("P_dis_max", "P_ch_max", "E_max", "SoC_min", "SoC_max", "SoC_0", "eta_ch", "eta_dis",
            "tau_b", "K_b", "M_b")
@@ -145,18 +145,10 @@ class StorageSchedule:
     P_b_r: np.ndarray
 
     def __post_init__(self):
-        self.times = _vec(self.times, None, "times")
-        self.P_b_r = np.atleast_2d(np.asarray(self.P_b_r, dtype=float))
-        if self.P_b_r.ndim != 2 or self.P_b_r.shape[0] != self.times.size:
-            raise ValueError("StorageSchedule: P_b_r needs one row per start time "
-                             "(shape n_intervals x n_b)")
-        t = self.times
-        if t.size == 0 or abs(t[0]) > TIME_TOL or np.any(np.diff(t) <= 0):
-            raise ValueError("StorageSchedule.times must start at 0 and increase")
+        self.times, self.P_b_r = piecewise_rows("StorageSchedule", self.times, self.P_b_r)
         if not np.all(np.isfinite(self.P_b_r)):
             raise ValueError("StorageSchedule.P_b_r must be finite")
 
     def at(self, t: float) -> np.ndarray:
         """The set-points in force at ``t`` (a boundary at ``t_k`` applies for t >= t_k)."""
-        k = int(np.searchsorted(self.times, t + TIME_TOL, side="right")) - 1
-        return self.P_b_r[max(k, 0)]
+        return piecewise_at(self.times, self.P_b_r, t)

@@ -46,10 +46,9 @@ def storage_metrics(case: Case, grid: SimResult) -> dict[str, dict[str, float]]:
     out = {}
     for j, b in enumerate(grid.storage_ids):
         P = grid.P_b[:, j] * S_base
-        price = float(case.storage.at[b, "throughput_cost"])
         out[b] = {"P_dis_max_MW": float(max(P.max(), 0.0)), "P_ch_max_MW": float(max(-P.min(), 0.0)),
                   "energy_MWh": float(P.sum() * dt / 3600.0), "SoC_min": float(grid.SoC[:, j].min()),
-                  "SoC_T": float(grid.SoC[-1, j]), "cost_usd": float(np.abs(P).sum() * price * dt / 3600.0)}
+                  "SoC_T": float(grid.SoC[-1, j]), "cost_usd": throughput_cost(case, grid.P_b[:, [j]], [b])}
     return out
 
 

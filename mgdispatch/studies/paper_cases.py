@@ -53,6 +53,11 @@ class CaseResult:
     def name(self) -> str:
         return CASE_NAMES[self.key]
 
+    @property
+    def storage_cost_usd(self) -> float:
+        """The batteries' throughput cost inside ``cost_usd`` (0 without batteries)."""
+        return float(sum(v["cost_usd"] for v in self.storage.values()))
+
     def summary(self) -> dict[str, Any]:
         m = self.metrics
         out: dict[str, Any] = {
@@ -68,7 +73,7 @@ class CaseResult:
         }
         if len(self.grid.storage_ids):
             out["storage"] = self.storage
-            out["storage_cost_usd"] = float(sum(v["cost_usd"] for v in self.storage.values()))
+            out["storage_cost_usd"] = self.storage_cost_usd
         if self.key == "0":
             s = self.dispatch.results.summary
             out.update(cost_lp_usd=s["cost_usd"], objective=s["objective"], status=s["status"], solver=s["solver"],

@@ -204,23 +204,22 @@ def _shed_cost(case: Case, c: Contingency, shed_mw: dict[str, float]) -> float:
     return float(sum(float(case.loads.at[l, "voll"]) * mw * hours for l, mw in shed_mw.items() if mw > 0))
 
 
-def _simulate(case, net, mach, mode, init, loads, setpoints, c: Contingency | None,
-              storage_table: pd.DataFrame | None = None) -> SimResult:
+def _simulate(case, net, mach, bat, mode, init, loads, setpoints, c: Contingency | None,
+              bat_setpoints=None) -> SimResult:
     """One scenario in the simulation, with its trip, on the fast grid and with the dense output the
-    exact extrema need; the batteries follow ``storage_table``'s set-points (an LP's storage table),
-    or are idle at set-point 0 without one (the standard OPF's cases)."""
+    exact extrema need; the batteries ``bat`` follow ``bat_setpoints`` (from an LP's storage table),
+    or are idle at set-point 0 without them (the standard OPF's cases)."""
     s = case.settings
     trips = [(c.t, c.tripped)] if c is not None and c.tripped is not None else None
-    bat = storage(case, net)
-    bat_setpoints = storage_schedule(case, storage_table) if bat and storage_table is not None else None
     return simulate(net, mach, loads, init, mode, setpoints=setpoints,
                     agc=agc_settings(case) if mode == "agc" else None, t_end=float(s["T"]),
                     f_nom=float(s["f_nom"]), output_times=fast_times(case), trips=trips, dense=True,
                     storage=bat, storage_setpoints=bat_setpoints)
 
 
-def _secured(case: Case, lim: Limits, disp: SecurityDispatch, first_event: float, net, mach) -> list[Outcome]:
-    """The base case and every scenario of a solved security LP, replayed in the simulation."""
+def _secured(case: Case, lim: Limits, disp: SecurityDispatch, first_event: float, net, mach, bats) -> list[Outcome]:
+    """The base case and every scenario of a solved security LP, replayed in the simulation (``bats``:
+    the batteries, sim.from_case.storage, or None)."""
     init = initial_state(case, disp.results, net, mach)
     base = disp.results.gen
     out = []
@@ -230,11 +229,11 @@ def _secured(case: Case, lim: Limits, disp: SecurityDispatch, first_event: float
         shed_total = float(sum(shed.values()))
         shed_cost = 0.0 if c is None else _shed_cost(case, c, shed)
         gen = base if c is None else merged_gen(base, disp.scenarios[p - 1].gen, c.t)
-        bat = disp.results.storage if c is None else merged_gen(disp.results.storage, disp.scenarios[p - 1].storage,
-                                                                c.t)
+        table = disp.results.storage if c is None else merged_gen(disp.results.storage,
+                                                                  disp.scenarios[p - 1].storage, c.t)
         trip = (c.t, c.tripped) if c is not None and c.tripped is not None else None
-        sim = _simulate(case, net, mach, "dynopf", init, scenario_profile(case, c, shed),
-                        lp_schedule(case, gen, init, trip), c, bat)
+        sim = _simulate(case, net, mach, bats, "dynopf", init, scenario_profile(case, c, shed),
+                        lp_schedule(case, gen, init, trip), c, storage_schedule(case, table) if bats else None)
         grid = sim.on_grid(fast_times(case))
         j = _judge(case, lim, sim, t_event)
         lp = _lp_judgement(case, lim, gen, t_event, disp.violations[p], shed_total, shed_cost)
@@ -269,6 +268,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     c0 = cases["0"].dispatch.results.summary
     first_event = base_event_time(case)
     net, mach = network(case), machines(case)
+    bats = storage(case, net)
     sub = stages.sub("security")
     margins: dict[int, float] = {}
     simulate_s = 0.0
@@ -276,7 +276,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
         disp = solve_security(case, solver=solver, method=method, tee=tee, stages=sub,
                               loss_penalty=c0.get("loss_penalty"), nadir_margin=margins)
         with sub("simulate", f"security: {len(disp.contingencies) + 1} scenarios, the secured dispatch") as st:
-            secured = _secured(case, lim, disp, first_event, net, mach)
+            secured = _secured(case, lim, disp, first_event, net, mach, bats)
         simulate_s += st.seconds
         short = short_nadirs(lim, secured)
         if not short or disp.size["soft_limits"] or attempt == MAX_TIGHTENINGS:
@@ -294,12 +294,14 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     outcomes: dict[str, list[Outcome]] = {"secure": secured, **{k: [] for k in ("0", "1", "2")}}
     with sub("simulate", f"security: {len(cons) + 1} scenarios under Cases 0, 1, 2") as st:
         inits = {key: initial_state(case, cases[key].dispatch.results, net, mach) for key in ("0", "1", "2")}
+        # Case 0's batteries follow its LP; Cases 1 and 2 keep them idle (the standard OPF has none)
+        bat_sched = {"0": storage_schedule(case, cases["0"].dispatch.results.storage) if bats else None}
         for c in [None, *cons]:
             t_event = first_event if c is None else c.t
             for key in ("0", "1", "2"):
                 sched = cases[key].setpoints if key == "0" else None
-                bat = cases[key].dispatch.results.storage if key == "0" else None
-                sim = _simulate(case, net, mach, CASE_MODES[key], inits[key], scenario_profile(case, c), sched, c, bat)
+                sim = _simulate(case, net, mach, bats, CASE_MODES[key], inits[key], scenario_profile(case, c), sched, c,
+                                bat_sched.get(key))
                 grid = sim.on_grid(fast_times(case))
                 j = _judge(case, lim, sim, t_event)
                 outcomes[key].append(Outcome(BASE_ID if c is None else c.id, key, sim, j["nadir_hz"], j["nadir_t_s"],

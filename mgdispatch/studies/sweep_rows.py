@@ -62,7 +62,7 @@ def _metrics_of(cr) -> dict[str, float]:
             "nadir_t_s": float(m["nadir_t_s"].iloc[i]), "rocof_max_hz_s": float(m["rocof_max_hz_s"].max()),
             "settling_s": math.nan if np.isnan(settle).any() else float(settle.max()),
             "df_T_mhz": float(m["df_T_mhz"].abs().max()),
-            "storage_cost_usd": float(sum(v["cost_usd"] for v in cr.storage.values())) if cr.storage else math.nan}
+            "storage_cost_usd": cr.storage_cost_usd if cr.storage else math.nan}
 
 
 def _seconds(timings: dict[str, float], prefixes: tuple[str, ...], stage: str) -> float:
