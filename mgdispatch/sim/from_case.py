@@ -124,23 +124,28 @@ def _storage_t0_injection(case: Case, results, net: SimNetwork):
     return st.bus_injection(P0.loc[st.ids].to_numpy(float), net.n_bus)
 
 
-def initial_state(case: Case, results, net: SimNetwork | None = None, mach: SimMachines | None = None) -> InitialState:
+def initial_state(case: Case, results, net: SimNetwork | None = None, mach: SimMachines | None = None,
+                  loads0=None) -> InitialState:
     """The t0 equilibrium of the simulator from an LP solution: generator P_e and terminal voltages
     1 + dV from the LP at t0, the reference generator's bus as slack (it absorbs the difference
     between the LP's linearized losses and the AC losses).  If ``results`` has a non-empty
     ``storage`` table, the batteries' t0 injections ``P_b`` enter the t0 power flow
     (``initialize(..., P_inj0=...)``); results without one (or without the attribute) give the
-    power flow without storage, as before."""
+    power flow without storage, as before.  ``loads0 = (P0, Q0)``: the bus loads at t0 [pu, the
+    network's bus order] instead of the workbook's (a load profile's, :mod:`mgdispatch.studies.mpc`)."""
     net = net or network(case)
     mach = mach or machines(case)
     gen0 = results.gen.xs(0.0, level="t")
     bus0 = results.bus.xs(0.0, level="t")
-    prof = load_profile(case)
+    if loads0 is None:
+        prof = load_profile(case)
+        loads0 = (prof.P0, prof.Q0)
+    P0, Q0 = loads0
     gens = list(case.generators.index)
     P_e = gen0.loc[gens, "P_e"].to_numpy(float)
     V_gen = np.array([1.0 + bus0.loc[case.generators.loc[g, "bus"], "dV"] for g in gens])
     P_inj0 = _storage_t0_injection(case, results, net)
-    return initialize(net, mach, prof.P0, prof.Q0, P_e, V_gen, slack_gen=gens.index(case.ref_gen),
+    return initialize(net, mach, P0, Q0, P_e, V_gen, slack_gen=gens.index(case.ref_gen),
                       P_inj0=P_inj0)
 
 

@@ -460,76 +460,99 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
     wall0 = time.perf_counter()
     _check_inputs(net, machines, loads, init, mode, setpoints, agc, t_end)
     trip_list = _check_trips(trips, machines, t_end)
-    omega_s = 2.0 * np.pi * f_nom
-    ng = machines.n_gen
-    law = SetpointLaw(mode, machines, init, setpoints, agc)
     storage = _check_storage(storage, storage_setpoints, net, init)
+    run = _Run(net, machines, init, mode, setpoints, agc, storage, storage_setpoints, f_nom=f_nom,
+               rtol=rtol, atol=atol, max_step=max_step, method=method, net_tol=net_tol, dense=dense,
+               trips=trip_list)
     bps = _breakpoints(loads, setpoints, agc, mode, t_end, [t for t, _ in trip_list],
                        [] if storage is None else
                        ([] if storage_setpoints is None else storage_setpoints.times[1:]))
     edges = [0.0] + bps + [float(t_end)]
     grid = _output_grid(t_end, output_dt, output_times)
-    phi0 = float(machines.M @ init.delta / machines.M.sum())
-    solver = NetworkSolver(net, machines, init.V, phi0, tol=net_tol)
-    out_solver = NetworkSolver(net, machines, init.V, phi0, tol=net_tol)
-    y = np.concatenate([init.delta, init.dw, init.P_m] + ([[law.z]] if law.continuous else []))
-    bat = None
-    if storage is not None:
-        bat = _Batteries(storage, storage_setpoints, net.n_bus, y.size)
-        y = np.concatenate([y] + bat.y0())
-    E_mag = init.E_mag
-    counter = [0]
-    on = np.ones(ng, dtype=bool)
-    ts, states, online, segments = [], [], [], []
-    rec = {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z")}
-    if bat is not None:
-        rec.update(P_b=[], P_b_r=[], SoC=[])
-    for a, b in zip(edges[:-1], edges[1:]):
-        P, Q = loads.at(a)
-        solver.set_load(P, Q)
-        out_solver.set_load(P, Q)
-        now_on = _online_at(trip_list, a, ng)
-        if not np.array_equal(now_on, on):          # a trip at a: disconnect before solving
-            on = now_on
-            for part in (solver, out_solver, law):
-                part.set_online(on)
-        law.begin_segment(a, y[ng:2 * ng])
-        if bat is not None:
-            bat.begin_segment(a)
+    pieces = [run.segment(a, b, *loads.at(a), grid) for a, b in zip(edges[:-1], edges[1:])]
+    res = run.result(pieces, restart_times=np.array(bps), wall0=wall0)
+    logger.info("simulate(%s): %d segments, %d rhs evaluations, %.3f s", mode, len(edges) - 1,
+                run.counter[0], res.wall_time)
+    return res
+
+
+class _Run:
+    """The integration state of one run, carried from segment to segment: the state vector ``y``,
+    the two warm-started network solvers, the set-point law (with the AGC integrator), the
+    batteries and the machines online.  :func:`simulate` integrates its segments in one call;
+    :class:`mgdispatch.sim.plant.Plant` steps the same object interval by interval, so a run
+    resumed at a boundary is the run in one piece."""
+
+    def __init__(self, net, machines, init, mode, setpoints, agc, storage, storage_setpoints, *, f_nom,
+                 rtol, atol, max_step, method, net_tol, dense, trips=()):
+        self.machines, self.mode, self.f_nom = machines, mode, f_nom
+        self.kw = dict(method=method, rtol=rtol, atol=atol, max_step=max_step, dense_output=dense)
+        self.dense, self.trips = dense, list(trips)
+        self.omega_s = 2.0 * np.pi * f_nom
+        ng = machines.n_gen
+        self.law = SetpointLaw(mode, machines, init, setpoints, agc)
+        phi0 = float(machines.M @ init.delta / machines.M.sum())
+        self.solver = NetworkSolver(net, machines, init.V, phi0, tol=net_tol)
+        self.out_solver = NetworkSolver(net, machines, init.V, phi0, tol=net_tol)
+        self.y = np.concatenate([init.delta, init.dw, init.P_m] + ([[self.law.z]] if self.law.continuous else []))
+        self.bat = None
+        if storage is not None:
+            self.bat = _Batteries(storage, storage_setpoints, net.n_bus, self.y.size)
+            self.y = np.concatenate([self.y] + self.bat.y0())
+        self.storage = storage
+        self.E_mag = init.E_mag
+        self.counter = [0]
+        self.on = np.ones(ng, dtype=bool)
+        self.net = net
+
+    def segment(self, a, b, P, Q, grid):
+        """Integrate ``[a, b]`` (no restart inside) with the bus loads ``P``, ``Q`` [pu]; the output
+        instants are ``a``, those of ``grid`` inside and ``b``.  Returns the piece's rows."""
+        ng = self.machines.n_gen
+        self.solver.set_load(P, Q)
+        self.out_solver.set_load(P, Q)
+        now_on = _online_at(self.trips, a, ng)
+        if not np.array_equal(now_on, self.on):          # a trip at a: disconnect before solving
+            self.on = now_on
+            for part in (self.solver, self.out_solver, self.law):
+                part.set_online(self.on)
+        self.law.begin_segment(a, self.y[ng:2 * ng])
+        if self.bat is not None:
+            self.bat.begin_segment(a)
         inner = grid[(grid > a + TIME_TOL) & (grid < b - TIME_TOL)]
         t_eval = np.concatenate([[a], inner, [b]])
-        rhs = _make_rhs(solver, machines, law, E_mag, omega_s, counter, on, bat)
-        sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
-                        max_step=max_step, dense_output=dense)
+        rhs = _make_rhs(self.solver, self.machines, self.law, self.E_mag, self.omega_s, self.counter, self.on,
+                        self.bat)
+        sol = solve_ivp(rhs, (a, b), self.y, t_eval=t_eval, **self.kw)
         if sol.status != 0:
             raise SimulationError(f"integration failed on [{a}, {b}] s: {sol.message}")
-        y = sol.y[:, -1].copy()
-        ts.append(t_eval)
-        states.append(sol.y)
-        online.append(np.tile(on.astype(float), (t_eval.size, 1)))
-        if dense:
-            segments.append((float(a), float(b), sol.sol))
-        for k, v in _record(out_solver, machines, law, E_mag, sol.y, on, bat).items():
-            rec[k].extend(v)
+        self.y = sol.y[:, -1].copy()
+        piece = {"t": t_eval, "Y": sol.y, "online": np.tile(self.on.astype(float), (t_eval.size, 1)),
+                 "dense": (float(a), float(b), sol.sol) if self.dense else None}
+        piece.update(_record(self.out_solver, self.machines, self.law, self.E_mag, sol.y, self.on, self.bat))
         logger.debug("segment [%g, %g] s: %d rhs evaluations", a, b, sol.nfev)
-    Yall = np.concatenate(states, axis=1).T
-    online = np.concatenate(online)
-    dw_coi = _coi_series(Yall[:, ng:2 * ng], online, machines.M)
-    dw, P_m = _mask_tripped(Yall[:, ng:2 * ng], Yall[:, 2 * ng:3 * ng], online)
-    Vc = np.array(rec["Vc"])
-    extra = {}
-    if bat is not None:
-        extra = dict(storage_ids=list(storage.ids), P_b=np.array(rec["P_b"]),
-                     P_b_r=np.array(rec["P_b_r"]), SoC=np.array(rec["SoC"]))
-    res = SimResult(
-        t=np.concatenate(ts), dw=dw, f_hz=f_nom * (1.0 + dw), P_m=P_m,
-        P_e=np.array(rec["P_e"]), Q_e=np.array(rec["Q_e"]), delta=Yall[:, :ng],
-        P_r=np.array(rec["P_r"]), V=np.abs(Vc), theta=np.unwrap(np.angle(Vc), axis=0),
-        z=np.array(rec["z"]),
-        dw_coi=dw_coi, gen_ids=list(machines.gen_ids),
-        bus_ids=list(net.bus_ids), mode=mode, f_nom=f_nom, restart_times=np.array(bps),
-        rhs_evals=counter[0], net_iterations=solver.iterations,
-        wall_time=time.perf_counter() - wall0, online=online, dense=segments, **extra)
-    logger.info("simulate(%s): %d segments, %d rhs evaluations, %.3f s", mode, len(edges) - 1,
-                counter[0], res.wall_time)
-    return res
+        return piece
+
+    def result(self, pieces, restart_times, wall0) -> SimResult:
+        """The :class:`SimResult` of consecutive pieces of :meth:`segment`."""
+        machines, ng = self.machines, self.machines.n_gen
+        Yall = np.concatenate([p["Y"] for p in pieces], axis=1).T
+        online = np.concatenate([p["online"] for p in pieces])
+        rec = {k: [v for p in pieces for v in p[k]] for k in pieces[0] if k not in ("t", "Y", "online", "dense")}
+        dw_coi = _coi_series(Yall[:, ng:2 * ng], online, machines.M)
+        dw, P_m = _mask_tripped(Yall[:, ng:2 * ng], Yall[:, 2 * ng:3 * ng], online)
+        Vc = np.array(rec["Vc"])
+        extra = {}
+        if self.bat is not None:
+            extra = dict(storage_ids=list(self.storage.ids), P_b=np.array(rec["P_b"]),
+                         P_b_r=np.array(rec["P_b_r"]), SoC=np.array(rec["SoC"]))
+        return SimResult(
+            t=np.concatenate([p["t"] for p in pieces]), dw=dw, f_hz=self.f_nom * (1.0 + dw), P_m=P_m,
+            P_e=np.array(rec["P_e"]), Q_e=np.array(rec["Q_e"]), delta=Yall[:, :ng],
+            P_r=np.array(rec["P_r"]), V=np.abs(Vc), theta=np.unwrap(np.angle(Vc), axis=0),
+            z=np.array(rec["z"]),
+            dw_coi=dw_coi, gen_ids=list(machines.gen_ids),
+            bus_ids=list(self.net.bus_ids), mode=self.mode, f_nom=self.f_nom, restart_times=restart_times,
+            rhs_evals=self.counter[0], net_iterations=self.solver.iterations,
+            wall_time=time.perf_counter() - wall0, online=online,
+            dense=[p["dense"] for p in pieces if p["dense"] is not None], **extra)
