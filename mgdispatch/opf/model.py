@@ -64,6 +64,11 @@ class ModelOptions:
     #: rating limits the prime mover (P_m, Eqs. (23)-(24)), while the electrical output right after an
     #: event is what the rotor's inertia gives, above the rating for a moment if need be
     electrical_limits: bool = True
+    #: Eq. (M1), from a measured state only (receding-horizon operation, mgdispatch.studies.mpc): P_m may
+    #: leave [P_min, P_max] at a price, and the set-points stay inside it.  The plant's governors have no
+    #: output limits, so a unit at P_min whose frequency rises answers below P_min (and one at P_max
+    #: above it); from such a state Eqs. (21d), (23)-(24) have no solution
+    prime_mover_band: bool = False
     #: the data a re-solve changes without changing the structure (loads, kappa, loss_penalty, the
     #: measured state) as mutable Params, so a built instance takes new values (opf.persistent)
     mutable: bool = False
@@ -75,6 +80,8 @@ class ModelOptions:
             raise ValueError(f"discretization must be one of {DISCRETIZATIONS}, not {self.discretization!r}")
         if self.formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}, not {self.formulation!r}")
+        if self.prime_mover_band and self.initial_state != "measured":
+            raise ValueError("prime_mover_band is for a measured initial state (initial_state='measured')")
 
 
 def build_model(options: ModelOptions | None = None) -> pyo.AbstractModel:
@@ -124,6 +131,8 @@ def add_params(m):
     m.dt_D = pyo.Param(within=pyo.PositiveReals, doc="fast step dt^D [s]")
     mut = m._mg_options.mutable
     m.kappa = pyo.Param(within=pyo.NonNegativeReals, mutable=mut, doc="penalty factor of (21a) [$/(pu s)]")
+    m.band_price = pyo.Param(within=pyo.NonNegativeReals, default=0.0,
+                             doc="Eq. (M1) price of P_m outside its range [$/h per pu] (params.band_price)")
     m.loss_penalty = pyo.Param(within=pyo.NonNegativeReals, default=0.0, mutable=mut,
                                doc="weight on modelled losses that keeps the loss relaxation exact [$/(pu s)]")
     m.ref_gen = pyo.Param(within=m.G, doc="generator of the reference angle (21f)")
@@ -773,9 +782,23 @@ def add_generator_cost(m):
     Both formulations state the cost so; as its epigraph (C_hat >= C_g(P_hat_{h-1}) +
     beta_h (P^m - P_hat_{h-1}), h in H: the same function) Clarabel took 113 interior-point
     iterations on the shipboard Case 0 LP instead of 45 (docs/performance.md)."""
-    m.eq_P_m_segments = pyo.Constraint(
-        m.G, m.TD, rule=lambda m, g, k: m.P_m[g, k] == m.P_g_min[g] + sum(m.p_m[g, h, k] for h in m.H),
-        doc="Eq. (23) mechanical power as the sum of cost segments")
+    band = m._mg_options.prime_mover_band
+    m.G_band = pyo.Set(within=m.G, initialize=lambda m: list(m.G) if band else [],
+                       doc="Eq. (M1) the units whose P_m may leave [P_min, P_max] (all from a measured state, else none)")
+    m.P_m_under = pyo.Var(m.G_band, m.TD, within=pyo.NonNegativeReals, doc="Eq. (M1) P_m below P_min [pu]")
+    m.P_m_over = pyo.Var(m.G_band, m.TD, within=pyo.NonNegativeReals, doc="Eq. (M1) P_m above P_max [pu]")
+
+    def segments(m, g, k):
+        made = m.P_g_min[g] + sum(m.p_m[g, h, k] for h in m.H)
+        return m.P_m[g, k] == (made - m.P_m_under[g, k] + m.P_m_over[g, k] if g in m.G_band else made)
+
+    m.eq_P_m_segments = pyo.Constraint(m.G, m.TD, rule=segments,
+                                       doc="Eq. (23) mechanical power as the sum of cost segments")
+    m.ineq_P_r_band = pyo.Constraint(m.G_band, m.TS, rule=lambda m, g, s: (m.P_g_min[g], m.P_r[g, s], m.P_g_max[g]),
+                                     doc="Eq. (M1) a set-point within its unit's range")
+    m.band_cost = pyo.Expression(rule=lambda m: m.band_price * m.dt_D / 3600.0 * sum(
+        m.P_m_under[g, k] + m.P_m_over[g, k] for g in m.G_band for k in m.TD),
+        doc="Eq. (M1) price of P_m outside [P_min, P_max] [$]")
     m.cost_rate = pyo.Expression(
         m.G, m.TD, rule=lambda m, g, k: m.C_min[g] + sum(m.beta[g, h] * m.p_m[g, h, k] for h in m.H),
         doc="Eq. (22) linearized cost rate C_hat_g(P^m_g,t) [$/h]")
@@ -792,7 +815,7 @@ def add_objective(m):
         cost = sum(m.cost_rate[g, k] for g in m.G for k in m.TD) * m.dt_D / 3600.0
         penalty = m.kappa / n_g * m.dt_D * sum(m.dw_pos[g, k] + m.dw_neg[g, k] for g in m.G for k in m.TD)
         losses = m.loss_penalty * m.dt_D * sum(m.P_loss[e, k] for e in m.E for k in m.TD)
-        total = cost + penalty + losses
+        total = cost + penalty + losses + (m.band_cost if len(m.G_band) else 0.0)  # Eq. (M1), measured state only
         return total + m.storage_cost + m.storage_tie_break if len(m.B) else total  # Eq. (B6) (none without batteries)
 
     m.operation = pyo.Expression(rule=obj, doc="Eq. (21a) operation cost [$] plus frequency-deviation penalty "
@@ -832,6 +855,8 @@ EQUATIONS = {
     "23": ("add_generator_cost", ("eq_P_m_segments",), "P_m as the sum of segments"),
     "24": ("add_generator_variables", ("p_m",), "segment widths (bounds)"),
     "S1": ("add_load_shedding", ("P_shed", "shed_cost"), "under-frequency load shedding (contingency scenarios)"),
+    "M1": ("add_generator_cost", ("G_band", "P_m_under", "P_m_over", "ineq_P_r_band", "band_cost"),
+           "prime mover outside its range at a price, from a measured state (receding horizon)"),
     "B1": ("add_storage", ("eq_storage_split", "P_b", "P_dis", "P_ch"), "battery net injection and its power limits"),
     "B2": ("add_storage", ("eq_storage_lag", "P_b_r", "dw_coi"), "converter lag with droop and virtual inertia"),
     "B3": ("add_storage", ("eq_soc", "SoC"), "state of charge and its limits"),

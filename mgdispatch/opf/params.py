@@ -303,6 +303,18 @@ def storage_data(case: Case) -> dict[str, Any]:
     }
 
 
+#: Eq. (M1): P_m outside [P_min, P_max] costs this many times the steepest cost segment of the plant.
+BAND_PRICE_FACTOR = 10.0
+
+
+def band_price(segs: dict) -> float:
+    """Eq. (M1)'s price [$/h per pu]: BAND_PRICE_FACTOR x the largest slope beta of any unit's cost
+    (1 $/h per pu when every slope is 0), so that no unit ever leaves its range to save fuel: only
+    where the plant's state forces it (docs/decisions.md)."""
+    steepest = max((float(v) for g in segs.values() for v in g["slopes"]), default=0.0)
+    return BAND_PRICE_FACTOR * steepest if steepest > 0 else 1.0
+
+
 def loss_penalty_of(case: Case) -> float:
     """The workbook's loss_penalty, or :func:`default_loss_penalty` where it is blank."""
     v = case.settings.get("loss_penalty")
@@ -384,6 +396,7 @@ def to_pyomo_data(case: Case, dynamics: bool = True, theta_bar_at_least: dict[st
         "P_seg": {(g, h): segs[g]["widths"][h - 1] for g in gens.index for h in Hset},
         "beta": {(g, h): segs[g]["slopes"][h - 1] for g in gens.index for h in Hset},
         "C_min": {g: segs[g]["C_min"] for g in gens.index},
+        "band_price": band_price(segs),
     }
     d.update(storage_data(case) if dynamics else {"B": []})  # the standard OPF: batteries idle (set-point 0)
     if measured is not None:

@@ -89,10 +89,15 @@ class Dispatcher:
     (with ``measured`` given) the measured state at t0.  The compact formulation, as solve_opf uses
     with Clarabel; ``options`` are Clarabel settings on top of the defaults (presolve is off so that
     Clarabel accepts data updates); ``engine="highs"`` re-solves with HiGHS's dual simplex from the
-    previous basis instead (ENGINES)."""
+    previous basis instead (ENGINES).  ``electrical_limits=False`` drops Eq. (17) on P^e and
+    ``prime_mover_band=True`` adds Eq. (M1) (a measured state only): what a controller re-solving from
+    a plant off its equilibrium needs (mgdispatch.studies.mpc; docs/decisions.md).  ``keep_penalty``:
+    with a blank loss_penalty, each solve's repairs start from the penalty the previous solve ended
+    with instead of the default (a sequence of similar solves then repairs once, not every time)."""
 
     def __init__(self, case: Case, dynamics: bool = True, measured: MeasuredState | None = None,
-                 options: dict[str, Any] | None = None, engine: str = "clarabel"):
+                 options: dict[str, Any] | None = None, engine: str = "clarabel", electrical_limits: bool = True,
+                 prime_mover_band: bool = False, keep_penalty: bool = False):
         if engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, not {engine!r}")
         self.engine = engine
@@ -100,10 +105,12 @@ class Dispatcher:
         self.case = case
         self.dynamics = dynamics
         self.options = ModelOptions(dynamics=dynamics, formulation="compact", mutable=True,
-                                    initial_state="measured" if measured is not None else "steady")
+                                    initial_state="measured" if measured is not None else "steady",
+                                    electrical_limits=electrical_limits, prime_mover_band=prime_mover_band)
         self._measured0 = measured
         self._clarabel_options = {**(options or {}), "presolve_enable": False, "input_sparse_dropzeros": False}
         self._auto_penalty = case.settings.get("loss_penalty") is None
+        self._keep_penalty = keep_penalty
         self._auto_domain = case.settings.get("theta_bar") is None
         self.times = fast_times(case) if dynamics else fast_times(case)[:1]
         self.rebuilds: list[str] = []
@@ -221,7 +228,7 @@ class Dispatcher:
         a warning)."""
         from pyomo.opt import TerminationCondition as TC
 
-        if self._auto_penalty:  # the repairs start from the default every time, as a cold solve's do
+        if self._auto_penalty and not self._keep_penalty:  # the repairs start from the default, as a cold solve's do
             self.instance.loss_penalty.set_value(loss_penalty_of(self.case))
         spent, repairs = ResolveTimings(), 0
         while True:  # the repairs of solve_opf, with the same budget (MAX_REPAIRS in all)
