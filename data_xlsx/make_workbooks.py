@@ -19,7 +19,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
-from mgdispatch.data.records import case_from_records, write_case, write_study  # noqa: E402
+from mgdispatch.data.records import case_from_records, write_case, write_mpc, write_study  # noqa: E402
 
 #: Table I of the paper (M [s], D, tau [s], 1/R), per-unit on the system base.
 TABLE_I = {
@@ -263,19 +263,110 @@ def shipboard18_bess_records() -> dict:
     return records
 
 
+#: The receding-horizon example's settings (sheet mpc; docs/mpc.md), each with the rule it follows.
+MPC_SETTINGS = {
+    "window": (7.5, "reconstructed: the paper's horizon T = 7.5 s as the look-ahead window (3 set-point intervals)"),
+    "duration": (600.0, "reconstructed: ten minutes, the length of the example profile"),
+    "forecast": ("noise", "reconstructed: assumption, a forecast with an error, so the run shows what it costs"),
+    "forecast_sigma": (0.02, "reconstructed: assumption, a 2 % load forecast error (not a measured one)"),
+    "forecast_bias": (0.0, "reconstructed: assumption, no bias"),
+    "forecast_delay": (0.0, "reconstructed: assumption, no delay"),
+    "forecast_seed": (2026, "reconstructed: assumption, a fixed seed so that a rerun draws the same error"),
+    "f_band": (25.0, "reconstructed: assumption, a tight 25 mHz band that tells the strategies apart on this "
+                     "profile (no strategy leaves the 100 mHz default); a study choice, not a standard's value"),
+    "baselines": ("yes", "reconstructed: the paper's Case 1 and Case 2 strategies (standard OPF with primary "
+                         "control, with and without AGC) re-dispatched each interval, to compare with"),
+}
+
+#: Propulsion (both shafts, scale of the base 4.0 MW cruise load each): (t, kind, scale_P, note).
+PROPULSION = [
+    (60.0, "level", 1.0, "cruise until the order to speed up (anchors the ramp below)"),
+    (120.0, "ramp", 1.5, "speed up: 4.0 -> 6.0 MW per shaft over 60 s"),
+    (300.0, "level", 1.5, "hold the higher speed (anchors the ramp below)"),
+    (330.0, "ramp", 0.8, "slow down for a turn: 6.0 -> 3.2 MW per shaft over 30 s"),
+    (450.0, "level", 0.8, "hold the slow speed (anchors the ramp below)"),
+    (510.0, "ramp", 1.0, "back to cruise over 60 s"),
+]
+#: Hotel and ship-service loads: (t, load_id, kind, scale_P, note); a few per cent, slowly.
+HOTEL = [
+    (150.0, "D6", "level", 1.04, "HVAC: a chiller compressor stage cuts in (+4 %)"),
+    (180.0, "D7", "level", 1.0, "galley: meal preparation starts (anchors the ramp below)"),
+    (240.0, "D7", "ramp", 1.06, "galley: ranges and ovens up, +6 % over 60 s"),
+    (300.0, "D2", "ramp", 1.03, "ship service: a slow drift, +3 % over the first five minutes"),
+    (300.0, "D5", "ramp", 1.03, "ship service: a slow drift, +3 % over the first five minutes"),
+    (300.0, "D9", "ramp", 1.03, "ship service: a slow drift, +3 % over the first five minutes"),
+    (390.0, "D6", "level", 0.97, "HVAC: a chiller stage cuts out (-3 %)"),
+    (480.0, "D7", "level", 1.06, "galley: hold (anchors the ramp below)"),
+    (540.0, "D7", "ramp", 1.0, "galley: back to its base over 60 s"),
+    (600.0, "D2", "ramp", 0.99, "ship service: drifts back, to -1 % at the end"),
+    (600.0, "D5", "ramp", 0.99, "ship service: drifts back, to -1 % at the end"),
+    (600.0, "D9", "ramp", 0.99, "ship service: drifts back, to -1 % at the end"),
+]
+#: Pulsed sensors: pulse trains added on top of their loads' level.
+SENSORS = [
+    dict(t=30.0, load_id="D1", kind="pulse", P_d=0.8, Q_d=0.2, duration=2.0, period=10.0, until=570.0,
+         notes="radar-like: 0.8 MW (0.2 MVAr) for 2 s every 10 s, from 30 s to 570 s"),
+    dict(t=100.0, load_id="D13", kind="pulse", P_d=0.4, Q_d=0.1, duration=0.5, period=4.0, until=500.0,
+         notes="sonar-like: 0.4 MW (0.1 MVAr) for 0.5 s every 4 s, from 100 s to 500 s"),
+]
+
+
+def shipboard18_mpc_profile() -> list[dict]:
+    """The example's profile sheet: ten minutes of propulsion ramps, hotel-load variation and two pulsed-sensor
+    trains (data_xlsx/README.md), rows in time order (stable: the propulsion rows of a time first)."""
+    rows = [dict(t=t, load_id=shaft, kind=kind, scale_P=scale, notes=f"propulsion, {note}")
+            for t, kind, scale, note in PROPULSION for shaft in ("D4", "D8")]
+    rows += [dict(t=t, load_id=load, kind=kind, scale_P=scale, notes=note) for t, load, kind, scale, note in HOTEL]
+    rows += [dict(r) for r in SENSORS]
+    return sorted(rows, key=lambda r: r["t"])
+
+
+def shipboard18_mpc_records() -> tuple[dict, dict]:
+    """The receding-horizon example (docs/mpc.md): shipboard18.xlsx as it is on disk (calibrated cells
+    included, battery off) with its events sheet emptied (the profile replaces the paper's step) and its
+    references dropped (the paper's costs are for that step), plus the mpc settings and the profile.
+    Returns the case's records and the mpc records."""
+    from mgdispatch.data.records import records_of
+    from mgdispatch.data.validate import read_case
+
+    records = records_of(read_case(HERE / "shipboard18.xlsx"))
+    records["events"] = []
+    records["references"] = []
+    records["provenance"] = [r for r in records["provenance"] if r["sheet"] not in ("events", "references")]
+    records["provenance"] += [dict(sheet="mpc", key=k, column="value", source=src)
+                              for k, (_, src) in MPC_SETTINGS.items()]
+    records["provenance"].append(dict(sheet="profile", key="*", column="*",
+                                      source="reconstructed: an illustrative ten-minute operating profile, not "
+                                             "measured data: propulsion ramps, hotel-load variation of a few per "
+                                             "cent and two pulsed-sensor trains (data_xlsx/README.md)"))
+    mpc = {"mpc": {k: v for k, (v, _) in MPC_SETTINGS.items()}, "profile": shipboard18_mpc_profile()}
+    return records, mpc
+
+
 #: Study workbooks (sheets study and sweep only), each naming its case workbook.
 STUDIES = {"shipboard18_sweep": shipboard18_sweep_records}
+#: Case workbooks with the sheets of a receding-horizon run (mpc, profile).
+MPC_BOOKS = {"shipboard18_mpc": shipboard18_mpc_records}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--force", action="store_true",
                     help="overwrite existing workbooks (keeping their calibrated settings)")
-    ap.add_argument("which", nargs="*", default=["tiny2", "shipboard18", "shipboard18_bess", *STUDIES])
+    ap.add_argument("which", nargs="*", default=["tiny2", "shipboard18", "shipboard18_bess", *STUDIES, *MPC_BOOKS])
     args = ap.parse_args()
     for name in args.which:
         if name in STUDIES:
             print(f"wrote {write_study(STUDIES[name](), HERE / f'{name}.xlsx', overwrite=args.force)}")
+            continue
+        if name in MPC_BOOKS:
+            from mgdispatch.data.mpc_input import read_mpc
+
+            records, mpc = MPC_BOOKS[name]()
+            case_from_records(records, name=name)  # the case's own checks first
+            out = write_mpc(mpc, HERE / f"{name}.xlsx", overwrite=args.force, with_case=records)
+            book, _ = read_mpc(out)
+            print(f"wrote {out} ({len(book.truth.rows)} profile rows, {len(book.issues)} warning(s))")
             continue
         records = {"tiny2": tiny2_records, "shipboard18": shipboard18_records,
                    "shipboard18_bess": shipboard18_bess_records}[name]()

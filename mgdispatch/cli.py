@@ -20,6 +20,7 @@ from .limits import ENV, Limits
 
 BUNDLED = Path(__file__).resolve().parent.parent / "data_xlsx" / "shipboard18.xlsx"
 BUNDLED_STUDY = BUNDLED.with_name("shipboard18_sweep.xlsx")
+BUNDLED_MPC = BUNDLED.with_name("shipboard18_mpc.xlsx")
 
 EPILOG = """exit codes: 0 ok, 1 bad input, 2 solver failure, 3 missing backend, 4 a sweep with failed scenarios"""
 
@@ -54,10 +55,14 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_template(args) -> int:
-    from .data.records import write_study_template, write_template
+    from .data.records import write_mpc_template, write_study_template, write_template
 
+    if args.study and args.mpc:
+        print("error: --study and --mpc exclude each other", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    write = write_study_template if args.study else write_mpc_template if args.mpc else write_template
     try:
-        path = (write_study_template if args.study else write_template)(args.out, overwrite=args.force)
+        path = write(args.out, overwrite=args.force)
     except FileExistsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -252,6 +257,43 @@ def _cmd_sweep(args) -> int:
     return EXIT_OK
 
 
+def _cmd_mpc(args) -> int:
+    from .report.mpc_report import write_mpc_report
+    from .studies.mpc_run import run_mpc, say_progress
+
+    stem = Path(args.workbook).stem
+    out = Path(args.out) if args.out else Path("reports") / (stem if stem.endswith("_mpc") else stem + "_mpc")
+    try:
+        run = run_mpc(args.workbook, out, profile=args.profile, window=args.window, duration=args.duration,
+                      progress=None if args.quiet else say_progress, engine=args.engine)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"mpc: interrupted; results up to t = {_mpc_stopped(out)} s are in {out} (summary.json, intervals/, "
+              "trajectories/)", file=sys.stderr)
+        raise
+    if not args.no_report:
+        print(f"wrote {write_mpc_report(out)}")
+    s = run.summary()
+    for key, st in s["strategies"].items():
+        print(f"{key:12s} cost ${st['cost_usd']:.4f}, lowest nadir {st['nadir_hz']:.4f} Hz, "
+              f"{st['time_outside_band_s']:.2f} s outside +-{s['settings']['f_band_mhz']:g} mHz, "
+              f"solve median {st['solve_s']['median']:.3f} s / max {st['solve_s']['max']:.3f} s")
+    print(f"simulated {s['simulated_s']:g} s in {s['real_time']['wall_s']:.1f} s (real-time factor "
+          f"{s['real_time']['real_time_factor']:.2f}x); wrote {out}")
+    return EXIT_OK
+
+
+def _mpc_stopped(out: Path) -> str:
+    import json
+
+    try:
+        return f"{json.loads((out / 'summary.json').read_text())['mpc']['stopped_at_s']:g}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "?"
+
+
 def _cmd_synth(args) -> int:
     from .tools.synth import write_synth
 
@@ -274,12 +316,13 @@ def _save_json(path, out) -> None:
 
 def _bench_suite(args, suite: str) -> int:
     """``--suite realtime`` (mgdispatch.tools.bench_realtime: --repeat = re-solves, at least 10),
-    ``--suite security`` (mgdispatch.tools.bench_security) or ``--suite sweep``
-    (mgdispatch.tools.bench_sweep, on a study workbook): run it, print its table, write --json."""
+    ``--suite security`` (mgdispatch.tools.bench_security), ``--suite sweep``
+    (mgdispatch.tools.bench_sweep, on a study workbook) or ``--suite mpc`` (mgdispatch.tools.bench_mpc, on
+    an mpc workbook): run it, print its table, write --json."""
     import json
 
     from ._fs import write_text
-    from .tools import bench_realtime, bench_security, bench_sweep
+    from .tools import bench_mpc, bench_realtime, bench_security, bench_sweep
 
     if args.config or args.from_json:
         print(f"error: --suite {suite} takes no --config or --from-json", file=sys.stderr)
@@ -292,6 +335,9 @@ def _bench_suite(args, suite: str) -> int:
         mod = bench_sweep
         study = BUNDLED_STUDY if args.workbook == str(BUNDLED) else args.workbook
         out = mod.run(study, repeat=args.repeat, report=say)
+    elif suite == "mpc":
+        mod = bench_mpc
+        out = mod.run(BUNDLED_MPC if args.workbook == str(BUNDLED) else args.workbook, report=say)
     else:
         mod = bench_security
         out = mod.run(args.workbook, repeat=args.repeat, report=say)
@@ -324,7 +370,7 @@ def _cmd_bench(args) -> int:
     if args.json and Path(args.json).exists() and not args.force:  # checked before a long run, not after
         print(f"error: {args.json} exists; pass --force to replace it", file=sys.stderr)
         return EXIT_BAD_INPUT
-    if args.suite in ("realtime", "security", "sweep"):  # the re-solve engine; the security LP; the sweep engines
+    if args.suite in ("realtime", "security", "sweep", "mpc"):  # the re-solve engine; the security LP; the sweeps; mpc
         return _bench_suite(args, args.suite)
     if args.from_json:  # render saved runs again (no solving), merged into one table
         if args.config or args.suite != "targets" or args.workbook != str(BUNDLED):
@@ -397,6 +443,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--force", action="store_true", help="overwrite an existing file")
     sp.add_argument("--study", action="store_true", help="a study workbook instead (sheets study and sweep, for "
                                                          "mgdispatch sweep)")
+    sp.add_argument("--mpc", action="store_true", help="a case workbook with the sheets of a receding-horizon run "
+                                                       "too (mpc and profile, for mgdispatch mpc)")
 
     sp = add("import", _cmd_import, "write a MATPOWER case file (.m) as a workbook (dynamics by documented rules; "
                                     "docs/matpower_import.md)",
@@ -443,6 +491,24 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--solver", help="LP solver (default: the workbook's system.solver)")
     sp.add_argument("--method", choices=("auto", "ipm", "simplex", "pdlp"), help="LP method (default: the workbook's)")
 
+    sp = add("mpc", _cmd_mpc,
+             "run the dynamics-aware OPF as a receding-horizon controller over a load profile, in closed loop with "
+             "the simulator, against the standard OPF re-dispatched with and without AGC (docs/mpc.md)",
+             "mgdispatch mpc data_xlsx/shipboard18_mpc.xlsx --out reports/shipboard18_mpc")
+    sp.add_argument("workbook", nargs="?", default=str(BUNDLED_MPC),
+                    help="workbook (.xlsx; its mpc and profile sheets); default: the bundled shipboard example")
+    sp.add_argument("--profile", metavar="FILE", help="the true load profile (.csv or .parquet) instead of the "
+                                                       "workbook's")
+    sp.add_argument("--window", type=float, metavar="SECONDS", help="look-ahead of each re-solve (default: the mpc "
+                                                                    "sheet's window)")
+    sp.add_argument("--duration", type=float, metavar="SECONDS", help="simulated time (default: the mpc sheet's)")
+    sp.add_argument("--out", help="run folder (default: reports/<workbook stem>, _mpc appended unless it ends so); an earlier run there is "
+                                  "replaced, a folder holding other files is refused")
+    sp.add_argument("--no-report", action="store_true", help="the datasets and summary.json only")
+    sp.add_argument("--engine", choices=("clarabel", "highs"), default="clarabel",
+                    help="how the controller re-solves: clarabel (interior point, every solve alike) or highs (dual "
+                         "simplex from the previous basis: a slow first solve, fast ones after; default: %(default)s)")
+
     sp = add("sweep", _cmd_sweep,
              "run a scenario study (the workbook's sweep sheet) on Dask and write a resumable Parquet dataset "
              "and the sweep report (docs/sweep.md)",
@@ -488,13 +554,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
     sp.add_argument("--repeat", type=int, default=5, help="runs per configuration; medians are reported (default 5)")
     sp.add_argument("--suite", default="targets",
-                    choices=("quick", "targets", "methods", "realtime", "security", "sweep"),
+                    choices=("quick", "targets", "methods", "realtime", "security", "sweep", "mpc"),
                     help="configurations to run (default: targets; see mgdispatch/tools/bench.py); realtime: the "
                          "persistent re-solve engine, mgdispatch/tools/bench_realtime.py (--repeat = re-solves, "
                          "at least 10); security: the security LP with 0, 1, 4 and 8 contingencies, "
                          "mgdispatch/tools/bench_security.py; sweep: mgdispatch sweep with 1 and 2 Dask workers "
                          "against a bare loop on a study workbook (default the bundled study), "
-                         "mgdispatch/tools/bench_sweep.py")
+                         "mgdispatch/tools/bench_sweep.py; mpc: the receding-horizon loop on an mpc workbook (default "
+                         "the bundled 10-minute example), once per engine, mgdispatch/tools/bench_mpc.py")
     sp.add_argument("--config", action="append", metavar="SPEC",
                     help="instead of a suite: case:scope:formulation:solver:method[:key=value;...], e.g. "
                          "workbook:case0:compact:clarabel:ipm (repeatable)")

@@ -2,7 +2,8 @@
 
 A workbook from someone else must never hang the machine or exhaust its memory, so everything
 that grows with the workbook is checked against a limit *before* the work starts: the file and
-the uncompressed parts of the .xlsx before any XML is parsed (:mod:`mgdispatch.data.xlsx`), the
+the uncompressed parts of the .xlsx before any XML is parsed (:mod:`mgdispatch.data.xlsx`), a
+load-profile file and its rows before any value is converted (:mod:`mgdispatch.data.load_profile`), the
 LP and the simulations estimated from the settings and the table sizes before anything is built
 (:mod:`mgdispatch.data.size`).  docs/untrusted_workbooks.md lists them with their reasons.
 
@@ -35,6 +36,9 @@ class Limits:
     sim_memory_gib: float = 4.0  # estimated memory of the three simulations' trajectories
     sim_restarts: int = 5_000  # integrator restarts per simulation (events, set-point intervals, AGC samples)
     sweep_scenarios: int = 10_000  # scenarios of one sweep (each an LP and simulations: about 3-7 s on one core)
+    profile_rows: int = 5_000_000  # rows of a load profile (mgdispatch mpc: a sheet, a .csv or .parquet file)
+    profile_mib: float = 500.0  # a load-profile file (.csv, .parquet) itself
+    mpc_intervals: int = 50_000  # set-point intervals of one mpc run (about 35 h at 2.5 s; each a re-solve)
 
     @classmethod
     def names(cls) -> list[str]:

@@ -16,7 +16,7 @@ from openpyxl.utils import get_column_letter, range_boundaries
 
 from ..errors import Issue
 from .case import Case, Locator, empty_table
-from .schema import BLANK, MAGNITUDE_MAX, MAGNITUDE_MIN, SCHEMA_SHEET, SHEETS, STUDY_SHEETS, Column, Sheet
+from .schema import BLANK, MAGNITUDE_MAX, MAGNITUDE_MIN, SCHEMA_SHEET, SHEETS, SIDE_SHEETS, Column, Sheet
 from .xlsx import RawSheet, RawWorkbook
 
 EXCEL_ERRORS = ("#DIV/0!", "#N/A", "#NAME?", "#NULL!", "#NUM!", "#REF!", "#VALUE!", "#SPILL!", "#CALC!")
@@ -284,8 +284,8 @@ def parse(raw: RawWorkbook) -> tuple[Case, list[Issue]]:
         else:
             tables[spec.name] = _parse_table(sheet, spec, loc, issues)
     for title in raw.sheets:
-        if title not in SHEETS and title not in STUDY_SHEETS and title != SCHEMA_SHEET:
+        if title not in SHEETS and title not in SIDE_SHEETS and title != SCHEMA_SHEET:
             issues.append(Issue(title, None, f"unknown sheet {title!r} is ignored"
-                                             f"{did_you_mean(title, list(SHEETS))}", "warning"))
+                                             f"{did_you_mean(title, [*SHEETS, *SIDE_SHEETS])}", "warning"))
     return Case(settings, tables, source=raw.path, locator=loc), issues
 

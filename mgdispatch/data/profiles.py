@@ -58,11 +58,16 @@ def _per_bus(case: Case, sp: pd.DataFrame, sq: pd.DataFrame) -> tuple[pd.DataFra
     """Bus loads (MW, MVAr; time x bus, all of N) from per-load scale factors (time x load)."""
     scale = case.settings["load_scale"]
     loads = case.loads
-    P = sp.mul(loads["P_d"] * scale, axis=1)
-    Q = sq.mul(loads["Q_d"] * scale, axis=1)
+    return sum_per_bus(case, sp.mul(loads["P_d"] * scale, axis=1), sq.mul(loads["Q_d"] * scale, axis=1))
+
+
+def sum_per_bus(case: Case, P: pd.DataFrame, Q: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Bus loads (MW, MVAr; time x bus, all of N, in ``case.buses`` order) from per-load powers (time x
+    load, columns the load ids): the loads of a bus summed.  The one aggregation of loads to buses."""
+    bus = case.loads["bus"]
     buses = list(case.buses.index)
-    return (P.T.groupby(loads["bus"]).sum().T.reindex(columns=buses, fill_value=0.0),
-            Q.T.groupby(loads["bus"]).sum().T.reindex(columns=buses, fill_value=0.0))
+    return (P.T.groupby(bus).sum().T.reindex(columns=buses, fill_value=0.0),
+            Q.T.groupby(bus).sum().T.reindex(columns=buses, fill_value=0.0))
 
 
 def event_times(case: Case) -> list[float]:

@@ -3,7 +3,8 @@
 Records are how code builds cases (the synthetic cases, tests, the bundled workbooks' script):
 :func:`case_from_records` lays them out as a workbook and reads it back through the same reader
 and checks a file from an engineer goes through; :func:`write_case` and :func:`write_template`
-write workbooks.
+write workbooks, :func:`write_study` and :func:`write_mpc` the side sheets of a study or a
+receding-horizon run (with the case's sheets, or alone).
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from .case import Case
-from .schema import SHEETS, STUDY_SHEETS
+from .schema import MPC_SHEETS, SHEETS, STUDY_SHEETS
 from .validate import read_case
 from .xlsx_write import build_workbook, cell_value, save_workbook
 
@@ -61,8 +62,27 @@ def write_study(records: dict[str, Any], path: str | os.PathLike, overwrite: boo
                 with_case: dict[str, Any] | None = None) -> Path:
     """A study workbook from records ``{"study": {name: value}, "sweep": [row dicts]}``; with
     ``with_case`` (a case's records) the case's sheets are written into the same workbook."""
-    sheets = {**SHEETS, **STUDY_SHEETS} if with_case is not None else STUDY_SHEETS
+    return _write_side(STUDY_SHEETS, records, path, overwrite, with_case)
+
+
+def write_mpc(records: dict[str, Any], path: str | os.PathLike, overwrite: bool = False,
+              with_case: dict[str, Any] | None = None) -> Path:
+    """The sheets of a receding-horizon run from records ``{"mpc": {name: value}, "profile": [row dicts]}``;
+    only the sheets given are written (an empty profile sheet would replace the events sheet's loads); with
+    ``with_case`` (a case's records) the case's sheets in the same workbook, as :func:`write_study`."""
+    return _write_side({k: s for k, s in MPC_SHEETS.items() if k in records}, records, path, overwrite, with_case)
+
+
+def _write_side(side: dict, records: dict[str, Any], path, overwrite: bool, with_case: dict[str, Any] | None) -> Path:
+    """Side sheets (a study's, a receding-horizon run's) from records, after the case's sheets if given."""
+    sheets = {**SHEETS, **side} if with_case is not None else side
     return save_workbook(build_workbook({**(with_case or {}), **records}, sheets=sheets), path, overwrite)
+
+
+def write_mpc_template(path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """An empty case workbook with the sheets of a receding-horizon run: every case sheet, ``mpc``
+    (defaults) and ``profile`` (header), and ``_schema``."""
+    return save_workbook(build_workbook({}, schema_sheet=True, sheets={**SHEETS, **MPC_SHEETS}), path, overwrite)
 
 
 def write_study_template(path: str | os.PathLike, overwrite: bool = False) -> Path:

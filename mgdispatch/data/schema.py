@@ -449,6 +449,87 @@ SWEEP = Sheet(
 #: study workbook of their own that names the case workbook.  A case reader passes over them.
 STUDY_SHEETS: dict[str, Sheet] = {s.name: s for s in (STUDY, SWEEP)}
 
+#: What the controller of ``mgdispatch mpc`` believes the loads will be (``mpc`` setting ``forecast``).
+FORECASTS = ("perfect", "persistence", "noise", "profile")
+#: Kinds of a load-profile row (column ``kind`` of sheet ``profile`` and of a profile file).
+PROFILE_KINDS = ("level", "ramp", "pulse")
+
+MPC = Sheet(
+    "mpc",
+    "settings",
+    "Receding-horizon operation (`mgdispatch mpc`, docs/mpc.md): how far each re-solve looks ahead, how long the run "
+    "is, which load profile the plant sees and what the controller believes of it.",
+    (
+        Column("window", "float", "s", "Length of the window each re-solve looks ahead; a multiple of dt_S.",
+               default=7.5, gt=0),
+        Column("duration", "float", "s", "Simulated time of the run; a multiple of dt_S; blank = the case's T.",
+               default=BLANK, gt=0),
+        Column("profile_file", "str", "-", "File name of the load profile (.csv or .parquet, the columns of sheet "
+               "`profile`), in the folder of this workbook (a name only: no folder, no ..); blank = the `profile` "
+               "sheet or, without one, the events sheet.", default=""),
+        Column("forecast", "str", "-", "What the controller believes: perfect = the truth; persistence = the last "
+               "measured load held over the window; noise = the truth with a seeded error (forecast_sigma, "
+               "forecast_bias, forecast_delay, forecast_seed); profile = a second profile "
+               "(forecast_profile_file).", default="perfect", choices=FORECASTS),
+        Column("forecast_profile_file", "str", "-", "forecast = profile: the second profile's file name (.csv or "
+               ".parquet, in the folder of this workbook); required then, ignored (with a warning) otherwise.",
+               default=""),
+        Column("forecast_sigma", "float", "-", "noise: standard deviation of the multiplicative error, a share of "
+               "the load.", default=0.0, ge=0),
+        Column("forecast_bias", "float", "-", "noise: a multiplicative bias, a share of the load (> -1: the "
+               "forecast load stays positive).", default=0.0),
+        Column("forecast_delay", "float", "s", "noise: the forecast lags the truth by this; a multiple of dt_D.",
+               default=0.0, ge=0),
+        Column("forecast_seed", "int", "-", "noise: seed of the error (a rerun draws the same error).", default=0,
+               ge=0),
+        Column("f_band", "float", "mHz", "Half-width of the frequency band whose exits the results count; 100 mHz "
+               "is a settings default, not a published value.", default=100.0, gt=0),
+        Column("baselines", "str", "-", "yes: also run the standard OPF re-dispatched each interval with primary "
+               "control, with and without AGC.", default="yes", choices=YES_NO),
+    ),
+    required=False,
+)
+
+PROFILE = Sheet(
+    "profile",
+    "table",
+    "A load profile over the run, one row per change, in non-decreasing t (a time series; rows of equal t apply "
+    "in row order, later ones winning). level: from t on the load is the row's value; ramp: the load goes "
+    "linearly from its value at its previous level or ramp row (its base at t = 0 when there is none) to the "
+    "row's value, reached at t; pulse: P_d MW (and Q_d MVAr) added on top during [t + n period, t + n period + "
+    "duration) while the pulse start is before until. Before a load's first row it is at its base; after its "
+    "last, held. The same columns make a profile file (.csv, .parquet: docs/mpc.md).",
+    (
+        Column("t", "float", "s", "Time the row takes effect (a ramp: the time its value is reached; a pulse: "
+               "the start of its first pulse).", ge=0),
+        Column("load_id", "str", "-", 'Load the row applies to, or "*" for every load.', fk="loads", wildcard=True),
+        Column("kind", "str", "-", "level, ramp or pulse.", default="level", choices=PROFILE_KINDS),
+        Column("scale_P", "float", "-", "level, ramp: the load's P as a multiple of its base P_d (times "
+               "load_scale, as events); give scale_P or P_d.", default=BLANK, ge=0),
+        Column("scale_Q", "float", "-", "level, ramp: the load's Q as a multiple of its base Q_d; blank = scale_P.",
+               default=BLANK, ge=0),
+        Column("P_d", "float", "MW", "level, ramp: the load's P in MW (load_scale does not apply); pulse: the MW "
+               "each pulse adds (required).", default=BLANK, ge=0),
+        Column("Q_d", "float", "MVAr", "level, ramp: the load's Q in MVAr, blank = at the load's base power factor "
+               "(P_d x base Q_d / base P_d); pulse: the MVAr each pulse adds, blank = 0.", default=BLANK),
+        Column("duration", "float", "s", "pulse: length of each pulse (required).", default=BLANK, gt=0),
+        Column("period", "float", "s", "pulse: repetition period, > duration; blank = one pulse.", default=BLANK,
+               gt=0),
+        Column("until", "float", "s", "pulse: no pulse starts at or after until (> t); blank = forever.",
+               default=BLANK, gt=0),
+        _notes,
+    ),
+    key=None,
+    required=False,
+)
+
+#: The sheets of receding-horizon operation (``mgdispatch mpc``), in the case workbook beside its sheets.
+#: A case reader passes over them.
+MPC_SHEETS: dict[str, Sheet] = {s.name: s for s in (MPC, PROFILE)}
+
+#: Every sheet a case reader passes over without a word: read by the command that uses it.
+SIDE_SHEETS: dict[str, Sheet] = {**STUDY_SHEETS, **MPC_SHEETS}
+
 #: Sheet written by ``mgdispatch template`` to document the schema; ignored when reading.
 SCHEMA_SHEET = "_schema"
 
@@ -543,6 +624,19 @@ def render_markdown() -> str:
             "`study` sheet names the case workbook (docs/sweep.md). `mgdispatch validate` passes over them;",
             "`mgdispatch sweep` checks them by cell before any scenario runs.", ""]
     for sheet in STUDY_SHEETS.values():
+        out += _sheet_markdown(sheet, level="###")
+    out += ["## Receding-horizon operation (`mgdispatch mpc`)", "",
+            "The sheets below, in the case workbook beside its sheets, describe a receding-horizon run: the",
+            "`mpc` settings and the load profile the plant sees (docs/mpc.md). `mgdispatch validate` passes over",
+            "them; `mgdispatch mpc` checks them, every problem at its cell, before anything runs. The profile may",
+            "instead be a file beside the workbook (`profile_file`) or given on the command line (`--profile`):",
+            "a `.csv` (UTF-8, a header row of these column names, comma-separated; or semicolon-separated with",
+            "decimal commas, as a spreadsheet in a European locale saves it) or a `.parquet` file with the same",
+            "columns. Its rows are numbered as a spreadsheet shows the file: the header is row 1, the first record",
+            "row 2 (for Parquet too: record i is row i + 2), and a cell is named by the column's letter from its",
+            "position in the file, `ship.csv!C7`. A file of more than `profile_rows` rows or `profile_mib` MiB is",
+            "refused before it is parsed (docs/untrusted_workbooks.md).", ""]
+    for sheet in MPC_SHEETS.values():
         out += _sheet_markdown(sheet, level="###")
     return "\n".join(out)
 

@@ -22,7 +22,7 @@ from .case import Case, Locator
 from .parse import parse_sheet
 from .schema import STUDY, SWEEP
 from .validate import read_case
-from .xlsx import load_bytes, read_raw
+from .xlsx import file_beside, load_bytes, read_raw
 
 
 @dataclass
@@ -47,19 +47,6 @@ class StudyBook:
         return Path(self.path).stem
 
 
-def _case_file(book_path: str, name: str, cell: str | None) -> tuple[str | None, Issue | None]:
-    """The case workbook a study names: a bare .xlsx file name beside the study workbook."""
-    bad = (not name.lower().endswith(".xlsx") or os.path.basename(name) != name or "/" in name or "\\" in name
-           or name in (".", "..") or name.startswith("."))
-    if bad:
-        return None, Issue(STUDY.name, cell, f"case_workbook {name!r} must be the file name of an .xlsx workbook in "
-                                             "the folder of this workbook (no folder, no ..)")
-    path = os.path.join(os.path.dirname(os.path.abspath(book_path)), name)
-    if not os.path.isfile(path):
-        return None, Issue(STUDY.name, cell, f"case_workbook {name!r}: no such file beside this workbook")
-    return path, None
-
-
 def read_study(path: str | os.PathLike, limits: Limits | None = None) -> tuple[StudyBook, Case]:
     """The study sheets of ``path`` and the validated case they vary.  The study sheets' cell issues
     are kept on the book (define_sweep reports them with its own); a WorkbookError here is a study
@@ -82,7 +69,8 @@ def read_study(path: str | os.PathLike, limits: Limits | None = None) -> tuple[S
     name = str(settings.get("case_workbook") or "").strip()
     case_path = path
     if name:
-        case_path, issue = _case_file(path, name, loc.cell(STUDY.name, "case_workbook", "value"))
+        case_path, issue = file_beside(path, name, (".xlsx",), "an .xlsx workbook", STUDY.name, "case_workbook",
+                                       loc.cell(STUDY.name, "case_workbook", "value"))
         if issue:
             issues.append(issue)
     elif "system" not in raw.sheets:

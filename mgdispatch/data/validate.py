@@ -18,7 +18,7 @@ from ..limits import Limits
 from ..stages import Stages
 from .case import NON_DATA_SETTINGS, Case, provenance_kind
 from .parse import did_you_mean, parse
-from .schema import SHEETS
+from .schema import SHEETS, SIDE_SHEETS
 from .size import check_size
 from .solver_options import check_solver_settings
 from .xlsx import read_raw
@@ -441,15 +441,16 @@ def check_provenance(case: Case) -> list[Issue]:
     for i, (_, row) in enumerate(df.iterrows()):
         cell = f"{rows[str(i)]}:{rows[str(i)]}" if str(i) in rows else None
         sheet, key, col = row["sheet"], row["key"], row["column"]
-        if sheet not in SHEETS or sheet == "provenance":
+        spec = SHEETS.get(sheet) or SIDE_SHEETS.get(sheet)
+        if spec is None or sheet == "provenance":
             out.append(Issue("provenance", cell, f"unknown sheet {sheet!r}", "warning"))
             continue
-        spec = SHEETS[sheet]
         if spec.kind == "settings":
             if key != "*" and key not in spec.column_names:
                 out.append(Issue("provenance", cell, f"unknown setting {key!r}", "warning"))
             continue
-        if key != "*" and spec.key and key not in case.tables[sheet].index:
+        # a side sheet's rows (study, mpc) are read by their own command, not held by the case: keys unchecked
+        if key != "*" and spec.key and sheet in case.tables and key not in case.tables[sheet].index:
             out.append(Issue("provenance", cell, f"sheet {sheet!r} has no row {key!r}", "warning"))
         if col != "*" and col not in spec.column_names:
             out.append(Issue("provenance", cell, f"sheet {sheet!r} has no column {col!r}", "warning"))

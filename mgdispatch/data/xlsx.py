@@ -95,6 +95,24 @@ def load_bytes(path: str | os.PathLike, limits: Limits | None = None) -> bytes:
     return data
 
 
+def file_beside(book_path: str | os.PathLike, name: str, suffixes: tuple[str, ...], what: str, sheet: str,
+                setting: str, cell: str | None) -> tuple[str | None, Issue | None]:
+    """The file a workbook's setting names: a bare file name (no folder, no ``..``, no leading dot) ending
+    in one of ``suffixes``, in the folder of the workbook ``book_path``, and existing there.  Returns
+    ``(path, None)``, or ``(None, Issue)`` at ``sheet!cell`` saying why (``what`` names the kind of file
+    in the message, e.g. "an .xlsx workbook").  A workbook from someone else never makes mgdispatch
+    read outside the folder the user pointed at: the one rule for every file a workbook names."""
+    bad = (not name.lower().endswith(tuple(s.lower() for s in suffixes)) or os.path.basename(name) != name
+           or "/" in name or "\\" in name or name in (".", "..") or name.startswith("."))
+    if bad:
+        return None, Issue(sheet, cell, f"{setting} {name!r} must be the file name of {what} in the folder of "
+                                        "this workbook (no folder, no ..)")
+    path = os.path.join(os.path.dirname(os.path.abspath(book_path)), name)
+    if not os.path.isfile(path):
+        return None, Issue(sheet, cell, f"{setting} {name!r}: no such file beside this workbook")
+    return path, None
+
+
 def _check_file_size(path: str, size: int, cap: int) -> None:
     if size > cap:
         raise _not_a_workbook(path, f"the file is {_mib(size)}, larger than the limit of {_mib(cap)} for a "

@@ -1,0 +1,92 @@
+"""What the receding-horizon controller believes the loads will be (docs/mpc.md, "Forecasts").
+
+The plant always sees the truth (a :class:`~mgdispatch.data.load_profile.Profile`); the controller
+sees a forecast made at each decision instant ``t0`` for the instants of its window:
+
+* ``perfect``: the truth itself;
+* ``persistence``: the load measured at ``t0`` (the truth in force then) held over the window;
+* ``noise``: the truth lagged by ``delay`` and scaled per load by ``1 + bias + sigma e``, with ``e``
+  standard normal, one draw per load and set-point interval of the window, from a generator seeded
+  by ``(seed, decision number)``: a rerun draws the same errors, and with ``sigma = bias = delay = 0``
+  the forecast is the truth, bit for bit;
+* ``profile``: a second profile given by the user.
+
+Loads are per load [MW, MVAr] on the window's instants and summed per bus (the LP's ``P_d``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..data.case import Case
+from ..data.load_profile import Profile
+
+#: The forecast models (``mpc`` setting ``forecast``).
+FORECASTS = ("perfect", "persistence", "noise", "profile")
+
+
+def bus_matrix(case: Case) -> np.ndarray:
+    """Load -> bus incidence (loads x buses): per-load values times it are the bus sums."""
+    buses = list(case.buses.index)
+    A = np.zeros((len(case.loads), len(buses)))
+    for j, b in enumerate(case.loads["bus"]):
+        A[j, buses.index(b)] = 1.0
+    return A
+
+
+@dataclass
+class Forecast:
+    """A forecast model of :data:`FORECASTS` over the truth (and, for ``profile``, the user's second
+    profile).  ``sigma``, ``bias`` [share of the load] and ``delay`` [s] are the noise model's."""
+
+    case: Case
+    truth: Profile
+    kind: str = "perfect"
+    sigma: float = 0.0
+    bias: float = 0.0
+    delay: float = 0.0
+    seed: int = 0
+    other: Profile | None = None
+
+    def __post_init__(self):
+        if self.kind not in FORECASTS:
+            raise ValueError(f"forecast must be one of {FORECASTS}, not {self.kind!r}")
+        if self.kind == "profile" and self.other is None:
+            raise ValueError("forecast 'profile' needs the second profile")
+        self._A = bus_matrix(self.case)
+        self._per = int(round(self.case.settings["dt_S"] / self.case.settings["dt_D"]))
+
+    def loads(self, n: int, t0: float, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bus loads [MW, MVAr] (len(times) x buses) believed at decision ``n`` (instant ``t0``)
+        for ``times`` (the window's fast grid, from ``t0`` on)."""
+        times = np.asarray(times, dtype=float)
+        if self.kind == "perfect":
+            P, Q = self.truth.loads_MW(self.case, times)
+        elif self.kind == "profile":
+            P, Q = self.other.loads_MW(self.case, times)
+        elif self.kind == "persistence":
+            P0, Q0 = self.truth.loads_MW(self.case, np.array([float(t0)]))
+            P, Q = np.repeat(P0, len(times), axis=0), np.repeat(Q0, len(times), axis=0)
+        else:
+            lagged = np.maximum(times - self.delay, 0.0) if self.delay else times
+            P, Q = self.truth.loads_MW(self.case, lagged)
+            f = self.factors(n, len(times), P.shape[1])
+            P, Q = P * f, Q * f
+        return P @ self._A, Q @ self._A
+
+    def factors(self, n: int, steps: int, n_loads: int) -> np.ndarray:
+        """The noise model's multipliers ``1 + bias + sigma e`` (steps x loads) of decision ``n``: one
+        draw per load and set-point interval of the window, held over its fast steps."""
+        intervals = -(-steps // self._per)
+        e = np.random.default_rng([int(self.seed), int(n)]).standard_normal((intervals, n_loads))
+        f = 1.0 + self.bias + self.sigma * e
+        return np.repeat(f, self._per, axis=0)[:steps]
+
+    def describe(self) -> dict:
+        out = {"kind": self.kind}
+        if self.kind == "noise":
+            out.update(sigma=self.sigma, bias=self.bias, delay_s=self.delay, seed=self.seed)
+        if self.kind == "profile":
+            out["profile"] = self.other.source
+        return out
