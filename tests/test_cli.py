@@ -14,7 +14,7 @@ from mgdispatch.cli import build_parser, main
 from mgdispatch.errors import BackendUnavailable
 from mgdispatch.stages import STAGES
 
-SUBCOMMANDS = ["validate", "info", "template", "run", "report", "solvers", "export", "calibrate", "import"]
+SUBCOMMANDS = ["validate", "info", "template", "run", "report", "solvers", "export", "calibrate", "import", "sweep", "mpc"]
 
 
 def run_cli(argv, capsys):
@@ -208,3 +208,22 @@ def test_an_absent_solver_exits_3(cmd, tmp_path, capsys):
     assert code == 3
     assert "cplex" in err and "mgdispatch solvers" in err
     assert not (tmp_path / "rep").exists()
+
+
+def test_mpc_template_is_a_case_workbook_with_the_mpc_sheets(tmp_path, capsys):
+    """`template --mpc`: every case sheet plus mpc (defaults) and profile (a header only); its empty
+    profile sheet is no profile, so the events sheet still applies when the workbook is read."""
+    import openpyxl
+
+    from mgdispatch.data.schema import MPC_SHEETS, SHEETS
+
+    assert run_cli(["template", tmp_path / "m.xlsx", "--mpc"], capsys)[0] == 0
+    assert openpyxl.load_workbook(tmp_path / "m.xlsx").sheetnames == [*SHEETS, *MPC_SHEETS, "_schema"]
+    assert run_cli(["template", tmp_path / "n.xlsx", "--mpc", "--study"], capsys)[0] == 1
+    from mgdispatch.data.mpc_input import read_mpc
+    from mgdispatch.data.records import records_of, write_mpc
+    from mgdispatch.data.validate import read_case
+
+    book = write_mpc({"mpc": {}, "profile": []}, tmp_path / "tiny2_mpc.xlsx",
+                     with_case=records_of(read_case(TINY)))
+    assert read_mpc(book)[0].truth.source == "events sheet"
