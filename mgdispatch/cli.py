@@ -265,13 +265,20 @@ def _cmd_mpc(args) -> int:
     out = Path(args.out) if args.out else Path("reports") / (stem if stem.endswith("_mpc") else stem + "_mpc")
     try:
         run = run_mpc(args.workbook, out, profile=args.profile, window=args.window, duration=args.duration,
-                      progress=None if args.quiet else say_progress, engine=args.engine)
+                      progress=None if args.quiet else say_progress)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print(f"mpc: interrupted; results up to t = {_mpc_stopped(out)} s are in {out} (summary.json, intervals/, "
-              "trajectories/)", file=sys.stderr)
+        wrote = ""
+        if not args.no_report and (out / "summary.json").is_file():
+            try:  # the report of what was done; a second Ctrl-C skips it (the datasets are written already)
+                write_mpc_report(out)
+                wrote = "report.html, "
+            except (Exception, KeyboardInterrupt):  # noqa: BLE001 - the run's own interruption is what is reported
+                pass
+        print(f"mpc: interrupted; results up to t = {_mpc_stopped(out)} s are in {out} ({wrote}summary.json, "
+              "intervals/, trajectories/)", file=sys.stderr)
         raise
     if not args.no_report:
         print(f"wrote {write_mpc_report(out)}")
@@ -502,12 +509,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--window", type=float, metavar="SECONDS", help="look-ahead of each re-solve (default: the mpc "
                                                                     "sheet's window)")
     sp.add_argument("--duration", type=float, metavar="SECONDS", help="simulated time (default: the mpc sheet's)")
-    sp.add_argument("--out", help="run folder (default: reports/<workbook stem>, _mpc appended unless it ends so); an earlier run there is "
-                                  "replaced, a folder holding other files is refused")
+    sp.add_argument("--out", help="run folder (default: reports/<workbook stem>, _mpc appended unless it ends so); "
+                                  "an earlier run there is replaced, a folder holding other files is refused")
     sp.add_argument("--no-report", action="store_true", help="the datasets and summary.json only")
-    sp.add_argument("--engine", choices=("clarabel", "highs"), default="clarabel",
-                    help="how the controller re-solves: clarabel (interior point, every solve alike) or highs (dual "
-                         "simplex from the previous basis: a slow first solve, fast ones after; default: %(default)s)")
 
     sp = add("sweep", _cmd_sweep,
              "run a scenario study (the workbook's sweep sheet) on Dask and write a resumable Parquet dataset "
@@ -561,7 +565,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "mgdispatch/tools/bench_security.py; sweep: mgdispatch sweep with 1 and 2 Dask workers "
                          "against a bare loop on a study workbook (default the bundled study), "
                          "mgdispatch/tools/bench_sweep.py; mpc: the receding-horizon loop on an mpc workbook (default "
-                         "the bundled 10-minute example), once per engine, mgdispatch/tools/bench_mpc.py")
+                         "the bundled 10-minute example), mgdispatch/tools/bench_mpc.py")
     sp.add_argument("--config", action="append", metavar="SPEC",
                     help="instead of a suite: case:scope:formulation:solver:method[:key=value;...], e.g. "
                          "workbook:case0:compact:clarabel:ipm (repeatable)")

@@ -12,6 +12,7 @@ stage boundary (:mod:`mgdispatch.stages`), raises the interruption again, so it 
 """
 from __future__ import annotations
 
+import contextlib
 import gc
 import logging
 import signal
@@ -86,3 +87,20 @@ def raise_if_received() -> None:
         signum = _received[-1]
         _received.clear()
         raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+@contextlib.contextmanager
+def deferred():
+    """Hold SIGINT and SIGTERM for the block (a few bookkeeping lines that must be done whole): a
+    signal that comes in the block is delivered, and raised, when it ends.  Where signals cannot be
+    blocked (not the main thread, no ``pthread_sigmask``) the block runs unprotected."""
+    mask = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, mask)
+    except (AttributeError, ValueError, OSError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)

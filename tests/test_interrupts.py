@@ -346,3 +346,24 @@ def test_a_second_ctrl_c_does_not_break_the_cleanup():
         time.sleep(0.2)
     finally:
         interrupts.restore(previous)
+
+
+def test_deferred_holds_a_signal_until_the_block_is_done():
+    """interrupts.deferred: a SIGINT sent inside the block is raised when the block ends, after its
+    last line has run."""
+    import os
+    import signal
+
+    from mgdispatch import interrupts
+
+    previous = interrupts.install()
+    done = []
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with interrupts.deferred():
+                os.kill(os.getpid(), signal.SIGINT)
+                done.append("the block's last line")
+            done.append("after the block")
+    finally:
+        interrupts.restore(previous)
+    assert done == ["the block's last line"]

@@ -404,3 +404,46 @@ def test_libreoffice_round_trip_reads_the_same_profile_and_settings(tmp_path):
     assert again.settings == book.settings and again.issues == book.issues
     times = np.arange(12000) * DT  # LibreOffice keeps 15 significant digits of the loads sheet's Q_d
     assert np.allclose(again.truth.loads_MW(case_again, times)[1], book.truth.loads_MW(case, times)[1], rtol=1e-13)
+
+
+# ----------------------------------------------------------------------------- hostile profiles (review of issue 16)
+
+
+def test_many_pulse_rows_are_made_in_bounded_chunks_with_the_same_result(tmp_path, tiny, monkeypatch):
+    """1,000 pulse rows, each 0.05 s every 0.1 s, over 1,000 instants: 500,000 boxes.  Made in
+    chunks of _BOX_CHUNK boxes (memory a few arrays of that length); the chunking changes nothing:
+    each instant at k * 0.05 s is on for even k (t mod 0.1 < 0.05), so the added load there is
+    1,000 x 1e-3 MW = 1 MW (up to the rounding of 1,000 additions) and 0 for odd k."""
+    import mgdispatch.data.load_profile as lp
+
+    rows = ["t,load_id,kind,P_d,duration,period"] + ["0,D1,pulse,0.001,0.05,0.1"] * 1000
+    prof = read_profile(write_csv(tmp_path / "p.csv", "\n".join(rows) + "\n"), tiny)
+    times = np.arange(1000) * DT
+    P_whole, _ = prof.loads_MW(tiny, times)
+    monkeypatch.setattr(lp, "_BOX_CHUNK", 777)
+    P_chunked, _ = prof.loads_MW(tiny, times)
+    np.testing.assert_allclose(P_chunked, P_whole, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(P_whole[::2, 0], 11.0, rtol=1e-12)  # base 10 MW + 1 MW of pulses
+    np.testing.assert_array_equal(P_whole[1::2, 0], 10.0)
+
+
+def test_a_parquet_file_of_long_text_is_refused_before_it_is_converted(tmp_path, tiny):
+    """A 1 MiB load_id repeated in 300 rows is a file of about 1 KiB (dictionary-encoded): refused at
+    its column from the dictionary, never expanded; a long text in a CSV is quoted short."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from mgdispatch.data.load_profile import MAX_TEXT, QUOTED
+
+    big = "x" * 2**20
+    pq.write_table(pa.table({"t": [0.0] * 300, "load_id": pa.array([big] * 300).dictionary_encode(),
+                             "scale_P": [1.0] * 300}), tmp_path / "big.parquet", compression="zstd")
+    with pytest.raises(WorkbookError) as exc:
+        read_profile(tmp_path / "big.parquet", tiny)
+    assert problems(exc) == [f"big.parquet!B1: column 'load_id' holds a value longer than {MAX_TEXT} characters "
+                             "(an id or a kind is a short name)"]
+    with pytest.raises(WorkbookError) as exc:
+        read_profile(write_csv(tmp_path / "long.csv", "t,load_id,scale_P\n0," + "y" * 5000 + ",1\n"), tiny)
+    (msg,) = problems(exc)
+    assert msg.startswith(f"long.csv!B2: load_id {'y' * QUOTED!r}... (5000 characters) is not a load_id")
+    assert len(msg) < 200

@@ -114,19 +114,26 @@ def test_forecast_models(tiny):
 
 
 def test_seeded_forecast_error_still_returns_frequency_to_the_band(ship):
-    """A 5 % load error per interval and load (seed 2026): the controller plans with the wrong loads,
-    the measured state corrects each re-solve, and the frequency is back within +-100 mHz (the run's
-    band, a settings default) and near nominal at the end."""
-    run, rows = _run(ship, "noise", duration=15.0, baselines=False, sigma=0.05, seed=2026)
-    df = rows.frame("mpc")
-    assert (df["status"] == "ok").all()
-    last = df.iloc[-1]
-    assert abs(last["f_end_hz"] - 60.0) < 0.1
-    assert df["time_outside_band_s"].iloc[-2:].sum() == 0.0
-    perfect, _ = _run(ship, "perfect", duration=15.0, baselines=False)
-    # the error costs something, but the controller is not lost: within 5 % of the perfect run's cost
-    assert run.summary()["strategies"]["mpc"]["cost_usd"] == pytest.approx(
-        perfect.summary()["strategies"]["mpc"]["cost_usd"], rel=0.05)
+    """A 5 % load error per interval and load (seed 2026) under the paper's step: the controller plans
+    with the wrong loads every interval, and the measured state corrects each re-solve.  The band is
+    the bundled example's +-25 mHz (data_xlsx/shipboard18_mpc.xlsx).  The step takes the frequency out
+    of it (interval 1, as with a perfect forecast), and from 5 s on it stays in although the error
+    keeps acting: the frequency is off nominal by more than 1 mHz after 7.5 s, where the perfect
+    forecast's settles within 0.02 mHz (docs/decisions.md: 17 uHz)."""
+    def run(kind, **kw):
+        truth = profile_from_events(ship)
+        rows = _Rows()
+        MpcRun(ship, truth, MpcSettings(7.5, 20.0, Forecast(ship, truth, kind, **kw), f_band_mhz=25.0,
+                                        baselines=False), writer=rows).run()
+        late = pd.concat(rows.traj).query("t >= 7.5")
+        return rows.frame("mpc"), float((late[["f_min_hz", "f_max_hz"]] - 60.0).abs().max().max())
+
+    noisy, off_noisy = run("noise", sigma=0.05, seed=2026)
+    perfect, off_perfect = run("perfect")
+    assert (noisy["status"] == "ok").all()
+    assert noisy["time_outside_band_s"].iloc[1] > 0 and perfect["time_outside_band_s"].iloc[1] > 0
+    assert (noisy["time_outside_band_s"].iloc[2:] == 0).all()
+    assert off_perfect < 2e-5 and off_noisy > 1e-3
 
 
 def test_solve_stats():
@@ -166,7 +173,7 @@ def _cli(*args, **kw):
 
 def test_ctrl_c_leaves_the_results_readable_and_says_where_it_stopped(tmp_path):
     out = tmp_path / "run"
-    p = _cli("mpc", str(DATA / "tiny2.xlsx"), "--duration", "3000", "--out", str(out), "--no-report")
+    p = _cli("mpc", str(DATA / "tiny2.xlsx"), "--duration", "3000", "--out", str(out))
     deadline = time.time() + 120
     while time.time() < deadline and len(list((out / "intervals").glob("part-*.parquet"))) < 2:
         time.sleep(0.2)
@@ -178,6 +185,7 @@ def test_ctrl_c_leaves_the_results_readable_and_says_where_it_stopped(tmp_path):
     iv = read_intervals(out)
     assert len(iv) > 0 and iv["t_s"].max() < s["stopped_at_s"]
     assert f"interrupted; results up to t = {s['stopped_at_s']:g} s" in err
+    assert "Interrupted at t = " in (out / "report.html").read_text()  # the report of what was done
 
 
 def _peak_rss_mib(workbook, duration: float, out) -> float:
@@ -265,3 +273,57 @@ def test_compact_folds_the_parts_and_a_reader_in_between_sees_each_row_once(tmp_
         shutil.copy(p, out / "intervals" / p.name)
     pd.testing.assert_frame_equal(read_intervals(out).sort_values(["interval", "strategy"], ignore_index=True),
                                   before_iv.sort_values(["interval", "strategy"], ignore_index=True))
+
+
+def test_prepare_never_deletes_user_files_of_our_names(tmp_path):
+    """A folder holding a report.md and figures/fig1.pdf of the user's (the names of a run's entries) is
+    refused and left as it was; an earlier run's folder (summary.json with an mpc block, only its own
+    files) is cleared."""
+    from mgdispatch.errors import OutputError
+
+    user = tmp_path / "user"
+    (user / "figures").mkdir(parents=True)
+    (user / "report.md").write_text("my notes")
+    (user / "figures" / "fig1.pdf").write_bytes(b"%PDF")
+    with pytest.raises(OutputError, match="figures/fig1.pdf"):
+        prepare(user)
+    (user / "figures" / "fig1.pdf").unlink()
+    with pytest.raises(OutputError, match="not an mgdispatch mpc run's"):  # names fine, but no mpc summary.json
+        prepare(user)
+    assert (user / "report.md").read_text() == "my notes"
+    run = tmp_path / "run"
+    (run / "intervals").mkdir(parents=True)
+    (run / "intervals" / "part-000001.parquet").write_bytes(b"x")
+    (run / "summary.json").write_text(json.dumps({"mpc": {"status": "complete"}}))
+    prepare(run)
+    assert list(run.iterdir()) == []
+
+
+def test_a_failed_redispatch_holds_the_set_points_and_the_agc_integrator(tiny, monkeypatch):
+    """The baselines' standard OPF failing at the second decision: both baselines hold their set-points
+    for that interval (status failed, counted), and the AGC's integrator is not restarted there (it is
+    at every successful re-dispatch)."""
+    from mgdispatch.errors import SolveError
+
+    truth = profile_from_events(tiny)
+    run = MpcRun(tiny, truth, MpcSettings(7.5, 10.0, Forecast(tiny, truth)), writer=_Rows())
+    run._start()
+    calls, solve = [], run.opf.solve
+
+    def flaky():
+        if run.n == 2:
+            raise SolveError("no optimum (a test)")
+        return solve()
+
+    monkeypatch.setattr(run.opf, "solve", flaky)
+    agc = run.strategies["opf_agc"].plant
+    advance = agc.advance
+    monkeypatch.setattr(agc, "advance", lambda *a, **kw: calls.append(kw["reset_agc"]) or advance(*a, **kw))
+    run.run()
+    df = run.writer.frame()
+    failed = df[df["status"] == "failed"]
+    assert sorted(failed["strategy"]) == ["opf_agc", "opf_primary"] and set(failed["interval"]) == {2}
+    assert calls == [True, True, False, True]  # interval 2: the held base points keep what z integrated
+    assert run.summary()["strategies"]["opf_agc"]["failed_solves"] == 1
+    held = [t for t in run.writer.traj if t["strategy"].iloc[0] == "opf_primary"]
+    assert held[2]["P_r[2]"].iloc[0] == held[1]["P_r[2]"].iloc[0]

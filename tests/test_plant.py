@@ -112,3 +112,28 @@ def test_advance_checks_its_inputs(ship):
         plant.advance(0.0, init.P_r0, [0.0], [P], [Q])
     with pytest.raises(ValueError, match="mode"):
         Plant(net, mach, init, "primary")
+
+
+def test_load_changes_inside_intervals_and_a_sampled_agc(ship):
+    """Loads that change inside intervals (1.3, 3.7 s) and at and just after a boundary (5.0, 5.05 s),
+    with a sampled AGC (T_sample 0.3 s: samples inside the intervals, none on their boundaries): the
+    stepped run is simulate's, bit for bit (the same restarts, in the same order)."""
+    from dataclasses import replace
+
+    from mgdispatch.sim import LoadProfile
+
+    case, d, net, mach, init = ship
+    sch = lp_schedule(case, d.results.gen, init)
+    P0, Q0 = init.loads_P0, init.loads_Q0
+    lp = LoadProfile(P0=P0, Q0=Q0, events=[(t, P0 * f, Q0) for t, f in ((1.3, 1.1), (3.7, 1.25), (5.0, 1.3),
+                                                                         (5.05, 1.2))])
+    agc = replace(agc_settings(case), T_sample=0.3)
+    ref = simulate(net, mach, lp, init, "agc", setpoints=sch, agc=agc, t_end=7.5)
+    outs = _stepped(Plant(net, mach, init, "agc", agc=agc), lp, sch.times, sch.P_r, 7.5)
+    for name in ("t", "f_hz", "P_m", "P_e", "P_r", "z", "theta"):
+        got = _joined(outs, name)
+        if name == "theta":  # unwrapped per interval: equal modulo 2 pi
+            got, want = np.angle(np.exp(1j * got)), np.angle(np.exp(1j * ref.theta))
+        else:
+            want = getattr(ref, name)
+        assert np.array_equal(got, want), name

@@ -50,6 +50,11 @@ SUFFIXES = (".csv", ".parquet")
 MAX_MESSAGES = 50
 #: A pulse train of more pulses than this many times the instants evaluated is evaluated by modular
 #: arithmetic on the instants rather than as boxes.
+#: Pulse boxes made at once (memory: a few arrays of this length), whatever the number of pulse rows.
+_BOX_CHUNK = 200_000
+#: The longest text a profile cell may hold (a load id, a kind); longer is refused before it is converted,
+#: and a message quotes at most the first :data:`QUOTED` characters of a value.
+MAX_TEXT, QUOTED = 200, 60
 _BOXES_PER_TIME = 1
 _MIB = 1024 * 1024
 _SPEC = {c.name: c for c in PROFILE.columns}
@@ -215,13 +220,20 @@ def _pulse_values(times, t, width, period, until, dP, dQ, code, L, eps) -> tuple
     boxes = np.where(modular, 0, count)
     P = np.zeros((n, L))
     Q = np.zeros((n, L))
-    if boxes.sum():
-        row = np.repeat(np.arange(t.size), boxes)
-        k = np.arange(row.size) - np.repeat(np.cumsum(boxes) - boxes, boxes) + first[row].astype(np.int64)
+    csum = np.cumsum(boxes)
+    a = 0
+    while a < t.size and csum[-1] > (csum[a - 1] if a else 0):  # rows in chunks of at most _BOX_CHUNK boxes
+        done = csum[a - 1] if a else 0
+        b = max(a + 1, int(np.searchsorted(csum, done + _BOX_CHUNK, side="right")))
+        rows = np.arange(a, b)
+        nb = boxes[rows]
+        row = np.repeat(rows, nb)
+        k = np.arange(row.size) - np.repeat(np.cumsum(nb) - nb, nb) + first[row].astype(np.int64)
         start = t[row] + np.where(train[row], k * p[row], 0.0)
         lo = np.searchsorted(ts, start - eps, side="left")
         hi = np.searchsorted(ts, start + width[row] - eps, side="left")
         _add_boxes(P, Q, lo, hi, dP[row], dQ[row], code[row], L)
+        a = b
     for i in np.flatnonzero(modular):  # a train of more pulses than instants: each instant's pulse by its phase
         on = pulse_on({"t": t[i], "duration": width[i], "period": period[i]}, ts, eps)
         if not np.isnan(until[i]):
@@ -528,17 +540,28 @@ def _parquet_table(p: Path, limits: Limits, report: _Report) -> _Table | None:
     if why:
         report.add(None, why)
         return None
+    md = pf.metadata
+    unpacked = sum(md.row_group(i).total_byte_size for i in range(md.num_row_groups))
+    if unpacked > limits.profile_mib * 2**20:
+        report.add(None, f"the Parquet file's data is {unpacked / 2**20:.0f} MiB uncompressed, more than the limit "
+                         f"of {limits.profile_mib:g} MiB; {how_to_raise('profile_mib')}")
+        return None
     positions = _header(report, names)
     if positions is None:
         return None
-    try:
-        table = pf.read(columns=[names[j] for j in positions.values()])
+    text = [names[j] for c, j in positions.items() if c not in _FLOATS]
+    try:  # text columns as dictionaries first: a long value repeated in every row is checked once
+        table = pq.ParquetFile(p, read_dictionary=text).read(columns=[names[j] for j in positions.values()])
     except Exception as exc:  # noqa: BLE001
         report.add(None, f"cannot read the Parquet file ({type(exc).__name__}: {exc})")
         return None
     raw = {}
     for c, j in positions.items():
         col = table.column(names[j])
+        if names[j] in text and _longest_text(col) > MAX_TEXT:
+            report.add(f"{get_column_letter(j + 1)}1", f"column {c!r} holds a value longer than {MAX_TEXT} "
+                                                         "characters (an id or a kind is a short name)")
+            return None
         try:
             raw[c] = col.to_pandas()
         except Exception as exc:  # noqa: BLE001 - an Arrow type pandas cannot hold
@@ -551,6 +574,26 @@ def _parquet_table(p: Path, limits: Limits, report: _Report) -> _Table | None:
             return None
     rows = np.arange(n, dtype=np.int64) + 2
     return _typed(raw, rows, positions, report, decimal_comma=False)
+
+
+def _q(v) -> str:
+    """A cell's text quoted for a message: at most QUOTED characters of it."""
+    text = str(v)
+    return repr(text) if len(text) <= QUOTED else repr(text[:QUOTED]) + f"... ({len(text)} characters)"
+
+
+def _longest_text(col) -> int:
+    """The longest value (characters) of a text column read as a dictionary (0 for another type)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    longest = 0
+    for chunk in col.chunks:
+        values = chunk.dictionary if pa.types.is_dictionary(chunk.type) else chunk
+        if pa.types.is_string(values.type) or pa.types.is_large_string(values.type):
+            m = pc.max(pc.utf8_length(values)).as_py()
+            longest = max(longest, m or 0)
+    return longest
 
 
 def _header(report: _Report, names: list[str]) -> dict[str, int] | None:
@@ -620,7 +663,7 @@ def _floats(s: pd.Series, c: Column, table: _Table, report: _Report, decimal_com
         words = text.to_numpy(dtype=object)
         report.each(bad, cell, lambda i: (f"the cell holds the Excel error {words[i]}; fix the formula"
                                           if words[i] in EXCEL_ERRORS else
-                                          f"{words[i]!r} is not a number ({_describe(c)})"))
+                                          f"{_q(words[i])} is not a number ({_describe(c)})"))
     with np.errstate(invalid="ignore"):
         infinite = ~blank & ~bad & ~np.isfinite(v)
         report.each(infinite, cell, lambda i: f"{v[i]} is not a finite number ({_describe(c)})")
@@ -668,8 +711,8 @@ def _texts(s: pd.Series, c: Column, table: _Table, report: _Report):
     bad |= excel
     if c.choices:
         wrong = ~blank & ~bad & ~_isin(words, c.choices)
-        report.each(wrong, cell, lambda i: (f"{words[i]!r} is not one of {', '.join(c.choices)}"
-                                            f"{did_you_mean(str(words[i]), list(c.choices))}"))
+        report.each(wrong, cell, lambda i: (f"{_q(words[i])} is not one of {', '.join(c.choices)}"
+                                            f"{did_you_mean(str(words[i]), list(c.choices)) if len(str(words[i])) <= MAX_TEXT else ''}"))
         bad |= wrong
     if c.required:
         report.each(blank, cell, lambda i: f"empty value: {_describe(c)} is required")
@@ -722,8 +765,8 @@ def _check_rows(table: _Table, case: Case, report: _Report) -> None:
 
     def unknown_text(i):
         shown[0] += 1
-        hint = did_you_mean(str(lid[i]), names) if shown[0] <= 10 else ""
-        return f"load_id {lid[i]!r} is not a load_id of sheet 'loads' or \"*\"{hint}"
+        hint = did_you_mean(str(lid[i]), names) if shown[0] <= 10 and len(str(lid[i])) <= MAX_TEXT else ""
+        return f"load_id {_q(lid[i])} is not a load_id of sheet 'loads' or \"*\"{hint}"
 
     report.each(unknown, lambda i: cell("load_id", i), unknown_text)
     # what each kind of row gives
@@ -747,7 +790,7 @@ def _check_rows(table: _Table, case: Case, report: _Report) -> None:
         by_pf = steady & ~np.isnan(v["P_d"]) & ~given["Q_d"] & ~given["scale_P"]
         hit = by_pf & _isin(lid, sorted(zero) + ["*"])
         report.each(hit, at("P_d"), lambda i: (
-            f"load(s) {', '.join(sorted(zero)) if lid[i] == '*' else repr(lid[i])} have base P_d = 0, so Q_d blank "
+            f"load(s) {', '.join(sorted(zero)) if lid[i] == '*' else _q(lid[i])} have base P_d = 0, so Q_d blank "
             "(the load's base power factor) is undefined: give Q_d"))
     for col in ("duration", "period", "until"):
         report.each(steady & given[col], at(col),

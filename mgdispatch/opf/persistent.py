@@ -243,9 +243,13 @@ class Dispatcher:
             for name in ("update_s", "solve_s", "load_s", "extract_s", "iterations"):
                 setattr(spent, name, getattr(spent, name) + getattr(res.timings, name))
             gap = res.results.summary.get("loss_relaxation_gap_MW", 0.0)
-            if not self._auto_penalty or gap <= loss_gap_tolerance_MW(self.case) or repairs == MAX_REPAIRS:
+            # kept from solve to solve (keep_penalty), the penalty stops where one cold solve's repairs can take it
+            cap = loss_penalty_of(self.case) * PENALTY_STEP ** MAX_REPAIRS
+            now = float(self.instance.loss_penalty.value)
+            if (not self._auto_penalty or gap <= loss_gap_tolerance_MW(self.case) or repairs == MAX_REPAIRS
+                    or now >= cap * (1 - 1e-12)):
                 break
-            penalty = float(self.instance.loss_penalty.value) * PENALTY_STEP
+            penalty = min(now * PENALTY_STEP, cap)
             self.instance.loss_penalty.set_value(penalty)
             log.info("solving again: loss_penalty raised to %.4g $/(pu s) (losses used as a dump load)", penalty)
             repairs += 1

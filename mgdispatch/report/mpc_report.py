@@ -37,11 +37,11 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
-from .._fs import atomic_write, write_text
+from .._fs import write_text
 from ..studies.mpc import STRATEGIES
 from ..studies.mpc_output import read_intervals, read_trajectories
 from .figures import _new_figure, _short, _text, figure_png
-from .render import FIGURES_DIR, _is_number, html_figure, html_page, html_table, md_text
+from .render import FIGURES_DIR, _is_number, html_figure, html_page, html_table, md_text, write_figures
 from .tables import Col, Table
 from .write import ReportError
 
@@ -771,12 +771,6 @@ def write_mpc_report(out: Path, case_title: str | None = None) -> Path:
     earlier report that this one has not are removed); return the report.html path."""
     out = Path(out)
     page, md, pngs = build_mpc_report(out, case_title)
-    figures = out / FIGURES_DIR
-    for name, data in pngs.items():
-        atomic_write(figures / name, lambda tmp, data=data: Path(tmp).write_bytes(data), suffix=".png")
-    if figures.is_dir():
-        for old in figures.iterdir():
-            if old.name.startswith(PREFIX) and old.suffix == ".png" and old.name not in pngs and old.is_file():
-                old.unlink()
+    write_figures(out, pngs, PREFIX)
     write_text(out / "report.md", md)
     return write_text(out / "report.html", page)

@@ -29,6 +29,20 @@ from .tables import Col, Table
 FIGURES_DIR = "figures"
 
 
+def write_figures(folder: Path, pngs: dict[str, bytes], prefix: str) -> None:
+    """``folder/figures/<name>`` for each PNG, each atomically; figures named ``prefix*.png`` that an
+    earlier report wrote there and this one has not are removed (others are left alone)."""
+    from .._fs import atomic_write
+
+    figures = Path(folder) / FIGURES_DIR
+    for name, data in pngs.items():
+        atomic_write(figures / name, lambda tmp, data=data: Path(tmp).write_bytes(data), suffix=".png")
+    if figures.is_dir():
+        for old in figures.iterdir():
+            if old.name.startswith(prefix) and old.suffix == ".png" and old.name not in pngs and old.is_file():
+                old.unlink()
+
+
 SECTIONS = (
     ("Standard OPF", ("opf", "opf_dispatch"), ()),
     ("Operation cost", ("costs", "savings"), ("fig4",)),

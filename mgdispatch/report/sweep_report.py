@@ -42,11 +42,11 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
-from .._fs import atomic_write, write_text
+from .._fs import write_text
 from ..studies.paper import CASE_NAMES
 from ..studies.sweep_rows import STATUSES
 from .figures import _new_figure, _text, figure_png
-from .render import FIGURES_DIR, _is_number, html_figure, html_page, html_table
+from .render import FIGURES_DIR, _is_number, html_figure, html_page, html_table, write_figures
 from .tables import Col, Table
 
 STUDY_LABELS = {**{k: f"Case {k}: {name}" for k, name in CASE_NAMES.items()}, "security": "security-constrained dispatch"}
@@ -568,11 +568,5 @@ def write_sweep_report(rows: pd.DataFrame, info: dict, folder: Path) -> Path:
     """Write folder/report.html and folder/figures/<name>.png; return the report.html path."""
     folder = Path(folder)
     page, pngs, _ = build_sweep_report(rows, info)
-    figures = folder / FIGURES_DIR
-    for name, data in pngs.items():
-        atomic_write(figures / name, lambda tmp, data=data: Path(tmp).write_bytes(data), suffix=".png")
-    if figures.is_dir():
-        for old in figures.iterdir():
-            if old.name.startswith(PREFIX) and old.suffix == ".png" and old.name not in pngs and old.is_file():
-                old.unlink()
+    write_figures(folder, pngs, PREFIX)
     return write_text(folder / "report.html", page)

@@ -5,7 +5,7 @@ sees a forecast made at each decision instant ``t0`` for the instants of its win
 
 * ``perfect``: the truth itself;
 * ``persistence``: the load measured at ``t0`` (the truth in force then) held over the window;
-* ``noise``: the truth lagged by ``delay`` and scaled per load by ``1 + bias + sigma e``, with ``e``
+* ``noise``: the truth lagged by ``delay`` and scaled per load by ``max(0, 1 + bias + sigma e)``, with ``e``
   standard normal, one draw per load and set-point interval of the window, from a generator seeded
   by ``(seed, decision number)``: a rerun draws the same errors, and with ``sigma = bias = delay = 0``
   the forecast is the truth, bit for bit;
@@ -80,8 +80,16 @@ class Forecast:
         draw per load and set-point interval of the window, held over its fast steps."""
         intervals = -(-steps // self._per)
         e = np.random.default_rng([int(self.seed), int(n)]).standard_normal((intervals, n_loads))
-        f = 1.0 + self.bias + self.sigma * e
+        f = np.maximum(1.0 + self.bias + self.sigma * e, 0.0)  # a load is never forecast below 0
         return np.repeat(f, self._per, axis=0)[:steps]
+
+    def peak_MW(self, times: np.ndarray) -> np.ndarray:
+        """Per load, an upper bound of what this forecast can believe over ``times`` [MW]: the second
+        profile's largest value, or the truth's times 1 + bias + 4 sigma (the noise model)."""
+        if self.kind == "profile":
+            return self.other.loads_MW(self.case, times)[0].max(axis=0)
+        P = self.truth.loads_MW(self.case, times)[0].max(axis=0)
+        return P * max(1.0, 1.0 + self.bias + 4.0 * self.sigma) if self.kind == "noise" else P
 
     def describe(self) -> dict:
         out = {"kind": self.kind}

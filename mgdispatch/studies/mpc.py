@@ -33,6 +33,7 @@ import pandas as pd
 from ..data.case import Case
 from ..data.load_profile import Profile
 from ..data.profiles import fast_times
+from .. import interrupts
 from ..data.size import check_size
 from ..errors import Issue, SolveError, WorkbookError
 from ..limits import Limits, how_to_raise
@@ -56,10 +57,9 @@ STRATEGIES = {
 @dataclass
 class MpcSettings:
     """A run: its window and duration [s] (multiples of dt_S), the forecast, the half-width of the
-    frequency band [mHz] whose exits are counted, whether the baselines run too, and the engine of
-    the controller's re-solves (Clarabel, or HiGHS's dual simplex warm-started from the previous
-    basis: its first solve is a cold simplex of ~20 s on the shipboard case, the later ones fast;
-    docs/performance.md)."""
+    frequency band [mHz] whose exits are counted, and whether the baselines run too.  The controller
+    re-solves with Clarabel (HiGHS's warm-started dual simplex, the Dispatcher's other engine, ends
+    "Not Set" on this LP: docs/mpc.md)."""
 
     window: float
     duration: float
@@ -67,21 +67,25 @@ class MpcSettings:
     f_band_mhz: float = 100.0
     baselines: bool = True
     solver_options: dict[str, Any] = field(default_factory=dict)
-    engine: str = "clarabel"  # how the controller's Dispatcher re-solves (opf.persistent.ENGINES)
 
 
-def window_case(case: Case, window: float, truth: Profile, duration: float) -> Case:
+def window_case(case: Case, window: float, truth: Profile, duration: float, forecast: Forecast | None = None) -> Case:
     """The case the window's LP is built from: horizon T = window, and the events sheet replaced by
-    one event at t = 0 per load setting it to its largest value over the run (of the truth), so
-    that the loss domains sized from the horizon's peak load (docs/decisions.md) cover the whole
-    run.  The LP's loads are set from the forecast before every solve."""
+    one event at t = 0 per load setting it to its largest value over the run (of the truth, and of
+    what the forecast can believe: Forecast.peak_MW), so that the loss domains sized from the
+    horizon's peak load (docs/decisions.md) cover the whole run.  The LP's loads are set from the
+    forecast before every solve."""
     w = case.copy()
     w.settings["T"] = float(window)
     dt = float(case.settings["dt_D"])
     times = np.arange(int(round((duration + window) / dt))) * dt
-    P, _ = truth.loads_MW(case, times)
+    peak = np.zeros(len(case.loads))
+    for k in range(0, len(times), 20_000):  # in chunks: the run may be hours of fast steps
+        P, _ = truth.loads_MW(case, times[k:k + 20_000])
+        peak = np.maximum(peak, P.max(axis=0))
+        if forecast is not None:
+            peak = np.maximum(peak, forecast.peak_MW(times[k:k + 20_000]))
     base = case.loads["P_d"].to_numpy(float) * float(case.settings["load_scale"])
-    peak = P.max(axis=0)
     rows = [{"event": f"peak_{n}", "t": 0.0, "load_id": lid, "scale_P": float(peak[n] / base[n]),
              "scale_Q": float(peak[n] / base[n]), "notes": ""}
             for n, lid in enumerate(case.loads.index) if base[n] > 0 and peak[n] > base[n]]
@@ -169,7 +173,7 @@ class MpcRun:
         self.per = int(round(self.dt_S / self.dt_D))
         self.n_intervals = int(round(settings.duration / self.dt_S))
         check_run_size(case, settings, limits)
-        self.wcase = window_case(case, settings.window, truth, settings.duration)
+        self.wcase = window_case(case, settings.window, truth, settings.duration, settings.forecast)
         self.lp_times = fast_times(self.wcase)
         self.gens = list(case.generators.index)
         self.ref = self.gens.index(case.ref_gen)
@@ -218,6 +222,7 @@ class MpcRun:
         mpc = _Strategy("mpc", plant, (self.ref, init.slack_mismatch))
         mpc.pending = res  # decision 0 is made: apply it in interval 0
         mpc.pending_s = self.first_solve_s
+        mpc.lp_P_e0 = res.gen.xs(0.0, level="t")["P_e"].reindex(self.gens).to_numpy(float)
         self.strategies["mpc"] = mpc
         # the angle frame: the LP's rotor angles at t0 against the plant's (a constant offset per unit:
         # the linearized network's angles differ from the AC ones at the same powers)
@@ -225,7 +230,7 @@ class MpcRun:
         self.delta_offset = lp_delta0 - init.delta
         self.delta_ref0 = float(init.delta[self.ref])
         self.dispatcher = Dispatcher(self.wcase, measured=MeasuredState.from_results(res, 0.0), options=opts,
-                                     engine=self.s.engine, electrical_limits=False, prime_mover_band=True,
+                                     electrical_limits=False, prime_mover_band=True,
                                      keep_penalty=True)
         del steady
         if self.s.baselines:
@@ -276,8 +281,7 @@ class MpcRun:
         try:
             r = self.dispatcher.solve()
             st.pending, st.pending_s = r.results, time.perf_counter() - t
-            lp_P_e = r.results.gen.xs(0.0, level="t")["P_e"].reindex(self.gens).to_numpy(float)
-            st.P_e_gap = float(np.max(np.abs(lp_P_e - st.plant.state().P_e)) * self.S_base)
+            st.lp_P_e0 = r.results.gen.xs(0.0, level="t")["P_e"].reindex(self.gens).to_numpy(float)
         except SolveError as exc:
             st.pending, st.pending_s = None, time.perf_counter() - t
             st.failure = str(exc)
@@ -311,7 +315,11 @@ class MpcRun:
         t0 = self.n * self.dt_S
         t1 = (self.n + 1) * self.dt_S
         times, P, Q = self._truth(t0)
-        sim = st.plant.advance(t1, st.P_r, times, P, Q, P_b_r=st.P_b_r, reset_agc=st.key == "opf_agc")
+        # the AGC restarts from 0 only under new base points (a failed re-dispatch holds both)
+        sim = st.plant.advance(t1, st.P_r, times, P, Q, P_b_r=st.P_b_r, reset_agc=st.key == "opf_agc" and res is not None)
+        if st.key == "mpc":  # the LP's P^e at t0 against the plant's right after t0 (the loads of t0 in force)
+            st.P_e_gap = (float(np.max(np.abs(st.lp_P_e0 - sim.P_e[0])) * self.S_base) if res is not None
+                          else float("nan"))
         return self._account(st, sim, times, P, forecast_total, status, message)
 
     # ------------------------------------------------------------------ what an interval gives
@@ -373,9 +381,10 @@ class MpcRun:
                 fc_mpc = fc_P[:self.per].sum(axis=1)
                 for st in self.strategies.values():
                     self._apply(st, fc_mpc if st.key == "mpc" else np.repeat(fc_P[:1].sum(axis=1), self.per))
-                for st in self.strategies.values():  # counted and written once every strategy has run it
-                    st.commit(*st.last, self.writer)
-                self.n += 1
+                with interrupts.deferred():  # counted and written once every strategy has run it, all or none
+                    for st in self.strategies.values():
+                        st.commit(*st.last, self.writer)
+                    self.n += 1
                 self.stopped_at_s = self.n * self.dt_S
                 now = time.perf_counter()
                 self.wall_s = now - wall0
@@ -410,10 +419,12 @@ class MpcRun:
             "settings": {"window_s": self.s.window, "duration_s": self.s.duration, "dt_S": self.dt_S,
                          "dt_D": self.dt_D, "f_band_mhz": self.s.f_band_mhz, "baselines": self.s.baselines,
                          "forecast": self.s.forecast.describe(), "profile": self.truth.source,
-                         "engine": self.s.engine},
+                         "engine": "clarabel"},
             "strategies": {k: st.summary(budget) for k, st in self.strategies.items()},
             "real_time": {"budget_s": budget, "wall_s": self.wall_s,
                           "real_time_factor": sim_t / self.wall_s if self.wall_s > 0 else None},
             "rebuilds": list(getattr(getattr(self, "dispatcher", None), "rebuilds", [])),
+            "loss_penalty": (float(self.dispatcher.instance.loss_penalty.value) if hasattr(self, "dispatcher")
+                             else None),
             "notes": self.notes,
         }

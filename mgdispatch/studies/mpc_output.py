@@ -14,7 +14,6 @@ entries); the earlier run's entries are then removed first.
 """
 from __future__ import annotations
 
-import shutil
 import time
 from pathlib import Path
 
@@ -28,11 +27,23 @@ INTERVALS, TRAJECTORIES = "intervals", "trajectories"
 ENTRIES = frozenset({INTERVALS, TRAJECTORIES, "summary.json", "report.html", "report.md", "figures"})
 #: Wall seconds between parts (and the row count that forces one sooner).
 FLUSH_S, FLUSH_ROWS = 2.0, 200_000
+#: Rows of a part folded by :meth:`MpcWriter.compact` (what a reader holds at once).
+COMPACT_ROWS = 1_000_000
+
+
+#: What each of an mpc run's subfolders holds: only these files are ever removed from them.
+_OURS = {INTERVALS: "part-*.parquet", TRAJECTORIES: "part-*.parquet", "figures": "mpc_*.png"}
 
 
 def prepare(out: Path) -> None:
-    """Make ``out`` ready for a run: create it, or clear an earlier run's entries; refuse a file, a
-    folder holding anything else (it is the user's, not ours), or one that cannot be written."""
+    """Make ``out`` ready for a run: create it, or clear an earlier run's files.  A folder is an earlier
+    run's when its summary.json has an ``mpc`` block and it holds nothing but a run's entries, each
+    subfolder only its own files (the hidden temporaries of a killed run aside); anything else is the
+    user's and is refused, never deleted: a file, a symlink, a folder of other files."""
+    import json
+
+    from .._fs import remove_stale
+
     out = Path(out)
     why = unwritable_reason(out)
     if why:
@@ -40,12 +51,36 @@ def prepare(out: Path) -> None:
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         raise OutputError(f"{out} exists and is not a folder; choose another --out")
     if out.exists():
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in ENTRIES)
+        for name in ENTRIES:  # the temporaries a killed run left beside its entries
+            remove_stale(out / name)
+        entries = list(out.iterdir())
+        foreign = sorted(p.name for p in entries if p.name not in ENTRIES)
+        for p in entries:
+            if p.name in _OURS and (p.is_symlink() or not p.is_dir()):
+                foreign.append(p.name)
+            elif p.name in _OURS:
+                for q in p.iterdir():
+                    remove_stale(q)
+                foreign += [f"{p.name}/{q.name}" for q in p.iterdir() if not (q.match(_OURS[p.name]) and q.is_file()
+                                                                                and not q.is_symlink())]
+            elif p.name in ENTRIES and (p.is_symlink() or not p.is_file()):
+                foreign.append(p.name)
         if foreign:
             raise OutputError(f"{out} holds files that are not an mgdispatch mpc run's ({', '.join(foreign[:5])}"
                               f"{' ...' if len(foreign) > 5 else ''}); choose another --out or an empty folder")
-        for p in out.iterdir():
-            shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+        if entries:
+            try:
+                mpc = json.loads((out / "summary.json").read_text())["mpc"]
+            except (OSError, ValueError, KeyError, TypeError):
+                mpc = None
+            if not isinstance(mpc, dict):
+                raise OutputError(f"{out} is not empty and its summary.json is not an mgdispatch mpc run's; choose "
+                                  "another --out or an empty folder")
+            for p in entries:
+                for q in (list(p.iterdir()) if p.is_dir() else [p]):
+                    q.unlink()
+                if p.is_dir():
+                    p.rmdir()
     out.mkdir(parents=True, exist_ok=True)
 
 
@@ -86,20 +121,37 @@ class MpcWriter:
         self._rows, self._traj, self._n_traj = [], [], 0
 
     def compact(self) -> None:
-        """Fold each dataset's parts into one (a finished run: a few files instead of one per 2 s).  The
-        folded part is written before the parts it holds are removed, so a reader in between sees some
-        rows twice and keeps one (:func:`read_intervals`, :func:`read_trajectories` drop repeats)."""
+        """Fold each dataset's parts into parts of at most :data:`COMPACT_ROWS` rows (a finished run: a
+        few files instead of one per 2 s), streamed part by part, so memory stays that of one part.
+        A folded part is written before the parts it holds are removed, so a reader in between sees
+        some rows twice and keeps one (:func:`read_intervals`, :func:`read_trajectories` drop repeats)."""
+        import pyarrow.parquet as pq
+
         self.flush()
-        for folder, read in ((INTERVALS, read_intervals), (TRAJECTORIES, read_trajectories)):
+        for folder in (INTERVALS, TRAJECTORIES):
             old = _parts(self.out, folder)
-            if len(old) < 2:
-                continue
-            df = read(self.out)
-            self._part += 1
-            new = self.out / folder / f"part-{self._part:06d}.parquet"
-            atomic_write(new, lambda tmp, df=df: df.to_parquet(tmp, engine="pyarrow", index=False), suffix=".parquet")
+            groups, rows = [[]], 0
             for p in old:
-                p.unlink()
+                n = pq.ParquetFile(p).metadata.num_rows
+                if groups[-1] and rows + n > COMPACT_ROWS:
+                    groups.append([])
+                    rows = 0
+                groups[-1].append(p)
+                rows += n
+            for group in groups:
+                if len(group) < 2:
+                    continue
+                self._part += 1
+
+                def fold(tmp, group=group):
+                    schema = pq.read_schema(group[0])
+                    with pq.ParquetWriter(tmp, schema) as w:
+                        for p in group:
+                            w.write_table(pq.read_table(p).cast(schema))
+
+                atomic_write(self.out / folder / f"part-{self._part:06d}.parquet", fold, suffix=".parquet")
+                for p in group:
+                    p.unlink()
 
     def write_summary(self, summary: dict) -> Path:
         return write_json(self.out / "summary.json", summary)

@@ -17,8 +17,7 @@ from .mpc import MpcRun, MpcSettings, check_run_size
 from .mpc_output import MpcWriter, prepare
 
 
-def settings_of(book, case, window: float | None = None, duration: float | None = None,
-                engine: str = "clarabel") -> MpcSettings:
+def settings_of(book, case, window: float | None = None, duration: float | None = None) -> MpcSettings:
     """The run's settings: the workbook's ``mpc`` sheet, with the command line's window and duration
     on top (checked as the sheet's cells are: a multiple of dt_S)."""
     s = book.settings
@@ -32,7 +31,7 @@ def settings_of(book, case, window: float | None = None, duration: float | None 
     fc = Forecast(case, book.truth, s["forecast"], sigma=float(s["forecast_sigma"]), bias=float(s["forecast_bias"]),
                   delay=float(s["forecast_delay"]), seed=int(s["forecast_seed"]), other=book.forecast_profile)
     return MpcSettings(window=w, duration=d, forecast=fc, f_band_mhz=float(s["f_band"]),
-                       baselines=s["baselines"] == "yes", engine=engine)
+                       baselines=s["baselines"] == "yes")
 
 
 def say_progress(info: dict[str, Any], stream=None) -> None:
@@ -47,13 +46,13 @@ def say_progress(info: dict[str, Any], stream=None) -> None:
 
 def run_mpc(workbook: str | Path, out: str | Path, profile: str | Path | None = None, window: float | None = None,
             duration: float | None = None, limits: Limits | None = None,
-            progress: Callable[[dict], None] | None = None, engine: str = "clarabel") -> MpcRun:
+            progress: Callable[[dict], None] | None = None) -> MpcRun:
     """Run the loop into ``out`` (module docstring; the report is the caller's:
     mgdispatch.report.mpc_report).  An interruption propagates as KeyboardInterrupt after the
     datasets and summary.json (``status: interrupted``, ``stopped_at_s``) are written; any other
     error after summary.json says ``status: failed`` with the error in its notes."""
     book, case = read_mpc(workbook, limits=limits, profile_path=profile)
-    settings = settings_of(book, case, window, duration, engine)
+    settings = settings_of(book, case, window, duration)
     check_run_size(case, settings, limits)  # before the folder is touched
     out = Path(out)
     prepare(out)

@@ -1,7 +1,7 @@
 """``mgdispatch bench --suite mpc``: the receding-horizon loop on the bundled 10-minute example
-(data_xlsx/shipboard18_mpc.xlsx, or another mpc workbook), once per engine: the real-time factor of
-the whole loop (the controller, both baselines and the three plants) and the distribution of the
-controller's per-interval solve times against the 2.5 s budget (docs/performance.md)."""
+(data_xlsx/shipboard18_mpc.xlsx, or another mpc workbook): the real-time factor of the whole loop (the
+controller, both baselines and the three plants) and the distribution of the controller's per-interval
+solve times against the set-point interval, the real-time budget (docs/performance.md)."""
 from __future__ import annotations
 
 import tempfile
@@ -11,11 +11,10 @@ from typing import Any
 
 BEGIN = "<!-- mpc bench: begin (mgdispatch bench --suite mpc --write-doc docs/performance.md) -->"
 END = "<!-- mpc bench: end -->"
-ENGINES = ("clarabel", "highs")
 
 
-def run(workbook, engines=ENGINES, duration: float | None = None, report=None) -> dict[str, Any]:
-    """One run of the loop per engine (no report), its summary's numbers and the stages' medians."""
+def run(workbook, duration: float | None = None, report=None) -> dict[str, Any]:
+    """One run of the loop (no report): the summary's numbers and the solve-time distribution."""
     import logging
 
     import numpy as np
@@ -25,53 +24,50 @@ def run(workbook, engines=ENGINES, duration: float | None = None, report=None) -
     from .bench import _peak_mib, environment
 
     logging.getLogger("mgdispatch").setLevel(logging.ERROR)
-    out: dict[str, Any] = {"workbook": str(workbook), "environment": environment(), "engines": {}}
-    for engine in engines:
-        if report:
-            report(f"mpc bench: {Path(workbook).name}, engine {engine}")
-        with tempfile.TemporaryDirectory(prefix="mgbench-mpc-") as tmp:
-            t0 = time.perf_counter()
-            r = run_mpc(workbook, Path(tmp) / "run", duration=duration, engine=engine,
-                        progress=(lambda info: report(f"  t = {info['t_s']:.0f} s, real-time factor "
-                                                      f"{info['real_time_factor']:.2f}x")) if report else None)
-            wall = time.perf_counter() - t0
-            s = r.summary()
-            iv = read_intervals(Path(tmp) / "run")
-        mpc = iv[iv["strategy"] == "mpc"]
-        later = mpc["solve_s"].to_numpy(float)[1:]  # decision 0 is the steady LP, solved before the run starts
-        out["engines"][engine] = {
-            "simulated_s": s["simulated_s"], "wall_s": wall, "real_time_factor": s["simulated_s"] / wall,
-            "solve_s": s["strategies"]["mpc"]["solve_s"],
-            "solve_after_first_s": {"median": float(np.median(later[1:])) if len(later) > 1 else None,
-                                    "first_measured": float(later[0]) if len(later) else None},
-            "baseline_solve_median_s": (s["strategies"].get("opf_primary", {}).get("solve_s", {}).get("median")),
-            "costs_usd": {k: v["cost_usd"] for k, v in s["strategies"].items()},
-            "nadirs_hz": {k: v["nadir_hz"] for k, v in s["strategies"].items()},
-            "outside_band_s": {k: v["time_outside_band_s"] for k, v in s["strategies"].items()},
-            "failed_solves": s["strategies"]["mpc"]["failed_solves"], "peak_rss_mib": _peak_mib(),
-        }
-    return out
+    if report:
+        report(f"mpc bench: {Path(workbook).name}")
+    with tempfile.TemporaryDirectory(prefix="mgbench-mpc-") as tmp:
+        t0 = time.perf_counter()
+        r = run_mpc(workbook, Path(tmp) / "run", duration=duration,
+                    progress=(lambda info: report(f"  t = {info['t_s']:.0f} s, real-time factor "
+                                                  f"{info['real_time_factor']:.2f}x")) if report else None)
+        wall = time.perf_counter() - t0
+        s = r.summary()
+        iv = read_intervals(Path(tmp) / "run")
+    mpc = iv[iv["strategy"] == "mpc"]
+    measured = mpc["solve_s"].to_numpy(float)[1:]  # decision 0 is the steady LP, solved before the run starts
+    q = (lambda p: float(np.quantile(measured, p))) if len(measured) else (lambda p: float("nan"))
+    return {
+        "workbook": str(workbook), "environment": environment(), "simulated_s": s["simulated_s"], "wall_s": wall,
+        "real_time_factor": s["simulated_s"] / wall, "budget_s": s["real_time"]["budget_s"],
+        "solve_s": s["strategies"]["mpc"]["solve_s"], "first_solve_s": float(mpc["solve_s"].iloc[0]),
+        "measured_quantiles_s": {"p05": q(0.05), "p25": q(0.25), "p50": q(0.5), "p75": q(0.75), "p99": q(0.99)},
+        "baseline_solve_median_s": s["strategies"].get("opf_primary", {}).get("solve_s", {}).get("median"),
+        "strategies": {k: {"cost_usd": v["cost_usd"], "nadir_hz": v["nadir_hz"], "peak_hz": v["peak_hz"],
+                           "time_outside_band_s": v["time_outside_band_s"]} for k, v in s["strategies"].items()},
+        "f_band_mhz": s["settings"]["f_band_mhz"], "failed_solves": s["strategies"]["mpc"]["failed_solves"],
+        "peak_rss_mib": _peak_mib(),
+    }
 
 
 def render_markdown(out: dict[str, Any]) -> str:
-    env = out["environment"]
+    env, s, q = out["environment"], out["solve_s"], out["measured_quantiles_s"]
     lines = [f"Measured by `mgdispatch bench {Path(out['workbook']).name} --suite mpc` (Python {env['python']}, "
-             f"{env['cpus']} cores, load average {env['load_average'][0]}); one run per engine, the whole loop: the "
-             "controller, both baselines and three plants.", "",
-             "| engine | simulated [s] | wall [s] | real-time factor | controller solve median / p95 / max [s] | "
-             "first measured re-solve [s] | intervals over the 2.5 s budget | baselines' OPF solve median [s] | "
-             "failed | peak MiB |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for e, n in out["engines"].items():
-        s = n["solve_s"]
-        lines.append(f"| {e} | {n['simulated_s']:g} | {n['wall_s']:.0f} | {n['real_time_factor']:.2f} | "
-                     f"{s['median']:.3f} / {s['p95']:.3f} / {s['max']:.3f} | "
-                     f"{n['solve_after_first_s']['first_measured']:.2f} | {s['over_budget']} of {s['n']} | "
-                     f"{n['baseline_solve_median_s'] or float('nan'):.3f} | {n['failed_solves']} | "
-                     f"{n['peak_rss_mib']:.0f} |")
-    lines.append("")
-    first = next(iter(out["engines"].values()))
-    lines.append("Whole-run results (the first engine's run): " + "; ".join(
-        f"{k} ${first['costs_usd'][k]:.3f}, lowest nadir {first['nadirs_hz'][k]:.3f} Hz, "
-        f"{first['outside_band_s'][k]:.2f} s outside the band" for k in first["costs_usd"]) + ".")
+             f"{env['cpus']} cores, load average {env['load_average'][0]}); one run, the whole loop: the controller, "
+             "both baselines, three plants and the datasets.", "",
+             "| simulated [s] | wall [s] | real-time factor | peak MiB |", "|---|---|---|---|",
+             f"| {out['simulated_s']:g} | {out['wall_s']:.0f} | {out['real_time_factor']:.2f} | "
+             f"{out['peak_rss_mib']:.0f} |", "",
+             f"The controller's solve per interval against the {out['budget_s']:g} s budget "
+             f"({s['n']} solves; the first, {out['first_solve_s']:.2f} s, is the steady LP before the run starts):", "",
+             "| median | p95 | max | over budget | measured-state solves p05 / p25 / p50 / p75 / p99 | baselines' OPF "
+             "(median) | failed |", "|---|---|---|---|---|---|---|",
+             f"| {s['median']:.3f} | {s['p95']:.3f} | {s['max']:.3f} | {s['over_budget']} of {s['n']} | "
+             f"{q['p05']:.3f} / {q['p25']:.3f} / {q['p50']:.3f} / {q['p75']:.3f} / {q['p99']:.3f} | "
+             f"{out['baseline_solve_median_s'] or float('nan'):.3f} | {out['failed_solves']} |", ""]
+    lines.append("Whole run: " + "; ".join(
+        f"{k} ${v['cost_usd']:.4f}, nadir {v['nadir_hz']:.4f} Hz, highest {v['peak_hz']:.4f} Hz, "
+        f"{v['time_outside_band_s']:.2f} s outside +-{out['f_band_mhz']:g} mHz" for k, v in out["strategies"].items())
+        + ".")
     lines.append("")
     return "\n".join(lines)
