@@ -295,6 +295,8 @@ def test_prepare_never_deletes_user_files_of_our_names(tmp_path):
     (run / "intervals").mkdir(parents=True)
     (run / "intervals" / "part-000001.parquet").write_bytes(b"x")
     (run / "summary.json").write_text(json.dumps({"mpc": {"status": "complete"}}))
+    (run / "intervals" / ".part-000002.parquet.tmp-99999-abc.parquet").write_bytes(b"half")  # a killed write's
+    (run / ".summary.json.tmp-99999-abc.json").write_text("{")
     prepare(run)
     assert list(run.iterdir()) == []
 

@@ -35,6 +35,17 @@ COMPACT_ROWS = 1_000_000
 _OURS = {INTERVALS: "part-*.parquet", TRAJECTORIES: "part-*.parquet", "figures": "mpc_*.png"}
 
 
+def _temporary(p: Path, names) -> bool:
+    """``p`` is the hidden temporary of one of ``names`` (file names or patterns) that a killed write
+    left (mgdispatch._fs.atomic_write: ``.<name>.tmp-<pid>-...``), a plain file."""
+    from .._fs import TMP_TAG
+
+    if not (p.name.startswith(".") and TMP_TAG in p.name and p.is_file() and not p.is_symlink()):
+        return False
+    final = p.name[1:].split(TMP_TAG, 1)[0]
+    return any(Path(final).match(n) for n in names)
+
+
 def prepare(out: Path) -> None:
     """Make ``out`` ready for a run: create it, or clear an earlier run's files.  A folder is an earlier
     run's when its summary.json has an ``mpc`` block and it holds nothing but a run's entries, each
@@ -54,15 +65,14 @@ def prepare(out: Path) -> None:
         for name in ENTRIES:  # the temporaries a killed run left beside its entries
             remove_stale(out / name)
         entries = list(out.iterdir())
-        foreign = sorted(p.name for p in entries if p.name not in ENTRIES)
+        foreign = sorted(p.name for p in entries if p.name not in ENTRIES and not _temporary(p, ENTRIES))
         for p in entries:
             if p.name in _OURS and (p.is_symlink() or not p.is_dir()):
                 foreign.append(p.name)
             elif p.name in _OURS:
-                for q in p.iterdir():
-                    remove_stale(q)
-                foreign += [f"{p.name}/{q.name}" for q in p.iterdir() if not (q.match(_OURS[p.name]) and q.is_file()
-                                                                                and not q.is_symlink())]
+                foreign += [f"{p.name}/{q.name}" for q in p.iterdir()
+                            if not ((q.match(_OURS[p.name]) or _temporary(q, (_OURS[p.name],))) and q.is_file()
+                                    and not q.is_symlink())]
             elif p.name in ENTRIES and (p.is_symlink() or not p.is_file()):
                 foreign.append(p.name)
         if foreign:
