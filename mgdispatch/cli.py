@@ -606,6 +606,11 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        except Exception:
+            signalled = interrupts.interruption()
+            if signalled is not None:  # a library's own error made of the signal (an extension's import)
+                raise signalled from None
+            raise
     except interrupts.Terminated:  # also while an error above was being printed
         print("terminated", file=sys.stderr)
         return 128 + signal.SIGTERM

@@ -81,6 +81,15 @@ def restore(previous: dict[object, object]) -> None:
     logging.disable(logging.NOTSET)
 
 
+def interruption() -> BaseException | None:
+    """The interruption to raise for the signals received since :func:`install` (Terminated for a
+    SIGTERM, else KeyboardInterrupt), or None when none came.  For an error a library made of one: a
+    signal that lands while a C extension initializes turns into its ImportError."""
+    if not _interrupted:
+        return None
+    return Terminated() if _interrupted[-1] == signal.SIGTERM else KeyboardInterrupt()
+
+
 def raise_if_received() -> None:
     """Raise the interruption a library swallowed (see the module docstring); nothing otherwise."""
     if _received:

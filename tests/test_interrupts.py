@@ -367,3 +367,23 @@ def test_deferred_holds_a_signal_until_the_block_is_done():
     finally:
         interrupts.restore(previous)
     assert done == ["the block's last line"]
+
+
+def test_a_signal_a_library_turned_into_its_own_error_still_ends_as_the_signal(monkeypatch, capsys):
+    """SIGTERM landing while a C extension initializes comes out as ImportError("initialization
+    failed") (seen with scipy's HiGHS wrapper): the command still exits 143, with no traceback."""
+    import os
+
+    from mgdispatch import cli
+
+    def dying(args):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)
+        except BaseException:
+            raise ImportError("initialization failed") from None
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_solvers", dying)
+    assert cli.main(["solvers"]) == 143
+    assert "terminated" in capsys.readouterr().err
