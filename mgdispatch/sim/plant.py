@@ -23,7 +23,7 @@ from ._arrays import TIME_TOL
 from .control import AGCSettings, SetpointSchedule
 from .machines import InitialState, SimMachines
 from .network import SimNetwork
-from .simulate import MODES, SimResult, _check_storage, _Run
+from .simulate import MODES, SimResult, _check_storage, _Run, agc_samples, restarts
 from .storage import SimStorage, StorageSchedule
 
 
@@ -110,20 +110,9 @@ class Plant:
         keep = np.concatenate([[True], np.any(np.diff(P, axis=0) != 0, axis=1) | np.any(np.diff(Q, axis=0) != 0,
                                                                                              axis=1)])
         keep &= lt < t_end - TIME_TOL
-        starts = list(lt[keep])
         rows = np.flatnonzero(keep)
-        if run.law.sampled:  # AGC samples are restart instants
-            T = self.agc.T_sample
-            k = np.arange(int(np.ceil(a0 / T - TIME_TOL)), int(np.floor(t_end / T + TIME_TOL)) + 1) * T
-            extra = [x for x in k if a0 + TIME_TOL < x < t_end - TIME_TOL]
-        else:
-            extra = []
-        edges = sorted(set(starts) | set(extra))
-        merged = []
-        for e in edges:
-            if not merged or e - merged[-1] > TIME_TOL:
-                merged.append(float(e))
-        edges = merged + [t_end]
+        inside = list(lt[rows[1:]]) + (agc_samples(self.agc, a0, t_end) if run.law.sampled else [])
+        edges = [a0] + restarts(inside, a0, t_end) + [t_end]  # load changes and AGC samples, as simulate's
         row_at = np.searchsorted(lt[rows], np.array(edges[:-1]) + TIME_TOL, side="right") - 1
         dt = self.output_dt  # the instants k dt of simulate's output grid, the same floating-point values
         grid = np.arange(int(np.ceil(a0 / dt - 1e-9)), int(np.floor(t_end / dt + 1e-9)) + 1) * dt

@@ -191,10 +191,22 @@ def _breakpoints(loads, setpoints, agc, mode, t_end, trip_times=(), storage_time
     if setpoints is not None and mode in ("dynopf", "agc"):
         pts += list(setpoints.times[1:])
     if mode == "agc" and agc.T_sample > 0:
-        pts += list(np.arange(1, int(np.floor(t_end / agc.T_sample + TIME_TOL)) + 1) * agc.T_sample)
-    pts = sorted(p for p in pts if TIME_TOL < p < t_end - TIME_TOL)
-    merged = []
-    for p in pts:
+        pts += agc_samples(agc, 0.0, t_end)
+    return restarts(pts, 0.0, t_end)
+
+
+def agc_samples(agc, a: float, b: float) -> list:
+    """The sampled AGC's instants k T_sample in [a, b] (within TIME_TOL): the same floating-point values
+    whatever ``a``, so a run stepped in intervals (mgdispatch.sim.plant) restarts where simulate does."""
+    T = agc.T_sample
+    return list(np.arange(int(np.ceil(a / T - TIME_TOL)), int(np.floor(b / T + TIME_TOL)) + 1) * T)
+
+
+def restarts(points, a: float, b: float) -> list[float]:
+    """The instants of ``points`` inside (a, b) by more than TIME_TOL, sorted, each within TIME_TOL
+    of the one kept before it dropped."""
+    merged: list[float] = []
+    for p in sorted(p for p in points if a + TIME_TOL < p < b - TIME_TOL):
         if not merged or p - merged[-1] > TIME_TOL:
             merged.append(float(p))
     return merged
