@@ -41,7 +41,7 @@ from .._fs import write_text
 from ..studies.mpc import STRATEGIES
 from ..studies.mpc_output import read_intervals, read_trajectories
 from .figures import _new_figure, _short, _text, figure_png
-from .render import FIGURES_DIR, _is_number, html_figure, html_page, html_table, md_text, write_figures
+from .render import FIGURES_DIR, _is_number, html_page, html_sections, md_table, md_text, write_figures
 from .tables import Col, Table
 from .write import ReportError
 
@@ -708,21 +708,6 @@ def _sections(summary: dict, intervals: pd.DataFrame, figs, ids=None) -> list[tu
     return [s for s in out if s[1] or s[2]]
 
 
-def md_table(t: Table) -> list[str]:
-    """A table as Markdown lines (### title, pipe table, note): text through :func:`md_text`, numbers as formatted."""
-    def cell(col: Col, v: Any) -> str:
-        text = col.text(v)
-        return text if v is None or _is_number(v) else md_text(text)
-
-    def row(cells) -> str:
-        return "| " + " | ".join(cells) + " |"
-
-    out = [f"### {md_text(t.title)}", "", row(md_text(c) for c in t.labels), row(["---"] * len(t.columns))]
-    out += ([row(cell(c, v) for c, v in zip(t.columns, r)) for r in t.rows]
-            or [row(["(none)"] + [""] * (len(t.columns) - 1))])
-    return out + [""] + ([md_text(t.note), ""] if t.note else [])
-
-
 def _title(summary: dict, case_title: str | None) -> str:
     return f"mgdispatch MPC report: {case_title or Path(str(summary.get('workbook', ''))).name}"
 
@@ -744,10 +729,7 @@ def render_markdown(title: str, intro: str, banner: str | None, sections) -> str
 def render_page(title: str, intro: str, banner: str | None, sections, pngs: dict[str, bytes]) -> str:
     esc = html.escape
     parts = [f'<p class="note" id="stopped"><strong>{esc(banner)}</strong></p>'] if banner else []
-    for head, tables, figs in sections:
-        parts.append(f"<h2>{esc(head)}</h2>")
-        parts += [html_table(t) for t in tables]
-        parts += [html_figure(name.removesuffix(".png"), pngs[name], cap) for name, cap, _ in figs]
+    parts += html_sections(sections, pngs)
     footer = (f'<p class="note">Made by mgdispatch {esc(__version__)} (<code>mgdispatch mpc</code>). Files beside '
               f"this one: report.md, summary.json, intervals/, trajectories/{', figures/' if pngs else ''}.</p>")
     return html_page(title, intro, parts, footer)

@@ -132,26 +132,31 @@ def intro_text(case: Case, workbook: Path, cases=("0", "1", "2"), contingencies:
     return text
 
 
+def md_table(t: Table) -> list[str]:
+    """A table as Markdown lines (### title, pipe table, note): text through :func:`md_text`, numbers
+    and missing-value marks as formatted; one row "(none)" when it has no rows."""
+    def cell(col: Col, v: Any) -> str:
+        text = col.text(v)
+        return text if v is None or _is_number(v) else md_text(text)
+
+    def row(cells) -> str:
+        return "| " + " | ".join(cells) + " |"
+
+    out = [f"### {md_text(t.title)}", "", row(md_text(c) for c in t.labels), row(["---"] * len(t.columns))]
+    out += ([row(cell(c, v) for c, v in zip(t.columns, r)) for r in t.rows]
+            or [row(["(none)"] + [""] * (len(t.columns) - 1))])
+    return out + [""] + ([md_text(t.note), ""] if t.note else [])
+
+
 def render_markdown(title: str, intro: str, tables: dict[str, Table], figure_names: list[str]) -> str:
     """report.md: every text (title, intro, headings, table headers and cells, notes, captions) goes
     through :func:`md_text`; numbers and missing-value marks are written as formatted."""
     md = md_text
-
-    def cell(col: Col, v: Any) -> str:
-        text = col.text(v)
-        return text if v is None or _is_number(v) else md(text)
-
-    def row(cells):
-        return "| " + " | ".join(cells) + " |"
-
     out = [f"# {md(title)}", "", md(intro), ""]
     for head, ts, fs in _sections(tables, figure_names):
         out += [f"## {md(head)}", ""]
         for t in ts:
-            out += [f"### {md(t.title)}", "", row(md(c) for c in t.labels), row(["---"] * len(t.columns))]
-            out += ([row(cell(c, v) for c, v in zip(t.columns, r)) for r in t.rows]
-                    or [row(["(none)"] + [""] * (len(t.columns) - 1))])
-            out += [""] + ([md(t.note), ""] if t.note else [])
+            out += md_table(t)
         for n in fs:
             out += [f"![{md(caption(n))}]({FIGURES_DIR}/{n})", "", f"*{md(caption(n))}*", ""]
     return "\n".join(out)
@@ -207,6 +212,17 @@ def html_figure(name: str, png: bytes, caption: str) -> str:
     b64 = base64.b64encode(png).decode("ascii")
     return (f'<figure id="{esc(name)}"><img src="data:image/png;base64,{b64}" '
             f'alt="{esc(caption)}"><figcaption>{esc(caption)}</figcaption></figure>')
+
+
+def html_sections(sections, pngs: dict[str, bytes]) -> list[str]:
+    """Sections ``(heading, tables, figures)`` as HTML parts for :func:`html_page`: the heading, each
+    table, each figure (a figure is ``(file name, caption, ...)``, its PNG in ``pngs``)."""
+    parts = []
+    for head, tables, figs in sections:
+        parts.append(f"<h2>{html.escape(head)}</h2>")
+        parts += [html_table(t) for t in tables]
+        parts += [html_figure(f[0].removesuffix(".png"), pngs[f[0]], f[1]) for f in figs]
+    return parts
 
 
 def html_page(title: str, intro: str, body_parts: list[str], footer: str) -> str:

@@ -46,7 +46,7 @@ from .._fs import write_text
 from ..studies.paper import CASE_NAMES
 from ..studies.sweep_rows import STATUSES
 from .figures import _new_figure, _text, figure_png
-from .render import FIGURES_DIR, _is_number, html_figure, html_page, html_table, write_figures
+from .render import FIGURES_DIR, _is_number, html_page, html_sections, write_figures
 from .tables import Col, Table
 
 STUDY_LABELS = {**{k: f"Case {k}: {name}" for k, name in CASE_NAMES.items()}, "security": "security-constrained dispatch"}
@@ -528,11 +528,7 @@ def render_page(title: str, intro: str, sections, pngs: dict[str, bytes]) -> str
     """One HTML file with everything inside (CSS inline, figures as data: URIs, no scripts), in the
     markup of :func:`mgdispatch.report.render.render_html`; ``sections``: (heading, tables, [(file, caption)])."""
     esc = html.escape
-    parts = []
-    for head, tables, figs in sections:
-        parts.append(f"<h2>{esc(head)}</h2>")
-        parts += [html_table(t) for t in tables]
-        parts += [html_figure(name.removesuffix(".png"), pngs[name], cap) for name, cap in figs]
+    parts = html_sections(sections, pngs)
     beside = f" Files beside this one: {FIGURES_DIR}/ (the figures as PNG)." if pngs else ""
     footer = f'<p class="note">Made by mgdispatch {esc(__version__)} (sweep report).{esc(beside)}</p>'
     return html_page(title, intro, parts, footer)
