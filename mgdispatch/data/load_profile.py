@@ -142,17 +142,7 @@ class Profile:
     def bus_loads(self, case: Case, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The same summed per bus: len(times) x len(case.buses), columns in case.buses.index order
         (MW, MVAr), by the aggregation :func:`mgdispatch.data.profiles.bus_loads` uses."""
-        P, Q = self.loads_MW(case, times)
-        buses = list(case.buses.index)
-        where = {b: i for i, b in enumerate(buses)}
-        at = np.array([where.get(b, -1) for b in case.loads["bus"]], dtype=np.int64)
-        if at.size and at.min() >= 0 and np.bincount(at, minlength=len(buses)).max() <= 2:
-            # at most two loads per bus: a + b is what the pandas sum gives (its compensation starts at 0),
-            # without the cost of a groupby on every call
-            return _two_per_bus(P, at, len(buses)), _two_per_bus(Q, at, len(buses))
-        ids = list(case.loads.index)
-        Pb, Qb = sum_per_bus(case, pd.DataFrame(P, columns=ids), pd.DataFrame(Q, columns=ids))
-        return Pb.to_numpy(dtype=float), Qb.to_numpy(dtype=float)
+        return loads_per_bus(case, *self.loads_MW(case, times))
 
     @property
     def end_s(self) -> float:
@@ -164,6 +154,21 @@ class Profile:
         """The tolerance of "from t on": 1e-9 x max(1, the largest time of the rows or asked for)."""
         top = float(np.max(np.abs(times))) if times.size else 0.0
         return 1e-9 * max(1.0, self.end_s, top)
+
+
+def loads_per_bus(case: Case, P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-load powers (times x loads, in case.loads order; MW, MVAr) summed per bus (times x buses, in
+    case.buses order), exactly as :func:`mgdispatch.data.profiles.sum_per_bus` sums them."""
+    buses = list(case.buses.index)
+    where = {b: i for i, b in enumerate(buses)}
+    at = np.array([where.get(b, -1) for b in case.loads["bus"]], dtype=np.int64)
+    if at.size and at.min() >= 0 and np.bincount(at, minlength=len(buses)).max() <= 2:
+        # at most two loads per bus: a + b is what the pandas sum gives (its compensation starts at 0),
+        # without the cost of a groupby on every call
+        return _two_per_bus(P, at, len(buses)), _two_per_bus(Q, at, len(buses))
+    ids = list(case.loads.index)
+    Pb, Qb = sum_per_bus(case, pd.DataFrame(P, columns=ids), pd.DataFrame(Q, columns=ids))
+    return Pb.to_numpy(dtype=float), Qb.to_numpy(dtype=float)
 
 
 def _two_per_bus(X: np.ndarray, at: np.ndarray, n_buses: int) -> np.ndarray:

@@ -11,7 +11,8 @@ sees a forecast made at each decision instant ``t0`` for the instants of its win
   the forecast is the truth, bit for bit;
 * ``profile``: a second profile given by the user.
 
-Loads are per load [MW, MVAr] on the window's instants and summed per bus (the LP's ``P_d``).
+Loads are per load [MW, MVAr] on the window's instants, summed per bus as the truth's are
+(:func:`mgdispatch.data.load_profile.loads_per_bus`: the LP's ``P_d``).
 """
 from __future__ import annotations
 
@@ -20,19 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..data.case import Case
-from ..data.load_profile import Profile
+from ..data.load_profile import Profile, loads_per_bus
 
 #: The forecast models (``mpc`` setting ``forecast``).
 FORECASTS = ("perfect", "persistence", "noise", "profile")
-
-
-def bus_matrix(case: Case) -> np.ndarray:
-    """Load -> bus incidence (loads x buses): per-load values times it are the bus sums."""
-    buses = list(case.buses.index)
-    A = np.zeros((len(case.loads), len(buses)))
-    for j, b in enumerate(case.loads["bus"]):
-        A[j, buses.index(b)] = 1.0
-    return A
 
 
 @dataclass
@@ -54,7 +46,6 @@ class Forecast:
             raise ValueError(f"forecast must be one of {FORECASTS}, not {self.kind!r}")
         if self.kind == "profile" and self.other is None:
             raise ValueError("forecast 'profile' needs the second profile")
-        self._A = bus_matrix(self.case)
         self._per = int(round(self.case.settings["dt_S"] / self.case.settings["dt_D"]))
 
     def loads(self, n: int, t0: float, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -62,18 +53,16 @@ class Forecast:
         for ``times`` (the window's fast grid, from ``t0`` on)."""
         times = np.asarray(times, dtype=float)
         if self.kind == "perfect":
-            P, Q = self.truth.loads_MW(self.case, times)
-        elif self.kind == "profile":
-            P, Q = self.other.loads_MW(self.case, times)
-        elif self.kind == "persistence":
-            P0, Q0 = self.truth.loads_MW(self.case, np.array([float(t0)]))
-            P, Q = np.repeat(P0, len(times), axis=0), np.repeat(Q0, len(times), axis=0)
-        else:
-            lagged = np.maximum(times - self.delay, 0.0) if self.delay else times
-            P, Q = self.truth.loads_MW(self.case, lagged)
-            f = self.factors(n, len(times), P.shape[1])
-            P, Q = P * f, Q * f
-        return P @ self._A, Q @ self._A
+            return self.truth.bus_loads(self.case, times)
+        if self.kind == "profile":
+            return self.other.bus_loads(self.case, times)
+        if self.kind == "persistence":
+            P0, Q0 = self.truth.bus_loads(self.case, np.array([float(t0)]))
+            return np.repeat(P0, len(times), axis=0), np.repeat(Q0, len(times), axis=0)
+        lagged = np.maximum(times - self.delay, 0.0) if self.delay else times
+        P, Q = self.truth.loads_MW(self.case, lagged)
+        f = self.factors(n, len(times), P.shape[1])
+        return loads_per_bus(self.case, P * f, Q * f)
 
     def factors(self, n: int, steps: int, n_loads: int) -> np.ndarray:
         """The noise model's multipliers ``1 + bias + sigma e`` (steps x loads) of decision ``n``: one
@@ -83,13 +72,13 @@ class Forecast:
         f = np.maximum(1.0 + self.bias + self.sigma * e, 0.0)  # a load is never forecast below 0
         return np.repeat(f, self._per, axis=0)[:steps]
 
-    def peak_MW(self, times: np.ndarray) -> np.ndarray:
-        """Per load, an upper bound of what this forecast can believe over ``times`` [MW]: the second
-        profile's largest value, or the truth's times 1 + bias + 4 sigma (the noise model)."""
+    def peak_MW(self, times: np.ndarray, truth_peak: np.ndarray) -> np.ndarray:
+        """Per load, an upper bound of what this forecast can believe over ``times`` [MW], given the
+        truth's largest value there (``truth_peak``): the second profile's largest value, or the
+        truth's times 1 + bias + 4 sigma (the noise model)."""
         if self.kind == "profile":
             return self.other.loads_MW(self.case, times)[0].max(axis=0)
-        P = self.truth.loads_MW(self.case, times)[0].max(axis=0)
-        return P * max(1.0, 1.0 + self.bias + 4.0 * self.sigma) if self.kind == "noise" else P
+        return truth_peak * max(1.0, 1.0 + self.bias + 4.0 * self.sigma) if self.kind == "noise" else truth_peak
 
     def describe(self) -> dict:
         out = {"kind": self.kind}
