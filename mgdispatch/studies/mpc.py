@@ -84,7 +84,7 @@ def window_case(case: Case, window: float, truth: Profile, duration: float, fore
         P, _ = truth.loads_MW(case, times[k:k + 20_000])
         peak = np.maximum(peak, P.max(axis=0))
         if forecast is not None:
-            peak = np.maximum(peak, forecast.peak_MW(times[k:k + 20_000]))
+            peak = np.maximum(peak, forecast.peak_MW(times[k:k + 20_000], P.max(axis=0)))
     base = case.loads["P_d"].to_numpy(float) * float(case.settings["load_scale"])
     rows = [{"event": f"peak_{n}", "t": 0.0, "load_id": lid, "scale_P": float(peak[n] / base[n]),
              "scale_Q": float(peak[n] / base[n]), "notes": ""}
@@ -134,8 +134,15 @@ class _Strategy:
                        "time_outside_band_s": 0.0, "nadir_hz": np.inf, "nadir_t_s": None, "peak_hz": -np.inf,
                        "rocof_max_hz_s": 0.0, "failed_solves": 0}
         self.solve_s: list[float] = []
-        self.P_r = None
+        self.P_r = None  # the set-points held this interval [pu]
         self.P_b_r = None
+        self.pending = None  # the decision for the coming interval (Results), None after a failed solve
+        self.pending_s = 0.0  # its solve time [s]
+        self.failure = ""  # the failed solve's message
+        self.lp_P_e0 = None  # the decision's P^e at t0 [pu] (controller)
+        self.P_e_gap = 0.0  # against the plant right after t0 [MW]
+        self.projected_MW = 0.0  # how far a battery's measured state was moved into its limits
+        self.last = None  # the interval just run: (row, trajectory), counted by commit
 
     def commit(self, row: dict[str, Any], traj: pd.DataFrame, writer) -> None:
         """Count an interval every strategy has run into the totals (and hand it to ``writer``): an
@@ -206,9 +213,12 @@ class MpcRun:
 
     # ------------------------------------------------------------------ set-up (decision 0)
 
-    def _start(self) -> None:
+    def _start(self, P: np.ndarray | None = None, Q: np.ndarray | None = None) -> None:
+        """Decision 0 (the steady LP for the first window's loads ``P``, ``Q`` [MW]; computed when not
+        given), the plants at its t0, the controller's measured-state Dispatcher and the baselines'."""
         opts = self.s.solver_options
-        P, Q = self._window_loads(0, 0.0)
+        if P is None:
+            P, Q = self._window_loads(0, 0.0)
         steady = Dispatcher(self.wcase, options=opts)
         steady.set_loads(P, Q)
         first = steady.solve()
@@ -273,8 +283,8 @@ class MpcRun:
         return MeasuredState(dict(zip(g, x.dw.tolist())), dict(zip(g, delta.tolist())), dict(zip(g, x.P_m.tolist())),
                              dict(zip(self.bat_ids, P_b.tolist())), dict(zip(self.bat_ids, SoC.tolist())))
 
-    def _decide_mpc(self, n: int, t0: float, st: _Strategy) -> None:
-        P, Q = self._window_loads(n, t0)
+    def _decide_mpc(self, P: np.ndarray, Q: np.ndarray, st: _Strategy) -> None:
+        """The controller's decision from the plant's state with the window's loads ``P``, ``Q`` [MW]."""
         self.dispatcher.set_loads(P, Q)
         self.dispatcher.set_state(self.measured(st))
         t = time.perf_counter()
@@ -286,8 +296,8 @@ class MpcRun:
             st.pending, st.pending_s = None, time.perf_counter() - t
             st.failure = str(exc)
 
-    def _decide_opf(self, n: int, t0: float) -> None:
-        P, Q = self._window_loads(n, t0)
+    def _decide_opf(self, P: np.ndarray, Q: np.ndarray) -> None:
+        """The baselines' re-dispatch for the load at the window's start (``P[0]``, ``Q[0]``, measured)."""
         self.opf.set_loads(P[:1], Q[:1])
         t = time.perf_counter()
         try:
@@ -305,7 +315,7 @@ class MpcRun:
         res = st.pending
         status, message = "ok", ""
         if res is None:
-            status, message = "failed", getattr(st, "failure", "")
+            status, message = "failed", st.failure
         else:
             gen0 = res.gen.xs(0.0, level="t")
             P_r = gen0["P_r"].reindex(self.gens).to_numpy(float).copy()
@@ -329,9 +339,7 @@ class MpcRun:
         grid = sim.on_grid(times)
         cost = trajectory_cost(case, grid.P_m)
         bat_cost = throughput_cost(case, grid.P_b, grid.storage_ids) if grid.storage_ids else 0.0
-        G = case.generators
-        M, D = G["M"].to_numpy(float), G["D"].to_numpy(float)
-        rocof = f_nom * (sim.P_m - sim.P_e - D * sim.dw) / M
+        rocof = f_nom * (sim.P_m - sim.P_e - self.mach.D * sim.dw) / self.mach.M
         f = sim.f_hz
         i, j = np.unravel_index(int(np.argmin(f)), f.shape)
         dt = st.plant.output_dt
@@ -346,8 +354,7 @@ class MpcRun:
                "nadir_t_s": float(sim.t[i]), "peak_hz": float(np.max(f)),
                "rocof_max_hz_s": float(np.max(np.abs(rocof))), "time_outside_band_s": outside,
                "f_end_hz": float(f_nom * (1.0 + sim.dw_coi[-1])),
-               "lp_P_e_gap_MW": float(getattr(st, "P_e_gap", 0.0)),
-               "state_projected_MW": float(getattr(st, "projected_MW", 0.0))}
+               "lp_P_e_gap_MW": float(st.P_e_gap), "state_projected_MW": float(st.projected_MW)}
         traj = {"strategy": st.key, "t": times, "f_coi_hz": f_nom * (1.0 + grid.dw_coi),
                 "f_min_hz": grid.f_hz.min(axis=1), "f_max_hz": grid.f_hz.max(axis=1),
                 "P_load_MW": P_pu.sum(axis=1) * self.S_base, "P_forecast_MW": forecast_total}
@@ -369,16 +376,15 @@ class MpcRun:
         last_report = wall0
         self.status = "running"
         try:
-            if not self.strategies:
-                self._start()
             while self.n < self.n_intervals:
-                t0 = self.n * self.dt_S
-                if self.n > 0:
-                    self._decide_mpc(self.n, t0, self.strategies["mpc"])
+                P, Q = self._window_loads(self.n, self.n * self.dt_S)  # once per interval, for every decision
+                if not self.strategies:
+                    self._start(P, Q)
+                elif self.n > 0:
+                    self._decide_mpc(P, Q, self.strategies["mpc"])
                     if self.s.baselines:
-                        self._decide_opf(self.n, t0)
-                fc_P, _ = self._window_loads(self.n, t0)
-                fc_mpc = fc_P[:self.per].sum(axis=1)
+                        self._decide_opf(P, Q)
+                fc_mpc, fc_P = P[:self.per].sum(axis=1), P
                 for st in self.strategies.values():
                     self._apply(st, fc_mpc if st.key == "mpc" else np.repeat(fc_P[:1].sum(axis=1), self.per))
                 with interrupts.deferred():  # counted and written once every strategy has run it, all or none

@@ -13,7 +13,7 @@ from .. import __version__
 from ..data.mpc_input import read_mpc
 from ..limits import Limits
 from .forecast import Forecast
-from .mpc import MpcRun, MpcSettings, check_run_size
+from .mpc import MpcRun, MpcSettings
 from .mpc_output import MpcWriter, prepare
 
 
@@ -53,11 +53,10 @@ def run_mpc(workbook: str | Path, out: str | Path, profile: str | Path | None = 
     error after summary.json says ``status: failed`` with the error in its notes."""
     book, case = read_mpc(workbook, limits=limits, profile_path=profile)
     settings = settings_of(book, case, window, duration)
-    check_run_size(case, settings, limits)  # before the folder is touched
+    run = MpcRun(case, book.truth, settings, progress=progress, limits=limits)  # its size checked: before the folder
     out = Path(out)
     prepare(out)
-    writer = MpcWriter(out)
-    run = MpcRun(case, book.truth, settings, writer=writer, progress=progress, limits=limits)
+    run.writer = writer = MpcWriter(out)
     run.notes.extend(str(i) for i in book.issues)
     t0 = time.perf_counter()
     try:
