@@ -329,3 +329,20 @@ def test_a_failed_redispatch_holds_the_set_points_and_the_agc_integrator(tiny, m
     assert run.summary()["strategies"]["opf_agc"]["failed_solves"] == 1
     held = [t for t in run.writer.traj if t["strategy"].iloc[0] == "opf_primary"]
     assert held[2]["P_r[2]"].iloc[0] == held[1]["P_r[2]"].iloc[0]
+
+
+def test_command_line_window_and_duration_are_whole_intervals(tiny):
+    """--window and --duration: positive whole multiples of dt_S = 2.5 s (tiny2); a value that rounds
+    to no interval at all (1e-12 s) is refused, not run as zero intervals."""
+    from types import SimpleNamespace
+
+    from mgdispatch.studies.mpc_run import settings_of
+
+    book = SimpleNamespace(settings={"window": 7.5, "duration": None, "forecast": "perfect", "forecast_sigma": 0.0,
+                                     "forecast_bias": 0.0, "forecast_delay": 0.0, "forecast_seed": 0,
+                                     "f_band": 100.0, "baselines": "yes"},
+                           truth=profile_from_events(tiny), forecast_profile=None)
+    assert settings_of(book, tiny, 5.0, 10.0).duration == 10.0
+    for window, duration in ((1e-12, 10.0), (7.5, 1e-12), (7.5, 3.0), (-2.5, 10.0)):
+        with pytest.raises(ValueError, match="multiple of dt_S"):
+            settings_of(book, tiny, window, duration)

@@ -26,7 +26,7 @@ def settings_of(book, case, window: float | None = None, duration: float | None 
     d = duration if duration is not None else s.get("duration")
     d = float(case.settings["T"] if d is None else d)
     for name, v in (("--window", w), ("--duration", d)):
-        if not (v > 0 and abs(v / dt_S - round(v / dt_S)) < 1e-9):
+        if not (round(v / dt_S) >= 1 and abs(v / dt_S - round(v / dt_S)) < 1e-9):  # at least one interval
             raise ValueError(f"{name} {v:g} s must be a positive multiple of dt_S = {dt_S:g} s")
     fc = Forecast(case, book.truth, s["forecast"], sigma=float(s["forecast_sigma"]), bias=float(s["forecast_bias"]),
                   delay=float(s["forecast_delay"]), seed=int(s["forecast_seed"]), other=book.forecast_profile)
