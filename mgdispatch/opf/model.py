@@ -88,23 +88,22 @@ def build_model(options: ModelOptions | None = None) -> pyo.AbstractModel:
     """The LP of Section III: problem (21) with the linearized cost (22)-(24)."""
     o = options or ModelOptions()
     m = pyo.AbstractModel(name="dynamics-aware OPF" if o.dynamics else "standard OPF")
-    m._mg_options = o
     add_sets(m)
-    add_params(m)
-    add_network_variables(m)  # Eqs. (5)-(7), (11), (13) as bounds
-    add_generator_variables(m)  # Eqs. (17), (21e), (24) as bounds
-    add_line_flows(m)  # Eqs. (3)-(4) (compact: with the limits (5)-(6))
+    add_params(m, o)
+    add_network_variables(m, o)  # Eqs. (5)-(7), (11), (13) as bounds
+    add_generator_variables(m, o)  # Eqs. (17), (21e), (24) as bounds
+    add_line_flows(m, o)  # Eqs. (3)-(4) (compact: with the limits (5)-(6))
     add_apparent_power_limits(m)  # Eq. (6S), beyond the paper
-    add_line_losses(m)  # Eqs. (8)-(13)
+    add_line_losses(m, o)  # Eqs. (8)-(13)
     add_load_shedding(m)  # Eq. (S1), beyond the paper (contingency scenarios only)
-    add_storage(m)  # Eqs. (B1)-(B6), beyond the paper (batteries with fast frequency response)
+    add_storage(m, o)  # Eqs. (B1)-(B6), beyond the paper (batteries with fast frequency response)
     add_nodal_balances(m)  # Eqs. (14)-(15)
-    add_generator_output(m)  # Eq. (16) (compact: with the limits (17))
+    add_generator_output(m, o)  # Eq. (16) (compact: with the limits (17))
     if o.dynamics:
-        add_swing_dynamics(m)  # Eqs. (21b)-(21d)
+        add_swing_dynamics(m, o)  # Eqs. (21b)-(21d)
     add_frequency_split(m)  # Eq. (21e)
-    add_reference_and_initial_state(m)  # Eq. (21f) and the synchronous steady state at t0
-    add_generator_cost(m)  # Eqs. (22)-(23)
+    add_reference_and_initial_state(m, o)  # Eq. (21f) and the synchronous steady state at t0
+    add_generator_cost(m, o)  # Eqs. (22)-(23)
     add_objective(m)  # Eq. (21a)
     return m
 
@@ -124,12 +123,12 @@ def add_sets(m):
     m.B = pyo.Set(ordered=True, doc="B: batteries in service (beyond the paper; empty in the standard OPF)")
 
 
-def add_params(m):
+def add_params(m, o: ModelOptions):
     """Params named as the workbook's columns (per-unit), plus the quantities derived before the model."""
     m.S_base = pyo.Param(within=pyo.PositiveReals, doc="system power base [MVA]")
     m.omega_s = pyo.Param(within=pyo.PositiveReals, doc="synchronous speed 2 pi f_nom [rad/s]")
     m.dt_D = pyo.Param(within=pyo.PositiveReals, doc="fast step dt^D [s]")
-    mut = m._mg_options.mutable
+    mut = o.mutable
     m.kappa = pyo.Param(within=pyo.NonNegativeReals, mutable=mut, doc="penalty factor of (21a) [$/(pu s)]")
     m.band_price = pyo.Param(within=pyo.NonNegativeReals, default=0.0,
                              doc="Eq. (M1) price of P_m outside its range [$/h per pu] (params.band_price)")
@@ -208,15 +207,15 @@ def _incidence(end: str, over: str):
     return init
 
 
-def _compact(m) -> bool:
-    return m._mg_options.formulation == "compact"
+def _compact(o: ModelOptions) -> bool:
+    return o.formulation == "compact"
 
 
 def _bounds(lo, hi):
     return (None if lo == -INF else lo, None if hi == INF else hi)
 
 
-def add_network_variables(m):
+def add_network_variables(m, o: ModelOptions):
     """Bus and line variables; the box constraints (5)-(7), (11) and (13) are their bounds.
 
     compact: P_ij, P_ji, Q_ij, Q_ji are Expressions of theta and dV (:func:`add_line_flows`), the
@@ -224,7 +223,7 @@ def add_network_variables(m):
     m.theta = pyo.Var(m.N, m.TD, doc="bus voltage angle theta_i [rad]")
     m.dV = pyo.Var(m.N, m.TD, bounds=lambda m, i, k: (m.V_min[i] - 1.0, m.V_max[i] - 1.0),
                    doc="Eq. (7) voltage magnitude deviation dV_i, V_min - 1 <= dV <= V_max - 1 [pu]")
-    if not _compact(m):
+    if not _compact(o):
         flow_p = lambda m, e, k: _bounds(-m.P_ij_max[e], m.P_ij_max[e])  # noqa: E731
         flow_q = lambda m, e, k: _bounds(-m.Q_ij_max[e], m.Q_ij_max[e])  # noqa: E731
         m.P_ij = pyo.Var(m.E, m.TD, bounds=flow_p, doc="Eq. (5) active flow at the sending end [pu]")
@@ -236,7 +235,7 @@ def add_network_variables(m):
         m.vartheta = pyo.Var(m.E, m.S, m.TD, bounds=lambda m, e, s, k: (0.0, m.seg_width[e, s]),
                              doc="Eq. (13) loss-segment variable 0 <= vartheta_ij,s <= width [rad]")
         m.P_loss = pyo.Var(m.E, m.TD, doc="Eq. (10) linearized line loss [pu]")
-        _add_voltage_loss_variables(m)
+        _add_voltage_loss_variables(m, o)
         return
 
     m.theta_abs = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (0.0, m.theta_bar[e] if m.g_ij[e] != 0 else None),
@@ -249,10 +248,10 @@ def add_network_variables(m):
         m.theta_bar[e] ** 2 + (m.u_bar[e] ** 2 if e in m.E_dV else 0.0))),
                        doc="Eqs. (10), (13) linearized line loss, epigraph of the segments' cuts, <= g theta_bar^2 "
                            "(+ g u_bar^2 with the term (8V)) [pu]")
-    _add_voltage_loss_variables(m)
+    _add_voltage_loss_variables(m, o)
 
 
-def _add_voltage_loss_variables(m):
+def _add_voltage_loss_variables(m, o: ModelOptions):
     """Eq. (8V)'s variables, on the lines of E_dV only (none unless ``loss_terms = theta+dV``)."""
     m.u_abs = pyo.Var(m.E_dV, m.TD, bounds=lambda m, e, k: (0.0, m.u_bar[e]),
                       doc="Eq. (8V) |dV_i' - dV_j| <= u_bar (epigraph of the absolute value) [pu]")
@@ -260,14 +259,14 @@ def _add_voltage_loss_variables(m):
                                            "piecewise linear [pu]")
 
 
-def add_generator_variables(m):
+def add_generator_variables(m, o: ModelOptions):
     """Generator variables; (17), (24) and the signs of (21e) are their bounds.
 
     compact: P^e, Q^e are the Expressions (16) of the rotor angle and EMF, declared here with the
     variables they replace (an AbstractModel constructs components in declaration order, and the
     balances (14)-(15) read them); their limits (17) are rows (:func:`add_generator_output`)."""
-    limits = m._mg_options.electrical_limits
-    if not _compact(m):
+    limits = o.electrical_limits
+    if not _compact(o):
         m.P_e = pyo.Var(m.G, m.TD, bounds=lambda m, g, k: (m.P_g_min[g], m.P_g_max[g]) if limits else (None, None),
                         doc="Eq. (17) electrical active output P^e_g [pu]")
         m.Q_e = pyo.Var(m.G, m.TD, bounds=lambda m, g, k: (m.Q_g_min[g], m.Q_g_max[g]),
@@ -277,7 +276,7 @@ def add_generator_variables(m):
     m.dw = pyo.Var(m.G, m.TD, doc="frequency deviation dw_g [pu of omega_s]")
     m.dw_pos = pyo.Var(m.G, m.TD, within=pyo.NonNegativeReals, doc="Eq. (21e) dw^+ >= 0")
     m.dw_neg = pyo.Var(m.G, m.TD, within=pyo.NonNegativeReals, doc="Eq. (21e) dw^- >= 0")
-    if _compact(m):
+    if _compact(o):
         m.P_e = pyo.Expression(m.G, m.TD, rule=lambda m, g, k: (m.delta[g, k] - m.theta[m.bus[g], k]) / m.X_g[g],
                                doc="Eq. (16) active output behind X_g, P^e = (delta - theta_i) / X_g [pu]")
         m.Q_e = pyo.Expression(m.G, m.TD, rule=lambda m, g, k: (m.dE[g] - m.dV[m.bus[g], k]) / m.X_g[g],
@@ -291,7 +290,7 @@ def add_generator_variables(m):
 # ----------------------------------------------------------------------------- the families
 
 
-def add_line_flows(m):
+def add_line_flows(m, o: ModelOptions):
     """Eqs. (3)-(4), the linearized flows, at both ends of each line (i, j):
 
     P_ij = (dV_i - dV_j) g_ij - b_ij theta_ij,
@@ -328,7 +327,7 @@ def add_line_flows(m):
         return _plus(-sh + b / m.tap[e] * m.dV[i, k] - (2 * sh + b) * m.dV[j, k] + g * m.theta[i, k]
                      - g * m.theta[j, k], b * c0 - g * phi)
 
-    if not _compact(m):
+    if not _compact(o):
         m.eq_P_ij = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ij[e, k] == p_ij_expr(m, e, k),
                                    doc="Eq. (3) active flow at the sending end")
         m.eq_P_ji = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ji[e, k] == p_ji_expr(m, e, k),
@@ -387,7 +386,7 @@ def add_apparent_power_limits(m):
                                  doc="Eq. (6S) apparent power at the receiving end inside the polygon")
 
 
-def add_line_losses(m):
+def add_line_losses(m, o: ModelOptions):
     """Eqs. (8)-(13): the loss g_ij theta_ij^2 (8) as a piecewise-linear function of |theta_ij|:
 
     P_loss = sum_s alpha_s vartheta_s (10), theta_ij = theta^+ - theta^- (11),
@@ -409,14 +408,14 @@ def add_line_losses(m):
     With a transformer the angle across the series branch is theta_ij' = theta_ij - shift_ij.  With
     ``loss_terms = theta+dV`` the loss of a lossy line also holds Eq. (8V) (:func:`add_voltage_loss`).
     """
-    add_voltage_loss(m)
+    add_voltage_loss(m, o)
     def loss(m, e, k):
         if m.g_ij[e] == 0:
             return 0.0
         pwl = sum(m.alpha[e, s] * m.vartheta[e, s, k] for s in m.S)
         return pwl + m.P_loss_V[e, k] if e in m.E_dV else pwl
 
-    if not _compact(m):
+    if not _compact(o):
         m.eq_loss = pyo.Constraint(
             m.E, m.TD, rule=lambda m, e, k: m.P_loss[e, k] == loss(m, e, k),
             doc="Eq. (10) piecewise-linear loss (slopes of Eq. (9)), plus (8V) where it applies; 0 on a lossless line")
@@ -453,7 +452,7 @@ def add_line_losses(m):
         doc="Eq. (10) piecewise-linear loss as its epigraph, one cut per segment (slopes of Eq. (9))")
 
 
-def add_voltage_loss(m):
+def add_voltage_loss(m, o: ModelOptions):
     """Eq. (8V) (beyond the paper, ``loss_terms = theta+dV``): the series loss of a line is
     g ((V_i' - V_j)^2 + V_i' V_j theta'^2) ~ g (u^2 + theta'^2) with u = dV_i' - dV_j; Eq. (8) keeps
     only g theta'^2.  The voltage term, convex like the angle term, is linearized the same way, by
@@ -510,7 +509,7 @@ def _shed_at(m, i, k, active: bool):
     return sum(m.shed_q[l] * m.P_shed[l] for l in m.L_shed_at[i])
 
 
-def add_storage(m):
+def add_storage(m, o: ModelOptions):
     """Eqs. (B1)-(B6), batteries behind converters (beyond the paper; docs/model.md, "Storage"):
 
     P_b = P_dis - P_ch,  0 <= P_dis <= P_dis_max,  0 <= P_ch <= P_ch_max           (B1)
@@ -526,7 +525,7 @@ def add_storage(m):
     its right-hand side reads step t + dt as (21c)-(21d) do (backward Euler; t with the
     ``explicit`` and ``symplectic`` discretizations).  (B3) reads the same step.  P_b enters the nodal balance (14) at
     the battery's bus.  With B empty every family is empty and the LP is stated exactly as without it."""
-    mut = m._mg_options.mutable
+    mut = o.mutable
     m.bus_b = pyo.Param(m.B, within=m.N, doc="bus of battery b")
     m.B_at = pyo.Set(m.N, within=m.B, initialize=_incidence("bus_b", "B"), doc="B_i: batteries at bus i")
     m.P_dis_max = pyo.Param(m.B, within=pyo.NonNegativeReals, doc="Eq. (B1) largest discharge [pu]")
@@ -555,8 +554,8 @@ def add_storage(m):
                               if len(m.B) else 0.0, doc="Eq. (B2) centre-of-inertia frequency deviation [pu]")
     m.eq_storage_split = pyo.Constraint(m.B, m.TD, rule=lambda m, b, k: m.P_b[b, k] == m.P_dis[b, k] - m.P_ch[b, k],
                                         doc="Eq. (B1) net injection = discharge - charge")
-    if m._mg_options.dynamics:
-        implicit = m._mg_options.discretization == "implicit"  # else the right-hand sides read t, as (21c)-(21d)
+    if o.dynamics:
+        implicit = o.discretization == "implicit"  # else the right-hand sides read t, as (21c)-(21d)
 
         def lag(m, b, k):
             nxt = m.TD_next[k]
@@ -573,7 +572,7 @@ def add_storage(m):
                                           doc="Eq. (B2) converter lag with droop and virtual inertia")
         m.eq_soc = pyo.Constraint(m.B, m.TD_step, rule=soc, doc="Eq. (B3) state of charge")
     t0, s0, tT = (lambda m: m.TD.first()), (lambda m: m.TS.first()), (lambda m: m.TD.last())
-    state = m._mg_options.initial_state
+    state = o.initial_state
     if state != "linked":
         m.eq_storage_initial = pyo.Constraint(
             m.B, rule=lambda m, b: m.P_b[b, t0(m)] == (m.P_b_0[b] if state == "measured" else m.P_b_r[b, s0(m)]),
@@ -640,7 +639,7 @@ def add_nodal_balances(m):
     m.eq_Q_balance = pyo.Constraint(m.N, m.TD, rule=q_bal, doc="Eq. (15) nodal reactive-power balance")
 
 
-def add_generator_output(m):
+def add_generator_output(m, o: ModelOptions):
     """Eq. (16), linearized: P^e_g = (delta_g - theta_i) / X_g (E_g ~ 1, the product E_g delta
     dropped) and Q^e_g = (dE_g - dV_i) / X_g, for g in G_i.  The EMF of the classical machine is
     constant, so dE_g is one variable per generator for the whole horizon (a per-step dE would act
@@ -648,7 +647,7 @@ def add_generator_output(m):
 
     compact: P^e and Q^e are the Expressions (16) (declared in :func:`add_generator_variables`);
     here their limits (17) are rows on delta - theta_i and dE - dV_i."""
-    if not _compact(m):
+    if not _compact(o):
         m.eq_P_e = pyo.Constraint(
             m.G, m.TD, rule=lambda m, g, k: m.X_g[g] * m.P_e[g, k] == m.delta[g, k] - m.theta[m.bus[g], k],
             doc="Eq. (16) active output behind X_g")
@@ -659,7 +658,7 @@ def add_generator_output(m):
 
     m.ineq_P_e = pyo.Constraint(
         m.G, m.TD, rule=lambda m, g, k: (m.P_g_min[g] * m.X_g[g], m.delta[g, k] - m.theta[m.bus[g], k],
-                                         m.P_g_max[g] * m.X_g[g]) if m._mg_options.electrical_limits
+                                         m.P_g_max[g] * m.X_g[g]) if o.electrical_limits
         else pyo.Constraint.Skip,
         doc="Eq. (17) P_min <= P^e <= P_max, times X_g (Eq. (16))")
     m.ineq_Q_e = pyo.Constraint(
@@ -668,7 +667,7 @@ def add_generator_output(m):
         doc="Eq. (17) Q_min <= Q^e <= Q_max, times X_g (Eq. (16))")
 
 
-def add_swing_dynamics(m):
+def add_swing_dynamics(m, o: ModelOptions):
     """Eqs. (21b)-(21d), the discrete-time rotor, swing and governor dynamics on T^D, as printed
     (forward Euler, ``discretization="explicit"``):
 
@@ -689,7 +688,7 @@ def add_swing_dynamics(m):
       the interval of t.  Forward Euler as printed is unstable on the 0.05 s grid for the fast
       inter-machine modes (|1 + lambda dt| > 1); ``"symplectic"`` reads t except dw[t+1] in (21b).
     """
-    disc = m._mg_options.discretization
+    disc = o.discretization
     # the step whose state the right-hand side reads: t ("explicit"), t + dt ("implicit");
     # "symplectic" reads t except for the speed in (21b).
     def rhs(m, k):
@@ -740,7 +739,7 @@ def add_frequency_split(m):
                                    doc="Eq. (21e) dw = dw^+ - dw^-")
 
 
-def add_reference_and_initial_state(m):
+def add_reference_and_initial_state(m, o: ModelOptions):
     """Eq. (21f) delta_ref(t0) = 0, and the synchronous steady state at t0:
     dw_g(t0) = 0 and P^m_g(t0) = P^r_g(t0) = P^e_g(t0) for every generator, so the system
     is in equilibrium before any disturbance (in the standard OPF these are its steady state).
@@ -751,9 +750,9 @@ def add_reference_and_initial_state(m):
     free decisions.  With the LP's own steady state as data it is the steady-state LP's optimum."""
     t0 = lambda m: m.TD.first()  # noqa: E731
     s0 = lambda m: m.TS.first()  # noqa: E731
-    if m._mg_options.initial_state == "linked":  # the caller states the first step (opf.security)
+    if o.initial_state == "linked":  # the caller states the first step (opf.security)
         return
-    if m._mg_options.initial_state == "measured":
+    if o.initial_state == "measured":
         m.eq_initial_dw = pyo.Constraint(m.G, rule=lambda m, g: m.dw[g, t0(m)] == m.dw_0[g],
                                          doc="initial state (measured): dw = dw_0 at t0")
         m.eq_initial_delta = pyo.Constraint(m.G, rule=lambda m, g: m.delta[g, t0(m)] == m.delta_0[g],
@@ -770,7 +769,7 @@ def add_reference_and_initial_state(m):
                                       doc="Eq. (21f) initial state: P_r = P_m at t0")
 
 
-def add_generator_cost(m):
+def add_generator_cost(m, o: ModelOptions):
     """Eqs. (22)-(24): the convex cost C_g on [P_min, P_max] as H segments,
     C_hat = sum_h beta_h p^m_h (22) with P^m = P_min + sum_h p^m_h (23)
     and 0 <= p^m_h <= width_h (24, bounds).
@@ -782,7 +781,7 @@ def add_generator_cost(m):
     Both formulations state the cost so; as its epigraph (C_hat >= C_g(P_hat_{h-1}) +
     beta_h (P^m - P_hat_{h-1}), h in H: the same function) Clarabel took 113 interior-point
     iterations on the shipboard Case 0 LP instead of 45 (docs/performance.md)."""
-    band = m._mg_options.prime_mover_band
+    band = o.prime_mover_band
     m.G_band = pyo.Set(within=m.G, initialize=lambda m: list(m.G) if band else [],
                        doc="Eq. (M1) the units whose P_m may leave [P_min, P_max] (all from a measured state, else none)")
     m.P_m_under = pyo.Var(m.G_band, m.TD, within=pyo.NonNegativeReals, doc="Eq. (M1) P_m below P_min [pu]")
