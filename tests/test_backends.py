@@ -52,7 +52,7 @@ def objective_of(case, solver, method="auto"):
     """tiny2's Case 0 LP objective with one backend and method (each solve once per module)."""
     key = (solver, method)
     if key not in _objectives:
-        _objectives[key] = solve_opf(case, solver=solver, method=method).results.summary["objective"]
+        _objectives[key] = solve_opf(case, solver=solver, method=method).summary.objective
     return _objectives[key]
 
 
@@ -84,7 +84,7 @@ def test_solve_status_fields():
 
 
 def test_solve_status_of_an_optimal_solve(highs_dispatch):
-    st = highs_dispatch.status
+    st = highs_dispatch.report.solve_status
     inst = highs_dispatch.instance
     assert st.ok is True and st.termination == "optimal" and st.solver == "highs"
     assert st.interface in BACKENDS["highs"].pyomo_names
@@ -365,7 +365,7 @@ def test_exported_model_solves_to_the_pyomo_objective(tiny_case, exported, highs
     h.run()
     assert h.getModelStatus() == highspy.HighsModelStatus.kOptimal
     obj = h.getInfo().objective_function_value
-    assert obj == pytest.approx(highs_dispatch.status.objective, rel=1e-6)
+    assert obj == pytest.approx(highs_dispatch.report.solve_status.objective, rel=1e-6)
 
 
 def test_gams_export_is_a_complete_lp_model(exported):
@@ -395,11 +395,11 @@ def test_run_writes_summary_json(run_out, highs_dispatch):
     assert c0["status"] == "optimal" and c0["solver"] == "highs"
     inst = highs_dispatch.instance
     assert (c0["variables"], c0["constraints"]) == (inst.nvariables(), inst.nconstraints())  # 6758, 3751
-    assert c0["objective"] == pytest.approx(highs_dispatch.status.objective, rel=1e-9)  # same LP, same solver
+    assert c0["objective"] == pytest.approx(highs_dispatch.report.solve_status.objective, rel=1e-9)  # same LP, same solver
     # cost_usd: the Table II cost of Case 0's P_m trajectory (LP or simulated); the simulation follows the
     # LP's P_m to < 0.3 MW for < 1 s after the step, so both are within 1 % of the LP's
     assert math.isfinite(c0["cost_usd"])
-    assert c0["cost_usd"] == pytest.approx(highs_dispatch.results.summary["cost_usd"], rel=1e-2)
+    assert c0["cost_usd"] == pytest.approx(highs_dispatch.summary.cost_usd, rel=1e-2)
     assert isinstance(c0["timings_s"], dict) and all(v >= 0 for v in c0["timings_s"].values())
     assert isinstance(summary["timings_s"], dict) and summary["timings_s"]
 

@@ -412,5 +412,5 @@ def test_workbook_ids_are_text_in_the_figures_and_dt_S_may_equal_dt_D(tmp_path):
     write_case(case_from_records(rec, "dollar"), wb)
     rep = make_report(wb, tmp_path / "rep")
     assert (rep.out / "figures").is_dir()
-    P_r = rep.summary.lp_results.gen["P_r"]
+    P_r = rep.summary.lp.results.gen["P_r"]
     assert P_r.notna().all()

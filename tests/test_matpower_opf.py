@@ -37,7 +37,7 @@ def imported(name: str):
 
 def cost_per_h(d, case) -> float:
     """The standard OPF's Table II cost at P_m, $/h (the LP's one step costs cost_usd over dt_D)."""
-    return d.results.summary["cost_usd"] * 3600.0 / case.settings["dt_D"]
+    return d.summary.cost_usd * 3600.0 / case.settings["dt_D"]
 
 
 @pytest.fixture(scope="module")
@@ -61,8 +61,8 @@ def test_standard_opf_is_within_1_percent_of_matpowers_ac_optimum(solved, name):
     assert rate == pytest.approx(PUBLISHED[name], rel=0.01)
     if name != "case39":
         assert rate < PUBLISHED[name]
-    s = d.results.summary
-    assert s["loss_relaxation_gap_MW"] < 1e-6 and s["loss_domain_max_used"] < 0.999 and not d.warnings
+    s = d.record()
+    assert s["loss_relaxation_gap_MW"] < 1e-6 and s["loss_domain_max_used"] < 0.999 and not d.report.warnings
 
 
 def test_the_loss_penalty_no_longer_distorts_the_economics(solved):
@@ -70,7 +70,7 @@ def test_the_loss_penalty_no_longer_distorts_the_economics(solved):
     the default (the lowest marginal cost, 20 $/MWh = 0.556 $/(pu s) on 100 MVA) is within 0.4 %,
     and kappa itself still gives the exact relaxation but the loss-minimizing dispatch."""
     case, d = solved["case14"]
-    assert d.results.summary["loss_penalty"] == pytest.approx(20.0 * 100.0 / 3600.0, rel=1e-12)
+    assert d.report.loss_penalty == pytest.approx(20.0 * 100.0 / 3600.0, rel=1e-12)
     heavy = case.copy()
     heavy.settings["loss_penalty"] = heavy.settings["kappa"]
     assert cost_per_h(solve_opf(heavy, dynamics=False), heavy) > 1.05 * PUBLISHED["case14"]

@@ -450,8 +450,8 @@ def test_ship_losses_are_the_piecewise_linear_function_of_theta(ship_case, ship_
     """P_loss = PWL(|theta_ij|) at the solution (the relaxation (10)-(12) is exact): the summary's
     loss_relaxation_gap_MW and a recomputation here both < 1e-6 MW."""
     r = ship_dyn.results
-    assert r.summary["loss_relaxation_gap_MW"] < 1e-6
-    assert r.summary["loss_domain_max_used"] < 0.999  # no domain binds (docs/decisions.md)
+    assert r.summary.loss_relaxation_gap_MW < 1e-6
+    assert r.summary.loss_domain_max_used < 0.999  # no domain binds (docs/decisions.md)
     S_base = ship_case.settings["S_base"]
     worst = 0.0
     for e in ship_case.lines.index:
@@ -474,7 +474,7 @@ def test_ship_cost_lp_usd_is_the_segment_cost(ship_case, ship_dyn):
     for g, row in ship_case.generators.iterrows():
         _, C = pwl_cost(row, S_base, H)
         interp += sum(C(inst.P_m[g, k].value) for k in inst.TD) * DT_D / 3600.0
-    s = ship_dyn.results.summary
+    s = ship_dyn.record()
     assert s["cost_lp_usd"] == pytest.approx(by_segments, rel=1e-12)
     assert s["cost_lp_usd"] == pytest.approx(interp, rel=1e-7)
     # and the objective = cost + penalty + loss_penalty dt sum P_loss (Eq. (21a) + docs/decisions.md)

@@ -248,7 +248,7 @@ def test_band_M1_holds_a_measured_P_m_below_P_min_and_is_unused_otherwise(tiny):
     assert list(used) == [("2", 0)] and used[("2", 0)] == pytest.approx(0.01, abs=1e-7)
     assert min(d.instance.P_r["2", s].value for s in d.instance.TS) >= 0.25 - 1e-8
     same = Dispatcher(tiny, measured=steady, electrical_limits=False, prime_mover_band=True).solve().results
-    assert same.summary["objective"] == pytest.approx(r0.summary["objective"], rel=1e-7)
+    assert same.summary.objective == pytest.approx(r0.summary.objective, rel=1e-7)
 
 
 def test_compact_folds_the_parts_and_a_reader_in_between_sees_each_row_once(tmp_path, tiny):

@@ -130,7 +130,7 @@ def test_without_ratings_nothing_changes_and_a_9900_MW_rating_is_no_limit():
     rated = case_from_records(rec, "rated")
     a = solve_opf(base, dynamics=False, solver="highs", method="simplex")
     b = solve_opf(rated, dynamics=False, solver="highs", method="simplex")
-    assert b.status.objective == pytest.approx(a.status.objective, rel=1e-9)
+    assert b.report.solve_status.objective == pytest.approx(a.report.solve_status.objective, rel=1e-9)
     assert b.instance is None and len(rated.lines) == 18
 
 
@@ -148,9 +148,9 @@ def test_a_domain_that_binds_is_resized_and_the_lp_solved_again():
             dict(gen="B", bus="2", P_g_max=180.0, a=0.1, b=40.0, **GEN)]
     case = two_bus(line=dict(r=0.01), gens=gens)
     d = solve_opf(case, dynamics=False, solver="highs")
-    s = d.results.summary
+    s = d.record()
     assert s["loss_repairs"] and "resized" in s["loss_repairs"][0]
-    assert s["loss_domain_max_used"] < 0.999 and not d.warnings
+    assert s["loss_domain_max_used"] < 0.999 and not d.report.warnings
     _, gen, line = at_t0(d)
     assert gen.loc["B", "P_e"] == pytest.approx(0.0, abs=1e-7)
     assert gen.loc["A", "P_e"] == pytest.approx(0.8 + line.loc["T1", "P_loss"], abs=1e-7)
@@ -166,14 +166,14 @@ def test_a_domain_that_makes_the_lp_infeasible_is_widened(formulation):
             dict(gen="B", bus="2", P_g_max=180.0, a=0.1, b=40.0, **(GEN | dict(Q_g_min=0.0, Q_g_max=0.0)))]
     case = two_bus(line=dict(r=0.01), gens=gens, load=(8.0, 6.0), loss_terms="theta+dV")
     d = solve_opf(case, dynamics=False, solver="highs", formulation=formulation)
-    s = d.results.summary
+    s = d.record()
     assert any("infeasible" in r for r in s["loss_repairs"])
     _, _, line = at_t0(d)
     # Eqs. (3)-(4) with b_sh = 0 solved for u: [P; Q] = [[g, -b], [-b, -g]] [u; theta'], so u = r P + x Q
     P, Q = line.loc["T1", "P_ij"], line.loc["T1", "Q_ij"]
     assert line.loc["T1", "u_ij"] == pytest.approx(0.01 * P + 0.1 * Q, abs=1e-7)
     assert Q == pytest.approx(0.6, abs=0.01)  # the load's 6 MVAr (plus what x I^2 takes, ~0.4 %)
-    assert s["loss_domain_max_used"] < 0.999 and not d.warnings
+    assert s["loss_domain_max_used"] < 0.999 and not d.report.warnings
 
 
 def test_losses_forced_as_a_dump_load_are_reported_after_the_repairs():
@@ -183,7 +183,7 @@ def test_losses_forced_as_a_dump_load_are_reported_after_the_repairs():
     gens = [dict(gen="A", bus="1", P_g_max=20.0, a=0.1, b=10.0, **(GEN | dict(P_g_min=12.0)))]
     case = two_bus(line=dict(r=0.05, x=0.1), gens=gens)
     d = solve_opf(case, dynamics=False, solver="highs")
-    s = d.results.summary
+    s = d.record()
     assert s["loss_relaxation_gap_MW"] > 1.0
     assert any("loss_penalty raised" in r for r in s["loss_repairs"])
-    assert any("dump load" in w and "still so" in w for w in d.warnings)
+    assert any("dump load" in w and "still so" in w for w in d.report.warnings)

@@ -98,7 +98,7 @@ def _objectives(case, solver, method="ipm"):
     out = {}
     for f in ("paper", "compact"):
         d = solve_opf(case, solver=solver, method=method, formulation=f)
-        assert d.results.summary["lp_formulation"] == f
+        assert d.report.lp_formulation == f
         out[f] = d
     return out
 
@@ -108,7 +108,7 @@ def test_compact_reaches_the_paper_optimum_on_tiny2(tiny, solver):
     """Same LP, same optimum: objectives within 1e-6 relative (measured 1e-9 with HiGHS ipm, 1e-9
     with Clarabel); the LP cost and the P_m at the end of the horizon agree too."""
     d = _objectives(tiny, solver)
-    a, b = (d[f].results.summary for f in ("paper", "compact"))
+    a, b = (d[f].record() for f in ("paper", "compact"))
     assert b["objective"] == pytest.approx(a["objective"], rel=1e-6)
     assert b["cost_lp_usd"] == pytest.approx(a["cost_lp_usd"], rel=1e-6)
     ga, gb = (d[f].results.gen["P_m"].groupby(level="gen").last() for f in ("paper", "compact"))
@@ -119,7 +119,7 @@ def test_compact_reaches_the_paper_optimum_on_the_shipboard_case(ship):
     """The bundled case: objectives within 1e-6 relative (measured 3e-8 with Clarabel, 4e-8 with
     HiGHS simplex), the loss relaxation exact in both (gap < 1e-6 MW), the same LP cost."""
     d = _objectives(ship, "clarabel", "ipm")
-    a, b = (d[f].results.summary for f in ("paper", "compact"))
+    a, b = (d[f].record() for f in ("paper", "compact"))
     assert b["objective"] == pytest.approx(a["objective"], rel=1e-6)
     assert b["cost_lp_usd"] == pytest.approx(a["cost_lp_usd"], rel=1e-6)
     for s in (a, b):
@@ -144,7 +144,7 @@ def test_formulation_follows_the_backend(tiny):
     assert preferred_formulation("clarabel") == "compact"
     assert preferred_formulation("no-such-solver") == "paper"
     assert {b.formulation for b in BACKENDS.values()} <= set(mgmodel.FORMULATIONS)
-    assert solve_opf(tiny).results.summary["lp_formulation"] == "paper"  # the workbook's highs
+    assert solve_opf(tiny).report.lp_formulation == "paper"  # the workbook's highs
 
 
 def test_standard_form_merges_ranged_rows_and_keeps_bounds():
@@ -171,7 +171,7 @@ def test_clarabel_solve_loads_the_solution_and_agrees_with_highs(tiny):
     assert st.objective == pytest.approx(pyo.value(inst.objective), rel=1e-12)  # loaded into the Pyomo vars
     assert all(v.value is not None for v in inst.P_m.values())
     assert stats["iterations"]["ipm"] > 0 and stats["compile_s"] >= 0 and stats["status"] == "Solved"
-    ref = solve_opf(tiny, solver="highs", method="simplex").results.summary["objective"]
+    ref = solve_opf(tiny, solver="highs", method="simplex").summary.objective
     assert st.objective == pytest.approx(ref, rel=1e-6)
     json.dumps(st.to_dict())
 
@@ -221,10 +221,10 @@ def test_clarabel_retries_with_shorter_steps_when_it_stalls(tiny, monkeypatch):
     stub = _StallFirst(clarabel.DefaultSolver)
     monkeypatch.setattr(clarabel, "DefaultSolver", stub)
     d = solve_opf(tiny, solver="clarabel")
-    assert d.status.ok and d.solver_stats["attempts"] == 2 and "second attempt" in d.status.message
+    assert d.report.solve_status.ok and d.report.solver_stats["attempts"] == 2 and "second attempt" in d.report.solve_status.message
     assert [s.max_step_fraction for s in stub.settings] == [0.99, CLARABEL_RETRY["max_step_fraction"]]
-    ref = solve_opf(tiny, solver="highs", method="ipm").results.summary["objective"]
-    assert d.results.summary["objective"] == pytest.approx(ref, rel=1e-6)
+    ref = solve_opf(tiny, solver="highs", method="ipm").summary.objective
+    assert d.summary.objective == pytest.approx(ref, rel=1e-6)
 
     monkeypatch.setattr(clarabel, "DefaultSolver", _StallFirst(stub.real, n=2))
     inst = build_instance(tiny, formulation="compact")
@@ -368,7 +368,7 @@ def test_bench_command_runs_a_configuration(tmp_path):
     assert r["error"] is None and r["runs"] == 1 and r["peak_rss_mib"] > 50
     assert {"read", "validate", "build", "solve", "extract", "build_solve", "total"} <= set(r["times"])
     assert r["iterations"]["ipm"] > 0 and r["termination"] == "optimal"
-    ref = solve_opf(read_case(TINY), solver="highs", method="ipm").results.summary["objective"]
+    ref = solve_opf(read_case(TINY), solver="highs", method="ipm").summary.objective
     assert r["objective"] == pytest.approx(ref, rel=1e-9)  # the same LP and solver
 
 
@@ -381,7 +381,7 @@ def test_compact_equals_the_paper_without_loss_penalty(tiny):
     recs["system"]["loss_penalty"] = 0.0
     case = case_from_records(recs)
     a, b = (solve_opf(case, solver="highs", method="ipm", formulation=f) for f in ("paper", "compact"))
-    assert b.results.summary["objective"] == pytest.approx(a.results.summary["objective"], rel=1e-6)
+    assert b.summary.objective == pytest.approx(a.summary.objective, rel=1e-6)
     assert b.results.line["P_loss"].abs().max() < 1e-9 and a.results.line["P_loss"].abs().max() < 1e-9
 
 

@@ -35,9 +35,9 @@ def same_trajectory(a, b, atol=1e-5):
 
 def test_the_first_solve_is_the_cold_solve(tiny, tiny_case0):
     r = Dispatcher(tiny).solve()
-    assert r.results.summary["objective"] == pytest.approx(tiny_case0.results.summary["objective"], rel=REL)
+    assert r.summary.objective == pytest.approx(tiny_case0.summary.objective, rel=REL)
     same_trajectory(r.results, tiny_case0.results)
-    assert not r.warnings
+    assert not r.report.warnings
 
 
 def test_a_load_change_re_solved_equals_the_cold_solve_of_the_changed_workbook(tiny):
@@ -48,7 +48,7 @@ def test_a_load_change_re_solved_equals_the_cold_solve_of_the_changed_workbook(t
     d.set_loads_from(changed)
     r = d.solve()
     cold = solve_opf(changed, solver="clarabel")
-    assert r.results.summary["objective"] == pytest.approx(cold.results.summary["objective"], rel=REL)
+    assert r.summary.objective == pytest.approx(cold.summary.objective, rel=REL)
     same_trajectory(r.results, cold.results)
     np.testing.assert_allclose(r.results.bus["P_d"].to_numpy(), cold.results.bus["P_d"].to_numpy(), rtol=1e-12)
 
@@ -65,9 +65,9 @@ def test_a_kappa_change_re_solved_equals_the_cold_solve_on_the_ship():
     changed = ship.copy()
     changed.settings["kappa"] = 40.0
     cold = solve_opf(changed)
-    assert r.results.summary["objective"] == pytest.approx(cold.results.summary["objective"], rel=REL)
-    assert r.results.summary["loss_penalty"] == pytest.approx(cold.results.summary["loss_penalty"], rel=1e-12)
-    assert r.results.summary["loss_relaxation_gap_MW"] < 1e-5 and not r.warnings
+    assert r.summary.objective == pytest.approx(cold.summary.objective, rel=REL)
+    assert r.report.loss_penalty == pytest.approx(cold.report.loss_penalty, rel=1e-12)
+    assert r.summary.loss_relaxation_gap_MW < 1e-5 and not r.report.warnings
     same_trajectory(r.results, cold.results, atol=1e-4)
 
 
@@ -77,9 +77,9 @@ def test_the_steady_state_as_measured_data_is_todays_case0(tiny, tiny_case0):
     state = MeasuredState.from_results(tiny_case0.results, 0.0)
     assert all(abs(v) < 1e-9 for v in state.dw.values())
     r = Dispatcher(tiny, measured=state).solve()
-    assert r.results.summary["objective"] == pytest.approx(tiny_case0.results.summary["objective"], rel=REL)
+    assert r.summary.objective == pytest.approx(tiny_case0.summary.objective, rel=REL)
     cold = solve_opf(tiny, measured=state, solver="clarabel")
-    assert cold.results.summary["objective"] == pytest.approx(tiny_case0.results.summary["objective"], rel=REL)
+    assert cold.summary.objective == pytest.approx(tiny_case0.summary.objective, rel=REL)
 
 
 def test_a_new_measured_state_re_solved_equals_the_cold_solve(tiny, tiny_case0):
@@ -95,7 +95,7 @@ def test_a_new_measured_state_re_solved_equals_the_cold_solve(tiny, tiny_case0):
     d.set_state(state)
     r = d.solve()
     cold = solve_opf(stepped, measured=state, solver="clarabel")
-    assert r.results.summary["objective"] == pytest.approx(cold.results.summary["objective"], rel=REL)
+    assert r.summary.objective == pytest.approx(cold.summary.objective, rel=REL)
     same_trajectory(r.results, cold.results)
     g0 = r.results.gen.xs(0.0, level="t")
     for g in state.dw:  # the state at t0 is the data
@@ -121,13 +121,13 @@ def test_the_highs_engine_re_solves_to_the_same_optimum(tiny):
     simplex's 1e-7 feasibility tolerances: 1e-7 relative; measured 1e-8)."""
     d = Dispatcher(tiny, engine="highs")
     first = d.solve()
-    assert first.results.summary["solver"] == "highs"
+    assert first.report.solver == "highs"
     changed = tiny.copy()
     changed.settings["load_scale"] = 1.02 * tiny.settings["load_scale"]
     d.set_loads_from(changed)
     r = d.solve()
     cold = solve_opf(changed, solver="highs", method="simplex", formulation="compact")
-    assert r.results.summary["objective"] == pytest.approx(cold.results.summary["objective"], rel=1e-7)
+    assert r.summary.objective == pytest.approx(cold.summary.objective, rel=1e-7)
     state = MeasuredState.from_results(solve_opf(tiny, solver="clarabel").results, 2.6)
     stepped = tiny.copy()
     stepped.tables["events"] = stepped.events.assign(t=0.0)
@@ -136,7 +136,7 @@ def test_the_highs_engine_re_solves_to_the_same_optimum(tiny):
     dm.set_state(state)
     warm = dm.solve()
     cold = solve_opf(stepped, measured=state, solver="highs", method="simplex", formulation="compact")
-    assert warm.results.summary["objective"] == pytest.approx(cold.results.summary["objective"], rel=1e-7)
+    assert warm.summary.objective == pytest.approx(cold.summary.objective, rel=1e-7)
     with pytest.raises(ValueError, match="engine"):
         Dispatcher(tiny, engine="gurobi")
 
@@ -165,9 +165,9 @@ def test_a_re_solve_the_loss_domains_make_infeasible_is_rebuilt_wider():
                           dict(steady.P_m))
     d.set_state(swung)
     r = d.solve()
-    assert r.results.summary["rebuilds"] and "widened" in r.results.summary["rebuilds"][0]
+    assert r.report.rebuilds and "widened" in r.report.rebuilds[0]
     cold = solve_opf(case, measured=swung)
-    assert any("infeasible" in x for x in cold.results.summary["loss_repairs"])
-    assert r.results.summary["objective"] == pytest.approx(cold.results.summary["objective"], rel=1e-6)
-    assert r.results.summary["loss_penalty"] == cold.results.summary["loss_penalty"]
-    assert any("dump" in w or "exceed" in w for w in r.warnings) and cold.warnings
+    assert any("infeasible" in x for x in cold.report.repairs)
+    assert r.summary.objective == pytest.approx(cold.summary.objective, rel=1e-6)
+    assert r.report.loss_penalty == cold.report.loss_penalty
+    assert any("dump" in w or "exceed" in w for w in r.report.warnings) and cold.report.warnings

@@ -174,7 +174,7 @@ def test_summary_json_is_the_case_results(ship):
         for g, row in cr.metrics.iterrows():
             assert c["nadir_hz"][g] == row["nadir_hz"] and c["nadir_t_s"][g] == row["nadir_t_s"]
             assert c["rocof_max_hz_s"][g] == row["rocof_max_hz_s"] and c["df_T_mhz"][g] == row["df_T_mhz"]
-    s0 = rep.results["0"].dispatch.results.summary
+    s0 = rep.results["0"].dispatch.record()
     assert data["cases"]["0"]["cost_lp_usd"] == s0["cost_usd"] and data["cases"]["0"]["objective"] == s0["objective"]
     c0, c1 = rep.results["0"].cost_usd, rep.results["1"].cost_usd
     assert data["savings_pct"] == pytest.approx(100 * (c1 - c0) / c1, rel=1e-12)  # definition, paper Sec. IV-B

@@ -22,6 +22,7 @@ from mgdispatch.data.records import case_from_records, records_of, write_case
 from mgdispatch.data.validate import read_case
 from mgdispatch.errors import WorkbookError
 from mgdispatch.opf import security as sec
+from mgdispatch.opf.params import to_pyomo_data
 from mgdispatch.opf.solve import solve_opf
 from mgdispatch.studies.security import TOLERANCE, run_security_study
 
@@ -83,7 +84,7 @@ def test_single_machine_nadir_closed_form_lp_converges_first_order(step_records)
         r["system"]["dt_D"] = dt
         case = case_from_records(r, name=f"single-{dt}")
         d = sec.solve_security(case, solver="highs")
-        f = d.scenarios[0].gen["f_Hz"]
+        f = d.extension.scenarios[0].gen["f_Hz"]
         errors[dt] = float(f.min()) - exact
         t_lp = float(f.idxmin()[1]) - 2.5
         assert abs(t_lp - t_star) <= 2 * dt  # the discrete nadir lies within two steps of the exact time
@@ -112,14 +113,14 @@ def test_f_min_just_above_the_nadir_moves_the_dispatch_and_holds_in_simulation(s
     r = copy.deepcopy(step_records)
     r["contingencies"][0]["detection_delay"] = 0.0
     free = run_security_study(case_from_records(r, name="free"), solver="highs")
-    nadir0 = float(free.dispatch.scenarios[0].gen["f_Hz"].min())
+    nadir0 = float(free.dispatch.extension.scenarios[0].gen["f_Hz"].min())
     r["system"]["f_min"] = round(nadir0 + 0.02, 4)
     study = run_security_study(case_from_records(r, name="limited"), solver="highs")
     d = study.dispatch
-    assert float(d.scenarios[0].gen["f_Hz"].min()) >= r["system"]["f_min"] - 1e-6
-    assert d.violations[1].get("nadir_hz", 0.0) == 0.0 and d.size["soft_limits"] is False
-    P_r_free = free.dispatch.scenarios[0].gen["P_r"].xs(2.5, level="t")
-    P_r_sec = d.scenarios[0].gen["P_r"].xs(2.5, level="t")
+    assert float(d.extension.scenarios[0].gen["f_Hz"].min()) >= r["system"]["f_min"] - 1e-6
+    assert d.extension.violations[1].get("nadir_hz", 0.0) == 0.0 and d.report.soft_limits is False
+    P_r_free = free.dispatch.extension.scenarios[0].gen["P_r"].xs(2.5, level="t")
+    P_r_sec = d.extension.scenarios[0].gen["P_r"].xs(2.5, level="t")
     assert float(P_r_sec.iloc[0]) > float(P_r_free.iloc[0]) + 1e-3  # the corrective set-point moved
     o, o0 = study.outcomes["secure"][1], free.outcomes["secure"][1]
     assert o.nadir_hz > o0.nadir_hz + 0.005  # the move helps in the nonlinear plant too
@@ -136,7 +137,7 @@ def test_without_contingencies_and_limits_the_security_lp_is_case0(src):
     case = case_from_records(r, name="no-contingencies")
     d0 = solve_opf(case)
     d = sec.solve_security(case)
-    assert d.objective == pytest.approx(d0.results.summary["objective"], rel=1e-9)
+    assert d.report.objective == pytest.approx(d0.summary.objective, rel=1e-9)
     assert np.allclose(d.results.gen["P_r"], d0.results.gen["P_r"], atol=1e-7)
 
 
@@ -191,10 +192,10 @@ def test_an_unmeetable_limit_is_a_verdict_not_a_solver_failure(step_records):
     r = copy.deepcopy(step_records)
     r["system"]["rocof_max"] = 0.01
     study = run_security_study(case_from_records(r, name="unmeetable"))
-    assert study.dispatch.size["soft_limits"] is True
-    assert study.dispatch.violations[1]["rocof_hz_s"] > 0.1
+    assert study.dispatch.report.soft_limits is True
+    assert study.dispatch.extension.violations[1]["rocof_hz_s"] > 0.1
     assert study.outcomes["secure"][1].secure is False
-    assert any("priced" in w for w in study.dispatch.warnings)
+    assert any("priced" in w for w in study.dispatch.report.warnings)
 
 
 def test_a_trip_no_shedding_can_cover_names_the_contingency_cell():
@@ -254,12 +255,12 @@ def test_shedding_is_bounded_by_the_load_present_and_absent_after_the_horizon(st
     r["contingencies"] = [contingency("drop", "load_step", "*", 2.5, scale_P=0.5)]
     case = case_from_records(r, name="drop")
     c = sec.contingencies(case)[0]
-    d = sec.scenario_data(case, sec.to_pyomo_data(case), c)[None]
+    d = sec.scenario_data(case, to_pyomo_data(case), c)[None]
     P_d = r["loads"][0]["P_d"] / r["system"]["S_base"]
     assert d["P_shed_max"]["D1"] == pytest.approx(0.5 * 0.5 * P_d, rel=1e-12)
     r["contingencies"] = [contingency("late", "load_step", "*", 7.45, scale_P=1.2)]
     case = case_from_records(r, name="late")
-    d = sec.scenario_data(case, sec.to_pyomo_data(case), sec.contingencies(case)[0])[None]
+    d = sec.scenario_data(case, to_pyomo_data(case), sec.contingencies(case)[0])[None]
     assert d["L_shed"][None] == []
 
 
@@ -273,7 +274,7 @@ def test_scenario_domains_hold_any_dispatch_and_the_whole_voltage_range():
     r["system"]["loss_terms"] = "theta+dV"
     case = case_from_records(r, name="dV")
     c = next(c for c in sec.contingencies(case) if c.id == "trip_2")
-    base = sec.to_pyomo_data(case)
+    base = to_pyomo_data(case)
     d = sec.scenario_data(case, base, c)[None]
     bound = dc_flow_bound(case, sec.contingency_loads(case, c.row, sec.fast_times(case)[c.k:])[0], "2")
     for e, row in case.lines.iterrows():

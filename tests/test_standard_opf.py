@@ -87,6 +87,6 @@ def test_a_lossless_line_has_no_loss_domain_to_cap_its_flow(formulation):
     tight = case_from_records(rec, "tight")
     a = solve_opf(base, formulation=formulation, solver="highs")
     b = solve_opf(tight, formulation=formulation, solver="highs")
-    assert b.status.objective == pytest.approx(a.status.objective, rel=1e-7)
+    assert b.report.solve_status.objective == pytest.approx(a.report.solve_status.objective, rel=1e-7)
     assert run_cases(TINY, cases="opf", case=tight).cases["opf"]["cost_usd_per_h"] == pytest.approx(
         run_cases(TINY, cases="opf", case=base).cases["opf"]["cost_usd_per_h"], rel=1e-7)

@@ -42,8 +42,8 @@ def with_storage(path: Path, **row):
 def test_no_battery_in_service_is_todays_lp_bit_for_bit():
     plain = solve_opf(read_case(TINY)).results
     off = solve_opf(with_storage(TINY, in_service="no")).results
-    assert off.summary["objective"] == plain.summary["objective"]  # the same LP: no storage row in the model
-    assert off.summary["constraints"] == plain.summary["constraints"] and len(off.storage) == 0
+    assert off.summary.objective == plain.summary.objective  # the same LP: no storage row in the model
+    assert off.summary.constraints == plain.summary.constraints and len(off.storage) == 0
     ship = read_case(SHIP)
     assert len(ship.tables["storage"]) == 1 and not len(ship.storage)  # the bundled battery is off by default
 
@@ -54,7 +54,7 @@ def test_a_battery_without_power_is_case_0():
     assert any("can neither charge nor discharge" in w.message for w in case.warnings)
     plain = run_case_studies(read_case(TINY), ["0"])["0"]
     zero = run_case_studies(case, ["0"])["0"]
-    assert zero.dispatch.results.summary["objective"] == plain.dispatch.results.summary["objective"]
+    assert zero.dispatch.summary.objective == plain.dispatch.summary.objective
     assert zero.cost_usd == plain.cost_usd  # LP and simulation exactly Case 0's
 
 
@@ -164,7 +164,7 @@ def test_lp_and_simulation_agree_on_the_battery(ship_bess):
         lo, hi = (float(case.storage.at["BESS1", c]) for c in ("SoC_min", "SoC_max"))
         assert lo <= r.grid.SoC.min() and r.grid.SoC.max() <= hi, k
     assert lp["SoC"].between(0.2 - 1e-9, 0.9 + 1e-9).all()
-    assert r0.dispatch.results.summary["storage_simultaneous_MW"] < 1e-6
+    assert r0.dispatch.summary.storage_simultaneous_MW < 1e-6
     # Cases 1 and 2: the same battery idle at set-point 0, answering by droop and virtual inertia only
     for k in ("1", "2"):  # their dip, about 0.21 Hz, asks K_b |dw| = 40 x 0.21 / 60 = 0.14 pu (1.4 MW) of droop
         assert res[k].grid.P_b_r.max() == 0.0 and res[k].grid.P_b.max() > 0.05
@@ -214,7 +214,7 @@ def test_the_battery_serves_the_contingencies_of_the_security_study():
     for name, case in (("plain", plain), ("bess", bess)):
         d = sec.solve_security(case, solver="highs")
         lp[name] = d
-    scen, base = lp["bess"].scenarios[0].storage, lp["bess"].results.storage
+    scen, base = lp["bess"].extension.scenarios[0].storage, lp["bess"].results.storage
     k = 2.5
     before = base.xs("B1", level="storage")
     after = scen.xs("B1", level="storage")
@@ -225,7 +225,7 @@ def test_the_battery_serves_the_contingencies_of_the_security_study():
     row = after.iloc[0]
     assert row["SoC"] == pytest.approx(soc_prev - dt * (row["P_dis"] / 0.95 - 0.95 * row["P_ch"]) / E_max, abs=1e-9)
     assert after["P_b"].max() > 0.05  # it discharges into the step (pu; K_b |dw| = 20 x 0.005 = 0.1 pu)
-    nadir = {n: float(d.scenarios[0].gen["f_Hz"].min()) for n, d in lp.items()}
+    nadir = {n: float(d.extension.scenarios[0].gen["f_Hz"].min()) for n, d in lp.items()}
     assert nadir["bess"] > nadir["plain"] + 0.01, nadir  # Hz: the battery's share of the 0.4 pu step
     sims = {n: run_security_study(c, solver="highs").outcomes["secure"][1].nadir_hz
             for n, c in (("plain", plain), ("bess", bess))}

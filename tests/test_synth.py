@@ -167,8 +167,8 @@ def test_100_bus_20_generator_case_solves():
     from mgdispatch.opf.solve import solve_opf
 
     d = solve_opf(synth_case(100, 20), solver="clarabel")
-    s = d.results.summary
-    assert d.status.ok and s["lp_formulation"] == "compact"
+    s = d.record()
+    assert d.report.solve_status.ok and s["lp_formulation"] == "compact"
     assert s["loss_relaxation_gap_MW"] < 1e-6 and s["loss_domain_max_used"] < 0.999
     gen = d.results.gen
     t_last = gen.index.get_level_values("t").max()

@@ -16,13 +16,14 @@ What a re-solve cannot change (the structure): buses, lines, generators, the tim
 segments, cost coefficients and limits; build a new Dispatcher for those.  Of solve_opf's repairs,
 the loss_penalty's (only q changes) and the widening of every loss domain after an infeasible solve
 (a rebuild, carrying the data over) are done; a domain that binds at a solution is a warning in
-:attr:`Resolved.warnings`, not resized.
+the Solution's report, not resized.  The repair loop is the one of mgdispatch.opf.problem.solve:
+the Dispatcher is its warm engine (:meth:`Dispatcher.start`, :meth:`Dispatcher.run`).
 """
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -30,12 +31,14 @@ import numpy as np
 from ..data.case import Case
 from ..data.profiles import bus_loads, fast_times
 from ..errors import SolveError
+from ..stages import Stages
+from .backends import SolveStatus
 from .clarabel import (CLARABEL_RETRY, CLARABEL_RETRY_ON, ClarabelProblem, ClarabelSolver, clarabel_settings,
                        standard_form)
-from .model import ModelOptions, build_model
-from .params import MeasuredState, loss_penalty_of, to_pyomo_data
-from .results import Results, extract
-from .solve import DOMAIN_WARN, MAX_REPAIRS, PENALTY_STEP, loss_gap_tolerance_MW, widened_domains
+from .model import ModelOptions
+from .params import MeasuredState, loss_penalty_of
+from .problem import (MAX_REPAIRS, PENALTY_STEP, Attempt, LossSettings, Problem, RepairPolicy, Run, Solution,
+                      solve)
 
 log = logging.getLogger(__name__)
 
@@ -60,40 +63,26 @@ class _AffineMap:
             out[self.index] = self.v0 + self.J @ dp
 
 
-@dataclass
-class ResolveTimings:
-    """Seconds of the stages of one solve of a :class:`Dispatcher`."""
-
-    update_s: float = 0.0  # new values into the Params, the maps, Clarabel's update
-    solve_s: float = 0.0  # Clarabel's solve
-    load_s: float = 0.0  # the solution into the Pyomo variables
-    extract_s: float = 0.0  # the results tables
-    iterations: int = 0
-
-    def total(self) -> float:
-        return self.update_s + self.solve_s + self.load_s + self.extract_s
-
-
-@dataclass
-class Resolved:
-    """A re-solve's results, its timings and the warnings of the solution checks."""
-
-    results: Results
-    timings: ResolveTimings
-    warnings: list[str] = field(default_factory=list)
-
-
 class Dispatcher:
     """The case's LP built and compiled once (Case 0's dynamics-aware OPF, or with ``dynamics=False``
     the standard OPF), re-solved by Clarabel after changes of the loads, kappa, loss_penalty and
-    (with ``measured`` given) the measured state at t0.  The compact formulation, as solve_opf uses
-    with Clarabel; ``options`` are Clarabel settings on top of the defaults (presolve is off so that
-    Clarabel accepts data updates); ``engine="highs"`` re-solves with HiGHS's dual simplex from the
-    previous basis instead (ENGINES).  ``electrical_limits=False`` drops Eq. (17) on P^e and
-    ``prime_mover_band=True`` adds Eq. (M1) (a measured state only): what a controller re-solving from
-    a plant off its equilibrium needs (mgdispatch.studies.mpc; docs/decisions.md).  ``keep_penalty``:
-    with a blank loss_penalty, each solve's repairs start from the penalty the previous solve ended
-    with instead of the default (a sequence of similar solves then repairs once, not every time)."""
+    (with ``measured`` given) the measured state at t0: a warm engine of the one solve loop
+    (mgdispatch.opf.problem.solve), whose :meth:`solve` returns the same Solution as solve_opf.  The
+    compact formulation, as solve_opf uses with Clarabel; ``options`` are Clarabel settings on top of
+    the defaults (presolve is off so that Clarabel accepts data updates); ``engine="highs"`` re-solves
+    with HiGHS's dual simplex from the previous basis instead (ENGINES).  ``electrical_limits=False``
+    drops Eq. (17) on P^e and ``prime_mover_band=True`` adds Eq. (M1) (a measured state only): what a
+    controller re-solving from a plant off its equilibrium needs (mgdispatch.studies.mpc;
+    docs/decisions.md).  ``keep_penalty``: with a blank loss_penalty, each solve's repairs start from
+    the penalty the previous solve ended with instead of the default (a sequence of similar solves then
+    repairs once, not every time).
+
+    The repairs (opf.problem.RepairPolicy, the budget of MAX_REPAIRS): with a blank loss_penalty, a
+    solution whose modelled losses exceed the loss of the angles is solved again with the penalty x10
+    (a re-solve: only q changes; :meth:`set_loss_penalty` makes the penalty the caller's, without
+    repair); with a blank theta_bar, an infeasible LP is rebuilt with every loss domain x
+    theta_bar_margin (a new structure: ``rebuilds``).  The domains are not resized from a solution's
+    angles here (a binding domain is a warning)."""
 
     def __init__(self, case: Case, dynamics: bool = True, measured: MeasuredState | None = None,
                  options: dict[str, Any] | None = None, engine: str = "clarabel", electrical_limits: bool = True,
@@ -107,25 +96,24 @@ class Dispatcher:
         self.options = ModelOptions(dynamics=dynamics, formulation="compact", mutable=True,
                                     initial_state="measured" if measured is not None else "steady",
                                     electrical_limits=electrical_limits, prime_mover_band=prime_mover_band)
-        self._measured0 = measured
         self._clarabel_options = {**(options or {}), "presolve_enable": False, "input_sparse_dropzeros": False}
-        self._auto_penalty = case.settings.get("loss_penalty") is None
         self._keep_penalty = keep_penalty
-        self._auto_domain = case.settings.get("theta_bar") is None
+        # kept from solve to solve (keep_penalty), the penalty stops where one cold solve's repairs can take it
+        cap = loss_penalty_of(case) * PENALTY_STEP ** MAX_REPAIRS
+        self.problem = Problem(case, self.options, measured=measured,
+                               repairs=RepairPolicy.of(case, resize_from_angles=False, penalty_cap=cap),
+                               attempts=(Attempt(engine),))
         self.times = fast_times(case) if dynamics else fast_times(case)[:1]
         self.rebuilds: list[str] = []
-        self._build({}, {})
+        self._build(LossSettings())
 
-    def _build(self, theta_floor: dict, u_floor: dict, carry: dict | None = None) -> None:
-        """Build, compile and map the instance (loss domains at least ``theta_floor``, ``u_floor``);
-        ``carry`` holds the data Params' current values (name -> {index: value}) to keep."""
+    def _build(self, loss: LossSettings, carry: dict | None = None) -> None:
+        """Build (the problem's one build), compile and map the instance with the loss domains of
+        ``loss``; ``carry`` holds the data Params' current values (name -> {index: value}) to keep."""
         from pyomo.common.gc_manager import PauseGC
 
         t0 = time.perf_counter()
-        data = to_pyomo_data(self.case, dynamics=self.dynamics, measured=self._measured0,
-                             theta_bar_at_least=theta_floor, u_bar_at_least=u_floor)
-        with PauseGC():
-            self.instance = build_model(self.options).create_instance(data)
+        self.instance = self.problem.build(replace(loss, penalty=None))
         for name, values in (carry or {}).items():
             param = getattr(self.instance, name)
             for idx, v in values.items():
@@ -141,22 +129,12 @@ class Dispatcher:
         self._c = self._objective_map()
         self._expr = self._expression_maps()
         t3 = time.perf_counter()
-        self.problem = ClarabelProblem(self.lp)
+        self.clarabel_problem = ClarabelProblem(self.lp)
         self._engine = None
         self._highs = None
-        self._floors = (dict(theta_floor), dict(u_floor))
+        self._loss = replace(loss, penalty=None)
         self.build_timings_s = {"build": t1 - t0, "compile": t2 - t1, "maps": t3 - t2,
                                 "setup": time.perf_counter() - t3}
-
-    def _widen_and_rebuild(self) -> None:
-        """After an infeasible re-solve: every loss domain x theta_bar_margin and a new build with the
-        Params' current values (the structure changes; solve_opf repairs a cold solve the same way)."""
-        margin = float(self.case.settings["theta_bar_margin"])
-        theta, u = widened_domains(self.case, *self._floors)
-        carry = {name: {idx: pd.value for idx, pd in getattr(self.instance, name).items()} for name in DATA_PARAMS}
-        self._build(theta, u, carry)
-        self.rebuilds.append(f"LP infeasible: every loss domain widened x{margin:g}, rebuilt")
-        log.info("re-solve infeasible: %s", self.rebuilds[-1])
 
     # ------------------------------------------------------------------ what a re-solve may change
 
@@ -193,7 +171,7 @@ class Dispatcher:
     def set_loss_penalty(self, penalty: float) -> None:
         """The caller's loss_penalty [$/(pu s)]: used as it is from now on (no repair)."""
         self._scalar("loss_penalty", penalty)
-        self._auto_penalty = False
+        self.problem = replace(self.problem, repairs=replace(self.problem.repairs, raise_penalty=False))
 
     def set_state(self, state: MeasuredState) -> None:
         """The measured state at t0 (a Dispatcher built with ``measured``)."""
@@ -214,104 +192,77 @@ class Dispatcher:
             raise ValueError(f"{name} must be a finite number >= 0, not {value!r}")
         getattr(self.instance, name).set_value(v)
 
-    # ------------------------------------------------------------------ solve
+    # ------------------------------------------------------------------ solve (the engine of problem.solve)
 
-    def solve(self, tee: bool = False) -> Resolved:
-        """Solve with the Params' current values (the first call solves the LP as built).
+    def solve(self, tee: bool = False) -> Solution:
+        """Solve with the Params' current values (the first call solves the LP as built), with the
+        repairs of the class docstring."""
+        return solve(self.problem, engine=self, stages=Stages(), tee=tee)
 
-        The repairs of :func:`~mgdispatch.opf.solve.solve_opf`, with its budget of MAX_REPAIRS: with a
-        blank loss_penalty, a solution whose modelled losses exceed the loss of the angles is solved
-        again with the penalty x10 (a re-solve: only q changes; set_loss_penalty makes the penalty
-        the caller's, without repair); with a blank theta_bar, an infeasible LP is rebuilt with every
-        loss domain x theta_bar_margin (a new structure: ``rebuilds`` in the summary).  What the
-        domains resized from a solution's angles do in solve_opf is not done here (a binding domain is
-        a warning)."""
-        from pyomo.opt import TerminationCondition as TC
+    def start(self, problem: Problem) -> LossSettings:
+        """The loss settings a solve starts from: the domains built, and the penalty the caller set,
+        the last solve's (keep_penalty) or the default (as a cold solve's repairs start)."""
+        if problem.repairs.raise_penalty and not self._keep_penalty:
+            return replace(self._loss, penalty=loss_penalty_of(self.case))
+        return replace(self._loss, penalty=float(self.instance.loss_penalty.value))
 
-        if self._auto_penalty and not self._keep_penalty:  # the repairs start from the default, as a cold solve's do
-            self.instance.loss_penalty.set_value(loss_penalty_of(self.case))
-        spent, repairs = ResolveTimings(), 0
-        while True:  # the repairs of solve_opf, with the same budget (MAX_REPAIRS in all)
-            try:
-                res = self._solve_once(tee)
-            except SolveError as exc:  # the loss domains' caps may make it infeasible
-                if not (self._auto_domain and exc.status == TC.infeasible) or repairs == MAX_REPAIRS:
-                    raise
-                self._widen_and_rebuild()
-                repairs += 1
-                continue
-            for name in ("update_s", "solve_s", "load_s", "extract_s", "iterations"):
-                setattr(spent, name, getattr(spent, name) + getattr(res.timings, name))
-            gap = res.results.summary.get("loss_relaxation_gap_MW", 0.0)
-            # kept from solve to solve (keep_penalty), the penalty stops where one cold solve's repairs can take it
-            cap = loss_penalty_of(self.case) * PENALTY_STEP ** MAX_REPAIRS
-            now = float(self.instance.loss_penalty.value)
-            if (not self._auto_penalty or gap <= loss_gap_tolerance_MW(self.case) or repairs == MAX_REPAIRS
-                    or now >= cap * (1 - 1e-12)):
-                break
-            penalty = min(now * PENALTY_STEP, cap)
-            self.instance.loss_penalty.set_value(penalty)
-            log.info("solving again: loss_penalty raised to %.4g $/(pu s) (losses used as a dump load)", penalty)
-            repairs += 1
-        res.timings = spent
-        res.warnings = self._checks(res.results)
-        return res
-
-    def _solve_once(self, tee: bool) -> Resolved:
-        tm = ResolveTimings()
-        t = time.perf_counter()
+    def run(self, problem: Problem, loss: LossSettings, attempt: Attempt, stages: Stages, tee: bool,
+            raise_on_failure: bool, why: str = "") -> Run:
+        """One solve with ``loss``: a rebuild (the Params' values carried over) where its domains are
+        not the built ones, the penalty into its Param, the compiled LP's data updated, solved warm."""
+        if not loss.same_domains(self._loss):
+            carry = {name: {idx: pd.value for idx, pd in getattr(self.instance, name).items()} for name in DATA_PARAMS}
+            self._build(loss, carry)
+            self.rebuilds.append(f"{why}, rebuilt")
+        self.instance.loss_penalty.set_value(loss.penalty_of(self.case))
+        tm = {"update": 0.0, "solve": 0.0, "load": 0.0}
         dp = self._values() - self._p0
         lp = self.lp
         lp.row_lo, lp.row_hi, lp.c = lp.row_lo.copy(), lp.row_hi.copy(), lp.c.copy()
         self._row_lo.apply(lp.row_lo, dp)
         self._row_hi.apply(lp.row_hi, dp)
         self._c.apply(lp.c, dp)
-        x, objective = (self._highs_solve if self.engine == "highs" else self._clarabel_solve)(lp, tm, tee)
+        x, objective, iterations = (self._highs_solve if self.engine == "highs" else self._clarabel_solve)(lp, tm, tee)
         t = time.perf_counter()
         self._load(x)
-        tm.load_s = time.perf_counter() - t
-        t = time.perf_counter()
         values = {name: M @ x + c0 for name, (M, c0) in self._expr.items()}
-        res = extract(self.instance, self.case, values)
-        tm.extract_s = time.perf_counter() - t
-        res.summary.update(status="optimal", solver=self.engine, objective_lp=objective + float(lp.c0),
-                           loss_penalty=float(self.instance.loss_penalty.value),
-                           iterations=int(tm.iterations), lp_formulation="compact",
-                           formulation="dynamics-aware" if self.dynamics else "standard OPF",
-                           initial_state=self.options.initial_state, rebuilds=list(self.rebuilds))
-        return Resolved(res, tm)
+        tm["load"] = time.perf_counter() - t
+        status = SolveStatus(ok=True, termination="optimal", solver=self.engine, solver_version=None,
+                             wall_time_s=tm["solve"], objective=objective + float(lp.c0), message="")
+        return Run(self.instance, status, {}, values, tm, iterations)
 
-    def _clarabel_solve(self, lp, tm: ResolveTimings, tee: bool):
+    def _clarabel_solve(self, lp, tm: dict, tee: bool):
         """Clarabel with its data updated in place (a new symbolic factorization only the first time)."""
         import clarabel
         from pyomo.opt import TerminationCondition as TC
 
         t = time.perf_counter()
-        b, q = self.problem.b_of(lp), np.asarray(lp.c, dtype=float)
+        b, q = self.clarabel_problem.b_of(lp), np.asarray(lp.c, dtype=float)
         settings = clarabel_settings(self._clarabel_options, tee)
         if self._engine is None or not self._engine.is_data_update_allowed():
-            self._engine = clarabel.DefaultSolver(_empty_P(self.problem.n), q, self.problem.A, b,
-                                                  self.problem.cones, settings)
+            self._engine = clarabel.DefaultSolver(_empty_P(self.clarabel_problem.n), q, self.clarabel_problem.A, b,
+                                                  self.clarabel_problem.cones, settings)
         else:
             self._engine.update(q=q, b=b)
-        tm.update_s += time.perf_counter() - t
+        tm["update"] += time.perf_counter() - t
         t = time.perf_counter()
         sol = self._engine.solve()
         stats: dict[str, Any] = {}
         term, note, x = ClarabelSolver._status(lp, sol, stats)
-        tm.iterations = int(sol.iterations)
+        iterations = int(sol.iterations)
         if term != TC.optimal and str(sol.status) in CLARABEL_RETRY_ON:  # as ClarabelSolver: shorter steps
-            retry = clarabel.DefaultSolver(_empty_P(self.problem.n), q, self.problem.A, b, self.problem.cones,
+            cp = self.clarabel_problem
+            retry = clarabel.DefaultSolver(_empty_P(cp.n), q, cp.A, b, cp.cones,
                                            clarabel_settings({**self._clarabel_options, **CLARABEL_RETRY}, tee))
             sol = retry.solve()
             term, note, x = ClarabelSolver._status(lp, sol, stats)
-            tm.iterations += int(sol.iterations)
-        tm.solve_s = time.perf_counter() - t
+            iterations += int(sol.iterations)
+        tm["solve"] = time.perf_counter() - t
         if term != TC.optimal:
             raise SolveError(f"clarabel ended with {sol.status} on the re-solve ({note})", status=term)
-        return x, float(sol.obj_val)
+        return x, float(sol.obj_val), iterations
 
-    def _highs_solve(self, lp, tm: ResolveTimings, tee: bool):
+    def _highs_solve(self, lp, tm: dict, tee: bool):
         """HiGHS's dual simplex from the previous solve's basis: only the changed row bounds and costs
         are passed (the first solve is a cold simplex, slow: 17-19 s on the shipboard Case 0 LP)."""
         import highspy
@@ -348,12 +299,11 @@ class Dispatcher:
             if len(cols):
                 h.changeColsCost(len(cols), cols, lp.c[cols])
         self._highs_data = (lp.row_lo.copy(), lp.row_hi.copy(), lp.c.copy())
-        tm.update_s += time.perf_counter() - t
+        tm["update"] += time.perf_counter() - t
         t = time.perf_counter()
         h.run()
-        tm.solve_s = time.perf_counter() - t
+        tm["solve"] = time.perf_counter() - t
         info = h.getInfo()
-        tm.iterations = int(info.simplex_iteration_count)
         status = h.getModelStatus()
         if status != highspy.HighsModelStatus.kOptimal:
             self._highs = None  # the next solve starts again from a fresh model
@@ -361,21 +311,8 @@ class Dispatcher:
 
             raise SolveError(f"highs ended with {h.modelStatusToString(status)} on the re-solve",
                              status=TC.infeasible if status == highspy.HighsModelStatus.kInfeasible else None)
-        return np.asarray(h.getSolution().col_value, dtype=float), float(info.objective_function_value)
-
-    def _checks(self, res: Results) -> list[str]:
-        warnings = []
-        used = res.summary.get("loss_domain_max_used", 0.0)
-        if used >= DOMAIN_WARN:
-            warnings.append(f"a line's loss-linearization domain binds (used {used:.3f}); the Dispatcher keeps the "
-                            "domains it was built with: build a new one (solve_opf resizes them)")
-        gap = res.summary.get("loss_relaxation_gap_MW", 0.0)
-        if gap > loss_gap_tolerance_MW(self.case):
-            warnings.append(f"modelled losses exceed the loss of the angles by {gap * 1e3:.3g} kW: raise loss_penalty "
-                            "(set_loss_penalty)")
-        for w in warnings:
-            log.warning(w)
-        return warnings
+        return (np.asarray(h.getSolution().col_value, dtype=float), float(info.objective_function_value),
+                int(info.simplex_iteration_count))
 
     def _load(self, x) -> None:
         import pyomo.environ as pyo

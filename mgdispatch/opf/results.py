@@ -11,7 +11,7 @@ import io
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -44,18 +44,45 @@ def empty_storage() -> pd.DataFrame:
 
 
 @dataclass
+class LPSummary:
+    """The LP's own quantities of a solution (how the solve went is the SolveReport's,
+    mgdispatch.opf.problem): the objective, the Table II cost of the P_m trajectory, the linearized
+    cost, the penalty term, the size, the losses at the first step and the loss model's checks;
+    the batteries' where there are some (None where a quantity does not apply)."""
+
+    objective: float
+    cost_usd: float  # Table II quadratic cost of the LP's P_m (+ the batteries' throughput cost)
+    cost_lp_usd: float  # the linearized cost (22)
+    penalty_usd: float  # the kappa term of (21a)
+    variables: int
+    constraints: int
+    P_loss_total_MW_t0: float  # at the instance's first step
+    loss_relaxation_gap_MW: float | None = None  # None without lines
+    loss_domain_max_used: float | None = None
+    storage_simultaneous_MW: float | None = None  # None without batteries
+    storage_cost_usd: float | None = None
+    storage_warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The quantities that apply, by name (the res_summary record's first part)."""
+        return {k: v for k, v in asdict(self).items() if v is not None and k != "storage_warnings"}
+
+
+@dataclass
 class Results:
-    """gen x t, bus x t, line x t and storage x t tables plus a summary dict."""
+    """gen x t, bus x t, line x t and storage x t tables plus the LP's summary."""
 
     gen: pd.DataFrame
     bus: pd.DataFrame
     line: pd.DataFrame
-    summary: dict[str, Any] = field(default_factory=dict)
+    summary: LPSummary
     storage: pd.DataFrame = field(default_factory=empty_storage)
 
-    def to_excel(self, path: str | os.PathLike, extra: dict[str, pd.DataFrame] | None = None) -> Path:
+    def to_excel(self, path: str | os.PathLike, extra: dict[str, pd.DataFrame] | None = None,
+                 record: dict[str, Any] | None = None) -> Path:
         """``res_gen``, ``res_bus``, ``res_line``, ``res_storage`` (with batteries), ``res_summary`` and
-        ``res_units`` sheets (atomic write).
+        ``res_units`` sheets (atomic write).  ``res_summary`` is ``record`` (the solve's,
+        opf.problem.Solution.record), or the LP's summary alone.
 
         Every string is stored as text, never a formula (workbook ids and notes are echoed in
         ``extra``'s input_* sheets); the file is made in memory and written in one go."""
@@ -67,15 +94,15 @@ class Results:
         self.line.to_excel(xw, sheet_name="res_line")
         if len(self.storage):
             self.storage.to_excel(xw, sheet_name="res_storage")
-        flat = {k: (json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in self.summary.items()}
+        flat = {k: (json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in (record or self.summary.to_dict()).items()}
         pd.Series(flat, name="value").rename_axis("quantity").to_frame().to_excel(xw, sheet_name="res_summary")
         pd.Series(UNITS, name="unit").rename_axis("column").to_frame().to_excel(xw, sheet_name="res_units")
         for name, df in (extra or {}).items():
             df.to_excel(xw, sheet_name=name)
         return write_xlsx(path, strings_as_text(xw.book), suffix=".xlsx")
 
-    def to_dir(self, folder: str | os.PathLike) -> Path:
-        """CSV per table plus summary.json in ``folder``."""
+    def to_dir(self, folder: str | os.PathLike, record: dict[str, Any] | None = None) -> Path:
+        """CSV per table plus res_summary.json (``record``, or the LP's summary) in ``folder``."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         self.gen.to_csv(folder / "res_gen.csv")
@@ -83,7 +110,7 @@ class Results:
         self.line.to_csv(folder / "res_line.csv")
         if len(self.storage):
             self.storage.to_csv(folder / "res_storage.csv")
-        write_json(folder / "res_summary.json", self.summary)
+        write_json(folder / "res_summary.json", record or self.summary.to_dict())
         return folder
 
 
@@ -187,23 +214,22 @@ def extract(inst, case, values: dict | None = None) -> Results:
         line = pd.DataFrame(columns=["P_ij", "P_ji", "Q_ij", "Q_ji", "P_loss"],
                             index=pd.MultiIndex.from_tuples([], names=["line", "t"]))
     dt = float(pyo.value(inst.dt_D))
-    summary = {
-        "objective": float(pyo.value(inst.objective)),
-        "cost_usd": float(gen["cost"].sum() * dt / 3600.0),
-        "cost_lp_usd": float(gen["cost_rate"].sum() * dt / 3600.0),
-        "penalty_usd": float(pyo.value(inst.kappa) / len(gens) * dt * (gen["dw"].abs().sum())),
-        "variables": int(inst.nvariables()),
-        "constraints": int(inst.nconstraints()),
+    summary = LPSummary(
+        objective=float(pyo.value(inst.objective)),
+        cost_usd=float(gen["cost"].sum() * dt / 3600.0),
+        cost_lp_usd=float(gen["cost_rate"].sum() * dt / 3600.0),
+        penalty_usd=float(pyo.value(inst.kappa) / len(gens) * dt * (gen["dw"].abs().sum())),
+        variables=int(inst.nvariables()),
+        constraints=int(inst.nconstraints()),
         # at the first step of the instance (t0; a contingency scenario's event step, opf.security)
-        "P_loss_total_MW_t0": float(line.xs(float(inst.t[inst.TD.first()]), level="t")["P_loss"].sum() * S_base)
+        P_loss_total_MW_t0=float(line.xs(float(inst.t[inst.TD.first()]), level="t")["P_loss"].sum() * S_base)
         if len(line) else 0.0,
-    }
+    )
     if len(line):
-        pwl_gap = _loss_relaxation_gap(inst, line)
-        summary["loss_relaxation_gap_MW"] = pwl_gap * S_base
-        summary["loss_domain_max_used"] = float(line["loss_domain_used"].max())
+        summary.loss_relaxation_gap_MW = _loss_relaxation_gap(inst, line) * S_base
+        summary.loss_domain_max_used = float(line["loss_domain_used"].max())
         if "u_domain_used" in line:
-            summary["loss_domain_max_used"] = max(summary["loss_domain_max_used"], float(line["u_domain_used"].max()))
+            summary.loss_domain_max_used = max(summary.loss_domain_max_used, float(line["u_domain_used"].max()))
     storage = empty_storage()
     if len(getattr(inst, "B", ())):
         storage = _table(inst, inst.B, ["P_b", "P_dis", "P_ch", "SoC"], values)
@@ -211,13 +237,13 @@ def extract(inst, case, values: dict | None = None) -> Results:
         both = np.minimum(storage["P_dis"].to_numpy(), storage["P_ch"].to_numpy())
         # Eq. (B3)'s losses make charging and discharging at once a waste of energy: the LP uses it only
         # to lose energy it must not keep (docs/model.md); checked here, not assumed
-        summary["storage_simultaneous_MW"] = float(both.max() * S_base)
-        summary["storage_cost_usd"] = float(pyo.value(inst.storage_cost))
-        summary["cost_usd"] += summary["storage_cost_usd"]  # the operation cost, as the simulated one counts it
-        if summary["storage_simultaneous_MW"] > SIMULTANEOUS_WARN_MW:
+        summary.storage_simultaneous_MW = float(both.max() * S_base)
+        summary.storage_cost_usd = float(pyo.value(inst.storage_cost))
+        summary.cost_usd += summary.storage_cost_usd  # the operation cost, as the simulated one counts it
+        if summary.storage_simultaneous_MW > SIMULTANEOUS_WARN_MW:
             worst = storage.index.get_level_values("storage")[int(np.argmax(both))]
-            summary.setdefault("storage_warnings", []).append(
-                f"battery {worst!r} charges and discharges at once, {summary['storage_simultaneous_MW']:.3g} MW: the LP "
+            summary.storage_warnings.append(
+                f"battery {worst!r} charges and discharges at once, {summary.storage_simultaneous_MW:.3g} MW: the LP "
                 "sheds energy it may not keep (a full battery under equal_initial, or SoC_max binding; "
                 "docs/model.md, \"Storage\")")
     return Results(gen, bus, line, summary, storage)

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping
 
 import pyomo.environ as pyo
 
@@ -37,9 +37,10 @@ from ..data.profiles import contingency_loads, contingency_scales, event_times, 
 from ..data.size import check_security_size
 from ..errors import Issue, WorkbookError
 from ..stages import Stages
-from .backends import SolveStatus, preferred_formulation, solve
+from .backends import preferred_formulation
 from .model import ModelOptions, angle_row, build_model, governor_row, soc_row, storage_lag_row, swing_row
-from .params import chords, dc_flow_bound, line_admittance, loss_segments, to_pyomo_data, voltage_loss_domain
+from .params import chords, dc_flow_bound, line_admittance, loss_segments, voltage_loss_domain
+from .problem import (DOMAIN_WARN, NO_REPAIRS, Attempt, LossSettings, Problem, Solution, instantiate, solve)
 from .results import Results, extract
 
 #: The id of the base trajectory among the scenarios (a contingency id is a workbook key, never this).
@@ -360,56 +361,81 @@ def violation_cost(top, limits: Limits):
     return sum(terms)
 
 
-def build_security_model(case: Case, cons: list[Contingency], formulation: str = "paper",
-                         loss_penalty: float | None = None, theta_bar_at_least: dict | None = None,
-                         soft: bool = True, nadir_margin: dict[int, float] | None = None) -> Any:
-    """The security-constrained LP: the base instance (Case 0's LP) as block ``base``, scenario c as
-    block ``scenario_<n>`` (n its position in ``cons``), the rows (K1), (K2), (F1)-(F3) and the
-    objective (module docstring)."""
-    from pyomo.common.gc_manager import PauseGC
+@dataclass(frozen=True)
+class Scenarios:
+    """The contingency scenarios as an extension of the one pipeline (mgdispatch.opf.problem): the
+    base instance (Case 0's LP) as block ``base``, scenario c as block ``scenario_<n>`` (n its
+    position in ``contingencies``), the rows (K1), (K2), (F1)-(F3) and the objective (module
+    docstring); ``nadir_margin`` (position -> Hz, 0 the base) raises f_min there."""
 
-    limits = limits_of(case)
-    base_data = to_pyomo_data(case, loss_penalty=loss_penalty, theta_bar_at_least=theta_bar_at_least)
-    top = pyo.ConcreteModel(name="security-constrained dynamics-aware OPF")
-    with PauseGC():
-        top.base = build_model(ModelOptions(formulation=formulation)).create_instance(base_data)
-        linked = build_model(ModelOptions(formulation=formulation, initial_state="linked", electrical_limits=False))
-        blocks = []
+    contingencies: tuple[Contingency, ...]
+    nadir_margin: Mapping[int, float] | None = None
+    kind: str = "security-constrained"
+
+    def build(self, problem: Problem, base, data: dict, soft: bool):
+        case, cons = problem.case, list(self.contingencies)
+        limits = limits_of(case)
+        top = pyo.ConcreteModel(name="security-constrained dynamics-aware OPF")
+        top.base = base
+        linked = build_model(replace(problem.options, initial_state="linked", electrical_limits=False))
         for n, c in enumerate(cons):
-            b = linked.create_instance(scenario_data(case, base_data, c))
+            b = instantiate(linked, scenario_data(case, data, c))
             top.add_component(f"scenario_{n}", b)
             b.objective.deactivate()
-            blocks.append(b)
-    top.base.objective.deactivate()
-    add_event_transition(top, blocks, cons)
-    add_setpoint_links(top, blocks, cons)
-    add_frequency_limits(top, blocks, cons, limits, case, soft, nadir_margin)
-    top.objective = pyo.Objective(
-        expr=top.base.operation + sum(b.shed_cost + SCENARIO_WEIGHT * b.operation for b in blocks)
-        + (violation_cost(top, limits) if soft else 0.0), sense=pyo.minimize,
-        doc="Eq. (21a) of the base, the scenarios' shed energy and tie-breaker, the limits' violations")
-    top._mg_blocks = blocks
-    top._mg_contingencies = cons
-    top._mg_limits = limits
-    return top
+        blocks = self.blocks(top)
+        top.base.objective.deactivate()
+        add_event_transition(top, blocks, cons)
+        add_setpoint_links(top, blocks, cons)
+        add_frequency_limits(top, blocks, cons, limits, case, soft, dict(self.nadir_margin or {}))
+        top.objective = pyo.Objective(
+            expr=top.base.operation + sum(b.shed_cost + SCENARIO_WEIGHT * b.operation for b in blocks)
+            + (violation_cost(top, limits) if soft else 0.0), sense=pyo.minimize,
+            doc="Eq. (21a) of the base, the scenarios' shed energy and tie-breaker, the limits' violations")
+        return top
+
+    def blocks(self, top) -> list:
+        return [getattr(top, f"scenario_{n}") for n in range(len(self.contingencies))]
+
+    def base(self, top):
+        return top.base
+
+    def read(self, top, case: Case) -> "ScenarioResults":
+        cons = list(self.contingencies)
+        blocks = self.blocks(top)
+        S_base = float(case.settings["S_base"])
+        # below 1e-7 (pu of shed power, Hz of violation) a value is the solver's tolerance, not a decision
+        shed = [{l: _clean(b.P_shed[l].value) * S_base for l in b.L_shed} for b in blocks]
+        viol = []
+        for p in range(len(cons) + 1):
+            v = {}
+            for name, key, per in (("v_nadir", "nadir_hz", 1.0), ("v_qss", "qss_mhz", 1e3),
+                                   ("v_rocof", "rocof_hz_s", 1.0)):
+                comp = getattr(top, name, None)
+                if comp is not None:
+                    v[key] = _clean(comp[p].value) * per
+            viol.append(v)
+        return ScenarioResults([extract(b, case) for b in blocks], cons, limits_of(case), shed, viol)
+
+    def warnings(self, readings: "ScenarioResults") -> list[str]:
+        out = []
+        for c, r in zip(readings.contingencies, readings.scenarios):
+            used = r.summary.loss_domain_max_used or 0.0
+            if used >= DOMAIN_WARN:
+                out.append(f"contingency {c.id}: a line's loss-linearization domain binds in the scenario "
+                           f"(used {used:.3f}); its losses are understated there")
+        return out
 
 
 @dataclass
-class SecurityDispatch:
-    """A solved security-constrained LP: the base trajectory, each scenario's own steps (k_c on),
-    the shed load and the limits' violations per scenario, the solver status and timings."""
+class ScenarioResults:
+    """What the security LP adds to its base trajectory's results: each scenario's own steps (k_c on),
+    the contingencies and limits, the shed load and the limits' violations per scenario."""
 
-    results: Results
     scenarios: list[Results]
     contingencies: list[Contingency]
     limits: Limits
     shed_MW: list[dict[str, float]]  # per scenario: load -> MW shed
     violations: list[dict[str, float]]  # per position (0 = base): nadir_hz, rocof_hz_s, qss_mhz
-    status: SolveStatus
-    objective: float
-    timings_s: dict[str, float]
-    size: dict[str, int]
-    warnings: list[str] = field(default_factory=list)
 
 
 def _clean(v, tol: float = 1e-7) -> float:
@@ -441,78 +467,48 @@ def check_coverable(case: Case, cons: list[Contingency]) -> None:
         raise WorkbookError(problems, path=case.source)
 
 
-def solve_security(case: Case, solver: str | None = None, method: str | None = None, formulation: str | None = None,
-                   tee: bool = False, stages: Stages | None = None, loss_penalty: float | None = None,
-                   theta_bar_at_least: dict | None = None, native: dict | None = None,
-                   nadir_margin: dict[int, float] | None = None) -> SecurityDispatch:
-    """Build, solve (SolveError unless optimal) and extract the security-constrained LP of the case's
-    considered contingencies and limits.  ``loss_penalty`` and ``theta_bar_at_least`` are those Case 0's
-    solve settled on (opf.solve.solve_opf's repairs; the study passes them); ``nadir_margin`` (position
-    -> Hz, 0 the base) raises f_min there (add_frequency_limits)."""
-    from .solve import DOMAIN_WARN, workbook_options
+def security_problem(case: Case, solver: str | None = None, method: str | None = None,
+                     formulation: str | None = None, loss_penalty: float | None = None,
+                     theta_bar_at_least: dict | None = None, native: dict | None = None,
+                     nadir_margin: dict[int, float] | None = None) -> Problem:
+    """The security-constrained LP of the case's considered contingencies and limits as a Problem:
+    first the limits as hard rows with the case's solver; where that fails (limits no dispatch and no
+    shedding meets, or a stalled interior point) the limits priced (soft) with SOFT_SOLVER.
+    ``loss_penalty`` and ``theta_bar_at_least`` are those Case 0's solve settled on (the study passes
+    them): no repair of its own."""
+    from .problem import workbook_options
 
     s = case.settings
     solver = solver or s["solver"]
-    method = method or s["solver_method"]
-    native = native or {}
     cons = contingencies(case)
-    stages = stages if stages is not None else Stages()
+    opts = {**workbook_options(case, solver), **(native or {})}
+    if str(solver).lower() == "clarabel":  # converges, slowly, where the default limit stops it
+        opts.setdefault("max_iter", CLARABEL_MAX_ITER)
+    # the workbook's solver_options are for its own solver: not passed on to the fallback
+    attempts = (Attempt(solver, method or s["solver_method"], opts,
+                        formulation=formulation or preferred_formulation(solver)),
+                Attempt(SOFT_SOLVER, "ipm", {"run_crossover": "on"}, soft=True,
+                        formulation=formulation or preferred_formulation(SOFT_SOLVER),
+                        after_failure="with the limits as hard rows {solver} ended '{termination}': solved again "
+                                      f"with the limits priced at security_penalty ({SOFT_SOLVER}, interior point "
+                                      "with crossover)"))
+    return Problem(case, ModelOptions(formulation=formulation or preferred_formulation(solver)),
+                   extension=Scenarios(tuple(cons), nadir_margin),
+                   loss=LossSettings(loss_penalty, dict(theta_bar_at_least or {})), repairs=NO_REPAIRS,
+                   attempts=attempts, label=f"security LP (Case 0 and {len(cons)} contingencies)")
+
+
+def solve_security(case: Case, solver: str | None = None, method: str | None = None, formulation: str | None = None,
+                   tee: bool = False, stages: Stages | None = None, loss_penalty: float | None = None,
+                   theta_bar_at_least: dict | None = None, native: dict | None = None,
+                   nadir_margin: dict[int, float] | None = None) -> Solution:
+    """Build, solve (SolveError unless optimal) and extract the :func:`security_problem`: its
+    Solution's ``extension`` is the ScenarioResults, its ``results`` the base trajectory's."""
+    problem = security_problem(case, solver, method, formulation, loss_penalty, theta_bar_at_least, native,
+                               nadir_margin)
+    cons = list(problem.extension.contingencies)
     too_big = check_security_size(case, [c.k for c in cons])
     if too_big:
         raise WorkbookError(too_big, path=case.source)
     check_coverable(case, cons)
-    what = f"security LP (Case 0 and {len(cons)} contingencies)"
-    # first the limits as hard rows, with the case's solver; where that fails (limits no dispatch and
-    # no shedding meets, or a stalled interior point), the limits priced (soft) with the fallback
-    attempts = [(solver, method, native, False), (SOFT_SOLVER, "ipm", {"run_crossover": "on"}, True)]
-    notes: list[str] = []
-    spent = {"build": 0.0, "solve": 0.0}  # over every attempt
-    for n, (name, meth, extra, soft) in enumerate(attempts):
-        form = formulation or preferred_formulation(name)
-        # the workbook's solver_options are for its own solver: not passed on to the fallback
-        opts = {**(workbook_options(case, name) if n == 0 else {}), **(extra or {})}
-        if str(name).lower() == "clarabel":  # converges, slowly, where the default limit stops it
-            opts.setdefault("max_iter", CLARABEL_MAX_ITER)
-        with stages("build", what) as st:
-            top = build_security_model(case, cons, form, loss_penalty, theta_bar_at_least, soft=soft,
-                                       nadir_margin=nadir_margin)
-            size = {"variables": int(top.nvariables()), "constraints": int(top.nconstraints())}
-            st.detail = f"{what}: {size['variables']} variables, {size['constraints']} constraints"
-        spent["build"] += st.seconds
-        stats: dict[str, Any] = {}
-        with stages("solve", f"{what} with {name} ({meth}){', limits priced' if soft else ''}") as st:
-            status = solve(top, name, method=meth, time_limit=s.get("time_limit"), native=opts, tee=tee,
-                           stats=stats, raise_on_failure=n == len(attempts) - 1)
-            st.detail = f"{what}: {status.termination}"
-        spent["solve"] += status.wall_time_s
-        if status.ok:
-            break
-        notes.append(f"with the limits as hard rows {name} ended '{status.termination}': solved again with the "
-                     f"limits priced at security_penalty ({SOFT_SOLVER}, interior point with crossover)")
-        log.info(notes[-1])
-        top = None  # released before the next build: two security LPs at once would double the peak memory
-    with stages("extract", what):
-        base = extract(top.base, case)
-        scen = [extract(b, case) for b in top._mg_blocks]
-    S_base = float(s["S_base"])
-    # below 1e-7 (pu of shed power, Hz of violation) a value is the solver's tolerance, not a decision
-    shed = [{l: _clean(b.P_shed[l].value) * S_base for l in b.L_shed} for b in top._mg_blocks]
-    limits = top._mg_limits
-    viol = []
-    for p in range(len(cons) + 1):
-        v = {}
-        for name, key, per in (("v_nadir", "nadir_hz", 1.0), ("v_qss", "qss_mhz", 1e3), ("v_rocof", "rocof_hz_s", 1.0)):
-            comp = getattr(top, name, None)
-            if comp is not None:
-                v[key] = _clean(comp[p].value) * per
-        viol.append(v)
-    warnings = list(notes)
-    for c, r in zip(cons, scen):
-        used = r.summary.get("loss_domain_max_used", 0.0)
-        if used >= DOMAIN_WARN:
-            warnings.append(f"contingency {c.id}: a line's loss-linearization domain binds in the scenario "
-                            f"(used {used:.3f}); its losses are understated there")
-    timings = {**spent, "extract": stages.timings_s[stages.prefix + "extract"]}
-    size["soft_limits"] = soft
-    return SecurityDispatch(base, scen, cons, limits, shed, viol, status, float(pyo.value(top.objective)),
-                            timings, size | {"iterations": stats.get("iterations")}, warnings)
+    return solve(problem, stages=stages, tee=tee)

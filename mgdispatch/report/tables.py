@@ -279,8 +279,8 @@ def storage_table(case: Case, summary: RunSummary) -> Table | None:
             "at set-point 0, answering the frequency by their droop and virtual inertia only (docs/model.md, "
             "\"Storage\").")
     lp = summary.results.get("0")
-    if lp is not None and "storage_simultaneous_MW" in lp.dispatch.results.summary:
-        both = lp.dispatch.results.summary["storage_simultaneous_MW"]
+    if lp is not None and lp.dispatch.summary.storage_simultaneous_MW is not None:
+        both = lp.dispatch.summary.storage_simultaneous_MW
         note += (f" Case 0's LP charges and discharges a battery at once by at most {both:.2g} MW (max over time of "
                  "min(P_dis, P_ch): the losses of Eq. (B3) make it a waste, checked here rather than assumed).")
     return Table("storage", "Batteries", cols, rows, note=note)
@@ -370,7 +370,7 @@ def security_table(case: Case, summary: RunSummary) -> Table:
         cols += [Col("quasi-steady deviation, LP [mHz]", ".2f"), Col("quasi-steady deviation, simulation [mHz]", ".2f")]
     cols += [Col("shed [MW]", ".4f"), Col("shed per load [MW]"), Col("cost, simulation [$]", ".6f"),
              Col("secure (simulation)")]
-    sheds = [{}] + list(study.dispatch.shed_MW)
+    sheds = [{}] + list(study.dispatch.extension.shed_MW)
     rows = []
     for head, o, shed in zip(scenario_heads(case, study), study.outcomes["secure"], sheds):
         lp = o.lp or {}
@@ -433,13 +433,13 @@ def security_lp_table(summary: RunSummary) -> Table:
     """The security-constrained LP's solve: status, solver, size, objective, iterations, times and
     every warning of the dispatch (one row each)."""
     d = summary.security.dispatch
-    st, size = d.status, dict(d.size)
+    st, size = d.report.solve_status, summary.security.lp_size()
     rows: list[list[Any]] = [
         ["status", st.termination],
         ["solver", f"{st.solver} {st.solver_version or ''}".strip()],
         ["solver message", st.message],
         ["size", f"{size.pop('variables', '?')} variables, {size.pop('constraints', '?')} constraints"],
-        ["objective [$]", f"{d.objective:.6f}"]]
+        ["objective [$]", f"{d.report.objective:.6f}"]]
     if "soft_limits" in size:
         rows.append(["limits priced (soft)", yes_no(bool(size.pop("soft_limits")))])
     for k, v in size.items():
@@ -449,7 +449,7 @@ def security_lp_table(summary: RunSummary) -> Table:
     margins = summary.security.nadir_margin_hz
     rows.append(["f_min raised in the LP where the simulation fell short [Hz]",
                  ", ".join(f"{sid} +{m:.4f}" for sid, m in margins.items()) if margins else "nowhere"])
-    rows += [["warning", w] for w in d.warnings] or [["warnings", "none"]]
+    rows += [["warning", w] for w in d.report.warnings] or [["warnings", "none"]]
     return Table("security_lp", "Security-constrained LP: solve", [Col("item"), Col("value")], rows)
 
 
@@ -497,7 +497,7 @@ def metadata_table(workbook: Path, summary: RunSummary, options: dict, timings: 
     for dist in DEPENDENCIES:
         rows.append([dist, version(dist) or "not installed"])
     if "0" in summary.results:
-        st = summary.results["0"].dispatch.status
+        st = summary.results["0"].dispatch.report.solve_status
         rows += [["LP solver (Case 0)", f"{st.solver} {st.solver_version or ''} via Pyomo interface {st.interface}"],
                  ["solver options", ", ".join(f"{k}={v}" for k, v in st.options.items()) or "(defaults)"],
                  ["Case 0 LP size", f"{summary.cases['0']['variables']} variables, "

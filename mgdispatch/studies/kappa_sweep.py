@@ -24,11 +24,11 @@ def kappa_sweep(case: Case, kappas=KAPPAS) -> list[dict]:
         work = case.copy()
         work.settings["kappa"] = float(k)
         r = case0(work)
-        rows.append(dict(kappa=k, cost_usd=r.cost_usd, cost_lp_usd=r.dispatch.results.summary["cost_usd"],
+        rows.append(dict(kappa=k, cost_usd=r.cost_usd, cost_lp_usd=r.dispatch.summary.cost_usd,
                          nadir_hz=float(r.metrics["nadir_hz"].min()),
                          df_T_mhz=float(r.metrics["df_T_mhz"].abs().max()),
-                         loss_gap_kW=1e3 * r.dispatch.results.summary.get("loss_relaxation_gap_MW", 0.0),
-                         solve_s=r.dispatch.timings_s["solve"]))
+                         loss_gap_kW=1e3 * r.dispatch.report.loss_gap_MW,
+                         solve_s=r.dispatch.report.timings_s["solve"]))
     return rows
 
 

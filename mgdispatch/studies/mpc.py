@@ -222,7 +222,7 @@ class MpcRun:
         steady = Dispatcher(self.wcase, options=opts)
         steady.set_loads(P, Q)
         first = steady.solve()
-        self.first_solve_s = first.timings.total()
+        self.first_solve_s = first.report.total_s()
         res = first.results
         loads0 = (P[0] / self.S_base, Q[0] / self.S_base)
         init = initial_state(self.wcase, res, self.net, self.mach, loads0=loads0)

@@ -24,7 +24,8 @@ import pandas as pd
 
 from ..data.case import Case
 from ..data.profiles import fast_times
-from ..opf.solve import Dispatch, solve_opf
+from ..opf.problem import Solution
+from ..opf.solve import solve_opf
 from ..sim import SetpointSchedule, SimResult, simulate
 from ..sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
                              storage_schedule)
@@ -44,7 +45,7 @@ class CaseResult:
     grid: SimResult
     cost_usd: float
     metrics: pd.DataFrame
-    dispatch: Dispatch
+    dispatch: Solution
     setpoints: SetpointSchedule | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
     storage: dict[str, dict[str, float]] = field(default_factory=dict)  # battery -> metrics.storage_metrics
@@ -75,16 +76,16 @@ class CaseResult:
             out["storage"] = self.storage
             out["storage_cost_usd"] = self.storage_cost_usd
         if self.key == "0":
-            s = self.dispatch.results.summary
-            out.update(cost_lp_usd=s["cost_usd"], objective=s["objective"], status=s["status"], solver=s["solver"],
-                       variables=s["variables"], constraints=s["constraints"], warnings=s["warnings"],
-                       lp_formulation=s["lp_formulation"])
+            s, r = self.dispatch.summary, self.dispatch.report
+            out.update(cost_lp_usd=s.cost_usd, objective=s.objective, status=r.status, solver=r.solver,
+                       variables=s.variables, constraints=s.constraints, warnings=list(r.warnings),
+                       lp_formulation=r.lp_formulation)
         else:
-            out["opf_status"] = self.dispatch.results.summary["status"]
+            out["opf_status"] = self.dispatch.report.status
         return out
 
 
-def _simulate(case: Case, key: str, dispatch: Dispatch, schedule_from_lp: bool,
+def _simulate(case: Case, key: str, dispatch: Solution, schedule_from_lp: bool,
               stages: Stages | None = None) -> CaseResult:
     stages = stages if stages is not None else Stages()
     mode = CASE_MODES[key]
@@ -102,24 +103,24 @@ def _simulate(case: Case, key: str, dispatch: Dispatch, schedule_from_lp: bool,
         grid = sim.on_grid(grid_t)
         cost = trajectory_cost(case, grid.P_m) + storage_cost(case, grid)
         st.detail = f"Case {key}: ${cost:.4f}"
-    timings = {**(dispatch.timings_s if schedule_from_lp else {}), "simulate": st.seconds}
+    timings = {**(dispatch.report.timings_s if schedule_from_lp else {}), "simulate": st.seconds}
     return CaseResult(key, sim, grid, cost, frequency_metrics(case, sim), dispatch, setpoints, timings,
                       storage_metrics(case, grid))
 
 
-def case0(case: Case, dispatch: Dispatch | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:
+def case0(case: Case, dispatch: Solution | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:
     """Case 0: the dynamics-aware OPF's set-points applied in the simulation."""
     dispatch = dispatch or solve_opf(case, stages=stages, **solve_kw)
     return _simulate(case, "0", dispatch, schedule_from_lp=True, stages=stages)
 
 
-def case1(case: Case, opf: Dispatch | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:
+def case1(case: Case, opf: Solution | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:
     """Case 1: standard OPF set-points, primary control and the workbook's AGC."""
     opf = opf or solve_opf(case, dynamics=False, stages=stages, **solve_kw)
     return _simulate(case, "1", opf, schedule_from_lp=False, stages=stages)
 
 
-def case2(case: Case, opf: Dispatch | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:
+def case2(case: Case, opf: Solution | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:
     """Case 2: standard OPF set-points and primary control only."""
     opf = opf or solve_opf(case, dynamics=False, stages=stages, **solve_kw)
     return _simulate(case, "2", opf, schedule_from_lp=False, stages=stages)

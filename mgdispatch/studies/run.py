@@ -36,7 +36,7 @@ from .._fs import unwritable_reason, write_json
 from ..data.case import Case
 from ..data.validate import read_case
 from ..errors import Issue, OutputError, WorkbookError
-from ..opf.results import Results
+from ..opf.problem import Solution
 from ..opf.solve import solve_opf
 from ..stages import Stages
 from .metrics import lp_vs_simulation
@@ -57,7 +57,7 @@ class RunSummary:
     savings_pct: float | None = None
     lp_vs_simulation: dict[str, Any] | None = None
     results: dict[str, CaseResult] = field(default_factory=dict, repr=False)
-    lp_results: Results | None = field(default=None, repr=False)  # Case 0's LP (or the first case's OPF)
+    lp: Solution | None = field(default=None, repr=False)  # Case 0's LP (or the first case's OPF)
     version: str = __version__
     references: dict[str, dict[str, Any]] = field(default_factory=dict)  # quantity -> compare_references' entry
     security: Any = field(default=None, repr=False)  # studies.security.SecurityStudy (--case security)
@@ -77,9 +77,18 @@ class RunSummary:
         return out
 
 
-#: What every LP-only case summary carries from the LP's own summary: the solve and the model.
-LP_KEYS = ("objective", "status", "solver", "solver_version", "timings_s", "variables", "constraints", "warnings",
-           "lp_formulation", "loss_relaxation_gap_MW", "loss_domain_max_used")
+def lp_fields(sol: Solution) -> dict[str, Any]:
+    """What every LP-only case summary carries of its LP: the solve and the model (the loss checks
+    where the LP has lines)."""
+    s, r = sol.summary, sol.report
+    out: dict[str, Any] = {"objective": s.objective, "status": r.status, "solver": r.solver,
+                           "solver_version": r.solver_version, "timings_s": dict(r.timings_s),
+                           "variables": s.variables, "constraints": s.constraints, "warnings": list(r.warnings),
+                           "lp_formulation": r.lp_formulation}
+    for name in ("loss_relaxation_gap_MW", "loss_domain_max_used"):
+        if getattr(s, name) is not None:
+            out[name] = getattr(s, name)
+    return out
 
 #: ``--case opf``: the standard OPF alone.
 OPF_KEY = "opf"
@@ -132,26 +141,25 @@ def _case_keys(spec: str) -> list[str]:
     return keys
 
 
-def opf_summary(dispatch, case: Case) -> dict[str, Any]:
+def opf_summary(dispatch: Solution, case: Case) -> dict[str, Any]:
     """The standard OPF alone: the steady dispatch at t0, its cost rate [$/h] and its losses."""
     res = dispatch.results
     g = res.gen.xs(res.gen.index.get_level_values("t").min(), level="t")
     S_base = float(case.settings["S_base"])
-    s = res.summary
     out = {"cost_usd_per_h": float(g["cost"].sum()),
            "P_g_MW": {str(k): float(v) * S_base for k, v in g["P_e"].items()},
            "Q_g_MVAr": {str(k): float(v) * S_base for k, v in g["Q_e"].items()},
-           "losses_MW": float(s.get("P_loss_total_MW_t0", float("nan")))}
-    out.update({k: s[k] for k in LP_KEYS if k in s})
+           "losses_MW": float(dispatch.summary.P_loss_total_MW_t0)}
+    out.update(lp_fields(dispatch))
     return out
 
 
-def lp_only_summary(dispatch) -> dict[str, Any]:
+def lp_only_summary(dispatch: Solution) -> dict[str, Any]:
     """Case 0 without the simulation: cost_usd is the quadratic cost of the LP's P_m."""
-    s = dispatch.results.summary
-    keep = ("cost_usd", "cost_lp_usd", "penalty_usd", "discretization", *LP_KEYS)
-    out = {k: s[k] for k in keep if k in s}
-    out["cost_source"] = "LP P_m trajectory (not simulated)"
+    s = dispatch.summary
+    out = {"cost_usd": s.cost_usd, "cost_lp_usd": s.cost_lp_usd, "penalty_usd": s.penalty_usd,
+           "discretization": dispatch.report.discretization, **lp_fields(dispatch),
+           "cost_source": "LP P_m trajectory (not simulated)"}
     return out
 
 
@@ -179,11 +187,11 @@ def run_cases(workbook: str | os.PathLike, cases: str = "0", out: str | os.PathL
     if keys == [OPF_KEY]:
         d = solve_opf(case, dynamics=False, solver=solver, method=method, tee=tee, stages=stages.sub("opf"))
         summary.cases[OPF_KEY] = opf_summary(d, case)
-        summary.lp_results = d.results
+        summary.lp = d
     elif not simulate:
         d = solve_opf(case, solver=solver, method=method, tee=tee, stages=stages.sub("case0"))
         summary.cases["0"] = lp_only_summary(d)
-        summary.lp_results = d.results
+        summary.lp = d
     else:
         studied = [k for k in keys if k != SECURITY_KEY]
         results = run_case_studies(case, studied, solver=solver, method=method, tee=tee, stages=stages)
@@ -198,7 +206,7 @@ def run_cases(workbook: str | os.PathLike, cases: str = "0", out: str | os.PathL
             summary.savings_pct = 100.0 * (c1 - c0) / c1
         if "0" in results:
             summary.lp_vs_simulation = lp_vs_simulation(case, results["0"])
-        summary.lp_results = results[keys[0]].dispatch.results
+        summary.lp = results[keys[0]].dispatch
     summary.references = compare_references(case, summary)
     summary.timings_s = dict(stages.timings_s)  # the run's stages (a caller's later stages are not the run's)
     if out:
@@ -231,7 +239,7 @@ def write_run(summary: RunSummary, out: Path, extra: dict[str, pd.DataFrame] | N
     stages = stages if stages is not None else Stages(timings_s=summary.timings_s)
     with stages("write", str(out / "results.xlsx")):
         sheets = {**(extra or {}), **trajectory_sheets(summary.results)}
-        summary.lp_results.to_excel(out / "results.xlsx", extra=sheets)
+        summary.lp.results.to_excel(out / "results.xlsx", extra=sheets, record=summary.lp.record())
     write_json(out / "summary.json", summary.to_json())
     return [out / "results.xlsx", out / "summary.json"]
 

@@ -29,7 +29,8 @@ import pandas as pd
 
 from ..data.case import Case
 from ..data.profiles import contingency_loads, event_times, fast_times, pulse_on
-from ..opf.security import (BASE_ID, Contingency, Limits, SecurityDispatch, base_event_time, limits_of,
+from ..opf.problem import Solution
+from ..opf.security import (BASE_ID, Contingency, Limits, base_event_time, limits_of,
                             reactive_share, solve_security)
 from ..sim import LoadProfile, SimResult, extrema, simulate
 from ..sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
@@ -88,11 +89,18 @@ class SecurityStudy:
 
     limits: Limits
     contingencies: list[Contingency]
-    dispatch: SecurityDispatch
+    dispatch: Solution  # the security LP's: its extension holds the scenarios (opf.security.ScenarioResults)
     cases: dict[str, CaseResult]
     outcomes: dict[str, list[Outcome]]  # strategy -> [base, contingencies...]
     timings_s: dict[str, float] = field(default_factory=dict)
     nadir_margin_hz: dict[str, float] = field(default_factory=dict)  # scenario -> the LP's f_min raised by
+
+    def lp_size(self) -> dict[str, Any]:
+        """The security LP's size and solve: variables, constraints, whether its limits were priced,
+        the solver's iterations."""
+        r = self.dispatch.report
+        return {"variables": r.variables, "constraints": r.constraints, "soft_limits": r.soft_limits,
+                "iterations": r.solver_stats.get("iterations")}
 
     @property
     def cost_of_security_usd(self) -> float:
@@ -111,9 +119,9 @@ class SecurityStudy:
             "baselines": {k: [o.to_json() for o in v] for k, v in self.outcomes.items() if k != "secure"},
             "cost_of_security_usd": self.cost_of_security_usd,
             "nadir_margin_hz": dict(self.nadir_margin_hz),
-            "objective": self.dispatch.objective, "status": self.dispatch.status.termination,
-            "solver": self.dispatch.status.solver, **self.dispatch.size,
-            "timings_s": dict(self.timings_s), "warnings": list(self.dispatch.warnings),
+            "objective": self.dispatch.report.objective, "status": self.dispatch.report.status,
+            "solver": self.dispatch.report.solver, **self.lp_size(),
+            "timings_s": dict(self.timings_s), "warnings": list(self.dispatch.report.warnings),
         }
 
 
@@ -217,26 +225,26 @@ def _simulate(case, net, mach, bat, mode, init, loads, setpoints, c: Contingency
                     storage=bat, storage_setpoints=bat_setpoints)
 
 
-def _secured(case: Case, lim: Limits, disp: SecurityDispatch, first_event: float, net, mach, bats) -> list[Outcome]:
+def _secured(case: Case, lim: Limits, disp: Solution, first_event: float, net, mach, bats) -> list[Outcome]:
     """The base case and every scenario of a solved security LP, replayed in the simulation (``bats``:
     the batteries, sim.from_case.storage, or None)."""
     init = initial_state(case, disp.results, net, mach)
-    base = disp.results.gen
+    base, sc = disp.results.gen, disp.extension
     out = []
-    for p, c in enumerate([None, *disp.contingencies]):
+    for p, c in enumerate([None, *sc.contingencies]):
         t_event = first_event if c is None else c.t
-        shed = {} if c is None else disp.shed_MW[p - 1]
+        shed = {} if c is None else sc.shed_MW[p - 1]
         shed_total = float(sum(shed.values()))
         shed_cost = 0.0 if c is None else _shed_cost(case, c, shed)
-        gen = base if c is None else merged_gen(base, disp.scenarios[p - 1].gen, c.t)
+        gen = base if c is None else merged_gen(base, sc.scenarios[p - 1].gen, c.t)
         table = disp.results.storage if c is None else merged_gen(disp.results.storage,
-                                                                  disp.scenarios[p - 1].storage, c.t)
+                                                                  sc.scenarios[p - 1].storage, c.t)
         trip = (c.t, c.tripped) if c is not None and c.tripped is not None else None
         sim = _simulate(case, net, mach, bats, "dynopf", init, scenario_profile(case, c, shed),
                         lp_schedule(case, gen, init, trip), c, storage_schedule(case, table) if bats else None)
         grid = sim.on_grid(fast_times(case))
         j = _judge(case, lim, sim, t_event)
-        lp = _lp_judgement(case, lim, gen, t_event, disp.violations[p], shed_total, shed_cost)
+        lp = _lp_judgement(case, lim, gen, t_event, sc.violations[p], shed_total, shed_cost)
         out.append(Outcome(BASE_ID if c is None else c.id, "secure", sim, j["nadir_hz"], j["nadir_t_s"],
                            j["rocof_hz_s"], j["qss_mhz"], shed_total,
                            trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + shed_cost,
@@ -265,7 +273,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     stages = stages if stages is not None else Stages()
     cases = cases or run_case_studies(case, solver=solver, method=method, tee=tee, stages=stages)
     lim = limits_of(case)
-    c0 = cases["0"].dispatch.results.summary
+    c0 = cases["0"].dispatch.report
     first_event = base_event_time(case)
     net, mach = network(case), machines(case)
     bats = storage(case, net)
@@ -274,23 +282,23 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     simulate_s = 0.0
     for attempt in range(1 + MAX_TIGHTENINGS):
         disp = solve_security(case, solver=solver, method=method, tee=tee, stages=sub,
-                              loss_penalty=c0.get("loss_penalty"), nadir_margin=margins)
-        with sub("simulate", f"security: {len(disp.contingencies) + 1} scenarios, the secured dispatch") as st:
+                              loss_penalty=c0.loss_penalty, nadir_margin=margins)
+        with sub("simulate", f"security: {len(disp.extension.contingencies) + 1} scenarios, the secured dispatch") as st:
             secured = _secured(case, lim, disp, first_event, net, mach, bats)
         simulate_s += st.seconds
         short = short_nadirs(lim, secured)
-        if not short or disp.size["soft_limits"] or attempt == MAX_TIGHTENINGS:
+        if not short or disp.report.soft_limits or attempt == MAX_TIGHTENINGS:
             break
         for p, gap in short.items():
             margins[p] = margins.get(p, 0.0) + gap + TIGHTEN_EXTRA
         log.info("security: f_min raised in the LP by %s Hz", {p: round(m, 4) for p, m in margins.items()})
-    if c0.get("loss_repairs"):  # its widened loss domains are not carried over (only its loss_penalty)
-        disp.warnings.append("Case 0's LP needed loss repairs (" + "; ".join(c0["loss_repairs"]) + "); the security "
+    if c0.repairs:  # its widened loss domains are not carried over (only its loss_penalty)
+        disp.report.warnings.append("Case 0's LP needed loss repairs (" + "; ".join(c0.repairs) + "); the security "
                              "LP starts from the workbook's loss domains, so its base case may differ from Case 0's")
     if short:
-        disp.warnings.append("the simulated nadir stays below f_min in " + ", ".join(secured[p].scenario for p in short)
+        disp.report.warnings.append("the simulated nadir stays below f_min in " + ", ".join(secured[p].scenario for p in short)
                              + f" after {attempt} tightening(s) of the LP's f_min")
-    cons = disp.contingencies
+    cons = disp.extension.contingencies
     outcomes: dict[str, list[Outcome]] = {"secure": secured, **{k: [] for k in ("0", "1", "2")}}
     with sub("simulate", f"security: {len(cons) + 1} scenarios under Cases 0, 1, 2") as st:
         inits = {key: initial_state(case, cases[key].dispatch.results, net, mach) for key in ("0", "1", "2")}
@@ -309,7 +317,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
                                              trajectory_cost(case, grid.P_m) + storage_cost(case, grid),
                                              j["secure"]))
         st.detail = f"security: {sum(o.secure for o in secured)} of {len(secured)} scenarios secure"
-    timings = {**disp.timings_s, "simulate": simulate_s + st.seconds}
+    timings = {**disp.report.timings_s, "simulate": simulate_s + st.seconds}
     names = [BASE_ID, *(c.id for c in cons)]
     return SecurityStudy(lim, cons, disp, cases, outcomes, timings,
                          nadir_margin_hz={names[p]: m for p, m in margins.items()})

@@ -173,7 +173,7 @@ def _one_case0(path: str, cfg: Config) -> dict[str, Any]:
     case = read_case(path, stages=stages)
     d = solve_opf(case, solver=cfg.solver, method=cfg.method, formulation=cfg.formulation, native=dict(cfg.options),
                   stages=stages)
-    st = d.solver_stats
+    st = d.report.solver_stats
     t = dict(stages.timings_s)
     if "compile_s" in st:
         t["solve_compile"] = st["compile_s"]
@@ -181,10 +181,10 @@ def _one_case0(path: str, cfg: Config) -> dict[str, Any]:
         t["solve_solver"] = st["solver_time_s"]
     t["build_solve"] = t["build"] + t["solve"]
     t["total"] = t["read"] + t["validate"] + t["build"] + t["solve"] + t["extract"]
-    s = d.results.summary
-    return dict(times=t, iterations=st.get("iterations", {}), objective=s["objective"],
-                variables=s["variables"], constraints=s["constraints"], termination=d.status.termination,
-                message=d.status.message)
+    s = d.summary
+    return dict(times=t, iterations=st.get("iterations", {}), objective=s.objective,
+                variables=s.variables, constraints=s.constraints, termination=d.report.status,
+                message=d.report.solve_status.message)
 
 
 def _one_all(path: str, cfg: Config) -> dict[str, Any]:
@@ -204,10 +204,10 @@ def _one_all(path: str, cfg: Config) -> dict[str, Any]:
     t["build_solve"] = t["build"] + t["solve"]
     cases = rep.summary.cases
     d0 = rep.results["0"].dispatch
-    return dict(times=t, iterations=d0.solver_stats.get("iterations", {}), objective=cases["0"]["objective"],
+    return dict(times=t, iterations=d0.report.solver_stats.get("iterations", {}), objective=cases["0"]["objective"],
                 variables=cases["0"]["variables"], constraints=cases["0"]["constraints"],
-                termination=cases["0"]["status"], message=d0.status.message,
-                formulation_used=d0.results.summary.get("lp_formulation"),
+                termination=cases["0"]["status"], message=d0.report.solve_status.message,
+                formulation_used=d0.report.lp_formulation,
                 costs={k: c["cost_usd"] for k, c in cases.items()})
 
 

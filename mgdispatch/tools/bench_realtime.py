@@ -89,9 +89,9 @@ def _measure(path: str, resolves: int, cold_repeat: int, engine: str) -> dict[st
     for _ in range(cold_repeat):
         st = Stages()
         d = solve_opf(case, stages=st)
-        cold.append(st.timings_s["build"] + d.timings_s["solve"])
-        out["cold_objective"] = d.results.summary["objective"]
-        out["cold_repairs"] = len(d.results.summary.get("loss_repairs", []))
+        cold.append(st.timings_s["build"] + d.report.timings_s["solve"])
+        out["cold_objective"] = d.summary.objective
+        out["cold_repairs"] = len(d.report.repairs)
         del d
         gc.collect()
     if cold:
@@ -101,12 +101,12 @@ def _measure(path: str, resolves: int, cold_repeat: int, engine: str) -> dict[st
     disp = Dispatcher(case, engine=engine)
     first = disp.solve()
     out["dispatcher_build_s"] = dict(disp.build_timings_s)
-    out["dispatcher_first_solve_s"] = first.timings.total()
+    out["dispatcher_first_solve_s"] = first.report.total_s()
     out["dispatcher_cold_s"] = time.perf_counter() - t0
-    out["dispatcher_objective"] = first.results.summary["objective"]
-    out["iterations"] = first.timings.iterations
+    out["dispatcher_objective"] = first.summary.objective
+    out["iterations"] = first.report.iterations
     P, Q = bus_loads(case, disp.times)
-    load, stages, its = [], {"update_s": [], "solve_s": [], "load_s": [], "extract_s": []}, {}
+    load, stages, its = [], {"update": [], "solve": [], "load": [], "extract": []}, {}
     failed: dict[str, list[str]] = {}
 
     def attempt(kind):
@@ -123,10 +123,10 @@ def _measure(path: str, resolves: int, cold_repeat: int, engine: str) -> dict[st
         r = attempt("load")
         if r is None:
             continue
-        load.append(r.timings.total())
-        its.setdefault("load", []).append(r.timings.iterations)
+        load.append(r.report.total_s())
+        its.setdefault("load", []).append(r.report.iterations)
         for k in stages:
-            stages[k].append(getattr(r.timings, k))
+            stages[k].append(r.report.timings_s[k])
     out["resolve_load_s"] = _stats(load)
     out["resolve_load_stages_s"] = {k: statistics.median(v) for k, v in stages.items()}
     del disp
@@ -144,8 +144,8 @@ def _measure(path: str, resolves: int, cold_repeat: int, engine: str) -> dict[st
         r = attempt("state")
         if r is None:
             continue
-        state.append(r.timings.total())
-        its.setdefault("state", []).append(r.timings.iterations)
+        state.append(r.report.total_s())
+        its.setdefault("state", []).append(r.report.iterations)
     out["resolve_state_s"] = _stats(state)
 
     dt_S, dt_D = float(case.settings["dt_S"]), float(case.settings["dt_D"])
@@ -164,8 +164,8 @@ def _measure(path: str, resolves: int, cold_repeat: int, engine: str) -> dict[st
         if r is None:
             continue
         prev = r.results
-        shift.append(r.timings.total())
-        its.setdefault("shift", []).append(r.timings.iterations)
+        shift.append(r.report.total_s())
+        its.setdefault("shift", []).append(r.report.iterations)
     out["resolve_shift_s"] = _stats(shift)
     out["resolve_iterations"] = {k: statistics.median(v) for k, v in its.items()}
     out["resolve_failed"] = {k: {"n": len(v), "first": v[0]} for k, v in failed.items()}

@@ -50,15 +50,15 @@ def run(workbook, repeat: int = 1, report=None) -> dict[str, Any]:
         for _ in range(repeat):
             t0 = time.perf_counter()
             last = security.solve_security(case)
-            builds.append(last.timings_s["build"])
-            solves.append(last.timings_s["solve"])
+            builds.append(last.report.timings_s["build"])
+            solves.append(last.report.timings_s["solve"])
             if report:
                 report(f"{n} contingencies: build {builds[-1]:.2f} s, solve {solves[-1]:.2f} s "
-                       f"({time.perf_counter() - t0:.1f} s in all, {last.status.solver})")
+                       f"({time.perf_counter() - t0:.1f} s in all, {last.report.solver})")
         out["counts"][n] = {"build_s": statistics.median(builds), "solve_s": statistics.median(solves),
-                            "variables": last.size["variables"], "constraints": last.size["constraints"],
-                            "soft_limits": last.size["soft_limits"], "solver": last.status.solver,
-                            "iterations": last.size.get("iterations")}
+                            "variables": last.report.variables, "constraints": last.report.constraints,
+                            "soft_limits": last.report.soft_limits, "solver": last.report.solver,
+                            "iterations": last.report.solver_stats.get("iterations")}
     return out
 
 
