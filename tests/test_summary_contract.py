@@ -1,0 +1,62 @@
+"""summary.json is a contract (docs/cli.md, mgdispatch.studies.run): the redesign of the LP pipeline
+(issue 25: one problem, one solve loop, one typed Solution) must leave the file as it was.  Each run
+of tests/contract_workbooks.py.RUNS is compared field by field with the file the pipeline before
+the redesign wrote (commit a7f7c9c; tests/data/expected/summary_contract.json, written by
+``python tests/contract_workbooks.py DIR`` on that commit): the same key paths, the same types, the
+same strings and flags, numbers to 1e-6 relative (+1e-9 absolute).  The tolerance: both runs solve
+the same LP with the same solver (HiGHS, tiny2's), so the difference is the solver's run-to-run and
+machine-to-machine noise, measured at 3e-9 relative on the objective; 1e-6 is far above it and far
+below any change of a formulation (a changed row moves the objective by > 1e-4 here).  Timings,
+versions, the workbook's path and iteration counts are compared by key only."""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from contract_workbooks import EXPECTED, RUNS, strip, workbook
+from mgdispatch.studies.run import run_cases
+
+REL, ABS = 1e-6, 1e-9
+STORED = json.loads(EXPECTED.read_text())
+
+
+def differences(ours, theirs, path="") -> list[str]:
+    if isinstance(theirs, dict):
+        if not isinstance(ours, dict):
+            return [f"{path}: {type(ours).__name__}, expected an object"]
+        out = [f"{path}.{k}: missing" for k in theirs if k not in ours]
+        out += [f"{path}.{k}: not in the contract" for k in ours if k not in theirs]
+        for k in theirs.keys() & ours.keys():
+            out += differences(ours[k], theirs[k], f"{path}.{k}")
+        return out
+    if isinstance(theirs, list):
+        if not isinstance(ours, list) or len(ours) != len(theirs):
+            return [f"{path}: {ours!r} != {theirs!r}"]
+        return [d for i, (a, b) in enumerate(zip(ours, theirs)) for d in differences(a, b, f"{path}[{i}]")]
+    if isinstance(theirs, float) and not isinstance(ours, bool) and isinstance(ours, (int, float)):
+        same = (math.isnan(ours) and math.isnan(theirs)) or math.isclose(ours, theirs, rel_tol=REL, abs_tol=ABS)
+        return [] if same else [f"{path}: {ours!r} != {theirs!r}"]
+    if type(ours) is not type(theirs) or ours != theirs:
+        return [f"{path}: {ours!r} ({type(ours).__name__}) != {theirs!r} ({type(theirs).__name__})"]
+    return []
+
+
+@pytest.mark.parametrize("name,book,case", RUNS, ids=[r[0] for r in RUNS])
+def test_summary_json_is_the_file_it_was(name, book, case, tmp_path):
+    run_cases(workbook(book, tmp_path), cases=case, out=tmp_path / name)
+    ours = strip(json.loads((tmp_path / name / "summary.json").read_text()))
+    diff = differences(ours, STORED[name])
+    assert not diff, "\n".join(diff[:40])
+
+
+def test_the_comparison_catches_a_change():
+    """The comparison is not vacuous: a changed number, a new key and a changed type are found."""
+    base = STORED["all"]
+    changed = json.loads(json.dumps(base))
+    changed["cases"]["0"]["objective"] *= 1 + 1e-5
+    changed["cases"]["0"]["extra"] = 1
+    changed["cases"]["0"]["variables"] = float(changed["cases"]["0"]["variables"])
+    found = differences(changed, base)
+    assert len(found) == 3 and not differences(base, base)
