@@ -30,7 +30,8 @@ from ..data.case import Case
 from ..data.parse import convert, did_you_mean
 from ..data.schema import SHEETS, SWEEP
 from ..data.size import check_size
-from ..data.study import StudyBook
+from ..data.solver_options import check_solver_settings
+from ..data.study import StudyBook, read_study
 from ..data.validate import _given, check_case
 from ..errors import Issue, WorkbookError
 from ..limits import Limits, how_to_raise
@@ -475,6 +476,20 @@ def define_sweep(book: StudyBook, case: Case, limits: Limits | None = None, prog
             progress(f"checked {n + 1:,} of {len(combos):,} scenarios ({time.perf_counter() - t0:.0f} s)")
     warnings = [i for i in issues if i.severity == "warning"]
     return SweepDefinition(book.name, book, case, axes, scenarios, studies, f_min, fp, warnings)
+
+
+def check_study(path, solver: str | None = None, limits: Limits | None = None, progress=None) -> SweepDefinition:
+    """The definition of the study workbook ``path`` checked as ``mgdispatch sweep --check`` (and
+    ``mgdispatch validate``) checks it: the study sheets by cell, the case workbook they name (with
+    ``solver`` as its system.solver when given: part of every scenario's id), every scenario applied
+    to the case; WorkbookError listing every problem."""
+    book, case = read_study(path, limits)
+    if solver:
+        case.settings["solver"] = solver
+        bad = [i for i in check_solver_settings(case) if i.severity == "error"]
+        if bad:
+            raise WorkbookError(bad, path=str(path))
+    return define_sweep(book, case, limits=limits, progress=progress)
 
 
 def _studies(book: StudyBook) -> tuple[list[str], list[Issue]]:

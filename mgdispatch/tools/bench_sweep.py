@@ -21,8 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..data.study import read_study
-from ..studies.sweep import define_sweep
+from ..studies.sweep import check_study
 from ..studies.sweep_rows import run_scenario
 from ..studies.sweep_run import Progress, run_sweep
 
@@ -49,8 +48,7 @@ def _time_way(way: str, defn) -> float:
 def run(workbook, repeat: int = 1, scenarios: int = 8, report=None) -> dict[str, Any]:
     """{way: {seconds, per_minute}} (medians over ``repeat``), the ratio of 1 to 2 workers and the
     engine overhead per scenario."""
-    book, case = read_study(workbook)
-    defn = define_sweep(book, case)
+    defn = check_study(workbook)
     defn.scenarios = [s for s in defn.scenarios if not s.invalid][:scenarios]
     n = len(defn.scenarios)
     out: dict[str, Any] = {"workbook": str(workbook), "repeat": repeat, "scenarios": n, "studies": defn.studies,
