@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .. import __version__
-from ..data.mpc_input import read_mpc
+from ..data.case import Case
+from ..data.mpc_input import MpcBook, read_mpc
 from ..limits import Limits
 from .forecast import Forecast
 from .mpc import MpcRun, MpcSettings
@@ -44,6 +45,17 @@ def say_progress(info: dict[str, Any], stream=None) -> None:
           file=stream, flush=True)
 
 
+def check_mpc(workbook: str | Path, profile: str | Path | None = None, window: float | None = None,
+              duration: float | None = None, limits: Limits | None = None,
+              progress: Callable[[dict], None] | None = None) -> tuple[MpcBook, Case, MpcRun]:
+    """Everything ``mgdispatch mpc`` checks before it runs (and ``mgdispatch validate`` on an mpc
+    workbook): the workbook (read_mpc: the case, the mpc settings, the profiles), the command line's
+    window and duration (ValueError), the run's size (MpcRun); the loop ready to run, nothing written."""
+    book, case = read_mpc(workbook, limits=limits, profile_path=profile)
+    settings = settings_of(book, case, window, duration)
+    return book, case, MpcRun(case, book.truth, settings, progress=progress, limits=limits)
+
+
 def run_mpc(workbook: str | Path, out: str | Path, profile: str | Path | None = None, window: float | None = None,
             duration: float | None = None, limits: Limits | None = None,
             progress: Callable[[dict], None] | None = None) -> MpcRun:
@@ -51,9 +63,7 @@ def run_mpc(workbook: str | Path, out: str | Path, profile: str | Path | None = 
     mgdispatch.report.mpc_report).  An interruption propagates as KeyboardInterrupt after the
     datasets and summary.json (``status: interrupted``, ``stopped_at_s``) are written; any other
     error after summary.json says ``status: failed`` with the error in its notes."""
-    book, case = read_mpc(workbook, limits=limits, profile_path=profile)
-    settings = settings_of(book, case, window, duration)
-    run = MpcRun(case, book.truth, settings, progress=progress, limits=limits)  # its size checked: before the folder
+    book, case, run = check_mpc(workbook, profile, window, duration, limits, progress)  # before the folder
     out = Path(out)
     prepare(out)
     run.writer = writer = MpcWriter(out)
