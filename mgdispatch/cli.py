@@ -26,31 +26,44 @@ EPILOG = """exit codes: 0 ok, 1 bad input, 2 solver failure, 3 missing backend, 
 
 
 def _cmd_validate(args) -> int:
-    from .data.validate import validate_workbook
+    from .errors import WorkbookError
+    from .studies.workbook_kinds import check_workbook
 
-    issues = validate_workbook(args.workbook)
+    try:  # checked as the command that runs the workbook's kind checks it (docs/data_format.md)
+        checked = check_workbook(args.workbook)
+        issues = checked.warnings
+    except WorkbookError as exc:
+        checked, issues = None, exc.issues
     errors = [i for i in issues if i.severity == "error"]
     for i in issues:
         print(f"{args.workbook}: {i}" if i.sheet is None else str(i))
-    if errors:
+    if errors or checked is None:
         print(f"{len(errors)} error(s), {len(issues) - len(errors)} warning(s) in {args.workbook}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    print(f"{args.workbook}: ok ({len(issues)} warning(s))")
+    kinds = " and ".join(f"a {k.title} ({k.command})" for k in checked.kinds)
+    print(f"{args.workbook}: ok ({len(issues)} warning(s)): {kinds}")
     return EXIT_OK
 
 
 def _cmd_info(args) -> int:
-    from .data.validate import read_case
+    from .studies.workbook_kinds import check_workbook
 
-    case = read_case(args.workbook)
-    info = case.summary()
+    checked = check_workbook(args.workbook)
+    info = {"kinds": [k.name for k in checked.kinds], **checked.case.summary(), **checked.blocks}
     if args.json:
         print(json.dumps(info, indent=2))
         return EXIT_OK
-    width = max(len(k) for k in info)
-    print(f"case {args.workbook}")
-    for k, v in info.items():
-        print(f"  {k:<{width}}  {v:g}" if isinstance(v, float) else f"  {k:<{width}}  {v}")
+    source = checked.case.source  # the workbook itself, or the case workbook beside it that a study names
+    same = os.path.abspath(source) == os.path.abspath(args.workbook)
+    case_path = args.workbook if same else os.path.join(os.path.dirname(args.workbook), os.path.basename(source))
+    sections = [(f"case {case_path}", checked.case.summary())]
+    sections += [(f"{k.title} {args.workbook}", checked.blocks[k.name]) for k in checked.kinds if k.name != "case"]
+    width = max(len(k) for _, block in sections for k in block)
+    for head, block in sections:
+        print(head)
+        for k, v in block.items():
+            v = "; ".join(map(str, v)) if isinstance(v, list) else f"{v:g}" if isinstance(v, float) else v
+            print(f"  {k:<{width}}  {v}")
     return EXIT_OK
 
 
@@ -210,10 +223,7 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from .data.solver_options import check_solver_settings
-    from .data.study import read_study
-    from .errors import WorkbookError
-    from .studies.sweep import define_sweep
+    from .studies.sweep import check_study
     from .studies.sweep_run import Progress, check_folder, run_sweep
 
     if args.workers is not None and args.workers < 0:
@@ -223,15 +233,9 @@ def _cmd_sweep(args) -> int:
         print("error: --workers and --scheduler exclude each other (the scheduler's cluster has its own workers)",
               file=sys.stderr)
         return EXIT_BAD_INPUT
-    book, case = read_study(args.workbook)
-    if args.solver:  # a setting of the case: it is part of every scenario's id, so a rerun with another
-        case.settings["solver"] = args.solver  # solver computes its own rows
-        bad = [i for i in check_solver_settings(case) if i.severity == "error"]
-        if bad:
-            raise WorkbookError(bad, path=args.workbook)
     say = None if args.quiet else (lambda line: print(f"sweep: {line}", file=sys.stderr, flush=True))
-    defn = define_sweep(book, case, progress=say)
-    for w in defn.warnings + case.warnings:
+    defn = check_study(args.workbook, args.solver, progress=say)  # --solver: part of every scenario's id, so a
+    for w in defn.warnings + defn.case.warnings:  # rerun with another solver computes its own rows
         print(w, file=sys.stderr)
     invalid = sum(bool(s.invalid) for s in defn.scenarios)
     if args.check:
@@ -436,11 +440,13 @@ def build_parser() -> argparse.ArgumentParser:
         sp.set_defaults(func=func)
         return sp
 
-    sp = add("validate", _cmd_validate, "check a workbook and list every problem as sheet!CELL: message",
+    sp = add("validate", _cmd_validate, "check a workbook (a case, a study, an mpc run: told by its sheets) as the "
+                                        "command that runs it does, and list every problem as sheet!CELL: message",
              "mgdispatch validate data_xlsx/shipboard18.xlsx")
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
 
-    sp = add("info", _cmd_info, "print a short summary of a case", "mgdispatch info data_xlsx/shipboard18.xlsx")
+    sp = add("info", _cmd_info, "print a short summary of a workbook (a case; a study or an mpc run also its case)",
+             "mgdispatch info data_xlsx/shipboard18_sweep.xlsx")
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
     sp.add_argument("--json", action="store_true", help="machine-readable output")
 

@@ -530,6 +530,61 @@ MPC_SHEETS: dict[str, Sheet] = {s.name: s for s in (MPC, PROFILE)}
 #: Every sheet a case reader passes over without a word: read by the command that uses it.
 SIDE_SHEETS: dict[str, Sheet] = {**STUDY_SHEETS, **MPC_SHEETS}
 
+
+@dataclass(frozen=True)
+class WorkbookKind:
+    """A kind of workbook mgdispatch reads, told by its sheets: any one of ``sheets`` makes a workbook
+    of this kind.  ``mgdispatch validate`` and ``info`` check each kind as ``command`` checks it before
+    it runs (the check of each ``name``: :data:`mgdispatch.studies.workbook_kinds.CHECKS`)."""
+
+    name: str
+    title: str
+    sheets: tuple[str, ...]  # any one of them makes the kind
+    needs: str  # what makes one, in the message on a workbook of no kind
+    command: str
+    template: str
+    doc: str  # how it is checked (docs/data_format.md)
+
+
+#: Every kind.  A workbook is of every kind but ``case`` whose sheets it holds (a study's sheets and an
+#: mpc run's may share a case workbook: each is checked, and the case with it); a workbook of none of
+#: them holding a case sheet is a case workbook.  A new kind (a commitment profile) is a row here, its
+#: sheets above and its check in mgdispatch.studies.workbook_kinds.CHECKS (a test keeps them paired).
+WORKBOOK_KINDS: tuple[WorkbookKind, ...] = (
+    WorkbookKind("case", "case workbook", tuple(SHEETS),
+                 "the sheets " + ", ".join(s.name for s in SHEETS.values() if s.required),
+                 "mgdispatch run, report, export, calibrate", "mgdispatch template",
+                 "every sheet by cell and every check listed under *Checks made by `mgdispatch validate`*"),
+    WorkbookKind("study", "study workbook", tuple(STUDY_SHEETS), "the sheet sweep (and study)",
+                 "mgdispatch sweep", "mgdispatch template --study",
+                 "as `mgdispatch sweep --check` checks it: the study sheets by cell, the case workbook it names "
+                 "(or its own case sheets) as a case workbook, every scenario applied to the case (an invalid "
+                 "scenario is a warning: the sweep records it invalid and runs the others)"),
+    WorkbookKind("mpc", "receding-horizon workbook", tuple(MPC_SHEETS), "a case's sheets and mpc or profile",
+                 "mgdispatch mpc", "mgdispatch template --mpc",
+                 "as `mgdispatch mpc` checks it before it runs: the case, the mpc settings against its time grid, "
+                 "the truth profile (the profile sheet, the file profile_file names, or the events sheet), a "
+                 "forecast's second profile, and the run's size"),
+)
+
+#: The kinds by name.
+KINDS: dict[str, WorkbookKind] = {k.name: k for k in WORKBOOK_KINDS}
+
+
+def kinds_of(sheet_names) -> list[WorkbookKind]:
+    """The kinds of a workbook holding the sheets ``sheet_names`` ([] for none: :func:`no_kind`)."""
+    names = set(sheet_names)
+    found = [k for k in WORKBOOK_KINDS if k.name != "case" and names & set(k.sheets)]
+    return found or [k for k in WORKBOOK_KINDS if k.name == "case" and names & set(k.sheets)]
+
+
+def no_kind(sheet_names) -> str:
+    """Why a workbook holding the sheets ``sheet_names`` is of no kind, and what would make it one."""
+    held = ", ".join(repr(n) for n in sheet_names) or "none"
+    need = "; ".join(f"a {k.title} needs {k.needs} (`{k.template}` writes one)" for k in WORKBOOK_KINDS)
+    return f"no sheet tells what this workbook is (its sheets: {held}): {need}"
+
+
 #: Sheet written by ``mgdispatch template`` to document the schema; ignored when reading.
 SCHEMA_SHEET = "_schema"
 
@@ -578,6 +633,17 @@ def render_markdown() -> str:
         "as the text `1`.",
         "",
     ]
+    out += ["## Kinds of workbook", "",
+            "`mgdispatch validate` and `mgdispatch info` tell a workbook's kind from its sheets and check it as the",
+            "command that runs it checks it before it runs. A workbook holding a study's or a receding-horizon run's",
+            "sheets is of that kind (of both, when it holds both: each is checked), its case checked with it; any",
+            "other workbook holding a case sheet is a case workbook. A workbook holding none of these sheets is",
+            "refused, the message saying which sheets make each kind.", "",
+            "| kind | any of these sheets makes one | run by | an empty one | checked |", "|---|---|---|---|---|"]
+    for k in WORKBOOK_KINDS:
+        marks = ", ".join(f"`{s}`" for s in k.sheets)
+        out.append(f"| {k.title} | {marks} | {k.command} | `{k.template}` | {k.doc} |")
+    out.append("")
     for sheet in SHEETS.values():
         out += _sheet_markdown(sheet)
     out += [
@@ -621,14 +687,14 @@ def render_markdown() -> str:
     ]
     out += ["## Scenario studies (`mgdispatch sweep`)", "",
             "A study is the sheets below, in the case workbook itself or in a workbook of their own whose",
-            "`study` sheet names the case workbook (docs/sweep.md). `mgdispatch validate` passes over them;",
-            "`mgdispatch sweep` checks them by cell before any scenario runs.", ""]
+            "`study` sheet names the case workbook (docs/sweep.md). `mgdispatch sweep` checks them by cell before",
+            "any scenario runs; `mgdispatch validate` checks them the same way (a study workbook).", ""]
     for sheet in STUDY_SHEETS.values():
         out += _sheet_markdown(sheet, level="###")
     out += ["## Receding-horizon operation (`mgdispatch mpc`)", "",
             "The sheets below, in the case workbook beside its sheets, describe a receding-horizon run: the",
-            "`mpc` settings and the load profile the plant sees (docs/mpc.md). `mgdispatch validate` passes over",
-            "them; `mgdispatch mpc` checks them, every problem at its cell, before anything runs. The profile may",
+            "`mpc` settings and the load profile the plant sees (docs/mpc.md). `mgdispatch mpc` checks them, every",
+            "problem at its cell, before anything runs, and `mgdispatch validate` the same way. The profile may",
             "instead be a file beside the workbook (`profile_file`) or given on the command line (`--profile`):",
             "a `.csv` (UTF-8, a header row of these column names, comma-separated; or semicolon-separated with",
             "decimal commas, as a spreadsheet in a European locale saves it) or a `.parquet` file with the same",

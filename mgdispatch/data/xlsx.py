@@ -311,6 +311,20 @@ def read_raw(source: str | os.PathLike | bytes, name: str | None = None, limits:
     return RawWorkbook(path, sheets, notes)
 
 
+def sheet_names(path: str | os.PathLike, limits: Limits | None = None) -> list[str]:
+    """The names of the workbook's sheets, in order, with the file checked as :func:`read_raw` checks it
+    (size, parts, no DTD) but no cell read: what tells the kind of a workbook."""
+    limits = limits or Limits.current()
+    path = str(path)
+    data = load_bytes(path, limits)
+    _check_container(path, data, limits)
+    wb = _open(path, data, data_only=True)
+    try:
+        return list(wb.sheetnames)
+    finally:
+        wb.close()
+
+
 def _read_sheet(ws) -> tuple[RawSheet, list[tuple[int, int]]]:
     """One sheet, streamed row by row: the header of row 1 and, below it, the header's columns."""
     ws.reset_dimensions()  # the stored dimension tag may be wrong (too small: rows lost; XFD1048576: padding)
