@@ -16,7 +16,7 @@ import pytest
 from mgdispatch.cli import main
 from mgdispatch.data.case import provenance_kind
 from mgdispatch.data.matpower import (
-    CONDENSER_P_MAX_MW, MatpowerError, import_matpower, read_matpower, records_from_matpower)
+    CONDENSER_P_MAX_MW, MatpowerError, import_matpower, read_matpower, records_from_matpower, table_rows)
 from mgdispatch.data.records import case_from_records
 from mgdispatch.data.validate import read_case
 from mgdispatch.limits import ENV, Limits
@@ -207,6 +207,9 @@ def test_out_of_service_and_isolated_elements_are_dropped_with_notes(tmp_path):
     notes = "\n".join(found.notes)
     assert "isolated bus(es) (BUS_TYPE 4) dropped" in notes and ": 4" in notes
     assert "out of service (BR_STATUS 0) not imported: L4" in notes and "isolated buses dropped: L1" in notes
+    # the size check's count, before parsing: the same buses and generators; the branch L1 at the isolated
+    # bus counts (an upper bound: 3 >= the 2 lines imported)
+    assert table_rows(text) == {"bus": 3, "gen": 2, "branch": 3}
 
 
 def test_condenser_negative_pmin_and_a_linear_pwl_cost(tmp_path):
@@ -303,6 +306,50 @@ def test_a_file_over_the_size_limit_is_refused(tmp_path, monkeypatch):
         read_matpower(path)
     monkeypatch.delenv(ENV)
     assert read_matpower(path).counts()["buses"] == 3
+
+
+def chain(n: int) -> str:
+    """A plain case file of ``n`` buses in a chain (bus 1 the reference, a 1 MW load on every other bus),
+    one generator at bus 1 and ``n - 1`` branches."""
+    out = ["function mpc = chain", "mpc.version = '2';", "mpc.baseMVA = 100;", "mpc.bus = [",
+           "\t1\t3\t0\t0\t0\t0\t1\t1\t0\t230\t1\t1.1\t0.9;"]
+    out += [f"\t{i}\t1\t1\t0.2\t0\t0\t1\t1\t0\t230\t1\t1.1\t0.9;" for i in range(2, n + 1)]
+    out += ["];", "mpc.gen = [", f"\t1\t0\t0\t{2 * n}\t-{2 * n}\t1\t{2 * n}\t1\t{2 * n}\t0;", "];", "mpc.branch = ["]
+    out += [f"\t{i}\t{i + 1}\t0.001\t0.01\t0\t0\t0\t0\t0\t0\t1;" for i in range(1, n)]
+    return "\n".join(out + ["];", "mpc.gencost = [", "\t2\t0\t0\t3\t0.01\t20\t0;", "];", ""])
+
+
+def test_a_case_too_big_for_the_lp_is_refused_from_its_table_sizes_before_it_is_parsed(tmp_path, monkeypatch,
+                                                                                       capsys):
+    """Issue 32 item 5: a 200,000-bus chain took over 120 s and 2 GB before the workbook check refused it.
+    A 300-bus chain with the import's defaults (T 7.5 s, dt_D 0.05 s: 150 fast steps; S = H = 10): by
+    mgdispatch.data.size's formulas 405,001 rows + 855,004 columns x 4096 B + 300 MiB = 5.10 GiB, so a
+    limit of 5 GiB refuses it and 6 GiB does not."""
+    import mgdispatch.data.matpower as mp
+    from mgdispatch.data.size import estimate
+
+    path = write_case(tmp_path, chain(300), "chain.m")
+    real_parse = mp.parse_case_text
+
+    def no_parse(*a, **k):
+        raise AssertionError("parsed before the size check")
+
+    monkeypatch.setattr(mp, "parse_case_text", no_parse)
+    msg = str(pytest.raises(MatpowerError, read_matpower, path, limits=Limits(lp_memory_gib=5)).value)
+    assert msg.startswith("chain.m: 300 buses, 299 branches and 1 generators in service: the imported case would be "
+                          "refused: the Case 0 LP would have about 4.05e+05 rows x 8.55e+05 columns and need about "
+                          "5.1 GiB, more than the limit of 5 GiB"), msg
+    assert "--limit lp_memory_gib=VALUE" in msg
+    out = tmp_path / "chain.xlsx"
+    code = main(["--limit", "lp_memory_gib=5", "import", str(path), "-o", str(out)])
+    _, err = capsys.readouterr()
+    assert code == 1 and err.startswith("error: chain.m: 300 buses") and "Traceback" not in err
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["chain.m"]
+    monkeypatch.setattr(mp, "parse_case_text", real_parse)
+    case = case_from_records(records_from_matpower(path, limits=Limits(lp_memory_gib=6)))
+    est = estimate(case)  # one estimate: the workbook's own check sees the same LP
+    assert (est.lp_rows, est.lp_columns) == (405_001, 855_004)
+    assert est.lp_memory_bytes / 1024**3 == pytest.approx(5.0995, abs=1e-4)  # (405,001 + 855,004) x 4096 B + 300 MiB
 
 
 def test_an_existing_output_is_refused_and_left_untouched(tmp_path, capsys):

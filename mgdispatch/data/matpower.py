@@ -165,6 +165,53 @@ def _check_size(p: Path, size: int, cap: int) -> None:
                             f"for an input file ({how_to_raise('workbook_mib')})")
 
 
+#: The column (0-based) that takes a row of each table out of the import, and the rows that stay.
+_IN_SERVICE = {"bus": (1, lambda v: v != 4), "gen": (7, lambda v: v > 0), "branch": (10, lambda v: v > 0)}
+
+
+def table_rows(text: str) -> dict[str, int]:
+    """The rows of ``mpc.bus``, ``mpc.gen`` and ``mpc.branch`` the import would keep (isolated buses,
+    out-of-service generators and branches left out), counted from the text in one cheap pass before
+    anything is parsed: at most what the workbook gets (a row whose status is no number counts; the
+    elements at isolated buses do).  The table the parser reads is the first ``mpc.<field> = [``."""
+    out = {}
+    for table, (col, keep) in _IN_SERVICE.items():
+        m = re.search(rf"mpc\.{table}\s*=\s*\[", text)
+        if m is None:
+            out[table] = 0
+            continue
+        end = text.find("]", m.end())
+        n = 0
+        for line in text[m.end(): len(text) if end < 0 else end].split("\n"):
+            for row in line.split("%", 1)[0].split(";"):
+                tokens = row.split()
+                if not tokens:
+                    continue
+                try:
+                    n += bool(keep(float(tokens[col])))
+                except (IndexError, ValueError):
+                    n += 1  # refused later, at its line; counted meanwhile
+        out[table] = n
+    return out
+
+
+def check_import_size(text: str, name: str, limits: Limits) -> None:
+    """Refuse a case file whose workbook would be refused for its size (the Case 0 LP, the simulations:
+    :func:`mgdispatch.data.size.check_sizes`, the check every workbook goes through) from its table
+    sizes and the settings the import gives (the schema's defaults), before anything is parsed or built:
+    a 200,000-bus file is refused in a second instead of after minutes and gigabytes."""
+    from .schema import SHEETS
+    from .size import Counts, check_sizes
+
+    rows = table_rows(text)
+    settings = {c.name: c.default for c in SHEETS["system"].columns}
+    counts = Counts(buses=rows["bus"], lines=rows["branch"], generators=rows["gen"])
+    bad = [i for i in check_sizes(settings, counts, limits=limits) if i.severity == "error"]
+    if bad:
+        raise _fail(name, f"{rows['bus']} buses, {rows['branch']} branches and {rows['gen']} generators in service: "
+                          f"the imported case would be refused: {bad[0].message}")
+
+
 def check_plain_case(text: str, name: str) -> list[str]:
     """Refuse (at its line) anything in a case file that a parser running no code would read
     differently from MATLAB; return the ``mpc`` fields assigned, in file order.
@@ -388,6 +435,7 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
     limits = limits or Limits.current()
     name = "".join(ch if ch.isprintable() else "?" for ch in Path(path).name)
     text = read_case_text(path, limits)
+    check_import_size(text, name, limits)
     fields = check_plain_case(text, name)
     cf = parse_case_text(text, name)
     notes: list[str] = []

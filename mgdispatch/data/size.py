@@ -48,18 +48,39 @@ def _count(x: float) -> int:
     return int(round(x)) if math.isfinite(x) else 0
 
 
+@dataclass(frozen=True)
+class Counts:
+    """The table sizes the estimate needs: |N|, |E|, |G|, the batteries and the events."""
+
+    buses: int
+    lines: int
+    generators: int
+    storage: int = 0
+    events: int = 0
+
+    @classmethod
+    def of(cls, case: Case) -> "Counts":
+        return cls(len(case.buses), len(case.lines), len(case.generators), len(case.storage),
+                   len(case.tables["events"]))
+
+
 def estimate(case: Case) -> SizeEstimate | None:
     """The sizes, or None while a needed setting is missing (its own error is reported elsewhere)."""
-    s = case.settings
+    return estimate_from(case.settings, Counts.of(case))
+
+
+def estimate_from(s: dict, counts: Counts) -> SizeEstimate | None:
+    """:func:`estimate` from the system settings ``s`` and the table sizes alone: what a file that is
+    not yet a Case (a MATPOWER import) is checked by before its workbook is built."""
     T, dD, dS, S, H = (s.get(k) for k in ("T", "dt_D", "dt_S", "S", "H"))
     if None in (T, dD, dS, S, H) or not (T > 0 and dD > 0 and dS > 0):
         return None
-    N, E, G, B = len(case.buses), len(case.lines), len(case.generators), len(case.storage)
+    N, E, G, B = counts.buses, counts.lines, counts.generators, counts.storage
     n, n_s = _count(T / dD), _count(T / dS)
     cols = n * (2 * N + 7 * E + E * S + 7 * G + G * H + 4 * B) + G * n_s + G + B * n_s  # B: P_b, P_dis, P_ch, SoC; P_b_r
     rows = n * (2 * N + 7 * E + 7 * G + 3 * B) + 1  # B: (B1)-(B3)
     sample = s.get("agc_T_sample") or 0.0
-    restarts = n_s + len(case.tables["events"]) + (_count(T / sample) if sample > 0 else 0)
+    restarts = n_s + counts.events + (_count(T / sample) if sample > 0 else 0)
     points = _count(T / SIM_STEP_S) + n + 2 * restarts
     per_point = 7 * G + 2 * N + 3 + 3 * B  # dw, f_hz, P_m, P_e, Q_e, delta, P_r per generator; V, theta per bus; t, z,
     # dw_coi; P_b, P_b_r, SoC per battery
@@ -77,13 +98,18 @@ def _gib(b: float) -> str:
 def check_size(case: Case, limits: Limits | None = None) -> list[Issue]:
     """Errors for a case whose LP or simulations would exceed ``limits`` (or whose results cannot fit a
     spreadsheet), at the cell that makes it big, the message naming every cell that contributes."""
-    est = estimate(case)
+    return check_sizes(case.settings, Counts.of(case), lambda k: case.locator.cell("system", k, "value"), limits)
+
+
+def check_sizes(s: dict, counts: Counts, cell_of=lambda k: None, limits: Limits | None = None) -> list[Issue]:
+    """:func:`check_size` from the system settings ``s`` and the table sizes alone (``cell_of(setting)``:
+    the cell of a setting, None for a default)."""
+    est = estimate_from(s, counts)
     if est is None:
         return []
     limits = limits or Limits.current()
-    s = case.settings
-    N, E, G = len(case.buses), len(case.lines), len(case.generators)
-    cell = {k: case.locator.cell("system", k, "value") for k in ("T", "dt_D", "S", "H", "agc_T_sample")}
+    N, E, G = counts.buses, counts.lines, counts.generators
+    cell = {k: cell_of(k) for k in ("T", "dt_D", "S", "H", "agc_T_sample")}
 
     def at(k):
         return f"system!{cell[k]}" if cell[k] else f"system.{k} (default)"
@@ -112,7 +138,7 @@ def check_size(case: Case, limits: Limits | None = None) -> list[Issue]:
                          f"({at('T')}) at the simulator's {SIM_STEP_S:g} s output step{extra}, {tables}; "
                          f"{how_to_raise('sim_memory_gib')}"))
     if est.sim_restarts > limits.sim_restarts:
-        n_ev = len(case.tables["events"])
+        n_ev = counts.events
         sample = s.get("agc_T_sample") or 0.0
         k = "agc_T_sample" if sample > 0 and s["T"] / sample > max(n_ev, est.setpoint_intervals) else None
         out.append(Issue("system" if k else "events", cell[k] if k else None,
