@@ -352,6 +352,33 @@ def test_a_case_too_big_for_the_lp_is_refused_from_its_table_sizes_before_it_is_
     assert est.lp_memory_bytes / 1024**3 == pytest.approx(5.0995, abs=1e-4)  # (405,001 + 855,004) x 4096 B + 300 MiB
 
 
+@pytest.mark.parametrize("how", ["same", "relative", "symlink", "hardlink"])
+def test_the_output_is_never_the_case_file_itself(how, tmp_path, capsys, monkeypatch):
+    """Issue 32 item 6: `import case.m -o case.m --force` replaced the case file with a workbook."""
+    src = write_case(tmp_path, CASE3)
+    before = src.read_bytes()
+    monkeypatch.chdir(tmp_path)
+    if how == "same":
+        out = src
+    elif how == "relative":
+        (tmp_path / "sub").mkdir()
+        out = "sub/../case3.m"
+    elif how == "symlink":
+        out = tmp_path / "link.xlsx"
+        out.symlink_to(src)
+    else:
+        if not hasattr(os, "link"):
+            pytest.skip("no hard links here")
+        out = tmp_path / "hard.xlsx"
+        os.link(src, out)
+    with pytest.raises(MatpowerError, match="the output is the case file being imported"):
+        import_matpower(src, out, overwrite=True)
+    code = main(["import", str(src), "-o", str(out), "--force"])
+    err = capsys.readouterr().err
+    assert code == 1 and err.startswith("error: ") and "the output is the case file being imported" in err
+    assert src.read_bytes() == before
+
+
 def test_an_existing_output_is_refused_and_left_untouched(tmp_path, capsys):
     src = write_case(tmp_path, CASE3)
     out = tmp_path / "out.xlsx"

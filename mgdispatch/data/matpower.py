@@ -755,18 +755,29 @@ def records_from_matpower(path: str | os.PathLike, reference: float | None = Non
                          limits=limits).records
 
 
+def _same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """``b`` is the file ``a`` (the same path, relative or absolute, through a symlink or a hard link)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (or cannot be looked at): not the same existing file
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
 def import_matpower(path: str | os.PathLike, out: str | os.PathLike, overwrite: bool = False,
                     reference: float | None = None, reference_source: str = DEFAULT_REFERENCE_SOURCE,
                     f_nom: float | None = None, limits: Limits | None = None,
                     notes: list[str] | None = None) -> Path:
-    """Write the workbook of a MATPOWER case file to ``out`` (never over an existing file unless
-    ``overwrite``: that is checked before the case file is read).  The records go through
+    """Write the workbook of a MATPOWER case file to ``out`` (never over the case file itself, whatever
+    ``overwrite`` says; never over another existing file unless ``overwrite``: both checked before the
+    case file is read).  The records go through
     ``case_from_records`` (the reader and every check of ``mgdispatch validate``; a
     :class:`~mgdispatch.errors.WorkbookError` if the imported case is not a valid workbook) and
     ``write_case`` (atomically).  The import's notes are appended to ``notes`` when given."""
     from .records import case_from_records, write_case
 
     out = Path(out)
+    if _same_file(path, out):  # whatever overwrite says: the case file would be lost
+        raise MatpowerError(f"{out}: the output is the case file being imported ({path}); give another -o file")
     if out.exists() and not overwrite:
         raise FileExistsError(f"{out} exists; refusing to overwrite it (pass overwrite=True / --force)")
     found = read_matpower(path, reference=reference, reference_source=reference_source, f_nom=f_nom, limits=limits)
