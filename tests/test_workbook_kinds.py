@@ -26,7 +26,7 @@ def run(argv, capsys):
 
 
 def test_there_are_bundled_workbooks_of_every_kind():
-    """The parametrized test below covers each kind (a new kind ships its example, or at least is seen)."""
+    """So the test below runs every kind's check on a real workbook: a new kind ships an example."""
     from mgdispatch.data.xlsx import sheet_names
 
     seen = {k.name for p in BUNDLED for k in kinds_of(sheet_names(p))}
@@ -46,7 +46,8 @@ def test_every_bundled_workbook_validates_and_informs(path, capsys):
 
 
 def test_every_kind_has_its_check():
-    assert set(CHECKS) == set(KINDS) == {"case", "study", "mpc"}
+    assert set(CHECKS) == set(KINDS)
+    assert {"case", "study", "mpc"} <= set(KINDS)
 
 
 def test_kinds_are_told_by_the_sheets():
