@@ -16,9 +16,10 @@ import pytest
 from conftest import DATA, SHIP, TINY, libreoffice_copy, needs_soffice
 
 from mgdispatch.data import profiles
-from mgdispatch.data.load_profile import (MAX_MESSAGES, ROW_COLUMNS, profile_from_events, read_profile,
-                                          read_profile_sheet)
+from mgdispatch.data.load_model import ROW_COLUMNS
+from mgdispatch.data.load_profile import MAX_MESSAGES, read_profile, read_profile_sheet
 from mgdispatch.data.mpc_input import read_mpc
+from mgdispatch.data.profiles import profile_from_events
 from mgdispatch.data.records import case_from_records, records_of, write_mpc
 from mgdispatch.data.validate import read_case
 from mgdispatch.data.xlsx import read_raw
@@ -65,7 +66,7 @@ def test_level_ramp_and_pulse_in_closed_form(tmp_path, tiny):
                                                    "6,D1,level,,,8,,,\n"           # 8 MW, Q at the base pf
                                                    "6.5,D1,pulse,,,1,0.25,0.5,7.4\n"), tiny)
     k = np.arange(151)  # the fast grid t = k dt_D over [0, 7.5]
-    P, Q = p.loads_MW(tiny, k * DT)
+    P, Q = p.loads(tiny, k * DT)
     at = lambda t: int(round(t / DT))  # noqa: E731 - index of instant t on the grid
     assert P.shape == Q.shape == (151, 1)
     assert (P[at(0.0), 0], Q[at(0.0), 0]) == (10.0, 3.0)  # before the first row: the base
@@ -92,7 +93,7 @@ def test_star_megawatts_and_load_scale(tmp_path, two):
                                                    "4,*,ramp,1.0,,\n"    # each load from its own previous value
                                                    "5,*,pulse,,1,1\n"), case)
     t = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
-    P, Q = p.loads_MW(case, t)
+    P, Q = p.loads(case, t)
     assert list(P[:, 0]) == [30.0, 27.5, 25.0, 22.5, 20.0, 21.0, 20.0]  # D1: 30 (t 0) -> 20 (t 4), +1 in [5, 6)
     assert list(P[:, 1]) == [12.0, 12.0, 5.0, 6.5, 8.0, 9.0, 8.0]  # D2: 5 (t 2) -> 1.0 x 4 x 2 = 8 (t 4)
     assert Q[0, 0] == 9.0 and Q[0, 1] == 3.0  # scale_Q blank = scale_P: 1.5 x 3 x 2, 1.5 x 1 x 2
@@ -101,7 +102,7 @@ def test_star_megawatts_and_load_scale(tmp_path, two):
     assert list(case.buses.index) == ["1", "2"]  # D2 is on bus 1, D1 on bus 2
     assert list(Pb[5]) == [9.0, 21.0] and np.array_equal(Pb, P[:, ::-1]) and np.array_equal(Qb, Q[:, ::-1])
     empty = read_profile(write_csv(tmp_path / "e.csv", "t,load_id\n"), case)
-    assert list(empty.loads_MW(case, t[:1])[0][0]) == [20.0, 8.0]  # the base x load_scale: 10 x 2, 4 x 2
+    assert list(empty.loads(case, t[:1])[0][0]) == [20.0, 8.0]  # the base x load_scale: 10 x 2, 4 x 2
     assert any("no rows" in i.message for i in empty.issues)
 
 
@@ -112,8 +113,8 @@ def test_a_pulse_train_of_more_pulses_than_instants_gives_the_same_values(tmp_pa
                                                    "0.5,D1,pulse,2,0.5,0.1,0.25,7\n"), tiny)
     dense = np.arange(151) * DT
     pick = [10, 11, 12, 135, 140]  # t = 0.5 (on), 0.55 (on), 0.6 (off: the pulse ends), 6.75 (on), 7.0 (off: until)
-    P, Q = p.loads_MW(tiny, dense)
-    Ps, Qs = p.loads_MW(tiny, dense[pick])
+    P, Q = p.loads(tiny, dense)
+    Ps, Qs = p.loads(tiny, dense[pick])
     assert np.array_equal(Ps, P[pick]) and np.array_equal(Qs, Q[pick])
     assert list(Ps[:, 0]) == [12.0, 12.0, 10.0, 12.0, 10.0]  # base 10 MW + 2 MW while on
     assert list(Qs[:, 0]) == [3.5, 3.5, 3.0, 3.5, 3.0]  # base 3 MVAr + 0.5 MVAr while on
@@ -121,7 +122,7 @@ def test_a_pulse_train_of_more_pulses_than_instants_gives_the_same_values(tmp_pa
 
 def test_later_rows_win_at_equal_times(tmp_path, tiny):
     p = read_profile(write_csv(tmp_path / "p.csv", "t,load_id,scale_P\n1,D1,1.2\n1,D1,1.3\n"), tiny)
-    assert p.loads_MW(tiny, [1.0])[0][0, 0] == 13.0  # the second row: 1.3 x 10
+    assert p.loads(tiny, [1.0])[0][0, 0] == 13.0  # the second row: 1.3 x 10
 
 
 def crowded(tiny, extra: int):
@@ -163,17 +164,17 @@ def test_csv_parquet_and_the_profile_sheet_read_the_same(tmp_path, two):
             read_mpc(book)[0].truth, read_profile_sheet(read_raw(book).sheets["profile"], two)]
     assert [p.source for p in read] == ["p.csv", "p.parquet", "profile sheet", "profile sheet"]
     times = np.arange(151) * DT
-    ref = read[0].loads_MW(two, times)
+    ref = read[0].loads(two, times)
     for p in read[1:]:
         pd.testing.assert_frame_equal(p.rows, read[0].rows)
-        got = p.loads_MW(two, times)
+        got = p.loads(two, times)
         assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
     assert list(read[0].rows["row"]) == [2, 3, 4, 5, 6]  # header row 1, the records from row 2
 
 
 def test_a_semicolon_csv_reads_decimal_commas(tmp_path, tiny):
     p = read_profile(write_csv(tmp_path / "p.csv", "t;load_id;scale_P\n0,5;D1;1,5\n"), tiny)
-    assert p.loads_MW(tiny, [1.0])[0][0, 0] == 15.0  # 1,5 x 10 MW
+    assert p.loads(tiny, [1.0])[0][0, 0] == 15.0  # 1,5 x 10 MW
 
 
 # ----------------------------------------------------------------------------- bad rows, each at its row
@@ -387,7 +388,7 @@ def test_the_bundled_example_reads_clean_and_stays_within_capacity():
             "forecast_delay": 0.0, "forecast_seed": 2026, "baselines": "yes"}  # make_workbooks.py MPC_SETTINGS
     assert {k: book.settings[k] for k in want} == want
     assert len(case.events) == 0 and len(book.truth.rows) == 26  # data_xlsx/README.md: 26 profile rows
-    P, _ = book.truth.loads_MW(case, np.arange(12000) * DT)  # 600 s on the fast grid
+    P, _ = book.truth.loads(case, np.arange(12000) * DT)  # 600 s on the fast grid
     total = P.sum(axis=1)
     # data_xlsx/README.md: 20.22 MW at the start, peak 25.66 MW at t = 300 s, within 70 MW of P_g_max
     assert round(total[0], 2) == 20.22 and round(total.max(), 2) == 25.66 and total.argmax() == 6000
@@ -403,7 +404,7 @@ def test_libreoffice_round_trip_reads_the_same_profile_and_settings(tmp_path):
     pd.testing.assert_frame_equal(again.truth.rows, book.truth.rows)
     assert again.settings == book.settings and again.issues == book.issues
     times = np.arange(12000) * DT  # LibreOffice keeps 15 significant digits of the loads sheet's Q_d
-    assert np.allclose(again.truth.loads_MW(case_again, times)[1], book.truth.loads_MW(case, times)[1], rtol=1e-13)
+    assert np.allclose(again.truth.loads(case_again, times)[1], book.truth.loads(case, times)[1], rtol=1e-13)
 
 
 # ----------------------------------------------------------------------------- hostile profiles (review of issue 16)
@@ -414,14 +415,14 @@ def test_many_pulse_rows_are_made_in_bounded_chunks_with_the_same_result(tmp_pat
     chunks of _BOX_CHUNK boxes (memory a few arrays of that length); the chunking changes nothing:
     each instant at k * 0.05 s is on for even k (t mod 0.1 < 0.05), so the added load there is
     1,000 x 1e-3 MW = 1 MW (up to the rounding of 1,000 additions) and 0 for odd k."""
-    import mgdispatch.data.load_profile as lp
+    import mgdispatch.data.load_model as lp
 
     rows = ["t,load_id,kind,P_d,duration,period"] + ["0,D1,pulse,0.001,0.05,0.1"] * 1000
     prof = read_profile(write_csv(tmp_path / "p.csv", "\n".join(rows) + "\n"), tiny)
     times = np.arange(1000) * DT
-    P_whole, _ = prof.loads_MW(tiny, times)
+    P_whole, _ = prof.loads(tiny, times)
     monkeypatch.setattr(lp, "_BOX_CHUNK", 777)
-    P_chunked, _ = prof.loads_MW(tiny, times)
+    P_chunked, _ = prof.loads(tiny, times)
     np.testing.assert_allclose(P_chunked, P_whole, rtol=0, atol=1e-12)
     np.testing.assert_allclose(P_whole[::2, 0], 11.0, rtol=1e-12)  # base 10 MW + 1 MW of pulses
     np.testing.assert_array_equal(P_whole[1::2, 0], 10.0)

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mgdispatch.data.load_profile import profile_from_events
+from mgdispatch.data.profiles import profile_from_events
 from mgdispatch.data.validate import read_case
 from mgdispatch.studies.forecast import Forecast
 from mgdispatch.studies.mpc import MpcRun, MpcSettings, solve_stats

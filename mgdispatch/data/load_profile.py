@@ -1,23 +1,17 @@
-"""Load profiles: what each load does over a run, as rows of level, ramp and pulse changes.
+"""Load profiles read: a profile sheet or file checked, row by row, into the one load model.
 
-A profile is read from a workbook's ``profile`` sheet (:func:`read_profile_sheet`), from a ``.csv`` or
-``.parquet`` file with the same columns (:func:`read_profile`), or made from the case's events sheet
-(:func:`profile_from_events`).  Every row is checked at once (numpy masks over the columns, no loop
-over rows) and every problem is an :class:`~mgdispatch.errors.Issue` at its row: ``profile!C7`` in a
-sheet, ``ship.csv!C7`` in a file (header = row 1, first record = row 2, the column's letter from its
-position in the file; Parquet numbered the same way).  At most :data:`MAX_MESSAGES` errors and as many
-warnings are listed, then how many more there are, so a file with a million bad rows stays readable.
+A profile is read from a workbook's ``profile`` sheet (:func:`read_profile_sheet`) or from a ``.csv`` or
+``.parquet`` file with the same columns (:func:`read_profile`) into a
+:class:`~mgdispatch.data.load_model.Profile`: rows of level, ramp and pulse changes, evaluated there
+(the events sheet becomes the same rows, :func:`mgdispatch.data.profiles.profile_from_events`).  Every
+row is checked at once (numpy masks over the columns, no loop over rows) and every problem is an
+:class:`~mgdispatch.errors.Issue` at its row: ``profile!C7`` in a sheet, ``ship.csv!C7`` in a file
+(header = row 1, first record = row 2, the column's letter from its position in the file; Parquet
+numbered the same way).  At most :data:`MAX_MESSAGES` errors and as many warnings are listed, then how
+many more there are, so a file with a million bad rows stays readable.
 
 The file's size (``Limits.profile_mib``) and its rows (``Limits.profile_rows``) are checked before any
 value is converted; nothing else is read, and nothing is written.
-
-:meth:`Profile.loads_MW` evaluates the profile on any times, vectorized: per load one
-``np.searchsorted`` over its level and ramp rows (linear between a ramp and the row before it), and
-the pulses as boxes on the sorted times (or modular arithmetic for a train of more pulses than
-times).  The semantics are those of the events sheet (:func:`mgdispatch.data.profiles.load_scales`):
-a scale row is a multiple of the load's base times ``load_scale``, a change at t applies from t on
-(an instant within 1e-9 x max(1, largest time) of t gets the new value), and the loads of a bus are
-summed by :func:`mgdispatch.data.profiles.sum_per_bus`.
 """
 from __future__ import annotations
 
@@ -36,276 +30,22 @@ from openpyxl.utils import get_column_letter
 from ..errors import Issue, WorkbookError
 from ..limits import Limits, how_to_raise
 from .case import Case, Locator
+from .load_model import ROW_COLUMNS, Profile
 from .parse import EXCEL_ERRORS, did_you_mean, parse_sheet
-from .profiles import pulse_on, sum_per_bus
 from .schema import MAGNITUDE_MAX, MAGNITUDE_MIN, PROFILE, Column
 from .xlsx import RawSheet
 
-#: Columns of :attr:`Profile.rows`: the schema's (without ``notes``) and ``row``, where the row sits in
-#: its sheet or file (spreadsheet numbering: header row 1; 0 for a row not read from one).
-ROW_COLUMNS = ("t", "load_id", "kind", "scale_P", "scale_Q", "P_d", "Q_d", "duration", "period", "until", "row")
 #: The suffixes a profile file may have, and what each is.
 SUFFIXES = (".csv", ".parquet")
 #: Errors (and, apart, warnings) listed per profile; the rest are counted in one closing message.
 MAX_MESSAGES = 50
-#: A pulse train of more pulses than this many times the instants evaluated is evaluated by modular
-#: arithmetic on the instants rather than as boxes.
-#: Pulse boxes made at once (memory: a few arrays of this length), whatever the number of pulse rows.
-_BOX_CHUNK = 200_000
 #: The longest text a profile cell may hold (a load id, a kind); longer is refused before it is converted,
 #: and a message quotes at most the first :data:`QUOTED` characters of a value.
 MAX_TEXT, QUOTED = 200, 60
-_BOXES_PER_TIME = 1
 _MIB = 1024 * 1024
 _SPEC = {c.name: c for c in PROFILE.columns}
 _FLOATS = [c.name for c in PROFILE.columns if c.dtype == "float"]
 _TEXTS = [c.name for c in PROFILE.columns if c.dtype == "str"]
-
-
-@dataclass
-class Profile:
-    """A validated load profile."""
-
-    source: str  # what it was read from, for messages: "profile sheet", "ship.csv", "events sheet"
-    rows: pd.DataFrame  # validated rows, columns ROW_COLUMNS, in file order (non-decreasing t)
-    issues: list[Issue] = field(default_factory=list)  # the warnings found reading it
-
-    def loads_MW(self, case: Case, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """P and Q [MW, MVAr] per load at each time: arrays len(times) x len(case.loads), columns in
-        case.loads.index order, load_scale included (on the scale rows and the base, not on MW rows)."""
-        times = np.asarray(times, dtype=float).reshape(-1)
-        loads = case.loads
-        ids = tuple(str(k) for k in loads.index)
-        n, L = times.size, len(ids)
-        scale = float(case.settings["load_scale"])
-        raw_P = loads["P_d"].to_numpy(dtype=float)
-        raw_Q = loads["Q_d"].to_numpy(dtype=float)
-        base_P, base_Q = raw_P * scale, raw_Q * scale  # as profiles._per_bus: (P_d x load_scale), then x scale
-        a = self._arrays()
-        code = self._codes(ids)
-        t, sP, MW_P, MW_Q = a["t"], a["scale_P"], a["P_d"], a["Q_d"]
-        sQ = np.where(np.isnan(a["scale_Q"]), sP, a["scale_Q"])
-        eps = self._eps(times)
-        P = np.empty((n, L))
-        Q = np.empty((n, L))
-        steady, ramp = a["steady"], a["ramp"]
-        by_scale = ~np.isnan(sP)
-        for j in range(L):  # the loads (a few dozen), never the times
-            m = steady & ((code == j) | (code == -1))
-            tj = t[m]
-            with np.errstate(divide="ignore", invalid="ignore"):  # a base P_d of 0 only on rows that give Q_d
-                q_pf = np.where(np.isnan(MW_Q[m]), MW_P[m] * raw_Q[j] / raw_P[j], MW_Q[m])
-            vP = np.where(by_scale[m], sP[m] * base_P[j], MW_P[m])
-            vQ = np.where(by_scale[m], sQ[m] * base_Q[j], q_pf)
-            P[:, j] = _steady_values(times, tj, vP, ramp[m], base_P[j], eps)
-            Q[:, j] = _steady_values(times, tj, vQ, ramp[m], base_Q[j], eps)
-        pulses = np.flatnonzero(~steady)
-        if pulses.size and n:
-            dP, dQ = _pulse_values(times, t[pulses], a["duration"][pulses], a["period"][pulses], a["until"][pulses],
-                                   MW_P[pulses], np.nan_to_num(MW_Q[pulses]), code[pulses], L, eps)
-            P += dP
-            Q += dQ
-        return P, Q
-
-    def _arrays(self) -> dict[str, np.ndarray]:
-        """The rows as numpy arrays (made once per rows frame: treat ``rows`` as read-only)."""
-        cache = self.__dict__.get("_cache")
-        if cache is None or cache[0] is not self.rows:
-            r = self.rows
-            a = {c: r[c].to_numpy(dtype=float) for c in ("t", "scale_P", "scale_Q", "P_d", "Q_d", "duration",
-                                                         "period", "until")}
-            kind = r["kind"].to_numpy(dtype=object)
-            a["steady"], a["ramp"] = kind != "pulse", kind == "ramp"
-            pulse = ~a["steady"]
-            ends = np.concatenate([a["t"], (a["t"] + a["duration"])[pulse], a["until"][pulse]])
-            a["end"] = np.array([float(np.nanmax(ends)) if ends.size else 0.0])
-            cache = (r, a, {})
-            self.__dict__["_cache"] = cache
-        return cache[1]
-
-    def _codes(self, ids: tuple[str, ...]) -> np.ndarray:
-        """Index of each row's load in ``ids``, -1 for "*" (ValueError for a load the case does not have:
-        a profile evaluated against another case than the one it was checked against)."""
-        self._arrays()
-        known = self.__dict__["_cache"][2]
-        if ids not in known:
-            lookup = {k: j for j, k in enumerate(ids)}
-            lookup["*"] = -1
-            load_ids = self.rows["load_id"].to_numpy(dtype=object)
-            codes = np.fromiter((lookup.get(str(x), -2) for x in load_ids), dtype=np.int64, count=load_ids.size)
-            if (codes == -2).any():
-                bad = sorted({str(x) for x, c in zip(load_ids, codes) if c == -2})
-                raise ValueError(f"{self.source}: load(s) {', '.join(bad[:5])} are not loads of this case")
-            known[ids] = codes
-        return known[ids]
-
-    def bus_loads(self, case: Case, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The same summed per bus: len(times) x len(case.buses), columns in case.buses.index order
-        (MW, MVAr), by the aggregation :func:`mgdispatch.data.profiles.bus_loads` uses."""
-        return loads_per_bus(case, *self.loads_MW(case, times))
-
-    @property
-    def end_s(self) -> float:
-        """The last time any row sets something: the largest t, a single pulse's end, a pulse train's
-        until where given (a train without until repeats for ever and counts with its first pulse)."""
-        return float(self._arrays()["end"][0])
-
-    def _eps(self, times: np.ndarray) -> float:
-        """The tolerance of "from t on": 1e-9 x max(1, the largest time of the rows or asked for)."""
-        top = float(np.max(np.abs(times))) if times.size else 0.0
-        return 1e-9 * max(1.0, self.end_s, top)
-
-
-def loads_per_bus(case: Case, P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-load powers (times x loads, in case.loads order; MW, MVAr) summed per bus (times x buses, in
-    case.buses order), exactly as :func:`mgdispatch.data.profiles.sum_per_bus` sums them."""
-    buses = list(case.buses.index)
-    where = {b: i for i, b in enumerate(buses)}
-    at = np.array([where.get(b, -1) for b in case.loads["bus"]], dtype=np.int64)
-    if at.size and at.min() >= 0 and np.bincount(at, minlength=len(buses)).max() <= 2:
-        # at most two loads per bus: a + b is what the pandas sum gives (its compensation starts at 0),
-        # without the cost of a groupby on every call
-        return _two_per_bus(P, at, len(buses)), _two_per_bus(Q, at, len(buses))
-    ids = list(case.loads.index)
-    Pb, Qb = sum_per_bus(case, pd.DataFrame(P, columns=ids), pd.DataFrame(Q, columns=ids))
-    return Pb.to_numpy(dtype=float), Qb.to_numpy(dtype=float)
-
-
-def _two_per_bus(X: np.ndarray, at: np.ndarray, n_buses: int) -> np.ndarray:
-    """Per-load columns summed per bus, in load order, where no bus has more than two loads."""
-    out = np.zeros((X.shape[0], n_buses))
-    first = np.ones(at.size, dtype=bool)
-    seen: set[int] = set()
-    for j, b in enumerate(at.tolist()):
-        first[j] = b not in seen
-        seen.add(b)
-    out[:, at[first]] = X[:, first]
-    out[:, at[~first]] += X[:, ~first]
-    return out
-
-
-def _steady_values(times: np.ndarray, tr: np.ndarray, v: np.ndarray, is_ramp: np.ndarray, base: float,
-                   eps: float) -> np.ndarray:
-    """One load's value at ``times`` from its level and ramp rows (times ``tr``, non-decreasing, values
-    ``v``): the last row at or before the instant (later rows win at equal t), or on the way to the next
-    row when that is a ramp (from the value of the row before it, or the base at t = 0)."""
-    if tr.size == 0:
-        return np.full(times.size, base)
-    k = np.searchsorted(tr, times + eps, side="right") - 1
-    have = k >= 0
-    kc = np.maximum(k, 0)
-    out = np.where(have, v[kc], base)
-    nxt = np.minimum(k + 1, tr.size - 1)
-    toward = (k + 1 < tr.size) & is_ramp[nxt]
-    if toward.any():
-        t0 = np.where(have, tr[kc], 0.0)
-        t1 = tr[nxt]
-        span = t1 - t0
-        frac = np.clip((times - t0) / np.where(span > 0, span, 1.0), 0.0, 1.0)
-        out = np.where(toward, out + frac * (v[nxt] - out), out)
-    return out
-
-
-def _pulse_values(times, t, width, period, until, dP, dQ, code, L, eps) -> tuple[np.ndarray, np.ndarray]:
-    """What the pulse rows add (times x loads, MW and MVAr): each pulse n of a row is on during
-    [t + n period, t + n period + width) (with the tolerance eps on both ends, as profiles.pulse_on),
-    for the n whose start is before ``until``; only the pulses that overlap the times are made."""
-    n = times.size
-    order = np.argsort(times, kind="stable")
-    ts = times[order]
-    lo_t, hi_t = ts[0], ts[-1]
-    train = ~np.isnan(period)
-    p = np.where(train, period, 1.0)
-    # first and last pulse that can touch [lo_t, hi_t] and start before until
-    first = np.where(train, np.maximum(0.0, np.floor((lo_t + eps - t - width) / p)), 0.0)  # one early at most
-    last = np.where(train, np.floor((hi_t + eps - t) / p), 0.0)
-    last = np.where(~np.isnan(until) & train, np.minimum(last, np.ceil((until - eps - t) / p) - 1), last)
-    count = np.maximum(last - first + 1, 0).astype(np.int64)
-    modular = count > _BOXES_PER_TIME * n + 1
-    boxes = np.where(modular, 0, count)
-    P = np.zeros((n, L))
-    Q = np.zeros((n, L))
-    csum = np.cumsum(boxes)
-    a = 0
-    while a < t.size and csum[-1] > (csum[a - 1] if a else 0):  # rows in chunks of at most _BOX_CHUNK boxes
-        done = csum[a - 1] if a else 0
-        b = max(a + 1, int(np.searchsorted(csum, done + _BOX_CHUNK, side="right")))
-        rows = np.arange(a, b)
-        nb = boxes[rows]
-        row = np.repeat(rows, nb)
-        k = np.arange(row.size) - np.repeat(np.cumsum(nb) - nb, nb) + first[row].astype(np.int64)
-        start = t[row] + np.where(train[row], k * p[row], 0.0)
-        lo = np.searchsorted(ts, start - eps, side="left")
-        hi = np.searchsorted(ts, start + width[row] - eps, side="left")
-        _add_boxes(P, Q, lo, hi, dP[row], dQ[row], code[row], L)
-        a = b
-    for i in np.flatnonzero(modular):  # a train of more pulses than instants: each instant's pulse by its phase
-        on = pulse_on({"t": t[i], "duration": width[i], "period": period[i]}, ts, eps)
-        if not np.isnan(until[i]):
-            since = np.floor((ts - t[i] + eps) / period[i])
-            on &= t[i] + since * period[i] < until[i] - eps
-        cols = slice(None) if code[i] < 0 else code[i]
-        P[on, cols] += dP[i]
-        Q[on, cols] += dQ[i]
-    out_P, out_Q = np.empty_like(P), np.empty_like(Q)
-    out_P[order], out_Q[order] = P, Q
-    return out_P, out_Q
-
-
-def _add_boxes(P, Q, lo, hi, dP, dQ, code, L) -> None:
-    """Add boxes [lo, hi) of the sorted instants to P, Q (in place): a difference array per load summed
-    up, reset to exactly 0 wherever no box is on (so rounding cannot build up across pulses)."""
-    n = P.shape[0]
-    keep = hi > lo
-    lo, hi, dP, dQ, code = lo[keep], hi[keep], dP[keep], dQ[keep], code[keep]
-    every = code < 0
-    cols = np.where(every, L, code)  # column L collects the "*" rows, added to every load below
-    diff_P = np.zeros((n + 1, L + 1))
-    diff_Q = np.zeros((n + 1, L + 1))
-    on = np.zeros((n + 1, L + 1), dtype=np.int64)
-    np.add.at(diff_P, (lo, cols), dP)
-    np.add.at(diff_P, (hi, cols), -dP)
-    np.add.at(diff_Q, (lo, cols), dQ)
-    np.add.at(diff_Q, (hi, cols), -dQ)
-    np.add.at(on, (lo, cols), 1)
-    np.add.at(on, (hi, cols), -1)
-    diff_P, diff_Q, on = diff_P[:n], diff_Q[:n], on[:n]
-    diff_P[:, :L] += diff_P[:, L:]
-    diff_Q[:, :L] += diff_Q[:, L:]
-    on[:, :L] += on[:, L:]
-    P += _settled(np.cumsum(diff_P[:, :L], axis=0), np.cumsum(on[:, :L], axis=0))
-    Q += _settled(np.cumsum(diff_Q[:, :L], axis=0), np.cumsum(on[:, :L], axis=0))
-
-
-def _settled(total: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """``total`` (a running sum of box steps) measured from its value at the last instant no box was
-    on, and exactly 0 there."""
-    off = count == 0
-    idx = np.where(off, np.arange(total.shape[0])[:, None], -1)
-    idx = np.maximum.accumulate(idx, axis=0)
-    base = np.where(idx >= 0, np.take_along_axis(total, np.maximum(idx, 0), axis=0), 0.0)
-    return np.where(off, 0.0, total - base)
-
-
-# ----------------------------------------------------------------------------- the events sheet as a profile
-
-
-def profile_from_events(case: Case) -> Profile:
-    """The case's events sheet as level rows, in time order (sheet order at equal times), so the
-    paper's 40 % step is one profile: its loads are those of :func:`mgdispatch.data.profiles.bus_loads`."""
-    order = np.argsort(case.events["t"].to_numpy(dtype=float), kind="stable")
-    ev = case.events.iloc[order]
-    where = case.locator.rows.get("events", {})
-    rows = pd.DataFrame({
-        "t": ev["t"].to_numpy(dtype=float),
-        "load_id": ev["load_id"].astype(object).to_numpy(dtype=object),
-        "kind": np.full(len(ev), "level", dtype=object),
-        "scale_P": ev["scale_P"].to_numpy(dtype=float),
-        "scale_Q": ev["scale_Q"].to_numpy(dtype=float),
-        **{c: np.full(len(ev), np.nan) for c in ("P_d", "Q_d", "duration", "period", "until")},
-        "row": np.array([where.get(k, 0) for k in ev.index], dtype=np.int64),
-    }, columns=list(ROW_COLUMNS))
-    return Profile("events sheet", rows)
 
 
 # ----------------------------------------------------------------------------- reading

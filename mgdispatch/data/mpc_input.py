@@ -7,7 +7,7 @@ truth profile, by precedence: the file the user gives (``profile_path``, the CLI
 the sheet's ``profile_file`` (a bare ``.csv`` or ``.parquet`` file name beside the workbook: the rule of
 :func:`~mgdispatch.data.xlsx.file_beside`, which a study's ``case_workbook`` follows too), else the
 workbook's ``profile`` sheet, else the case's events sheet
-(:func:`~mgdispatch.data.load_profile.profile_from_events`).  Every problem of the settings, the case and
+(:func:`~mgdispatch.data.profiles.profile_from_events`).  Every problem of the settings, the case and
 the profiles is collected and raised together in one :class:`~mgdispatch.errors.WorkbookError`.
 """
 from __future__ import annotations
@@ -20,7 +20,9 @@ from typing import Any
 from ..errors import Issue, WorkbookError
 from ..limits import Limits
 from .case import Case, Locator
-from .load_profile import SUFFIXES, Profile, profile_file, profile_from_events, profile_sheet
+from .load_model import Profile
+from .load_profile import SUFFIXES, profile_file, profile_sheet
+from .profiles import profile_from_events
 from .parse import parse_sheet
 from .schema import MPC, PROFILE
 from .validate import _multiple, _on_grid, read_case

@@ -1,8 +1,10 @@
-"""The time grids T^D and T^S and the load profiles the workbook's events produce.
+"""The time grids T^D and T^S, and the workbook's loads over time as the one load model.
 
-One place computes, for a Case, the fast grid, the map from a fast step to its
-set-point interval, and every bus's load on the grid; the model data and the
-simulator both read them from here.
+One place computes, for a Case, the fast grid, the map from a fast step to its set-point interval,
+and every bus's load at any instants: the events sheet (and a contingency's load step or pulses on
+top) lowered to the rows of a :class:`~mgdispatch.data.load_model.Profile` and evaluated by it, with
+the case's tolerance ``time_tol(T)``.  The model data, the security scenarios and the simulator's
+input (``sim.from_case``) read them from here.
 """
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from .case import Case
+from .load_model import ROW_COLUMNS, Profile, time_tol
 
 
 def fast_times(case: Case) -> np.ndarray:
@@ -28,46 +31,9 @@ def slow_of_fast(case: Case) -> np.ndarray:
     return np.arange(case.n_fast) // per
 
 
-def load_scales(case: Case, times: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Scale factors of P and Q per load (columns) at each time (rows).
-
-    An event sets, from its time on, the load's P (Q) to scale_P (scale_Q) x base;
-    events are applied in time order (rows in sheet order at equal times), later
-    ones replacing earlier ones; ``load_id = "*"`` addresses every load.
-    """
-    loads = list(case.loads.index)
-    sp = pd.DataFrame(1.0, index=pd.Index(times, name="t"), columns=loads)
-    sq = sp.copy()
-    ev = case.events.reset_index().sort_values("t", kind="stable")
-    eps = 1e-9 * max(1.0, float(case.settings["T"]))
-    for _, e in ev.iterrows():
-        targets = loads if e["load_id"] == "*" else [e["load_id"]]
-        on = times >= e["t"] - eps
-        sp.loc[on, targets] = e["scale_P"]
-        sq.loc[on, targets] = e["scale_Q"]
-    return sp, sq
-
-
-def bus_loads(case: Case, times: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """P^d_i(t), Q^d_i(t) in MW / MVAr: rows = times, columns = buses (all of N),
-    including ``load_scale`` and the events."""
-    return _per_bus(case, *load_scales(case, times))
-
-
-def _per_bus(case: Case, sp: pd.DataFrame, sq: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Bus loads (MW, MVAr; time x bus, all of N) from per-load scale factors (time x load)."""
-    scale = case.settings["load_scale"]
-    loads = case.loads
-    return sum_per_bus(case, sp.mul(loads["P_d"] * scale, axis=1), sq.mul(loads["Q_d"] * scale, axis=1))
-
-
-def sum_per_bus(case: Case, P: pd.DataFrame, Q: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Bus loads (MW, MVAr; time x bus, all of N, in ``case.buses`` order) from per-load powers (time x
-    load, columns the load ids): the loads of a bus summed.  The one aggregation of loads to buses."""
-    bus = case.loads["bus"]
-    buses = list(case.buses.index)
-    return (P.T.groupby(bus).sum().T.reindex(columns=buses, fill_value=0.0),
-            Q.T.groupby(bus).sum().T.reindex(columns=buses, fill_value=0.0))
+def given(v) -> bool:
+    """A workbook value is given (not blank): not None and not NaN."""
+    return v is not None and not (isinstance(v, float) and np.isnan(v))
 
 
 def event_times(case: Case) -> list[float]:
@@ -75,38 +41,81 @@ def event_times(case: Case) -> list[float]:
     return sorted({float(t) for t in case.events["t"]})
 
 
-def given(v) -> bool:
-    """A workbook value is given (not blank): not None and not NaN."""
-    return v is not None and not (isinstance(v, float) and np.isnan(v))
+def profile_from_events(case: Case, row=None) -> Profile:
+    """The case's events sheet as level rows, in time order (sheet order at equal times): an event sets,
+    from its time on, the load's P (Q) to scale_P (scale_Q) x base, later ones replacing earlier ones;
+    ``load_id = "*"`` addresses every load.  With ``row`` (a row of the contingencies sheet), the loads
+    of its scenario: a ``load_step`` after them as a pulse that sets the load (or every load, ``*``) to
+    scale_P x base from t on for ever, a ``load_pulse`` as one that does so while it is on (scale_Q
+    blank = scale_P); a ``gen_trip`` leaves the loads as they are."""
+    return Profile("events sheet" if row is None else "events sheet and a contingency", _rows(case, row))
 
 
-def pulse_on(row, times: np.ndarray, eps: float) -> np.ndarray:
-    """Where a ``load_pulse`` contingency (a row of the contingencies sheet) is on: during
-    [t + n period, t + n period + duration) for n = 0, 1, ... (one pulse with period blank)."""
-    start, width = float(row["t"]), float(row["duration"])
-    since = times - start
-    if given(row.get("period")):
-        since = np.where(since >= -eps, np.mod(since + eps, float(row["period"])) - eps, since)
-    return (since >= -eps) & (since < width - eps)
+def bus_loads(case: Case, times: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """P^d_i(t), Q^d_i(t) in MW / MVAr: rows = times, columns = buses (all of N),
+    including ``load_scale`` and the events."""
+    return contingency_loads(case, None, times)
 
 
 def contingency_loads(case: Case, row, times: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
     """P^d_i(t), Q^d_i(t) in MW / MVAr of the scenario of one contingency (a row of the contingencies
-    sheet), from :func:`contingency_scales`."""
-    return _per_bus(case, *contingency_scales(case, row, times))
+    sheet, :func:`profile_from_events`; None: the base case's), rows = times, columns = buses (all of N)."""
+    return _frames(times, pd.Index(list(case.buses.index), name="bus"),
+                   *profile_from_events(case, row).bus_loads(case, times, tol(case)))
 
 
 def contingency_scales(case: Case, row, times: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Scale factors of P and Q per load (time x load) in the scenario of one contingency: the base
-    case's (:func:`load_scales`), where a ``load_step`` sets the load (or every load, ``*``) to
-    scale_P x base from t on and a ``load_pulse`` does so while a pulse is on (scale_Q blank =
-    scale_P); a ``gen_trip`` leaves the loads as they are."""
-    sp, sq = load_scales(case, times)
-    if row["kind"] in ("load_step", "load_pulse"):
-        eps = 1e-9 * max(1.0, float(case.settings["T"]))
-        on = times >= float(row["t"]) - eps if row["kind"] == "load_step" else pulse_on(row, times, eps)
-        targets = list(case.loads.index) if row["element"] == "*" else [row["element"]]
-        scale_q = row["scale_Q"] if given(row.get("scale_Q")) else row["scale_P"]
-        sp.loc[on, targets] = float(row["scale_P"])
-        sq.loc[on, targets] = float(scale_q)
-    return sp, sq
+    """Scale factors of P and Q per load (rows = times, columns = the loads) in the scenario of one
+    contingency (:func:`profile_from_events`): multiples of the load's base."""
+    return _frames(times, list(case.loads.index),
+                   *profile_from_events(case, row).loads(case, times, tol(case), scales=True))
+
+
+def change_times(case: Case, row=None) -> list[float]:
+    """The instants inside the horizon at which the loads of a scenario (:func:`profile_from_events`) may
+    change, sorted: t0, every event, the contingency's t (of any kind) and, for a load_pulse, every
+    instant of the fast grid at which a pulse turns on or off (where the LP's loads change)."""
+    times = {0.0, *event_times(case)}
+    if row is not None:
+        times.add(float(row["t"]))
+    if row is not None and row["kind"] == "load_pulse":
+        times.update(float(t) for t in profile_from_events(case, row).pulse_edges(fast_times(case), tol(case)))
+    T = float(case.settings["T"])
+    return sorted(t for t in times if t < T)
+
+
+def tol(case: Case) -> float:
+    """The tolerance of "from t on" for the case's events and contingencies: ``time_tol(T)``."""
+    return time_tol(float(case.settings["T"]))
+
+
+def _frames(times, columns, P: np.ndarray, Q: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """P and Q (rows = times) as DataFrames indexed by ``t``."""
+    index = pd.Index(times, name="t")
+    return pd.DataFrame(P, index=index, columns=columns), pd.DataFrame(Q, index=index, columns=columns)
+
+
+def _rows(case: Case, row) -> pd.DataFrame:
+    """The rows (ROW_COLUMNS) of the events sheet in time order, and of a contingency's load step or
+    pulse after them."""
+    order = np.argsort(case.events["t"].to_numpy(dtype=float), kind="stable")
+    ev = case.events.iloc[order]
+    where = case.locator.rows.get("events", {})
+    n = len(ev)
+    rows = pd.DataFrame({
+        "t": ev["t"].to_numpy(dtype=float),
+        "load_id": ev["load_id"].astype(object).to_numpy(dtype=object),
+        "kind": np.full(n, "level", dtype=object),
+        "scale_P": ev["scale_P"].to_numpy(dtype=float),
+        "scale_Q": ev["scale_Q"].to_numpy(dtype=float),
+        **{c: np.full(n, np.nan) for c in ("P_d", "Q_d", "duration", "period", "until")},
+        "row": np.array([where.get(k, 0) for k in ev.index], dtype=np.int64),
+    }, columns=list(ROW_COLUMNS))
+    if row is None or row["kind"] not in ("load_step", "load_pulse"):
+        return rows
+    pulse = row["kind"] == "load_pulse"
+    step = {"t": float(row["t"]), "load_id": str(row["element"]), "kind": "pulse",
+            "scale_P": float(row["scale_P"]), "scale_Q": float(row["scale_Q"]) if given(row.get("scale_Q")) else np.nan,
+            "P_d": np.nan, "Q_d": np.nan, "duration": float(row["duration"]) if pulse else np.inf,
+            "period": float(row["period"]) if pulse and given(row.get("period")) else np.nan, "until": np.nan, "row": 0}
+    return pd.concat([rows, pd.DataFrame([step], columns=list(ROW_COLUMNS))], ignore_index=True)

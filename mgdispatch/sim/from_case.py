@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..data.case import Case
-from ..data.profiles import bus_loads, event_times
+from ..data.profiles import change_times, contingency_loads
 from .control import AGCSettings, SetpointSchedule
 from .machines import InitialState, SimMachines, initialize
 from .network import LoadProfile, SimNetwork
@@ -44,14 +44,17 @@ def machines(case: Case) -> SimMachines:
     )
 
 
-def load_profile(case: Case) -> LoadProfile:
-    """Bus loads (pu) at t0 and after each event of the workbook (the same profile the LP sees)."""
+def load_profile(case: Case, contingency=None, also=()) -> LoadProfile:
+    """Bus loads (pu) at t0 and at every instant they change (``data.profiles.change_times``): after each
+    event of the workbook, and in the scenario of ``contingency`` (a row of the contingencies sheet) at its
+    step or every edge of its pulses (the same loads the LP sees); ``also``: more instants to start a
+    row at (inside the horizon)."""
     S_base = case.settings["S_base"]
-    times = np.array([0.0] + [t for t in event_times(case) if t > 0.0])
-    P, Q = bus_loads(case, times)
+    T = float(case.settings["T"])
+    times = np.array(sorted({*change_times(case, contingency), *(float(t) for t in also if t < T)}))
+    P, Q = contingency_loads(case, contingency, times)
     P, Q = P.to_numpy() / S_base, Q.to_numpy() / S_base
-    events = [(float(times[i]), P[i], Q[i]) for i in range(1, len(times))]
-    return LoadProfile(P0=P[0], Q0=Q[0], events=events)
+    return LoadProfile(P0=P[0], Q0=Q[0], events=[(float(times[i]), P[i], Q[i]) for i in range(1, len(times))])
 
 
 def agc_settings(case: Case) -> AGCSettings:

@@ -1,6 +1,6 @@
 """What the receding-horizon controller believes the loads will be (docs/mpc.md, "Forecasts").
 
-The plant always sees the truth (a :class:`~mgdispatch.data.load_profile.Profile`); the controller
+The plant always sees the truth (a :class:`~mgdispatch.data.load_model.Profile`); the controller
 sees a forecast made at each decision instant ``t0`` for the instants of its window:
 
 * ``perfect``: the truth itself;
@@ -12,7 +12,7 @@ sees a forecast made at each decision instant ``t0`` for the instants of its win
 * ``profile``: a second profile given by the user.
 
 Loads are per load [MW, MVAr] on the window's instants, summed per bus as the truth's are
-(:func:`mgdispatch.data.load_profile.loads_per_bus`: the LP's ``P_d``).
+(:func:`mgdispatch.data.load_model.loads_per_bus`: the LP's ``P_d``).
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..data.case import Case
-from ..data.load_profile import Profile, loads_per_bus
+from ..data.load_model import Profile, loads_per_bus
 
 #: The forecast models (``mpc`` setting ``forecast``).
 FORECASTS = ("perfect", "persistence", "noise", "profile")
@@ -60,7 +60,7 @@ class Forecast:
             P0, Q0 = self.truth.bus_loads(self.case, np.array([float(t0)]))
             return np.repeat(P0, len(times), axis=0), np.repeat(Q0, len(times), axis=0)
         lagged = np.maximum(times - self.delay, 0.0) if self.delay else times
-        P, Q = self.truth.loads_MW(self.case, lagged)
+        P, Q = self.truth.loads(self.case, lagged)
         f = self.factors(n, len(times), P.shape[1])
         return loads_per_bus(self.case, P * f, Q * f)
 
@@ -77,7 +77,7 @@ class Forecast:
         truth's largest value there (``truth_peak``): the second profile's largest value, or the
         truth's times 1 + bias + 4 sigma (the noise model)."""
         if self.kind == "profile":
-            return self.other.loads_MW(self.case, times)[0].max(axis=0)
+            return self.other.loads(self.case, times)[0].max(axis=0)
         return truth_peak * max(1.0, 1.0 + self.bias + 4.0 * self.sigma) if self.kind == "noise" else truth_peak
 
     def describe(self) -> dict:

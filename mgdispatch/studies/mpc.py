@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from ..data.case import Case
-from ..data.load_profile import Profile
+from ..data.load_model import Profile
 from ..data.profiles import fast_times
 from .. import interrupts
 from ..data.size import check_size
@@ -81,7 +81,7 @@ def window_case(case: Case, window: float, truth: Profile, duration: float, fore
     times = np.arange(int(round((duration + window) / dt))) * dt
     peak = np.zeros(len(case.loads))
     for k in range(0, len(times), 20_000):  # in chunks: the run may be hours of fast steps
-        P, _ = truth.loads_MW(case, times[k:k + 20_000])
+        P, _ = truth.loads(case, times[k:k + 20_000])
         peak = np.maximum(peak, P.max(axis=0))
         if forecast is not None:
             peak = np.maximum(peak, forecast.peak_MW(times[k:k + 20_000], P.max(axis=0)))

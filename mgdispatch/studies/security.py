@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from ..data.case import Case
-from ..data.profiles import contingency_loads, event_times, fast_times, pulse_on
+from ..data.profiles import fast_times
 from ..opf.security import (BASE_ID, Contingency, Limits, SecurityDispatch, base_event_time, limits_of,
                             reactive_share, solve_security)
 from ..sim import LoadProfile, SimResult, extrema, simulate
@@ -123,28 +123,19 @@ def scenario_profile(case: Case, c: Contingency | None, shed_mw: dict[str, float
     shed loads from the event plus ufls_delay on."""
     if c is None:
         return load_profile(case)
-    s = case.settings
-    S_base, T = float(s["S_base"]), float(s["T"])
-    times = {0.0, *event_times(case), c.t}
-    t_shed = None
-    if c.kind == "load_pulse":  # every edge of every pulse in the horizon
-        grid = fast_times(case)
-        on = pulse_on(c.row, grid, 1e-9 * max(1.0, T))
-        times.update(float(grid[k]) for k in range(1, grid.size) if on[k] != on[k - 1])
-    if shed_mw and any(v > 0 for v in shed_mw.values()):
-        t_shed = c.t + float(s["ufls_delay"])
-        if t_shed < T:
-            times.add(t_shed)
-    times = np.array(sorted(t for t in times if t < T))
-    P, Q = contingency_loads(case, c.row, times)
-    P, Q = P.to_numpy() / S_base, Q.to_numpy() / S_base
-    if t_shed is not None:
-        buses = list(case.buses.index)
-        after = times >= t_shed - 1e-9
-        for load, mw in shed_mw.items():
-            j = buses.index(case.loads.at[load, "bus"])
-            P[after, j] -= mw / S_base
-            Q[after, j] -= reactive_share(case, load) * mw / S_base
+    if not shed_mw or not any(v > 0 for v in shed_mw.values()):
+        return load_profile(case, c.row)
+    S_base = float(case.settings["S_base"])
+    t_shed = c.t + float(case.settings["ufls_delay"])
+    prof = load_profile(case, c.row, also=[t_shed])
+    times = np.array([0.0] + [t for t, _, _ in prof.events])
+    P, Q = np.vstack([prof.P0] + [p for _, p, _ in prof.events]), np.vstack([prof.Q0] + [q for _, _, q in prof.events])
+    buses = list(case.buses.index)
+    after = times >= t_shed - 1e-9
+    for load, mw in shed_mw.items():
+        j = buses.index(case.loads.at[load, "bus"])
+        P[after, j] -= mw / S_base
+        Q[after, j] -= reactive_share(case, load) * mw / S_base
     return LoadProfile(P0=P[0], Q0=Q[0], events=[(float(times[i]), P[i], Q[i]) for i in range(1, len(times))])
 
 
