@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import signal
 import sys
@@ -223,6 +224,9 @@ def _cmd_sweep(args) -> int:
         print("error: --workers and --scheduler exclude each other (the scheduler's cluster has its own workers)",
               file=sys.stderr)
         return EXIT_BAD_INPUT
+    if args.worker_wait is not None and not (math.isfinite(args.worker_wait) and args.worker_wait > 0):
+        print(f"error: --worker-wait must be a positive number of seconds (got {args.worker_wait:g})", file=sys.stderr)
+        return EXIT_BAD_INPUT
     book, case = read_study(args.workbook)
     if args.solver:  # a setting of the case: it is part of every scenario's id, so a rerun with another
         case.settings["solver"] = args.solver  # solver computes its own rows
@@ -242,15 +246,18 @@ def _cmd_sweep(args) -> int:
         return EXIT_OK
     out = Path(args.out) if args.out else Path("reports") / Path(args.workbook).stem
     check_folder(out)
+    wait = {} if args.worker_wait is None else {"worker_wait": args.worker_wait}
     summary = run_sweep(defn, out, workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed,
-                        progress=Progress(0, enabled=not args.quiet))
+                        progress=Progress(0, enabled=not args.quiet), **wait)
     if not args.no_report and len(summary.rows):
         from .report.sweep_report import write_sweep_report
 
         print(f"wrote {write_sweep_report(summary.rows, summary.info, out)}")
     for study, c in summary.counts.items():
         print(f"study {study}: {c['ok']} ok, {c['failed']} failed, {c['invalid']} invalid")
-    print(f"{summary.computed} scenario(s) computed, {summary.present} row(s) already there; dataset {out / 'rows'}")
+    rerun = f" ({summary.rerun} rerun after a lost worker)" if summary.rerun else ""
+    print(f"{summary.computed} scenario(s) computed{rerun}, {summary.present} row(s) already there; "
+          f"dataset {out / 'rows'}")
     if summary.failed:
         print(f"error: {summary.failed} row(s) failed or invalid (status and message in the dataset)", file=sys.stderr)
         return EXIT_SCENARIOS_FAILED
@@ -527,6 +534,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scheduler", metavar="ADDRESS",
                     help="an existing Dask scheduler (tcp://host:8786) instead of a local cluster; its workers "
                          "need mgdispatch installed")
+    sp.add_argument("--worker-wait", type=float, metavar="SECONDS",
+                    help="how long a Dask sweep waits for a worker when its cluster has none left (default: "
+                         "600); then it stops with exit 1, the finished rows written (docs/sweep.md)")
     sp.add_argument("--solver", help="LP solver (default: the case workbook's system.solver; part of every "
                                      "scenario's id)")
     sp.add_argument("--retry-failed", action="store_true", help="compute the failed rows again")

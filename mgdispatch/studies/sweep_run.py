@@ -12,14 +12,22 @@ of the scenarios refused before computing (``invalid``), and hands every other s
 The finished scenarios' rows are written by this process as they arrive (a part at least every
 FLUSH_S seconds, atomically), so Ctrl-C or a killed worker loses at most the scenarios in flight, a
 crash of this process also the rows of the last FLUSH_S seconds, and a rerun computes exactly the rows
-missing.  At the end the parts are folded into one (sweep_rows.compact).  A worker that dies is replaced and its scenario run again by
-Dask; a scenario that kills workers repeatedly ends as a ``failed`` row.
+missing.  At the end the parts are folded into one (sweep_rows.compact).
+
+On Dask the case is a task of its own (:func:`_load_case`, its pickled bytes in the task), not scattered
+data: the scheduler keeps the bytes, so a worker that joins later, or replaces the only one holding the
+case, rebuilds it.  A scenario whose worker dies is sent to another worker by Dask (a scenario computes
+and writes nothing else, so running it again is safe; its rows are written once, here) and counted as
+rerun; a scenario that kills workers repeatedly (Dask's ``allowed-failures``) ends as a ``failed`` row.
+The sweep goes on with the workers it has or gets, and ends (OutputError, the finished rows written) only
+when the cluster has had no worker for ``worker_wait`` seconds (``--worker-wait``).
 """
 from __future__ import annotations
 
 import logging
 import math
 import os
+import pickle
 import socket
 import sys
 import time
@@ -31,6 +39,7 @@ import pandas as pd
 
 from .. import __version__
 from .._fs import unwritable_reason, write_json
+from ..data.case import Case
 from ..errors import OutputError
 from .sweep import KEY_COLUMNS, ROW_COLUMNS, SweepDefinition
 from .sweep_rows import ROWS_DIR, STATUSES, compact, empty_row, read_rows, run_scenario, write_part
@@ -46,6 +55,14 @@ LOCK = ".sweep.lock"
 WORKER_SETUP = "mgdispatch.studies.sweep_worker"
 #: Rows are written at least this often (seconds) and at most this many at a time.
 FLUSH_S, FLUSH_ROWS = 2.0, 500
+#: How long (seconds) a Dask sweep waits for a worker when its cluster has none (--worker-wait): long
+#: enough for a preempted node's replacement or a batch job to start.
+WORKER_WAIT_S = 600.0
+#: How often (seconds) the Dask engine looks at the cluster's workers while it waits for results.
+WATCH_S = 1.0
+#: Dask's ``retries`` of a task that raised on its worker (a study's failure is a row, not a raise: this
+#: is a worker's own fault, e.g. a broken install there), so another worker may take it.
+RETRIES = 2
 
 
 @dataclass
@@ -65,6 +82,7 @@ class SweepSummary:
     dashboard: str | None = None
     broken_parts: list[str] = field(default_factory=list)
     rows: pd.DataFrame = field(default=None, repr=False)
+    rerun: int = 0  # scenarios Dask sent to another worker because theirs was lost
 
     @property
     def failed(self) -> int:
@@ -73,7 +91,8 @@ class SweepSummary:
 
     def to_json(self) -> dict[str, Any]:
         return {"mgdispatch": __version__, **self.info, "engine": self.engine, "workers": self.workers,
-                "counts": self.counts, "computed_scenarios": self.computed, "rows_present_before": self.present,
+                "counts": self.counts, "computed_scenarios": self.computed, "rerun_scenarios": self.rerun,
+                "rows_present_before": self.present,
                 "invalid_scenarios": self.refused, "pending_rows": self.pending, "seconds": self.seconds,
                 "interrupted": self.interrupted, "failed_rows": self.failed, "unreadable_parts": self.broken_parts}
 
@@ -85,6 +104,7 @@ class Progress:
         self.total, self.enabled, self.every = total, enabled, every
         self.stream = stream
         self.done = self.failed = 0
+        self.rerun = 0  # scenarios sent to another worker after theirs was lost (the Dask engine counts them)
         self.t0 = time.perf_counter()
         self._last = -math.inf
 
@@ -101,7 +121,8 @@ class Progress:
         self._last = now
         rate = self.done / max(now - self.t0, 1e-9) * 60.0
         left = (self.total - self.done) / rate * 60.0 if rate > 0 else math.nan
-        self.say(f"{self.done}/{self.total} scenarios done ({self.failed} with a failed study), {rate:.1f}/min"
+        self.say(f"{self.done}/{self.total} scenarios done ({self.failed} with a failed study"
+                 + (f", {self.rerun} rerun after a lost worker" if self.rerun else "") + f"), {rate:.1f}/min"
                  + (f", about {_duration(left)} left" if self.done < self.total else ""))
 
 
@@ -167,8 +188,62 @@ def _serial(tasks, defn: SweepDefinition, on_rows: Callable) -> None:
         on_rows(sc, run_scenario(defn.case, axes, sc.id, sc.values, studies))
 
 
+def _load_case(payload: bytes) -> Case:
+    """The case on a worker, from the pickled bytes its task holds (module docstring: recomputable)."""
+    return pickle.loads(payload)
+
+
+class _Watch:
+    """The cluster's workers as the Dask engine sees them while it waits for results: the scenarios a
+    lost worker was running or held the result of (Dask's ``remove-worker`` event; Dask sends them to
+    another worker: counted as rerun), the worker count when it changes, and the end of the sweep when
+    no worker has been there for ``wait`` seconds."""
+
+    def __init__(self, client, ids: dict, progress: Progress, wait: float, where: str):
+        self.client, self.ids, self.progress, self.wait, self.where = client, ids, progress, wait, where
+        self.received: set = set()  # keys whose rows are in: no longer rerun when their worker goes
+        self.rerun: set[str] = set()  # scenario ids
+        self.workers, self.none_since, self._last = None, None, -math.inf
+        client.subscribe_topic("all", self._event)
+
+    def _event(self, event) -> None:  # on the client's event loop
+        msg = event[1] if isinstance(event, tuple) and len(event) == 2 else event
+        if isinstance(msg, dict) and msg.get("action") == "remove-worker":
+            for key in (*msg.get("processing-tasks", ()), *msg.get("lost-computed-tasks", ())):
+                if key in self.ids and key not in self.received:
+                    self.rerun.add(self.ids[key])
+
+    def check(self) -> None:
+        """At most every WATCH_S: say what changed; OutputError when no worker came for ``wait`` s."""
+        now = time.monotonic()
+        if now - self._last < WATCH_S:
+            return
+        self._last = now
+        try:
+            n = int(self.client.scheduler_info(n_workers=0).get("n_workers", 0))
+        except (OSError, TimeoutError):  # the scheduler is gone: its futures end as cancelled (lost), not here
+            return
+        rerun = len(self.rerun)
+        if n != self.workers or rerun != self.progress.rerun:
+            if self.workers is not None:
+                self.progress.say(f"Dask: {n} worker(s) now" + (f"; {rerun} scenario(s) rerun after a lost worker"
+                                                                if rerun else ""))
+            self.workers, self.progress.rerun = n, rerun
+        if n:
+            self.none_since = None
+        elif self.none_since is None:
+            self.none_since = now
+            self.progress.say(f"Dask: no worker at {self.where}; waiting up to {_duration(self.wait)} for one to join "
+                              "(--worker-wait)")
+        elif now - self.none_since >= self.wait:
+            left = len(self.ids) - len(self.received)
+            raise OutputError(f"the Dask cluster at {self.where} has had no worker for {_duration(self.wait)} "
+                              f"(--worker-wait); {left} scenario(s) are not computed (the {len(self.received)} "
+                              "finished are written): start workers and run the same command again")
+
+
 def _dask(tasks, defn: SweepDefinition, on_rows: Callable, workers: int | None, scheduler: str | None,
-          progress: Progress) -> tuple[str | None, int | None]:
+          progress: Progress, worker_wait: float = WORKER_WAIT_S) -> tuple[str | None, int | None]:
     """The tasks on Dask (module docstring); returns the dashboard link and the number of workers.
     A task that raised (a worker died under it too often) is a failed row; a task the cluster lost
     (the scheduler gone, the run cancelled) is not written, so a rerun computes it: OutputError."""
@@ -203,23 +278,34 @@ def _dask(tasks, defn: SweepDefinition, on_rows: Callable, workers: int | None, 
         progress.say(f"Dask: {n} worker(s)" + (f", dashboard {link}" if link else "")
                      + (f" at {scheduler}" if scheduler else " on this machine (LocalCluster)"))
         axes = {a.name: a for a in defn.axes}
-        case = client.scatter(defn.case, broadcast=True, hash=False)  # once, not pickled into every task
+        # once, not pickled into every task; a task, not scattered data, so that it survives its workers
+        case = client.submit(_load_case, pickle.dumps(defn.case), pure=False, retries=RETRIES)
         for sc, studies in tasks:
-            fut = client.submit(run_scenario, case, axes, sc.id, sc.values, studies, pure=False, retries=0)
+            fut = client.submit(run_scenario, case, axes, sc.id, sc.values, studies, pure=False, retries=RETRIES)
             futures[fut] = (sc, studies)
-        for fut in as_completed(list(futures)):
-            sc, studies = futures.pop(fut)
-            if fut.status == "finished":
-                on_rows(sc, fut.result())
-            elif fut.status == "error":  # a worker died under it too often (KilledWorker), or it raised
-                exc = fut.exception()
-                on_rows(sc, [empty_row(sc.id, s, sc.values, "failed", f"{type(exc).__name__}: {exc}"[:2000])
-                             for s in studies])
-            else:  # cancelled or lost with the scheduler: not a result, so not a row
-                lost.append(sc.id)
+        watch = _Watch(client, {f.key: sc.id for f, (sc, _) in futures.items()}, progress, worker_wait,
+                       scheduler or "this machine (LocalCluster)")
+        done = as_completed(list(futures))
+        while futures:
+            batch = done.next_batch(block=False)
+            for fut in batch:
+                sc, studies = futures.pop(fut)
+                watch.received.add(fut.key)
+                if fut.status == "finished":
+                    on_rows(sc, fut.result())
+                elif fut.status == "error":  # a worker died under it too often (KilledWorker), or it raised
+                    exc = fut.exception()
+                    on_rows(sc, [empty_row(sc.id, s, sc.values, "failed", f"{type(exc).__name__}: {exc}"[:2000])
+                                 for s in studies])
+                else:  # cancelled or lost with the scheduler: not a result, so not a row
+                    lost.append(sc.id)
+            if not batch:
+                watch.check()
+                time.sleep(0.1)
+        progress.rerun = len(watch.rerun)
         if lost:
-            raise OutputError(f"the Dask cluster lost {len(lost)} scenario(s) (the scheduler or its workers went "
-                              "away); they are not written: run the same command again")
+            raise OutputError(f"the Dask cluster lost {len(lost)} scenario(s) (the scheduler went away or the run "
+                              "was cancelled); they are not written: run the same command again")
         return link, n
     finally:
         if futures:
@@ -237,7 +323,7 @@ def _has_bokeh() -> bool:
 
 def run_sweep(defn: SweepDefinition, out: str | os.PathLike, workers: int | None = None,
               scheduler: str | None = None, retry_failed: bool = False,
-              progress: Progress | None = None) -> SweepSummary:
+              progress: Progress | None = None, worker_wait: float = WORKER_WAIT_S) -> SweepSummary:
     """Run every missing row of ``defn`` into ``out`` (module docstring) and write sweep.json (the
     sweep report is the report layer's: mgdispatch.report.sweep_report).  The solver is the case's
     (``system.solver``, part of every scenario's id)."""
@@ -246,7 +332,7 @@ def run_sweep(defn: SweepDefinition, out: str | os.PathLike, workers: int | None
     t0 = time.perf_counter()
     fd = _lock(out)
     try:
-        return _run(defn, out, workers, scheduler, retry_failed, progress, t0)
+        return _run(defn, out, workers, scheduler, retry_failed, progress, t0, worker_wait)
     finally:
         if fd is not None:
             os.close(fd)  # releases the lock; the file stays (removing it would race a waiting sweep)
@@ -275,7 +361,7 @@ def _axis_like(rows: pd.DataFrame, names: list[str]) -> set[str]:
     return {c for c in rows.columns if c not in own} | set(names)
 
 
-def _run(defn, out, workers, scheduler, retry_failed, progress, t0) -> SweepSummary:
+def _run(defn, out, workers, scheduler, retry_failed, progress, t0, worker_wait) -> SweepSummary:
     axis_names = [a.name for a in defn.axes]
     have, broken = read_rows(out)
     ids = {s.id for s in defn.scenarios}
@@ -323,7 +409,7 @@ def _run(defn, out, workers, scheduler, retry_failed, progress, t0) -> SweepSumm
         if tasks and workers == 0:
             _serial(tasks, defn, on_rows)
         elif tasks:
-            link, n_workers = _dask(tasks, defn, on_rows, workers, scheduler, progress)
+            link, n_workers = _dask(tasks, defn, on_rows, workers, scheduler, progress, worker_wait)
     except KeyboardInterrupt:
         interrupted = True
         raise
@@ -337,7 +423,7 @@ def _run(defn, out, workers, scheduler, retry_failed, progress, t0) -> SweepSumm
         pending = sum((s.id, st) not in have for s in defn.scenarios for st in defn.studies)
         summary = SweepSummary(defn.info(), engine, n_workers, _counts(rows, defn.studies), progress.done, present,
                                refused, pending, time.perf_counter() - t0, interrupted, link,
-                               sorted(set(broken) | set(broken_now)), rows)
+                               sorted(set(broken) | set(broken_now)), rows, progress.rerun)
         write_json(out / "sweep.json", {**summary.to_json(), "state": "interrupted" if interrupted else "done"})
         if interrupted:
             progress.say(f"interrupted: {progress.done} scenario(s) computed, {pending} (scenario, study) row(s) still "
