@@ -51,14 +51,15 @@ class Cluster:
         self.procs.append(proc)
         return proc
 
-    def add_worker(self) -> subprocess.Popen:
-        """One worker process (one thread, no nanny), returned once the scheduler counts it."""
-        n = self.client.scheduler_info(n_workers=0)["n_workers"]
-        proc = self._start([sys.executable, "-m", "distributed.cli.dask_worker", self.address, "--nthreads", "1",
-                            "--no-nanny", "--no-dashboard", "--local-directory", str(self.tmp / "dask")])
-        self.client.wait_for_workers(n + 1, timeout=60)
-        self.workers.append(proc)
-        return proc
+    def add_workers(self, n: int = 1) -> None:
+        """``n`` worker processes (one thread, no nanny each), started side by side; returns once the
+        scheduler counts them."""
+        before = self.client.scheduler_info(n_workers=0)["n_workers"]
+        for _ in range(n):
+            self.workers.append(self._start([sys.executable, "-m", "distributed.cli.dask_worker", self.address,
+                                             "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                                             "--local-directory", str(self.tmp / "dask")]))
+        self.client.wait_for_workers(before + n, timeout=60)
 
     def busy_worker(self) -> tuple[subprocess.Popen, int]:
         """The worker process running a scenario now, and how many scenarios it holds."""
@@ -119,7 +120,7 @@ def rows_once(out: Path, defn) -> None:
 def test_a_sweep_goes_on_with_the_worker_left_when_one_is_killed(tmp_path, cluster):
     path = study(tmp_path, [{**STEP, "values": "1.1:1.6:0.1"}], studies="0,2")  # 6 scenarios, about 2 s each
     d = definition(path)
-    cluster.add_worker(), cluster.add_worker()
+    cluster.add_workers(2)
     out = tmp_path / "out"
     proc = sweep(path, out, cluster.address)
     first_rows(out, proc)
@@ -139,7 +140,7 @@ def test_a_sweep_goes_on_with_the_worker_left_when_one_is_killed(tmp_path, clust
 def test_a_sweep_whose_only_worker_is_killed_goes_on_with_a_new_one(tmp_path, cluster):
     path = study(tmp_path, [{**STEP, "values": "1.1:1.4:0.1"}], studies="0,2")  # 4 scenarios
     d = definition(path)
-    cluster.add_worker()
+    cluster.add_workers(1)
     out = tmp_path / "out"
     proc = sweep(path, out, cluster.address)
     first_rows(out, proc)
@@ -147,7 +148,7 @@ def test_a_sweep_whose_only_worker_is_killed_goes_on_with_a_new_one(tmp_path, cl
     victim.send_signal(signal.SIGKILL)  # the case lived only there (issue 31: it was scattered, so lost)
     victim.wait()
     time.sleep(1.0)  # no worker for a while: the tasks wait for one
-    cluster.add_worker()
+    cluster.add_workers(1)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 0, stderr
     rows_once(out, d)
@@ -159,7 +160,7 @@ def test_a_sweep_whose_only_worker_is_killed_goes_on_with_a_new_one(tmp_path, cl
 def test_a_sweep_left_without_workers_stops_after_worker_wait_with_its_rows_kept(tmp_path, cluster):
     path = study(tmp_path, [{**STEP, "values": "1.1:1.4:0.1"}], studies="0,2")  # 4 scenarios
     d = definition(path)
-    cluster.add_worker()
+    cluster.add_workers(1)
     out = tmp_path / "out"
     proc = sweep(path, out, cluster.address, "--worker-wait", "2")
     first_rows(out, proc)
@@ -173,3 +174,65 @@ def test_a_sweep_left_without_workers_stops_after_worker_wait_with_its_rows_kept
     assert before <= len(rows) < len(d.scenarios) * 2 and (rows["status"] == "ok").all()  # finished rows kept
     meta = json.loads((out / "sweep.json").read_text())
     assert meta["pending_rows"] == len(d.scenarios) * 2 - len(rows)
+
+
+# ----------------------------------------------------------------------------- the watch, without a cluster
+
+
+class FakeClient:
+    """What _Watch asks of a Client: the events it subscribes to, the worker count."""
+
+    def __init__(self, n_workers: int):
+        self.n_workers, self.handlers = n_workers, {}
+
+    def subscribe_topic(self, topic, handler):
+        self.handlers[topic] = handler
+
+    def scheduler_info(self, n_workers=-1):
+        return {"n_workers": self.n_workers}
+
+
+class LostThenFound:
+    """A future whose result was on a lost worker (status "lost"): fetching it times out ``waits``
+    times while Dask computes it again, then it is finished with its rows."""
+
+    def __init__(self, waits: int, rows):
+        self.status, self.waits, self.rows, self.calls = "lost", waits, rows, 0
+
+    def result(self, timeout=None):
+        self.calls += 1
+        if self.calls <= self.waits:
+            raise TimeoutError
+        self.status = "finished"
+        return self.rows
+
+
+def test_a_result_lost_before_it_was_fetched_is_waited_for_not_dropped(monkeypatch):
+    from mgdispatch.errors import OutputError
+    from mgdispatch.studies import sweep_run
+    from mgdispatch.studies.sweep_run import Progress, _Watch
+
+    monkeypatch.setattr(sweep_run, "WATCH_S", 0.0)  # look at the cluster on every wait (no timing here)
+    rows = [{"scenario_id": "a"}]
+    watch = _Watch(FakeClient(1), {"k": "a"}, Progress(1, enabled=False), wait=60.0, where="tcp://x")
+    fut = LostThenFound(3, rows)
+    assert watch.result(fut) is rows and fut.calls == 4  # before issue 31 a "lost" future was not a row
+    # the remove-worker event names the keys the worker ran or held: those not received yet are rerun
+    watch.client.handlers["all"]((0.0, {"action": "remove-worker", "processing-tasks": ["k", "other"],
+                                        "lost-computed-tasks": []}))
+    assert watch.rerun == {"a"}
+    # no worker left: the wait for the result ends after worker_wait with the clear error
+    watch = _Watch(FakeClient(0), {"k": "a"}, Progress(1, enabled=False), wait=0.0, where="tcp://x")
+    with pytest.raises(OutputError, match=r"the Dask cluster at tcp://x has had no worker for 0 s \(--worker-wait\); "
+                                          r"1 scenario\(s\) are not computed"):
+        watch.result(LostThenFound(10**9, rows))
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf"])
+def test_worker_wait_must_be_a_positive_number_of_seconds(value, tmp_path, capsys):
+    from mgdispatch.cli import main
+
+    out = tmp_path / "out"
+    assert main(["sweep", "--out", str(out), "--scheduler", "tcp://127.0.0.1:1", f"--worker-wait={value}"]) == 1
+    assert "--worker-wait must be a positive number of seconds" in capsys.readouterr().err
+    assert not out.exists()  # refused before anything is read or written

@@ -24,6 +24,7 @@ when the cluster has had no worker for ``worker_wait`` seconds (``--worker-wait`
 """
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
 import os
@@ -213,6 +214,21 @@ class _Watch:
                 if key in self.ids and key not in self.received:
                     self.rerun.add(self.ids[key])
 
+    def result(self, fut) -> list[dict] | None:
+        """A done future's rows; None if it raised or was cancelled (its status says which).  Its result
+        may have been on a worker lost before it reached this process (status "lost"): Dask then computes
+        it again (it may then raise, or be cancelled with the scheduler), and waiting for that is waiting
+        for a worker (check)."""
+        while fut.status not in ("error", "cancelled"):  # "lost", "pending": its result is computed again
+            try:
+                return fut.result(timeout=WATCH_S)
+            except (TimeoutError, asyncio.TimeoutError):
+                self.check()
+            except Exception:
+                if fut.status not in ("error", "cancelled"):
+                    raise
+        return None
+
     def check(self) -> None:
         """At most every WATCH_S: say what changed; OutputError when no worker came for ``wait`` s."""
         now = time.monotonic()
@@ -289,16 +305,18 @@ def _dask(tasks, defn: SweepDefinition, on_rows: Callable, workers: int | None, 
         while futures:
             batch = done.next_batch(block=False)
             for fut in batch:
-                sc, studies = futures.pop(fut)
-                watch.received.add(fut.key)
-                if fut.status == "finished":
-                    on_rows(sc, fut.result())
+                sc, studies = futures[fut]
+                rows = watch.result(fut)
+                if rows is not None:
+                    on_rows(sc, rows)
                 elif fut.status == "error":  # a worker died under it too often (KilledWorker), or it raised
                     exc = fut.exception()
                     on_rows(sc, [empty_row(sc.id, s, sc.values, "failed", f"{type(exc).__name__}: {exc}"[:2000])
                                  for s in studies])
                 else:  # cancelled or lost with the scheduler: not a result, so not a row
                     lost.append(sc.id)
+                del futures[fut]
+                watch.received.add(fut.key)
             if not batch:
                 watch.check()
                 time.sleep(0.1)
