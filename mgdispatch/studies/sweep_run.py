@@ -10,9 +10,9 @@ of the scenarios refused before computing (``invalid``), and hands every other s
   PBS, or of dask-kubernetes; docs/sweep.md).
 
 The finished scenarios' rows are written by this process as they arrive (a part at least every
-FLUSH_S seconds, atomically), so Ctrl-C or a killed worker loses at most the scenarios in flight, a
-crash of this process also the rows of the last FLUSH_S seconds, and a rerun computes exactly the rows
-missing.  At the end the parts are folded into one (sweep_rows.compact).
+FLUSH_S seconds, atomically), so Ctrl-C loses at most the scenarios in flight (a killed worker loses
+none: below), a crash of this process also the rows of the last FLUSH_S seconds, and a rerun computes
+exactly the rows missing.  At the end the parts are folded into one (sweep_rows.compact).
 
 On Dask the case is a task of its own (:func:`_load_case`, its pickled bytes in the task), not scattered
 data: the scheduler keeps the bytes, so a worker that joins later, or replaces the only one holding the
