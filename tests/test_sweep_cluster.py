@@ -132,7 +132,10 @@ def test_a_sweep_goes_on_with_the_worker_left_when_one_is_killed(tmp_path, clust
     rows_once(out, d)
     meta = json.loads((out / "sweep.json").read_text())
     assert meta["computed_scenarios"] == 6 and meta["pending_rows"] == 0
-    assert 1 <= meta["rerun_scenarios"] <= held  # the killed worker's scenarios, run again on the other
+    # the killed worker's scenarios, run again on the other: at least the one it was running, at most the
+    # ceil(1.1 x 1 thread) = 2 Dask hands a one-thread worker (distributed.scheduler.worker-saturation) and
+    # one finished there whose result had not reached the command yet
+    assert held >= 1 and 1 <= meta["rerun_scenarios"] <= 3
     assert f"({meta['rerun_scenarios']} rerun after a lost worker)" in stdout
     assert "Dask: 1 worker(s) now" in stderr
 
