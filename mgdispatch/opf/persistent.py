@@ -94,6 +94,7 @@ class Dispatcher:
         self.case = case
         self.dynamics = dynamics
         self.options = ModelOptions(dynamics=dynamics, formulation="compact", mutable=True,
+                                    fast_grid=case.settings["fast_grid"] if dynamics else "network",
                                     initial_state="measured" if measured is not None else "steady",
                                     electrical_limits=electrical_limits, prime_mover_band=prime_mover_band)
         self._clarabel_options = {**(options or {}), "presolve_enable": False, "input_sparse_dropzeros": False}
@@ -354,7 +355,7 @@ class Dispatcher:
                     import pyomo.environ as pyo
                     return float(pyo.value(bound)) - float(pyo.value(const))
 
-                rows.append((n, f(), self._unit_steps(found, f)))
+                rows.append((n, f(), self._slopes(found, bound - const)))
         lo = self._assemble(lo_rows, self.lp.row_lo, "lower bound")
         hi = self._assemble(hi_rows, self.lp.row_hi, "upper bound")
         return lo, hi
@@ -374,7 +375,7 @@ class Dispatcher:
             found = {id(p): p for p in identify_mutable_parameters(coef) if id(p) in self._slot}
             if found:
                 f = (lambda coef=coef: float(pyo.value(coef)) * self.lp.sense)
-                rows.append((col[id(v)], f(), self._unit_steps(found, f)))
+                rows.append((col[id(v)], f(), self._slopes(found, coef * self.lp.sense)))
         return self._assemble(rows, self.lp.c, "objective coefficient")
 
     def _expression_maps(self) -> dict:
@@ -397,7 +398,8 @@ class Dispatcher:
                 continue
             r, c, d, c0 = [], [], [], []
             ok = True
-            for n, (a, k) in enumerate((a, k) for a in over for k in inst.TD):
+            steps = inst.TD if name in ("P_e", "cost_rate") else inst.TN  # the network's on T^N (opf.fast_grid)
+            for n, (a, k) in enumerate((a, k) for a in over for k in steps):
                 expr = comp[a, k].expr
                 if any(id(p) in self._slot for p in identify_mutable_parameters(expr)):
                     ok = False
@@ -418,15 +420,16 @@ class Dispatcher:
                 out[name] = (sp.csr_array((d, (r, c)), shape=(len(c0), len(self.lp.columns))), np.array(c0))
         return out
 
-    def _unit_steps(self, found: dict, f) -> list[tuple[int, float]]:
-        base = f()
-        out = []
-        for p in found.values():
-            v = p.value
-            p.set_value(v + 1.0)
-            out.append((self._slot[id(p)], f() - base))
-            p.set_value(v)
-        return out
+    def _slopes(self, found: dict, expr) -> list[tuple[int, float]]:
+        """d expr / d p for the Params ``found`` (slot, slope), in one reverse pass over the expression:
+        the rows and coefficients are affine in the data Params, so the derivative is the map's column
+        (a unit step of each Param, the earlier way, walked the expression once per Param: 85 s for
+        Eq. (R1)'s rows on the ship, whose every row holds tens of loads)."""
+        from pyomo.core.expr.calculus.derivatives import Modes, differentiate
+
+        params = list(found.values())
+        slopes = differentiate(expr, wrt_list=params, mode=Modes.reverse_numeric)
+        return [(self._slot[id(p)], float(d)) for p, d in zip(params, slopes)]
 
     def _assemble(self, rows, compiled, what: str) -> _AffineMap:
         import scipy.sparse as sp
