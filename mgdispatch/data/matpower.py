@@ -683,7 +683,9 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
         if not (isinstance(f_nom, (int, float)) and math.isfinite(f_nom) and f_nom > 0):
             raise MatpowerError(f"f_nom = {f_nom!r}: give a positive frequency in Hz")
         f_val, f_src = float(f_nom), f"{ASSUMED}: MATPOWER files hold no frequency: {f_nom:g} Hz given with --f-nom"
-    system = dict(S_base=base_mva, V_base=v_base, f_nom=f_val, ref_gen=ref_gen)
+    # an imported network is a transmission-scale one: the network on the fast grid's few network steps
+    # (opf.fast_grid; the paper's every-step network grows ~10,000 rows per bus), the paper's one cell away
+    system = dict(S_base=base_mva, V_base=v_base, f_nom=f_val, ref_gen=ref_gen, fast_grid="reduced")
 
     # ------------------------------------------------------------------ provenance
     dyn = "of the machine rating S_rated"
@@ -691,6 +693,8 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
             dict(sheet="system", key="S_base", column="value", source=src("baseMVA")),
             dict(sheet="system", key="V_base", column="value", source=v_src),
             dict(sheet="system", key="f_nom", column="value", source=f_src),
+            dict(sheet="system", key="fast_grid", column="value",
+                 source=f"{ASSUMED}: reduced for an imported network (docs/matpower_import.md; network = the paper's)"),
             dict(sheet="system", key="ref_gen", column="value",
                  source=src("bus.BUS_TYPE (the first generator in service at the reference bus, type 3)") if ref_gen
                  else f"{ASSUMED}: no generator in service at a reference bus: blank (the first generator)")]

@@ -138,6 +138,7 @@ SYSTEM = Sheet(
         Column("agc_T_sample", "float", "s", "AGC sampling period; 0 = continuous integrator.", default=0.0, ge=0),
         Column("settle_band", "float", "mHz", "Half-width of the frequency band used for settling times in the reports.", default=10.0, gt=0),
         Column("loss_terms", "str", "-", "What the linearized loss of a line depends on: theta = g theta^2 (the paper's Eq. 8); theta+dV adds g (dV_i - dV_j)^2, so that voltages and losses are meaningful on resistive (r/x > 1) networks (docs/model.md).", default="theta", choices=("theta", "theta+dV")),
+        Column("fast_grid", "str", "-", "Where Case 0's LP states the network on the fast grid: network = at every step dt_D, as the paper does; reduced = at the first step, each load change and the end of each set-point interval, with each machine's P^e between them the network's linear response (Eq. R1; docs/model.md, docs/decisions.md): far fewer rows on networks beyond a few buses.", default="network", choices=("network", "reduced")),
         Column("S_sides", "int", "-", "Sides of the polygon that approximates each apparent-power limit S_ij_max from outside (docs/model.md); at most 1/cos(pi/sides) - 1 above the circle (16: 2.0 %).", default=16, ge=4),
         # frequency security (sheet contingencies); read only by the security study, never by Cases 0-2
         Column("f_min", "float", "Hz", "Security study: nadir limit, f >= f_min after every considered contingency (e.g. the under-frequency relay setting); must be < f_nom; blank = not enforced.", default=BLANK, gt=0),

@@ -45,6 +45,9 @@ STORAGE_TIE_BREAK = 1e-6
 DISCRETIZATIONS = ("explicit", "symplectic", "implicit")
 #: How the families are stated: as printed, or the equivalent compact LP (module docstring).
 FORMULATIONS = ("paper", "compact")
+#: The fast grid: the network at every step (the paper) or on the network steps with Eq. (R1) between
+#: (mgdispatch.opf.fast_grid).
+FAST_GRIDS = ("network", "reduced")
 #: The state at t0: the synchronous steady state the LP chooses (the paper), a measured one given
 #: as data (dw_0, delta_0, P_m_0: a re-solve from the plant's state, mgdispatch.opf.persistent), or
 #: "linked": no row at t0 at all, the caller links the first step to another trajectory (a
@@ -59,6 +62,7 @@ class ModelOptions:
     dynamics: bool = True
     discretization: str = "implicit"  # or "explicit" ((21b)-(21d) as printed) or "symplectic"
     formulation: str = "paper"  # or "compact" (the same LP with fewer rows and columns)
+    fast_grid: str = "network"  # or "reduced" (opf.fast_grid: the network on few steps, Eq. (R1) between)
     initial_state: str = "steady"  # or "measured" (dw, delta, P_m at t0 are data) or "linked"
     #: Eq. (17) on the electrical output P^e; off in a contingency scenario (opf.security): there the
     #: rating limits the prime mover (P_m, Eqs. (23)-(24)), while the electrical output right after an
@@ -80,6 +84,8 @@ class ModelOptions:
             raise ValueError(f"discretization must be one of {DISCRETIZATIONS}, not {self.discretization!r}")
         if self.formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}, not {self.formulation!r}")
+        if self.fast_grid not in FAST_GRIDS:
+            raise ValueError(f"fast_grid must be one of {FAST_GRIDS}, not {self.fast_grid!r}")
         if self.prime_mover_band and self.initial_state != "measured":
             raise ValueError("prime_mover_band is for a measured initial state (initial_state='measured')")
 
@@ -99,6 +105,7 @@ def build_model(options: ModelOptions | None = None) -> pyo.AbstractModel:
     add_storage(m, o)  # Eqs. (B1)-(B6), beyond the paper (batteries with fast frequency response)
     add_nodal_balances(m)  # Eqs. (14)-(15)
     add_generator_output(m, o)  # Eq. (16) (compact: with the limits (17))
+    add_reduced_network(m)  # Eq. (R1), the reduced fast grid (no row in the paper's formulation)
     if o.dynamics:
         add_swing_dynamics(m, o)  # Eqs. (21b)-(21d)
     add_frequency_split(m)  # Eq. (21e)
@@ -191,6 +198,22 @@ def add_params(m, o: ModelOptions):
                         doc="fast steps with a successor in T^D (dynamics run up to T - dt^D)")
     m.TD_next = pyo.Param(m.TD_step, within=m.TD, initialize=lambda m, k: m.TD.next(k),
                           doc="the fast step t + dt^D after t")
+    # the network's steps (opf.fast_grid): every fast step as the paper states it, or the few of the
+    # reduced fast grid with (R1) on the others
+    reduced = o.fast_grid == "reduced"
+    m.TN = pyo.Set(within=m.TD, ordered=True, initialize=None if reduced else (lambda m: list(m.TD)),
+                   doc="T^N: the steps the network (3)-(17) is stated on (T^D, or the reduced fast grid's)")
+    m.TR = pyo.Set(within=m.TD, ordered=True, initialize=None if reduced else [],
+                   doc="T^R = T^D - T^N: the steps of Eq. (R1) (none in the paper's formulation)")
+    m.anchor = pyo.Param(m.TR, within=m.TN, doc="Eq. (R1) the network step a(t) a step's P^e is stated around")
+    m.net_weight = pyo.Param(m.TN, default=1, doc="fast steps whose losses a network step stands for (Eq. (21a))")
+    m.N_P = pyo.Set(within=m.N, ordered=True, initialize=None if reduced else [],
+                    doc="Eq. (R1) buses whose active injection changes over the horizon")
+    m.N_Q = pyo.Set(within=m.N, ordered=True, initialize=None if reduced else [],
+                    doc="Eq. (R1) buses whose reactive injection changes over the horizon")
+    m.K_fg = pyo.Param(m.G, m.G, default=0.0, doc="Eq. (R1) dP^e_g / d(delta_h) through the network [pu/rad]")
+    m.LP_fg = pyo.Param(m.G, m.N, default=0.0, doc="Eq. (R1) dP^e_g / dP^inj_i through the network [-]")
+    m.LQ_fg = pyo.Param(m.G, m.N, default=0.0, doc="Eq. (R1) dP^e_g / dQ^inj_i through the network [-]")
 
 
 def _incidence(end: str, over: str):
@@ -211,6 +234,12 @@ def _compact(o: ModelOptions) -> bool:
     return o.formulation == "compact"
 
 
+def _P_e_variable(o: ModelOptions) -> bool:
+    """P^e a variable (the paper's formulation; the reduced fast grid, whose (R1) states it on the
+    steps without a network) or the compact formulation's Expression (16)."""
+    return not _compact(o) or o.fast_grid == "reduced"
+
+
 def _bounds(lo, hi):
     return (None if lo == -INF else lo, None if hi == INF else hi)
 
@@ -220,31 +249,31 @@ def add_network_variables(m, o: ModelOptions):
 
     compact: P_ij, P_ji, Q_ij, Q_ji are Expressions of theta and dV (:func:`add_line_flows`), the
     segments vartheta and theta^+/- give way to |theta_ij| <= theta_bar_ij (:func:`add_line_losses`)."""
-    m.theta = pyo.Var(m.N, m.TD, doc="bus voltage angle theta_i [rad]")
-    m.dV = pyo.Var(m.N, m.TD, bounds=lambda m, i, k: (m.V_min[i] - 1.0, m.V_max[i] - 1.0),
+    m.theta = pyo.Var(m.N, m.TN, doc="bus voltage angle theta_i [rad]")
+    m.dV = pyo.Var(m.N, m.TN, bounds=lambda m, i, k: (m.V_min[i] - 1.0, m.V_max[i] - 1.0),
                    doc="Eq. (7) voltage magnitude deviation dV_i, V_min - 1 <= dV <= V_max - 1 [pu]")
     if not _compact(o):
         flow_p = lambda m, e, k: _bounds(-m.P_ij_max[e], m.P_ij_max[e])  # noqa: E731
         flow_q = lambda m, e, k: _bounds(-m.Q_ij_max[e], m.Q_ij_max[e])  # noqa: E731
-        m.P_ij = pyo.Var(m.E, m.TD, bounds=flow_p, doc="Eq. (5) active flow at the sending end [pu]")
-        m.P_ji = pyo.Var(m.E, m.TD, bounds=flow_p, doc="Eq. (5) active flow at the receiving end [pu]")
-        m.Q_ij = pyo.Var(m.E, m.TD, bounds=flow_q, doc="Eq. (6) reactive flow at the sending end [pu]")
-        m.Q_ji = pyo.Var(m.E, m.TD, bounds=flow_q, doc="Eq. (6) reactive flow at the receiving end [pu]")
-        m.theta_pos = pyo.Var(m.E, m.TD, within=pyo.NonNegativeReals, doc="Eq. (11) theta_ij^+ >= 0 [rad]")
-        m.theta_neg = pyo.Var(m.E, m.TD, within=pyo.NonNegativeReals, doc="Eq. (11) theta_ij^- >= 0 [rad]")
-        m.vartheta = pyo.Var(m.E, m.S, m.TD, bounds=lambda m, e, s, k: (0.0, m.seg_width[e, s]),
+        m.P_ij = pyo.Var(m.E, m.TN, bounds=flow_p, doc="Eq. (5) active flow at the sending end [pu]")
+        m.P_ji = pyo.Var(m.E, m.TN, bounds=flow_p, doc="Eq. (5) active flow at the receiving end [pu]")
+        m.Q_ij = pyo.Var(m.E, m.TN, bounds=flow_q, doc="Eq. (6) reactive flow at the sending end [pu]")
+        m.Q_ji = pyo.Var(m.E, m.TN, bounds=flow_q, doc="Eq. (6) reactive flow at the receiving end [pu]")
+        m.theta_pos = pyo.Var(m.E, m.TN, within=pyo.NonNegativeReals, doc="Eq. (11) theta_ij^+ >= 0 [rad]")
+        m.theta_neg = pyo.Var(m.E, m.TN, within=pyo.NonNegativeReals, doc="Eq. (11) theta_ij^- >= 0 [rad]")
+        m.vartheta = pyo.Var(m.E, m.S, m.TN, bounds=lambda m, e, s, k: (0.0, m.seg_width[e, s]),
                              doc="Eq. (13) loss-segment variable 0 <= vartheta_ij,s <= width [rad]")
-        m.P_loss = pyo.Var(m.E, m.TD, doc="Eq. (10) linearized line loss [pu]")
+        m.P_loss = pyo.Var(m.E, m.TN, doc="Eq. (10) linearized line loss [pu]")
         _add_voltage_loss_variables(m, o)
         return
 
-    m.theta_abs = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (0.0, m.theta_bar[e] if m.g_ij[e] != 0 else None),
+    m.theta_abs = pyo.Var(m.E, m.TN, bounds=lambda m, e, k: (0.0, m.theta_bar[e] if m.g_ij[e] != 0 else None),
                           doc="Eqs. (11)-(13) |theta_ij| <= theta_bar_ij (epigraph of the absolute value; a "
                               "lossless line has no loss domain, so no cap) [rad]")
     # the segments cap the loss at sum_s alpha_s width_s = g theta_bar^2 (Eqs. (9), (13)); the cuts
     # bound it from below only, so the cap is kept as a bound: without it, and with loss_penalty = 0,
     # the LP could burn power in the lines beyond what the paper's formulation allows
-    m.P_loss = pyo.Var(m.E, m.TD, bounds=lambda m, e, k: (None, m.g_ij[e] * (
+    m.P_loss = pyo.Var(m.E, m.TN, bounds=lambda m, e, k: (None, m.g_ij[e] * (
         m.theta_bar[e] ** 2 + (m.u_bar[e] ** 2 if e in m.E_dV else 0.0))),
                        doc="Eqs. (10), (13) linearized line loss, epigraph of the segments' cuts, <= g theta_bar^2 "
                            "(+ g u_bar^2 with the term (8V)) [pu]")
@@ -253,9 +282,9 @@ def add_network_variables(m, o: ModelOptions):
 
 def _add_voltage_loss_variables(m, o: ModelOptions):
     """Eq. (8V)'s variables, on the lines of E_dV only (none unless ``loss_terms = theta+dV``)."""
-    m.u_abs = pyo.Var(m.E_dV, m.TD, bounds=lambda m, e, k: (0.0, m.u_bar[e]),
+    m.u_abs = pyo.Var(m.E_dV, m.TN, bounds=lambda m, e, k: (0.0, m.u_bar[e]),
                       doc="Eq. (8V) |dV_i' - dV_j| <= u_bar (epigraph of the absolute value) [pu]")
-    m.P_loss_V = pyo.Var(m.E_dV, m.TD, doc="Eq. (8V) the loss's voltage-difference term g (dV_i' - dV_j)^2, "
+    m.P_loss_V = pyo.Var(m.E_dV, m.TN, doc="Eq. (8V) the loss's voltage-difference term g (dV_i' - dV_j)^2, "
                                            "piecewise linear [pu]")
 
 
@@ -266,10 +295,11 @@ def add_generator_variables(m, o: ModelOptions):
     variables they replace (an AbstractModel constructs components in declaration order, and the
     balances (14)-(15) read them); their limits (17) are rows (:func:`add_generator_output`)."""
     limits = o.electrical_limits
-    if not _compact(o):
+    if _P_e_variable(o):
         m.P_e = pyo.Var(m.G, m.TD, bounds=lambda m, g, k: (m.P_g_min[g], m.P_g_max[g]) if limits else (None, None),
                         doc="Eq. (17) electrical active output P^e_g [pu]")
-        m.Q_e = pyo.Var(m.G, m.TD, bounds=lambda m, g, k: (m.Q_g_min[g], m.Q_g_max[g]),
+    if not _compact(o):
+        m.Q_e = pyo.Var(m.G, m.TN, bounds=lambda m, g, k: (m.Q_g_min[g], m.Q_g_max[g]),
                         doc="Eq. (17) electrical reactive output Q^e_g [pu]")
     m.delta = pyo.Var(m.G, m.TD, doc="rotor angle delta_g [rad]")
     m.dE = pyo.Var(m.G, doc="EMF magnitude deviation dE_g, constant over the horizon (classical machine) [pu]")
@@ -277,9 +307,10 @@ def add_generator_variables(m, o: ModelOptions):
     m.dw_pos = pyo.Var(m.G, m.TD, within=pyo.NonNegativeReals, doc="Eq. (21e) dw^+ >= 0")
     m.dw_neg = pyo.Var(m.G, m.TD, within=pyo.NonNegativeReals, doc="Eq. (21e) dw^- >= 0")
     if _compact(o):
-        m.P_e = pyo.Expression(m.G, m.TD, rule=lambda m, g, k: (m.delta[g, k] - m.theta[m.bus[g], k]) / m.X_g[g],
-                               doc="Eq. (16) active output behind X_g, P^e = (delta - theta_i) / X_g [pu]")
-        m.Q_e = pyo.Expression(m.G, m.TD, rule=lambda m, g, k: (m.dE[g] - m.dV[m.bus[g], k]) / m.X_g[g],
+        if not _P_e_variable(o):
+            m.P_e = pyo.Expression(m.G, m.TD, rule=lambda m, g, k: (m.delta[g, k] - m.theta[m.bus[g], k]) / m.X_g[g],
+                                   doc="Eq. (16) active output behind X_g, P^e = (delta - theta_i) / X_g [pu]")
+        m.Q_e = pyo.Expression(m.G, m.TN, rule=lambda m, g, k: (m.dE[g] - m.dV[m.bus[g], k]) / m.X_g[g],
                                doc="Eq. (16) reactive output behind X_g, Q^e = (dE - dV_i) / X_g [pu]")
     m.P_m = pyo.Var(m.G, m.TD, doc="mechanical power P^m_g [pu]")
     m.p_m = pyo.Var(m.G, m.H, m.TD, bounds=lambda m, g, h, k: (0.0, m.P_seg[g, h]),
@@ -328,21 +359,21 @@ def add_line_flows(m, o: ModelOptions):
                      - g * m.theta[j, k], b * c0 - g * phi)
 
     if not _compact(o):
-        m.eq_P_ij = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ij[e, k] == p_ij_expr(m, e, k),
+        m.eq_P_ij = pyo.Constraint(m.E, m.TN, rule=lambda m, e, k: m.P_ij[e, k] == p_ij_expr(m, e, k),
                                    doc="Eq. (3) active flow at the sending end")
-        m.eq_P_ji = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.P_ji[e, k] == p_ji_expr(m, e, k),
+        m.eq_P_ji = pyo.Constraint(m.E, m.TN, rule=lambda m, e, k: m.P_ji[e, k] == p_ji_expr(m, e, k),
                                    doc="Eq. (3) active flow at the receiving end (i, j swapped)")
-        m.eq_Q_ij = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.Q_ij[e, k] == q_ij_expr(m, e, k),
+        m.eq_Q_ij = pyo.Constraint(m.E, m.TN, rule=lambda m, e, k: m.Q_ij[e, k] == q_ij_expr(m, e, k),
                                    doc="Eq. (4) reactive flow at the sending end")
-        m.eq_Q_ji = pyo.Constraint(m.E, m.TD, rule=lambda m, e, k: m.Q_ji[e, k] == q_ji_expr(m, e, k),
+        m.eq_Q_ji = pyo.Constraint(m.E, m.TN, rule=lambda m, e, k: m.Q_ji[e, k] == q_ji_expr(m, e, k),
                                    doc="Eq. (4) reactive flow at the receiving end (i, j swapped)")
         return
 
-    m.P_ij = pyo.Expression(m.E, m.TD, rule=p_ij_expr, doc="Eq. (3) active flow at the sending end [pu]")
-    m.P_ji = pyo.Expression(m.E, m.TD, rule=p_ji_expr,
+    m.P_ij = pyo.Expression(m.E, m.TN, rule=p_ij_expr, doc="Eq. (3) active flow at the sending end [pu]")
+    m.P_ji = pyo.Expression(m.E, m.TN, rule=p_ji_expr,
                             doc="Eq. (3) active flow at the receiving end (i, j swapped) [pu]")
-    m.Q_ij = pyo.Expression(m.E, m.TD, rule=q_ij_expr, doc="Eq. (4) reactive flow at the sending end [pu]")
-    m.Q_ji = pyo.Expression(m.E, m.TD, rule=q_ji_expr,
+    m.Q_ij = pyo.Expression(m.E, m.TN, rule=q_ij_expr, doc="Eq. (4) reactive flow at the sending end [pu]")
+    m.Q_ji = pyo.Expression(m.E, m.TN, rule=q_ji_expr,
                             doc="Eq. (4) reactive flow at the receiving end (i, j swapped) [pu]")
 
     def limit(flow: str, cap: str):
@@ -351,10 +382,10 @@ def add_line_flows(m, o: ModelOptions):
             return pyo.Constraint.Skip if c == INF else (-c, getattr(m, flow)[e, k], c)
         return rule
 
-    m.ineq_P_ij = pyo.Constraint(m.E, m.TD, rule=limit("P_ij", "P_ij_max"),
+    m.ineq_P_ij = pyo.Constraint(m.E, m.TN, rule=limit("P_ij", "P_ij_max"),
                                  doc="Eq. (5) |P_ij| = |P_ji| <= P_ij_max (Eq. (3): P_ji = -P_ij)")
-    m.ineq_Q_ij = pyo.Constraint(m.E, m.TD, rule=limit("Q_ij", "Q_ij_max"), doc="Eq. (6) |Q_ij| <= Q_ij_max")
-    m.ineq_Q_ji = pyo.Constraint(m.E, m.TD, rule=limit("Q_ji", "Q_ij_max"), doc="Eq. (6) |Q_ji| <= Q_ij_max")
+    m.ineq_Q_ij = pyo.Constraint(m.E, m.TN, rule=limit("Q_ij", "Q_ij_max"), doc="Eq. (6) |Q_ij| <= Q_ij_max")
+    m.ineq_Q_ji = pyo.Constraint(m.E, m.TN, rule=limit("Q_ji", "Q_ij_max"), doc="Eq. (6) |Q_ji| <= Q_ij_max")
 
 
 def _ends(m, e):
@@ -380,9 +411,9 @@ def add_apparent_power_limits(m):
             return math.cos(a) * getattr(m, flow_p)[e, k] + math.sin(a) * getattr(m, flow_q)[e, k] <= m.S_ij_max[e]
         return rule
 
-    m.ineq_S_ij = pyo.Constraint(m.E_S, m.S_side, m.TD, rule=side("P_ij", "Q_ij"),
+    m.ineq_S_ij = pyo.Constraint(m.E_S, m.S_side, m.TN, rule=side("P_ij", "Q_ij"),
                                  doc="Eq. (6S) apparent power at the sending end inside the polygon")
-    m.ineq_S_ji = pyo.Constraint(m.E_S, m.S_side, m.TD, rule=side("P_ji", "Q_ji"),
+    m.ineq_S_ji = pyo.Constraint(m.E_S, m.S_side, m.TN, rule=side("P_ji", "Q_ji"),
                                  doc="Eq. (6S) apparent power at the receiving end inside the polygon")
 
 
@@ -417,15 +448,15 @@ def add_line_losses(m, o: ModelOptions):
 
     if not _compact(o):
         m.eq_loss = pyo.Constraint(
-            m.E, m.TD, rule=lambda m, e, k: m.P_loss[e, k] == loss(m, e, k),
+            m.E, m.TN, rule=lambda m, e, k: m.P_loss[e, k] == loss(m, e, k),
             doc="Eq. (10) piecewise-linear loss (slopes of Eq. (9)), plus (8V) where it applies; 0 on a lossless line")
         m.eq_theta_split = pyo.Constraint(
-            m.E, m.TD,
+            m.E, m.TN,
             rule=lambda m, e, k: _plus(m.theta[m.from_bus[e], k] - m.theta[m.to_bus[e], k], -m.shift[e])
             == m.theta_pos[e, k] - m.theta_neg[e, k],
             doc="Eq. (11) theta_ij' = theta_ij - shift = theta^+ - theta^-")
         m.eq_loss_segments = pyo.Constraint(
-            m.E, m.TD, rule=lambda m, e, k: (pyo.Constraint.Skip if m.g_ij[e] == 0 else
+            m.E, m.TN, rule=lambda m, e, k: (pyo.Constraint.Skip if m.g_ij[e] == 0 else
                                              sum(m.vartheta[e, s, k] for s in m.S) == m.theta_pos[e, k] + m.theta_neg[e, k]),
             doc="Eq. (12) segments add up to |theta_ij| (not on a lossless line: no loss, so no loss domain to cap "
                 "its angle)")
@@ -435,10 +466,10 @@ def add_line_losses(m, o: ModelOptions):
         return m.theta[m.from_bus[e], k] - m.theta[m.to_bus[e], k]
 
     m.ineq_theta_abs_pos = pyo.Constraint(
-        m.E, m.TD, rule=lambda m, e, k: _plus(m.theta_abs[e, k] - theta_ij(m, e, k), m.shift[e]) >= 0.0,
+        m.E, m.TN, rule=lambda m, e, k: _plus(m.theta_abs[e, k] - theta_ij(m, e, k), m.shift[e]) >= 0.0,
         doc="Eqs. (11)-(12) theta_abs >= theta_ij' = theta_ij - shift")
     m.ineq_theta_abs_neg = pyo.Constraint(
-        m.E, m.TD, rule=lambda m, e, k: _plus(m.theta_abs[e, k] + theta_ij(m, e, k), -m.shift[e]) >= 0.0,
+        m.E, m.TN, rule=lambda m, e, k: _plus(m.theta_abs[e, k] + theta_ij(m, e, k), -m.shift[e]) >= 0.0,
         doc="Eqs. (11)-(12) theta_abs >= -theta_ij'")
 
     def cut(m, e, s, k):
@@ -448,7 +479,7 @@ def add_line_losses(m, o: ModelOptions):
         return (body - m.P_loss_V[e, k] if e in m.E_dV else body) >= m.loss_icpt[e, s]
 
     m.ineq_loss = pyo.Constraint(
-        m.E, m.S, m.TD, rule=cut,
+        m.E, m.S, m.TN, rule=cut,
         doc="Eq. (10) piecewise-linear loss as its epigraph, one cut per segment (slopes of Eq. (9))")
 
 
@@ -464,12 +495,12 @@ def add_voltage_loss(m, o: ModelOptions):
         i, j, _, _, c0, _ = _ends(m, e)
         return _plus(m.dV[i, k] / m.tap[e] - m.dV[j, k], c0)
 
-    m.ineq_u_abs_pos = pyo.Constraint(m.E_dV, m.TD, rule=lambda m, e, k: m.u_abs[e, k] - u(m, e, k) >= 0.0,
+    m.ineq_u_abs_pos = pyo.Constraint(m.E_dV, m.TN, rule=lambda m, e, k: m.u_abs[e, k] - u(m, e, k) >= 0.0,
                                       doc="Eq. (8V) u_abs >= dV_i' - dV_j")
-    m.ineq_u_abs_neg = pyo.Constraint(m.E_dV, m.TD, rule=lambda m, e, k: m.u_abs[e, k] + u(m, e, k) >= 0.0,
+    m.ineq_u_abs_neg = pyo.Constraint(m.E_dV, m.TN, rule=lambda m, e, k: m.u_abs[e, k] + u(m, e, k) >= 0.0,
                                       doc="Eq. (8V) u_abs >= -(dV_i' - dV_j)")
     m.ineq_loss_V = pyo.Constraint(
-        m.E_dV, m.S, m.TD,
+        m.E_dV, m.S, m.TN,
         rule=lambda m, e, s, k: m.P_loss_V[e, k] - m.alpha_V[e, s] * m.u_abs[e, k] >= m.loss_V_icpt[e, s],
         doc="Eq. (8V) the voltage-difference loss above its chords, one cut per segment")
 
@@ -634,9 +665,9 @@ def add_nodal_balances(m):
             return sum(m.Q_e[g, k] for g in m.G_at[i]) - m.Q_d[i, k] + served == out
         return sum(m.Q_e[g, k] for g in m.G_at[i]) - m.Q_d[i, k] == out
 
-    m.eq_P_balance = pyo.Constraint(m.N, m.TD, rule=p_bal, doc="Eq. (14) nodal active-power balance, losses half to "
+    m.eq_P_balance = pyo.Constraint(m.N, m.TN, rule=p_bal, doc="Eq. (14) nodal active-power balance, losses half to "
                                                                "each end (less the shed load of Eq. (S1))")
-    m.eq_Q_balance = pyo.Constraint(m.N, m.TD, rule=q_bal, doc="Eq. (15) nodal reactive-power balance")
+    m.eq_Q_balance = pyo.Constraint(m.N, m.TN, rule=q_bal, doc="Eq. (15) nodal reactive-power balance")
 
 
 def add_generator_output(m, o: ModelOptions):
@@ -647,24 +678,59 @@ def add_generator_output(m, o: ModelOptions):
 
     compact: P^e and Q^e are the Expressions (16) (declared in :func:`add_generator_variables`);
     here their limits (17) are rows on delta - theta_i and dE - dV_i."""
-    if not _compact(o):
+    if _P_e_variable(o):
         m.eq_P_e = pyo.Constraint(
-            m.G, m.TD, rule=lambda m, g, k: m.X_g[g] * m.P_e[g, k] == m.delta[g, k] - m.theta[m.bus[g], k],
+            m.G, m.TN, rule=lambda m, g, k: m.X_g[g] * m.P_e[g, k] == m.delta[g, k] - m.theta[m.bus[g], k],
             doc="Eq. (16) active output behind X_g")
+    if not _compact(o):
         m.eq_Q_e = pyo.Constraint(
-            m.G, m.TD, rule=lambda m, g, k: m.X_g[g] * m.Q_e[g, k] == m.dE[g] - m.dV[m.bus[g], k],
+            m.G, m.TN, rule=lambda m, g, k: m.X_g[g] * m.Q_e[g, k] == m.dE[g] - m.dV[m.bus[g], k],
             doc="Eq. (16) reactive output behind X_g")
         return
 
-    m.ineq_P_e = pyo.Constraint(
-        m.G, m.TD, rule=lambda m, g, k: (m.P_g_min[g] * m.X_g[g], m.delta[g, k] - m.theta[m.bus[g], k],
-                                         m.P_g_max[g] * m.X_g[g]) if o.electrical_limits
-        else pyo.Constraint.Skip,
-        doc="Eq. (17) P_min <= P^e <= P_max, times X_g (Eq. (16))")
+    if not _P_e_variable(o):
+        m.ineq_P_e = pyo.Constraint(
+            m.G, m.TN, rule=lambda m, g, k: (m.P_g_min[g] * m.X_g[g], m.delta[g, k] - m.theta[m.bus[g], k],
+                                             m.P_g_max[g] * m.X_g[g]) if o.electrical_limits
+            else pyo.Constraint.Skip,
+            doc="Eq. (17) P_min <= P^e <= P_max, times X_g (Eq. (16))")
     m.ineq_Q_e = pyo.Constraint(
-        m.G, m.TD, rule=lambda m, g, k: (m.Q_g_min[g] * m.X_g[g], m.dE[g] - m.dV[m.bus[g], k],
+        m.G, m.TN, rule=lambda m, g, k: (m.Q_g_min[g] * m.X_g[g], m.dE[g] - m.dV[m.bus[g], k],
                                          m.Q_g_max[g] * m.X_g[g]),
         doc="Eq. (17) Q_min <= Q^e <= Q_max, times X_g (Eq. (16))")
+
+
+def add_reduced_network(m):
+    """Eq. (R1), the reduced fast grid (mgdispatch.opf.fast_grid; no row in the paper's formulation,
+    where T^R is empty): on a step t without the network, P^e is the network's linear response around
+    the network step a = a(t),
+
+    P^e_g,t = P^e_g,a + sum_h K_gh (delta_h,t - delta_h,a) + sum_i LP_gi (P^inj_i,t - P^inj_i,a)
+              + sum_i LQ_gi (Q^inj_i,t - Q^inj_i,a),
+
+    P^inj = -P^d + the batteries' P_b + the shed load (S1), Q^inj = -Q^d + the shed load's Q."""
+
+    def p_inj(m, i, k):
+        out = -m.P_d[i, k]
+        if m.B_at[i]:
+            out = out + sum(m.P_b[b, k] for b in m.B_at[i])
+        shed = _shed_at(m, i, k, active=True)
+        return out if shed is None else out + shed
+
+    def q_inj(m, i, k):
+        shed = _shed_at(m, i, k, active=False)
+        return -m.Q_d[i, k] if shed is None else -m.Q_d[i, k] + shed
+
+    def rule(m, g, k):
+        a = m.anchor[k]
+        rhs = m.P_e[g, a]
+        rhs = rhs + sum(m.K_fg[g, h] * (m.delta[h, k] - m.delta[h, a]) for h in m.G if m.K_fg[g, h] != 0)
+        rhs = rhs + sum(m.LP_fg[g, i] * (p_inj(m, i, k) - p_inj(m, i, a)) for i in m.N_P if m.LP_fg[g, i] != 0)
+        rhs = rhs + sum(m.LQ_fg[g, i] * (q_inj(m, i, k) - q_inj(m, i, a)) for i in m.N_Q if m.LQ_fg[g, i] != 0)
+        return m.P_e[g, k] == rhs
+
+    m.eq_P_e_reduced = pyo.Constraint(m.G, m.TR, rule=rule,
+                                      doc="Eq. (R1) P^e between network steps: the network's linear response")
 
 
 def add_swing_dynamics(m, o: ModelOptions):
@@ -813,7 +879,10 @@ def add_objective(m):
         n_g = len(m.G)
         cost = sum(m.cost_rate[g, k] for g in m.G for k in m.TD) * m.dt_D / 3600.0
         penalty = m.kappa / n_g * m.dt_D * sum(m.dw_pos[g, k] + m.dw_neg[g, k] for g in m.G for k in m.TD)
-        losses = m.loss_penalty * m.dt_D * sum(m.P_loss[e, k] for e in m.E for k in m.TD)
+        if len(m.TR):  # the reduced fast grid: a network step's losses stand for the steps anchored on it
+            losses = m.loss_penalty * m.dt_D * sum(m.net_weight[k] * m.P_loss[e, k] for e in m.E for k in m.TN)
+        else:
+            losses = m.loss_penalty * m.dt_D * sum(m.P_loss[e, k] for e in m.E for k in m.TN)
         total = cost + penalty + losses + (m.band_cost if len(m.G_band) else 0.0)  # Eq. (M1), measured state only
         return total + m.storage_cost + m.storage_tie_break if len(m.B) else total  # Eq. (B6) (none without batteries)
 
@@ -844,6 +913,8 @@ EQUATIONS = {
     "16": ("add_generator_output", ("eq_P_e", "eq_Q_e"), "generator output behind X_g"),
     "17": ("add_generator_variables", ("P_e", "Q_e"), "generator limits (bounds)"),
     "21a": ("add_objective", ("objective",), "cost plus frequency-deviation penalty"),
+    "R1": ("add_reduced_network", ("eq_P_e_reduced", "anchor", "K_fg", "LP_fg", "LQ_fg"),
+           "P^e between network steps as the network's linear response (fast_grid = reduced)"),
     "21b": ("add_swing_dynamics", ("eq_angle",), "rotor angle"),
     "21c": ("add_swing_dynamics", ("eq_swing",), "swing equation"),
     "21d": ("add_swing_dynamics", ("eq_governor",), "governor with droop"),

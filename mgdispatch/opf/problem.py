@@ -32,6 +32,7 @@ from ..data.solver_options import check_native_options, parse_solver_options
 from ..errors import Issue, SolveError, WorkbookError
 from ..stages import Stages
 from .backends import BACKENDS, solve as backend_solve
+from .fast_grid import reduce_fast_grid
 from .model import ModelOptions, build_model
 from .params import MeasuredState, loss_penalty_of, theta_bar_of, to_pyomo_data, voltage_loss_domain
 from .results import LPSummary, Results, extract
@@ -186,8 +187,16 @@ class Problem:
     def data(self, loss: LossSettings | None = None) -> dict:
         """The model data of the case with the loss settings ``loss`` (default: the problem's)."""
         loss = loss if loss is not None else self.loss
-        return to_pyomo_data(self.case, dynamics=self.options.dynamics, theta_bar_at_least=dict(loss.theta_floor),
+        data = to_pyomo_data(self.case, dynamics=self.options.dynamics, theta_bar_at_least=dict(loss.theta_floor),
                              u_bar_at_least=dict(loss.u_floor), loss_penalty=loss.penalty, measured=self.measured)
+        return self.reduced(data)
+
+    def reduced(self, data: dict) -> dict:
+        """``data`` with the reduced fast grid's sets and sensitivities where the options ask for it
+        (:func:`mgdispatch.opf.fast_grid.reduce_fast_grid`; a contingency scenario's data too)."""
+        if self.options.fast_grid != "reduced":
+            return data
+        return reduce_fast_grid(data, all_load_buses=self.options.mutable)
 
     def build(self, loss: LossSettings | None = None, soft: bool = False):
         """The one build: the instance of the one model for the case, with the extension's blocks and

@@ -123,13 +123,14 @@ def _value(x) -> float:
     return math.nan if v is None else float(v)
 
 
-def _table(inst, index_set, names: list[str], values: dict | None = None) -> pd.DataFrame:
-    """(index x t) table of the components ``names``; ``values`` holds precomputed columns (arrays
-    in this order: index-major, time-minor), e.g. from a Dispatcher's maps."""
+def _table(inst, index_set, names: list[str], values: dict | None = None, steps=None) -> pd.DataFrame:
+    """(index x t) table of the components ``names`` over ``steps`` (default T^D; the network's
+    quantities are on T^N, opf.fast_grid); ``values`` holds precomputed columns (arrays in this order:
+    index-major, time-minor), e.g. from a Dispatcher's maps."""
     import pyomo.environ as pyo
 
     keys = list(index_set)
-    ks = list(inst.TD)
+    ks = list(inst.TD if steps is None else steps)
     idx = pd.MultiIndex.from_tuples([(a, float(inst.t[k])) for a in keys for k in ks],
                                     names=[_level(index_set), "t"])
     data = {}
@@ -170,7 +171,10 @@ def extract(inst, case, values: dict | None = None) -> Results:
 
     S_base = float(pyo.value(inst.S_base))
     f_nom = float(case.settings["f_nom"])
-    gen = _table(inst, inst.G, ["P_m", "P_e", "Q_e", "dw", "delta"], values)
+    gen = _table(inst, inst.G, ["P_m", "P_e", "dw", "delta"], values)
+    # Q^e on the network's steps (all of T^D in the paper's formulation); NaN between them
+    Q_e = _table(inst, inst.G, ["Q_e"], values, steps=inst.TN)["Q_e"]
+    gen.insert(2, "Q_e", Q_e.reindex(gen.index) if len(inst.TR) else Q_e.to_numpy())
     P_r = _set_points(inst)
     gen["P_r"] = [P_r[g, inst.ts_of[k]] for g in inst.G for k in inst.TD]
     gen["dE"] = [float(inst.dE[g].value) for g in inst.G for k in inst.TD]
@@ -181,12 +185,12 @@ def extract(inst, case, values: dict | None = None) -> Results:
     gen["cost"] = quadratic_cost_rate(case, Pm, gens).T.reshape(-1)
     gen["P_m_MW"] = gen["P_m"] * S_base
     gen["f_Hz"] = f_nom * (1.0 + gen["dw"])
-    bus = _table(inst, inst.N, ["theta", "dV"], values)
-    bus["P_d"] = [pyo.value(inst.P_d[i, k]) for i in inst.N for k in inst.TD]
-    bus["Q_d"] = [pyo.value(inst.Q_d[i, k]) for i in inst.N for k in inst.TD]
+    bus = _table(inst, inst.N, ["theta", "dV"], values, steps=inst.TN)
+    bus["P_d"] = [pyo.value(inst.P_d[i, k]) for i in inst.N for k in inst.TN]
+    bus["Q_d"] = [pyo.value(inst.Q_d[i, k]) for i in inst.N for k in inst.TN]
     if len(inst.E):
-        line = _table(inst, inst.E, ["P_ij", "P_ji", "Q_ij", "Q_ji", "P_loss"], values)
-        nT, buses = len(inst.TD), list(inst.N)
+        line = _table(inst, inst.E, ["P_ij", "P_ji", "Q_ij", "Q_ji", "P_loss"], values, steps=inst.TN)
+        nT, buses = len(inst.TN), list(inst.N)
         pos = {b: n for n, b in enumerate(buses)}
         TH = bus["theta"].to_numpy().reshape(len(buses), nT)  # bus x time
         DV = bus["dV"].to_numpy().reshape(len(buses), nT)
@@ -208,8 +212,8 @@ def extract(inst, case, values: dict | None = None) -> Results:
         width = np.array([float(sum(inst.seg_width[e, s] for s in inst.S)) for e in inst.E])
         # |theta_ij'| / theta_bar_ij: how much of the loss domain the angle uses; 0 on a lossless line,
         # which has no domain (docs/model.md)
-        lossy = np.repeat([float(inst.g_ij[e]) != 0 for e in inst.E], len(inst.TD))
-        line["loss_domain_used"] = np.where(lossy, line["theta_ij"].abs().to_numpy() / np.repeat(width, len(inst.TD)), 0.0)
+        lossy = np.repeat([float(inst.g_ij[e]) != 0 for e in inst.E], nT)
+        line["loss_domain_used"] = np.where(lossy, line["theta_ij"].abs().to_numpy() / np.repeat(width, nT), 0.0)
     else:
         line = pd.DataFrame(columns=["P_ij", "P_ji", "Q_ij", "Q_ji", "P_loss"],
                             index=pd.MultiIndex.from_tuples([], names=["line", "t"]))
@@ -261,7 +265,7 @@ def _loss_relaxation_gap(inst, line: pd.DataFrame) -> float:
     """max over lines and steps of P_loss minus the piecewise-linear loss of |theta_ij'| (and of
     |dV_i' - dV_j| on the lines of Eq. (8V)): zero when Eqs. (10)-(12) are exact.  The piecewise-
     linear function of a convex g x^2 is the largest of its chords' lines (arrays: line x time)."""
-    E, S, nT = list(inst.E), list(inst.S), len(inst.TD)
+    E, S, nT = list(inst.E), list(inst.S), len(inst.TN)
     th = line["theta_ij"].abs().to_numpy().reshape(len(E), nT)
     slopes = np.array([[float(inst.alpha[e, s]) for s in S] for e in E])
     icpts = np.array([[float(inst.loss_icpt[e, s]) for s in S] for e in E])

@@ -379,7 +379,7 @@ class Scenarios:
         top.base = base
         linked = build_model(replace(problem.options, initial_state="linked", electrical_limits=False))
         for n, c in enumerate(cons):
-            b = instantiate(linked, scenario_data(case, data, c))
+            b = instantiate(linked, problem.reduced(scenario_data(case, data, c)))
             top.add_component(f"scenario_{n}", b)
             b.objective.deactivate()
         blocks = self.blocks(top)
@@ -492,7 +492,8 @@ def security_problem(case: Case, solver: str | None = None, method: str | None =
                         after_failure="with the limits as hard rows {solver} ended '{termination}': solved again "
                                       f"with the limits priced at security_penalty ({SOFT_SOLVER}, interior point "
                                       "with crossover)"))
-    return Problem(case, ModelOptions(formulation=formulation or preferred_formulation(solver)),
+    return Problem(case, ModelOptions(formulation=formulation or preferred_formulation(solver),
+                                      fast_grid=s["fast_grid"]),
                    extension=Scenarios(tuple(cons), nadir_margin),
                    loss=LossSettings(loss_penalty, dict(theta_bar_at_least or {})), repairs=NO_REPAIRS,
                    attempts=attempts, label=f"security LP (Case 0 and {len(cons)} contingencies)")

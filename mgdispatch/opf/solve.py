@@ -33,6 +33,7 @@ def opf_problem(case: Case, dynamics: bool = True, solver: str | None = None, me
         check_native(str(solver).lower(), native)
     kw = {"discretization": discretization} if discretization else {}
     opts = ModelOptions(dynamics=dynamics, formulation=formulation or preferred_formulation(solver),
+                        fast_grid=s["fast_grid"] if dynamics else "network",
                         initial_state="steady" if measured is None else "measured", **kw)
     return Problem(case, opts, measured=measured, loss=LossSettings(), repairs=RepairPolicy.of(case),
                    attempts=(Attempt(solver, method or s["solver_method"], native),))
@@ -47,7 +48,7 @@ def build_instance(case: Case, dynamics: bool = True, discretization: str | None
     settings given (opf.problem.LossSettings); ``measured`` states the state at t0 as data."""
     kw = {"discretization": discretization} if discretization else {}
     opts = ModelOptions(dynamics=dynamics, formulation=formulation or "paper",
-                        initial_state="steady" if measured is None else "measured", **kw)
+                        fast_grid=case.settings["fast_grid"] if dynamics else "network", initial_state="steady" if measured is None else "measured", **kw)
     loss = LossSettings(loss_penalty, dict(theta_bar_at_least or {}), dict(u_bar_at_least or {}))
     return Problem(case, opts, measured=measured, loss=loss).build()
 
