@@ -333,7 +333,8 @@ def test_a_failed_redispatch_holds_the_set_points_and_the_agc_integrator(tiny, m
 
 def test_command_line_window_and_duration_are_whole_intervals(tiny):
     """--window and --duration: positive whole multiples of dt_S = 2.5 s (tiny2); a value that rounds
-    to no interval at all (1e-12 s) is refused, not run as zero intervals."""
+    to no interval at all (1e-12 s) is refused, not run as zero intervals; inf and nan get the same
+    message (issue 32: they were an OverflowError traceback and "cannot convert float NaN")."""
     from types import SimpleNamespace
 
     from mgdispatch.studies.mpc_run import settings_of
@@ -343,6 +344,8 @@ def test_command_line_window_and_duration_are_whole_intervals(tiny):
                                      "f_band": 100.0, "baselines": "yes"},
                            truth=profile_from_events(tiny), forecast_profile=None)
     assert settings_of(book, tiny, 5.0, 10.0).duration == 10.0
-    for window, duration in ((1e-12, 10.0), (7.5, 1e-12), (7.5, 3.0), (-2.5, 10.0)):
+    inf, nan = float("inf"), float("nan")
+    for window, duration in ((1e-12, 10.0), (7.5, 1e-12), (7.5, 3.0), (-2.5, 10.0), (inf, 10.0), (nan, 10.0),
+                             (7.5, inf), (7.5, nan), (-inf, 10.0)):
         with pytest.raises(ValueError, match="multiple of dt_S"):
             settings_of(book, tiny, window, duration)

@@ -4,6 +4,7 @@ summary and the report; an interruption (Ctrl-C, SIGTERM) writes what was done a
 run stopped."""
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
@@ -26,7 +27,8 @@ def settings_of(book, case, window: float | None = None, duration: float | None 
     d = duration if duration is not None else s.get("duration")
     d = float(case.settings["T"] if d is None else d)
     for name, v in (("--window", w), ("--duration", d)):
-        if not (round(v / dt_S) >= 1 and abs(v / dt_S - round(v / dt_S)) < 1e-9):  # at least one interval
+        n = v / dt_S  # inf and nan are no multiple either (round() of them would raise)
+        if not (math.isfinite(n) and round(n) >= 1 and abs(n - round(n)) < 1e-9):  # at least one interval
             raise ValueError(f"{name} {v:g} s must be a positive multiple of dt_S = {dt_S:g} s")
     fc = Forecast(case, book.truth, s["forecast"], sigma=float(s["forecast_sigma"]), bias=float(s["forecast_bias"]),
                   delay=float(s["forecast_delay"]), seed=int(s["forecast_seed"]), other=book.forecast_profile)
