@@ -56,11 +56,15 @@ class Limits:
             if not sep or name not in kinds:
                 raise ValueError(f"limit {part!r}: expected name=value with name one of {', '.join(kinds)}")
             try:
-                number = int(value) if kinds[name] == "int" else float(value)
+                number = float(value)
             except ValueError:
                 raise ValueError(f"limit {part!r}: {value!r} is not a number") from None
             if not number > 0 or number != number or number == float("inf"):
                 raise ValueError(f"limit {part!r}: must be a positive finite number")
+            if kinds[name] == "int":  # 1e9 and 20.0 are whole numbers too
+                if number != int(number):
+                    raise ValueError(f"limit {part!r}: {name} must be an integer")
+                number = int(number)
             changes[name] = number
         return replace(self, **changes)
 

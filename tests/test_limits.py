@@ -155,6 +155,20 @@ def test_limits_parse_and_refuse():
             Limits().raised(bad)
 
 
+def test_an_integer_limit_takes_a_whole_number_written_as_a_float(capsys):
+    """Issue 32: ``--limit sim_restarts=1e9`` was refused as "not a number"; a whole number in any
+    notation is the integer, a fraction is refused as not an integer (at the command line too)."""
+    lim = Limits().raised("sim_restarts=1e9, zip_entries=20.0")
+    assert lim.sim_restarts == 10**9 and isinstance(lim.sim_restarts, int) and lim.zip_entries == 20
+    with pytest.raises(ValueError, match="sim_restarts must be an integer"):
+        Limits().raised("sim_restarts=2.5")
+    assert main(["--limit", "sim_restarts=1e3.5", "validate", str(TINY)]) == 1
+    assert "'1e3.5' is not a number" in capsys.readouterr().err
+    assert main(["--limit", "mpc_intervals=0.5", "validate", str(TINY)]) == 1
+    assert "mpc_intervals must be an integer" in capsys.readouterr().err
+    assert main(["--limit", "sim_restarts=1e9", "validate", str(TINY)]) == 0
+
+
 def test_simulation_restarts_are_limited():
     """Every set-point interval, event and AGC sample restarts the integrator (20,000 events took
     115 s); tiny2 has T / dt_S intervals plus its events, refused under a limit below that."""
