@@ -5,14 +5,18 @@ docs/performance.md) goes through :func:`atomic_write` (one file) or :func:`make
 :func:`swap_in` (a whole folder), so an interrupted run never leaves a half-written file or
 folder where the user's old one was.  Temporary writers create 0600 files; the finished ones
 get the permissions of an ordinary file under the user's umask (:func:`file_mode`).
+
+One writer at a time per output folder (a sweep's, an mpc run's) is :class:`FolderLock`'s.
 """
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import os
 import re
 import shutil
+import socket
 import tempfile
 import time
 from pathlib import Path
@@ -107,6 +111,29 @@ def why_unwritable(folder: Path, exc: OSError) -> str:
     return unwritable_reason(folder) or f"{exc.strerror or exc} ({getattr(exc, 'filename', None) or folder})"
 
 
+NOTES = "NOTES.txt"
+
+
+def move_aside(entry: Path, folder: Path, why: str) -> Path:
+    """Move ``entry`` (a file, a folder, or a symbolic link itself, never what it points to) into
+    ``folder`` (made if missing; not through a link) under a name not taken there (``name``,
+    ``name.1``, ...), and add a line saying when and why to ``folder/NOTES.txt``.  Nothing is deleted
+    or overwritten.  Returns the new path."""
+    if folder.is_symlink() or (os.path.lexists(folder) and not folder.is_dir()):
+        raise FileExistsError(errno.EEXIST, "exists and is not a folder (entries are moved aside into it)", str(folder))
+    folder.mkdir(parents=True, exist_ok=True)
+    new, n = folder / entry.name, 0
+    while os.path.lexists(new) or new.name == NOTES:
+        n += 1
+        new = folder / f"{entry.name}.{n}"
+    os.rename(entry, new)  # a rename moves a link, not its target
+    notes = folder / NOTES
+    old = notes.read_text(encoding="utf-8", errors="replace") if notes.is_file() and not notes.is_symlink() else ""
+    stamp = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime())
+    write_text(notes, f"{old}{stamp} {entry} -> {new.name}: {why}\n")
+    return new
+
+
 def swap_in(tmp: Path, target: Path) -> None:
     """Rename the old folder aside, the new one in, then delete the old one.  If the second
     rename fails (or is interrupted) the old folder is renamed back."""
@@ -124,6 +151,73 @@ def swap_in(tmp: Path, target: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
         if old.exists():
             log.warning("could not delete the previous folder, renamed aside to %s", old)
+
+
+# ----------------------------------------------------------------------------- one writer per folder
+
+
+class FolderLock:
+    """One live writer per folder: an exclusive ``flock`` on ``folder/name`` held from :meth:`acquire`
+    to :meth:`release` (or the end of a ``with`` block); the system releases it when the process ends,
+    however it ends.  The file names its holder (host:pid) for the refusal, and stays when released
+    (removing it would race a writer waiting for it).  Where flock does not exist (not POSIX) there
+    is no lock, and a warning says so."""
+
+    def __init__(self, folder: str | os.PathLike, name: str, what: str):
+        self.folder, self.path, self.what = Path(folder), Path(folder) / name, what
+        self.fd: int | None = None
+
+    def check(self) -> None:
+        """Refuse at once (OutputError) if another process holds the lock; creates nothing."""
+        if self.fd is None and self.path.is_file():
+            fd = self._open(os.O_RDWR)
+            if fd is not None:
+                os.close(fd)  # closing releases what _open took
+
+    def acquire(self) -> "FolderLock":
+        """Take the lock (creating the folder and the file), or raise OutputError naming the holder."""
+        if self.fd is None:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self.fd = self._open(os.O_RDWR | os.O_CREAT)
+            if self.fd is not None:
+                os.ftruncate(self.fd, 0)
+                os.pwrite(self.fd, f"{socket.gethostname()}:{os.getpid()}".encode(), 0)
+        return self
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+    def __enter__(self) -> "FolderLock":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+    def _open(self, flags: int) -> int | None:
+        from .errors import OutputError
+
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            log.warning("no file locks on this system; do not run two %ss into %s at once", self.what, self.folder)
+            return None
+        try:
+            fd = os.open(self.path, flags | getattr(os, "O_NOFOLLOW", 0), 0o644)  # never a link's target
+        except FileNotFoundError:  # check(): gone meanwhile, so not held
+            return None
+        except OSError as exc:  # a link (O_NOFOLLOW), a folder, no permission
+            why = "it is a symbolic link (never followed)" if self.path.is_symlink() else exc.strerror or str(exc)
+            raise OutputError(f"cannot take the lock {self.path}: {why}; remove it or choose another --out") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise OutputError(f"another {self.what} ({holder}) is writing to {self.folder}; wait for it or choose "
+                              "another --out") from None
+        return fd
 
 
 # ----------------------------------------------------------------------------- leftovers of killed runs

@@ -1,7 +1,7 @@
 """The ``mgdispatch`` command: thin subcommands over the library.
 
 Exit codes: 0 ok, 1 bad input (workbook, arguments, files), 2 solver failure,
-3 missing backend, 4 a sweep with failed or invalid scenarios; 130 interrupted (Ctrl-C, SIGINT),
+3 missing backend, 4 a sweep with failed or invalid scenarios (``sweep --check``: invalid ones); 130 interrupted (Ctrl-C, SIGINT),
 143 terminated (SIGTERM).
 """
 from __future__ import annotations
@@ -239,6 +239,9 @@ def _cmd_sweep(args) -> int:
         for s in defn.scenarios:
             if s.invalid:
                 print(f"  invalid {s.id} {s.values}: {s.invalid}")
+        if invalid:  # the code the sweep would exit with (its rows would be invalid): a CI gate must not pass
+            print(f"error: {invalid} scenario(s) invalid", file=sys.stderr)
+            return EXIT_SCENARIOS_FAILED
         return EXIT_OK
     out = Path(args.out) if args.out else Path("reports") / Path(args.workbook).stem
     check_folder(out)

@@ -237,7 +237,116 @@ def test_half_written_and_unreadable_parts_are_never_counted(tmp_path):
     part.unlink()  # now only the broken part and the temporary are left: nothing counts
     again = run_sweep(definition(path), out, workers=0)
     assert again.present == 0 and again.computed == 2 and again.broken_parts == [garbage.name]
-    assert garbage.exists()  # reported, not deleted: it is not the sweep's to throw away
+    assert not garbage.exists() and (out / "rows.bad" / garbage.name).exists()  # moved aside, not deleted
+    assert len(pd.read_parquet(out / "rows")) == 2  # the temporary starts with ".": Parquet readers skip it
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """A finished sweep of two scenarios (study 2): its study workbook and its folder (one part)."""
+    tmp = tmp_path_factory.mktemp("swept")
+    path = study(tmp, [{**STEP, "values": "1.2, 1.3"}], studies="2")
+    run_sweep(definition(path), tmp / "out", workers=0)
+    return path, tmp / "out"
+
+
+def _copy(swept, tmp_path: Path) -> Path:
+    out = tmp_path / "out"
+    shutil.copytree(swept[1], out, symlinks=True)
+    return out
+
+
+def _untagged(part: Path, dst: Path, edit=lambda df: df) -> None:
+    """``part``'s rows, edited, written by pandas without the sweep's tag (a part from before the tag, or
+    another program's file with the sweep's columns)."""
+    edit(pd.read_parquet(part)).to_parquet(dst, index=False)
+
+
+NAME = "part-00000000000000000001-1-000000.parquet"  # sorts before the sweep's own part
+
+
+@pytest.mark.parametrize("kind", ["a folder", "truncated", "garbled", "empty", "a link to a file", "a dangling link",
+                                  "a foreign Parquet file", "a NaN status", "another name"])
+def test_what_is_not_a_part_is_moved_aside_so_read_parquet_works(kind, swept, tmp_path, caplog):
+    """Issue 32 items 7-9: a folder named like a part stopped the rerun ([Errno 21] Is a directory), a bad
+    or foreign file stayed in rows/ (pandas.read_parquet("OUT/rows") failed from then on), and a foreign
+    Parquet file was read as a row (one with a NaN status)."""
+    out = _copy(swept, tmp_path)
+    part = next((out / "rows").glob("part-*.parquet"))
+    victim = tmp_path / "victim.parquet"
+    shutil.copy(part, victim)
+    before = victim.read_bytes()
+    entry = out / "rows" / ("notes.txt" if kind == "another name" else NAME)
+    if kind == "a folder":
+        entry.mkdir()
+        (entry / "x.parquet").write_bytes(part.read_bytes())
+    elif kind == "truncated":
+        entry.write_bytes(part.read_bytes()[:-100])
+    elif kind == "garbled":
+        entry.write_bytes(b"PAR1" + os.urandom(500) + b"PAR1")
+    elif kind == "empty":
+        entry.write_bytes(b"")
+    elif kind == "a link to a file":
+        entry.symlink_to(victim)  # a readable part of this very sweep, but a link: never followed
+    elif kind == "a dangling link":
+        entry.symlink_to(tmp_path / "nowhere.parquet")
+    elif kind == "a foreign Parquet file":
+        pd.DataFrame({"a": [1.0], "status": ["ok"]}).to_parquet(entry)
+    elif kind == "a NaN status":
+        _untagged(part, entry, lambda df: df.assign(status=[None] * len(df)))
+    else:
+        entry.write_text("my notes")
+    caplog.set_level("WARNING")
+    s = run_sweep(definition(swept[0]), out, workers=0)
+    assert s.computed == 0 and s.present == 2 and s.broken_parts == [entry.name]
+    assert f"{entry} is not one of the sweep's parts" in caplog.text
+    assert not os.path.lexists(entry)
+    moved = out / "rows.bad" / entry.name
+    assert os.path.lexists(moved) and moved.is_symlink() == ("link" in kind)  # the link itself, not its target
+    assert victim.read_bytes() == before
+    assert entry.name in (out / "rows.bad" / "NOTES.txt").read_text()
+    assert len(pd.read_parquet(out / "rows")) == 2 and len(read_rows(out)[0]) == 2
+    assert check_folder(out) is None  # rows.bad/ belongs to a sweep folder: the next run is not refused
+
+
+def test_a_part_from_before_the_tag_is_read_and_a_foreign_one_recomputed(swept, tmp_path):
+    out = _copy(swept, tmp_path)
+    part = next((out / "rows").glob("part-*.parquet"))
+    _untagged(part, out / "rows" / NAME)  # the same rows, as mgdispatch wrote them before the tag
+    part.unlink()
+    rows, bad = read_rows(out)
+    assert bad == [] and len(rows) == 2  # the columns and values are the sweep's: no row is computed again
+    _untagged(out / "rows" / NAME, out / "rows" / NAME, lambda df: df.assign(scenario_id="not-an-id"))
+    rows, bad = read_rows(out)
+    assert bad == [NAME] and len(rows) == 0 and (out / "rows" / NAME).exists()  # read_rows alone moves nothing
+    s = run_sweep(definition(swept[0]), out, workers=0)
+    assert s.computed == 2 and (out / "rows.bad" / NAME).exists()
+
+
+@pytest.mark.parametrize("name", ["rows", "rows.bad", ".sweep.lock"])
+def test_a_sweep_never_writes_through_a_link(name, swept, tmp_path, capsys):
+    out = _copy(swept, tmp_path)
+    victim = tmp_path / "victim"
+    victim.mkdir() if name != ".sweep.lock" else victim.write_text("my file")
+    if (out / name).is_dir():
+        shutil.rmtree(out / name)
+    elif os.path.lexists(out / name):
+        (out / name).unlink()
+    (out / name).symlink_to(victim)
+    assert main(["sweep", str(swept[0]), "--out", str(out), "--workers", "0", "--no-report", "-q"]) == 1
+    assert f"{out / name} is a symbolic link" in capsys.readouterr().err
+    assert (victim.read_text() == "my file") if name == ".sweep.lock" else list(victim.iterdir()) == []
+
+
+def test_check_exits_4_when_scenarios_are_invalid(tmp_path, capsys):
+    """Issue 32: --check on a definition whose every scenario is invalid exited 0 (a CI gate let it pass);
+    it now exits as the sweep would (4, some rows invalid)."""
+    bad = study(tmp_path, [{"axis": "kap", "sheet": "system", "column": "kappa", "values": "-5, -1"}])
+    assert main(["sweep", str(bad), "--check"]) == EXIT_SCENARIOS_FAILED
+    assert "2 invalid" in capsys.readouterr().out
+    good = study(tmp_path, [{"axis": "kap", "sheet": "system", "column": "kappa", "values": "5, 10"}], name="good.xlsx")
+    assert main(["sweep", str(good), "--check"]) == 0
+    assert not (tmp_path / "reports").exists()
 
 
 def test_serial_and_local_cluster_give_identical_rows(tmp_path):
@@ -384,13 +493,10 @@ def test_a_renamed_axis_keeps_its_rows_and_the_new_name(tmp_path):
 def test_one_sweep_per_folder(tmp_path):
     from mgdispatch.studies.sweep_run import _lock
 
-    fd = _lock(tmp_path / "out")
-    try:
+    with _lock(tmp_path / "out"):
         with pytest.raises(OutputError, match=r"another sweep \(.*:\d+\) is writing to"):
             _lock(tmp_path / "out")
-    finally:
-        os.close(fd)
-    os.close(_lock(tmp_path / "out"))  # released with its descriptor (or with its process, however it ends)
+    _lock(tmp_path / "out").release()  # released with its descriptor (or with its process, however it ends)
 
 
 def test_a_lost_scheduler_writes_no_failed_rows(tmp_path):

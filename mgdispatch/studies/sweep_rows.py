@@ -10,28 +10,36 @@ sweep, written to a temporary file and renamed into place (a crash never leaves 
 under a part's name; a temporary name starts with ``.``, which Parquet readers skip).  Part names
 grow with the time they are written; :func:`read_rows` reads every complete part and keeps the last
 row of each (scenario, study), so a row computed again (``--retry-failed``) replaces the earlier
-one.  A part that cannot be read is reported and its rows computed again.  :func:`compact` folds the
-parts into one at the end of a sweep.
+one.  Every part is tagged (Parquet key-value metadata :data:`TAG`).  An entry of ``rows/`` that is not
+one of the sweep's parts (a folder, a link, a truncated or garbled file, a foreign Parquet file:
+:func:`_load` says what a part is) is reported by name and left out; a sweep run moves it to
+``rows.bad/`` with a note, so ``pandas.read_parquet("OUT/rows")`` keeps working, and computes its
+rows again.  :func:`compact` folds the parts into one at the end of a sweep.
 """
 from __future__ import annotations
 
 import itertools
+import json
 import logging
 import math
 import os
+import re
 import socket
+import stat
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from .. import __version__
-from .._fs import atomic_write
+from .._fs import atomic_write, move_aside
 from ..data.case import Case
 from ..stages import Stages
-from .sweep import KEY_COLUMNS, METRICS, ROW_COLUMNS, Axis, apply
+from .sweep import KEY_COLUMNS, METRICS, ROW_COLUMNS, STUDIES, Axis, apply
 
 log = logging.getLogger(__name__)
 
@@ -150,6 +158,14 @@ def _security_row(work: Case, scenario_id: str, values: dict[str, float], result
 
 
 ROWS_DIR = "rows"
+#: Where the entries of rows/ that are not the sweep's parts are moved (beside rows/, so that
+#: ``pandas.read_parquet("OUT/rows")`` reads the sweep's parts alone), each with a line in its NOTES.txt.
+BAD_DIR = "rows.bad"
+#: The Parquet key-value metadata every part carries: the dataset's format (a part without it, from
+#: before the tag, is the sweep's when its columns and values are).
+TAG, FORMAT = b"mgdispatch.sweep_rows", 1
+_PART = re.compile(r"part-[0-9]{20}-[0-9]+-[0-9]{6}\.parquet")
+_SCENARIO_ID = re.compile(r"[0-9a-f]{16}")
 
 
 def frame(rows: list[dict], axes: list[str]) -> pd.DataFrame:
@@ -172,28 +188,86 @@ def _part_name() -> str:
     return f"part-{time.time_ns():020d}-{os.getpid()}-{next(_sequence):06d}.parquet"
 
 
+def _write(out: Path, df: pd.DataFrame) -> Path:
+    """``df`` as a new part, tagged (TAG), atomically."""
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    tag = json.dumps({"format": FORMAT, "mgdispatch": __version__}).encode()
+    table = table.replace_schema_metadata({**(table.schema.metadata or {}), TAG: tag})
+    return atomic_write(out / ROWS_DIR / _part_name(), lambda tmp: pq.write_table(table, tmp), suffix=".parquet")
+
+
 def write_part(out: Path, rows: list[dict], axes: list[str]) -> Path:
     """Rows as one new Parquet part of the dataset, atomically."""
-    df = frame(rows, axes)
-    return atomic_write(out / ROWS_DIR / _part_name(), lambda tmp: df.to_parquet(tmp, engine="pyarrow", index=False),
-                        suffix=".parquet")
+    return _write(out, frame(rows, axes))
 
 
-def _parts(out: Path) -> list[Path]:
-    folder = out / ROWS_DIR
-    return sorted(p for p in folder.glob("part-*.parquet")) if folder.is_dir() else []
+class NotAPart(Exception):
+    """An entry of rows/ that is not one of the sweep's parts; the message says why."""
 
 
-def _read(out: Path) -> tuple[list[pd.DataFrame], list[Path], list[str]]:
-    frames, read, broken = [], [], []
-    for p in _parts(out):
+def _load(p: Path) -> pd.DataFrame:
+    """The rows of part ``p``, or NotAPart: a name a sweep does not write, a symbolic link (never
+    followed), a folder, a file Parquet cannot read (truncated, garbled, empty), or a Parquet file
+    without the sweep's tag (or another format's), columns (KEY_COLUMNS, ROW_COLUMNS, as text where
+    they are text) or values (a scenario id of 16 hex digits, a study of STUDIES, a status of STATUSES)."""
+    if not _PART.fullmatch(p.name):
+        raise NotAPart("not named like a part (part-<time>-<pid>-<n>.parquet)")
+    mode = p.lstat().st_mode
+    if not stat.S_ISREG(mode):
+        raise NotAPart("a symbolic link (never followed)" if stat.S_ISLNK(mode) else
+                       "a folder" if stat.S_ISDIR(mode) else "not a regular file")
+    try:
+        schema = pq.read_schema(p)  # the footer alone: a foreign file's data is never read
+    except Exception as exc:  # noqa: BLE001 - whatever the reader says, the part is unusable
+        raise NotAPart(f"cannot be read ({exc})") from None
+    tag = (schema.metadata or {}).get(TAG)
+    if tag is not None:
         try:
-            frames.append(pd.read_parquet(p, engine="pyarrow"))
-            read.append(p)
-        except Exception as exc:  # noqa: BLE001 - an unreadable part is recomputed, not fatal
-            log.warning("sweep: part %s cannot be read (%s); its rows are computed again", p.name, exc)
-            broken.append(p.name)
-    return frames, read, broken
+            fmt = json.loads(tag).get("format")
+        except (ValueError, AttributeError):
+            fmt = None
+        if fmt != FORMAT:
+            raise NotAPart(f"a format this mgdispatch does not read ({TAG.decode()} = {tag[:80]!r})")
+    missing = [c for c in (*KEY_COLUMNS, *ROW_COLUMNS) if c not in schema.names]
+    if missing:
+        raise NotAPart(f"no column {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}")
+    text = [c for c in ("scenario_id", "study", "status")
+            if not (pa.types.is_string(schema.field(c).type) or pa.types.is_large_string(schema.field(c).type))]
+    if text:
+        raise NotAPart(f"column {text[0]} is not text")
+    try:
+        df = pq.read_table(p).to_pandas()
+    except Exception as exc:  # noqa: BLE001
+        raise NotAPart(f"cannot be read ({exc})") from None
+    for col, ok in (("scenario_id", lambda v: isinstance(v, str) and _SCENARIO_ID.fullmatch(v) is not None),
+                    ("study", lambda v: v in STUDIES), ("status", lambda v: v in STATUSES)):
+        bad = df[col][~df[col].map(ok)]
+        if len(bad):
+            raise NotAPart(f"{col} {bad.iloc[0]!r} in its row {bad.index[0] + 1} is not a sweep's")
+    return df
+
+
+def _read(out: Path, set_aside: bool = False) -> tuple[list[pd.DataFrame], list[Path], list[str]]:
+    """The frames of the sweep's parts, the parts, and the other entries of rows/ (their names), each
+    named in a warning and, with ``set_aside``, moved to BAD_DIR.  Hidden entries (``.`` or ``_``
+    first: temporaries, which Parquet readers skip too) are left alone."""
+    folder = out / ROWS_DIR
+    frames, read, bad = [], [], []
+    entries = sorted(e for e in folder.iterdir() if not e.name.startswith((".", "_"))) if folder.is_dir() else []
+    for p in entries:
+        try:
+            df = _load(p)
+        except NotAPart as exc:
+            bad.append(p.name)
+            if set_aside:
+                log.warning("sweep: %s is not one of the sweep's parts (%s); moved to %s, and any rows it was meant "
+                            "to hold are computed again", p, exc, move_aside(p, out / BAD_DIR, str(exc)))
+            else:
+                log.warning("sweep: %s is not one of the sweep's parts (%s); left out", p, exc)
+            continue
+        frames.append(df)
+        read.append(p)
+    return frames, read, bad
 
 
 def _latest(frames: list[pd.DataFrame]) -> pd.DataFrame:
@@ -203,23 +277,22 @@ def _latest(frames: list[pd.DataFrame]) -> pd.DataFrame:
     return rows.drop_duplicates(["scenario_id", "study"], keep="last").reset_index(drop=True)
 
 
-def read_rows(out: Path) -> tuple[pd.DataFrame, list[str]]:
+def read_rows(out: Path, set_aside: bool = False) -> tuple[pd.DataFrame, list[str]]:
     """The dataset's rows, the last of each (scenario, study) (a DataFrame, possibly empty), and the
-    parts that could not be read (their names)."""
-    frames, _, broken = _read(out)
-    return _latest(frames), broken
+    entries of rows/ that are not the sweep's parts (their names: left out, each named in a warning).
+    With ``set_aside`` (a sweep holding the folder's lock), those are moved to ``OUT/rows.bad/``."""
+    frames, _, bad = _read(out, set_aside)
+    return _latest(frames), bad
 
 
 def compact(out: Path) -> Path | None:
-    """Fold every readable part into one (written first, atomically; the parts it replaces are then
-    deleted, an unreadable one is left where it is).  Rows of scenarios outside the current
-    definition are kept.  Returns the new part, or None with fewer than two parts."""
+    """Fold every part into one (written first, atomically; the parts it replaces are then deleted,
+    any other entry of rows/ is left where it is).  Rows of scenarios outside the current definition
+    are kept.  Returns the new part, or None with fewer than two parts."""
     frames, read, _ = _read(out)
     if len(read) < 2:
         return None
-    rows = _latest(frames)
-    new = atomic_write(out / ROWS_DIR / _part_name(), lambda tmp: rows.to_parquet(tmp, engine="pyarrow", index=False),
-                       suffix=".parquet")
+    new = _write(out, _latest(frames))
     for p in read:
         p.unlink(missing_ok=True)
     return new

@@ -20,7 +20,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import socket
 import sys
 import time
 from dataclasses import dataclass, field
@@ -30,15 +29,15 @@ from typing import Any, Callable, TextIO
 import pandas as pd
 
 from .. import __version__
-from .._fs import unwritable_reason, write_json
+from .._fs import FolderLock, unwritable_reason, write_json
 from ..errors import OutputError
 from .sweep import KEY_COLUMNS, ROW_COLUMNS, SweepDefinition
-from .sweep_rows import ROWS_DIR, STATUSES, compact, empty_row, read_rows, run_scenario, write_part
+from .sweep_rows import BAD_DIR, ROWS_DIR, STATUSES, compact, empty_row, read_rows, run_scenario, write_part
 
 log = logging.getLogger(__name__)
 
 #: What a sweep folder holds; a folder with anything else is not written into.
-SWEEP_ENTRIES = frozenset({ROWS_DIR, "sweep.json", "report.html", "figures", ".sweep.lock"})
+SWEEP_ENTRIES = frozenset({ROWS_DIR, BAD_DIR, "sweep.json", "report.html", "figures", ".sweep.lock"})
 #: One solver and BLAS thread per worker process: the cores are shared by processes, not by threads.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 LOCK = ".sweep.lock"
@@ -115,9 +114,15 @@ def _duration(s: float) -> str:
 def check_folder(out: Path) -> None:
     """Refuse a folder a sweep would damage or cannot write: a file, a folder that is not empty and
     holds no sweep.json (a report folder, the user's files), a sweep folder holding other files too,
-    an unwritable place."""
+    a rows/, rows.bad/ or .sweep.lock that is a link (never written through), a rows/ or rows.bad/
+    that is not a folder, an unwritable place."""
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         raise OutputError(f"{out} exists and is not a folder; choose another --out")
+    for name in (ROWS_DIR, BAD_DIR, LOCK):
+        p = out / name
+        if p.is_symlink() or (name != LOCK and p.exists() and not p.is_dir()):
+            what = "a symbolic link (a sweep never writes through one)" if p.is_symlink() else "not a folder"
+            raise OutputError(f"{p} is {what}; remove it or choose another --out")
     if out.is_dir():
         names = [p.name for p in out.iterdir() if not p.name.startswith(".")]
         foreign = sorted(n for n in names if n not in SWEEP_ENTRIES)
@@ -131,26 +136,9 @@ def check_folder(out: Path) -> None:
         raise OutputError(f"cannot write the sweep to {out}: {why}")
 
 
-def _lock(out: Path) -> int | None:
-    """One live sweep per folder: an exclusive ``flock`` on ``.sweep.lock`` held for the whole run (the
-    system releases it when the process ends, however it ends); the file names its holder
-    (host:pid).  Returns the open descriptor (None where flock does not exist: no lock)."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        log.warning("sweep: no file locks on this system; do not run two sweeps into %s at once", out)
-        return None
-    out.mkdir(parents=True, exist_ok=True)
-    fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
-        os.close(fd)
-        raise OutputError(f"another sweep ({holder}) is writing to {out}; wait for it or choose another --out") from None
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, f"{socket.gethostname()}:{os.getpid()}".encode(), 0)
-    return fd
+def _lock(out: Path) -> FolderLock:
+    """One live sweep per folder (mgdispatch._fs.FolderLock on ``.sweep.lock``), taken."""
+    return FolderLock(out, LOCK, "sweep").acquire()
 
 
 def _counts(rows: pd.DataFrame, studies: list[str]) -> dict[str, dict[str, int]]:
@@ -244,12 +232,8 @@ def run_sweep(defn: SweepDefinition, out: str | os.PathLike, workers: int | None
     out = Path(out)
     check_folder(out)
     t0 = time.perf_counter()
-    fd = _lock(out)
-    try:
+    with _lock(out):
         return _run(defn, out, workers, scheduler, retry_failed, progress, t0)
-    finally:
-        if fd is not None:
-            os.close(fd)  # releases the lock; the file stays (removing it would race a waiting sweep)
 
 
 def with_axes(rows: pd.DataFrame, defn: SweepDefinition) -> pd.DataFrame:
@@ -277,7 +261,7 @@ def _axis_like(rows: pd.DataFrame, names: list[str]) -> set[str]:
 
 def _run(defn, out, workers, scheduler, retry_failed, progress, t0) -> SweepSummary:
     axis_names = [a.name for a in defn.axes]
-    have, broken = read_rows(out)
+    have, broken = read_rows(out, set_aside=True)  # what is not the sweep's goes to rows.bad/: we hold the lock
     ids = {s.id for s in defn.scenarios}
     keep = have[have["scenario_id"].isin(ids)] if len(have) else have
     if len(keep):  # an invalid row is checked again every run (the limits may have been raised)
