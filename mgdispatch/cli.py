@@ -261,14 +261,21 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_mpc(args) -> int:
-    from .report.mpc_report import write_mpc_report
-    from .studies.mpc_run import run_mpc, say_progress
+    from .studies.mpc_output import folder_lock
 
     stem = Path(args.workbook).stem
     out = Path(args.out) if args.out else Path("reports") / (stem if stem.endswith("_mpc") else stem + "_mpc")
+    with folder_lock(out) as lock:  # held from the run through its report: one run per folder
+        return _mpc_locked(args, out, lock)
+
+
+def _mpc_locked(args, out: Path, lock) -> int:
+    from .report.mpc_report import write_mpc_report
+    from .studies.mpc_run import run_mpc, say_progress
+
     try:
         run = run_mpc(args.workbook, out, profile=args.profile, window=args.window, duration=args.duration,
-                      progress=None if args.quiet else say_progress)
+                      progress=None if args.quiet else say_progress, lock=lock)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -298,7 +298,7 @@ def test_prepare_never_deletes_user_files_of_our_names(tmp_path):
     (run / "intervals" / ".part-000002.parquet.tmp-99999-abc.parquet").write_bytes(b"half")  # a killed write's
     (run / ".summary.json.tmp-99999-abc.json").write_text("{")
     prepare(run)
-    assert list(run.iterdir()) == []
+    assert sorted(p.name for p in run.iterdir()) == [".mpc-run.json", ".mpc.lock"]  # the marker and the lock alone
 
 
 def test_a_failed_redispatch_holds_the_set_points_and_the_agc_integrator(tiny, monkeypatch):
@@ -349,3 +349,47 @@ def test_command_line_window_and_duration_are_whole_intervals(tiny):
                              (7.5, inf), (7.5, nan), (-inf, 10.0)):
         with pytest.raises(ValueError, match="multiple of dt_S"):
             settings_of(book, tiny, window, duration)
+
+
+def test_a_killed_run_is_replaced_and_a_live_one_is_never_written_into(tmp_path, capsys):
+    """Issue 32 items 2-3.  A run killed with SIGKILL (no summary.json yet) left a folder the rerun
+    refused ("its summary.json is not an mgdispatch mpc run's"); a second run into the folder of a live
+    one cleared it and both wrote into it.  Now the live run's lock (mgdispatch._fs.FolderLock, the
+    sweep's) refuses the second one at once, leaving the first's files, and the run's marker, written
+    before anything else, makes the killed run's folder recognisably its own."""
+    from mgdispatch.cli import main
+
+    out = tmp_path / "run"
+    p = _cli("mpc", str(DATA / "tiny2.xlsx"), "--duration", "3000", "--no-report", "--out", str(out))
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list((out / "intervals").glob("part-*.parquet"))) < 2:
+            time.sleep(0.2)
+        parts = sorted((out / "intervals").glob("part-*.parquet"))
+        assert len(parts) >= 2, p.stderr.read() if p.poll() is not None else "no parts"
+        assert main(["mpc", str(DATA / "tiny2.xlsx"), "--duration", "5", "--no-report", "--out", str(out)]) == 1
+        assert "another mpc run (" in capsys.readouterr().err
+        assert all(q.exists() for q in parts) and p.poll() is None  # the live run's files and the run untouched
+    finally:
+        p.kill()  # SIGKILL: no handler runs, no summary.json is written
+        p.communicate(timeout=60)
+    assert not (out / "summary.json").exists() and (out / ".mpc-run.json").is_file()
+    assert main(["mpc", str(DATA / "tiny2.xlsx"), "--duration", "5", "--no-report", "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["mpc"]["status"] == "complete"
+    assert read_intervals(out)["t_s"].max() < 5  # the new run's rows alone: the killed run's were removed
+
+
+def test_a_killed_runs_folder_holds_only_a_runs_entries_to_be_replaced(tmp_path):
+    """The marker alone does not make a folder deletable: a file of the user's beside it is refused."""
+    from mgdispatch.errors import OutputError
+
+    run = tmp_path / "run"
+    prepare(run)
+    (run / "intervals").mkdir()
+    (run / "intervals" / "part-000001.parquet").write_bytes(b"x")  # no summary.json: the run was killed
+    prepare(run)
+    assert sorted(p.name for p in run.iterdir()) == [".mpc-run.json", ".mpc.lock"]
+    (run / "mine.txt").write_text("keep me")
+    with pytest.raises(OutputError, match="mine.txt"):
+        prepare(run)
+    assert (run / "mine.txt").read_text() == "keep me"

@@ -4,13 +4,16 @@ and the report at the end (docs/mpc.md, "Results").
     OUT/intervals/part-<n>.parquet     one row per strategy and set-point interval
     OUT/trajectories/part-<n>.parquet  one row per strategy and fast step (frequency, P_m, P_r, loads)
     OUT/summary.json                   the run's contract with its ``mpc`` block (also after Ctrl-C)
+    OUT/.mpc-run.json                  the marker, written first: what the run is, and its files
+    OUT/.mpc.lock                      the lock one live run holds (mgdispatch._fs.FolderLock)
     OUT/report.html, report.md, figures/
 
 Each part is written whole through a temporary file and a rename, at most every
 :data:`FLUSH_S` seconds of wall time, so a run stopped at any instant leaves datasets that read
 (``pd.read_parquet(OUT / "intervals")``), short of the intervals since the last part.  A folder is
-written into only when it is new, empty, or an earlier run's (it holds nothing but these
-entries); the earlier run's entries are then removed first.
+written into only when it is new, empty, or an earlier run's (its marker or summary.json says so,
+and it holds nothing but these entries), and by one run at a time; the earlier run's entries are
+removed first.
 """
 from __future__ import annotations
 
@@ -19,12 +22,15 @@ from pathlib import Path
 
 import pandas as pd
 
-from .._fs import atomic_write, unwritable_reason, write_json
+from .._fs import FolderLock, atomic_write, unwritable_reason, write_json
 from ..errors import OutputError
 
 INTERVALS, TRAJECTORIES = "intervals", "trajectories"
+#: The run's marker, written (atomically) before anything else: it makes a killed run's folder, which
+#: has no summary.json yet, recognisably a run's.  And the lock one live run holds on its folder.
+MARKER, LOCK = ".mpc-run.json", ".mpc.lock"
 #: Everything an mpc folder holds: only a folder holding nothing else is written into.
-ENTRIES = frozenset({INTERVALS, TRAJECTORIES, "summary.json", "report.html", "report.md", "figures"})
+ENTRIES = frozenset({INTERVALS, TRAJECTORIES, "summary.json", "report.html", "report.md", "figures", MARKER, LOCK})
 #: Wall seconds between parts (and the row count that forces one sooner).
 FLUSH_S, FLUSH_ROWS = 2.0, 200_000
 #: Rows of a part folded by :meth:`MpcWriter.compact` (what a reader holds at once).
@@ -33,6 +39,12 @@ COMPACT_ROWS = 1_000_000
 
 #: What each of an mpc run's subfolders holds: only these files are ever removed from them.
 _OURS = {INTERVALS: "part-*.parquet", TRAJECTORIES: "part-*.parquet", "figures": "mpc_*.png"}
+
+
+def folder_lock(out: Path) -> FolderLock:
+    """The lock of an mpc run folder (not taken yet): one live run per folder, its report
+    written under the same hold (mgdispatch.cli)."""
+    return FolderLock(out, LOCK, "mpc run")
 
 
 def _temporary(p: Path, names) -> bool:
@@ -46,13 +58,52 @@ def _temporary(p: Path, names) -> bool:
     return any(Path(final).match(n) for n in names)
 
 
-def prepare(out: Path) -> None:
-    """Make ``out`` ready for a run: create it, or clear an earlier run's files.  A folder is an earlier
-    run's when its summary.json has an ``mpc`` block and it holds nothing but a run's entries, each
-    subfolder only its own files (the hidden temporaries of a killed run aside); anything else is the
-    user's and is refused, never deleted: a file, a symlink, a folder of other files."""
+def _foreign(out: Path) -> list[str]:
+    """What in the folder ``out`` is not an mpc run's entry or file (a run's subfolder holding
+    anything but its own files, a symlink, a file where a folder belongs, or the reverse)."""
+    foreign = []
+    for p in out.iterdir():
+        if p.name not in ENTRIES:
+            if not _temporary(p, ENTRIES):
+                foreign.append(p.name)
+        elif p.name in _OURS and (p.is_symlink() or not p.is_dir()):
+            foreign.append(p.name)
+        elif p.name in _OURS:
+            foreign += [f"{p.name}/{q.name}" for q in p.iterdir()
+                        if not ((q.match(_OURS[p.name]) or _temporary(q, (_OURS[p.name],))) and q.is_file()
+                                and not q.is_symlink())]
+        elif p.is_symlink() or not p.is_file():
+            foreign.append(p.name)
+    return sorted(foreign)
+
+
+def _a_runs(out: Path) -> bool:
+    """The folder is an mpc run's: its marker says so, or (a run from before markers) its
+    summary.json has an ``mpc`` block."""
     import json
 
+    for name, key in ((MARKER, "mgdispatch_mpc_run"), ("summary.json", "mpc")):
+        try:
+            if isinstance(json.loads((out / name).read_text())[key], dict):
+                return True
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    return False
+
+
+def prepare(out: Path, lock: FolderLock | None = None, marker: dict | None = None) -> None:
+    """Make ``out`` ready for a run: create it, or clear an earlier run's files.  A folder is an earlier
+    run's (a finished, stopped or killed one) when its marker or its summary.json says so (_a_runs) and
+    it holds nothing but a run's entries, each subfolder only its own files (the hidden temporaries of
+    a killed run aside); anything else is the user's and is refused, never deleted: a file, a symlink,
+    a folder of other files.  ``lock`` (folder_lock(out)) is taken once the folder is found fit,
+    before anything in it changes, and held by the caller (without one, prepare takes its own and
+    releases it on return); then the run's marker (``marker``: what the run is) is written, and only
+    then is the earlier run's content removed, so a run killed at any instant leaves a folder the next
+    one recognises."""
+    if lock is None:
+        with folder_lock(out) as own:
+            return prepare(out, own, marker)
     from .._fs import remove_stale
 
     out = Path(out)
@@ -61,37 +112,29 @@ def prepare(out: Path) -> None:
         raise OutputError(f"cannot write the run into {out}: {why}")
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         raise OutputError(f"{out} exists and is not a folder; choose another --out")
-    if out.exists():
-        for name in ENTRIES:  # the temporaries a killed run left beside its entries
-            remove_stale(out / name)
-        entries = list(out.iterdir())
-        foreign = sorted(p.name for p in entries if p.name not in ENTRIES and not _temporary(p, ENTRIES))
-        for p in entries:
-            if p.name in _OURS and (p.is_symlink() or not p.is_dir()):
-                foreign.append(p.name)
-            elif p.name in _OURS:
-                foreign += [f"{p.name}/{q.name}" for q in p.iterdir()
-                            if not ((q.match(_OURS[p.name]) or _temporary(q, (_OURS[p.name],))) and q.is_file()
-                                    and not q.is_symlink())]
-            elif p.name in ENTRIES and (p.is_symlink() or not p.is_file()):
-                foreign.append(p.name)
+    for held in (False, True):  # checked before the lock (which creates its file), and again under it
+        if held:
+            lock.acquire()
+            for name in ENTRIES:  # the temporaries a killed run left beside its entries
+                remove_stale(out / name)
+        if not out.exists():
+            continue
+        foreign = _foreign(out)
         if foreign:
             raise OutputError(f"{out} holds files that are not an mgdispatch mpc run's ({', '.join(foreign[:5])}"
                               f"{' ...' if len(foreign) > 5 else ''}); choose another --out or an empty folder")
-        if entries:
-            try:
-                mpc = json.loads((out / "summary.json").read_text())["mpc"]
-            except (OSError, ValueError, KeyError, TypeError):
-                mpc = None
-            if not isinstance(mpc, dict):
-                raise OutputError(f"{out} is not empty and its summary.json is not an mgdispatch mpc run's; choose "
-                                  "another --out or an empty folder")
-            for p in entries:
-                for q in (list(p.iterdir()) if p.is_dir() else [p]):
-                    q.unlink()
-                if p.is_dir():
-                    p.rmdir()
-    out.mkdir(parents=True, exist_ok=True)
+        if {p.name for p in out.iterdir()} - {LOCK} and not _a_runs(out):
+            raise OutputError(f"{out} is not empty and is not an mgdispatch mpc run's (no {MARKER}, and no "
+                              "summary.json of a run); choose another --out or an empty folder")
+    write_json(out / MARKER, {"mgdispatch_mpc_run": dict(marker or {}), "files": {
+        "entries": sorted(ENTRIES), **{f"{k}/": v for k, v in _OURS.items()}}})
+    for p in out.iterdir():
+        if p.name in (MARKER, LOCK):
+            continue
+        for q in (list(p.iterdir()) if p.is_dir() else [p]):
+            q.unlink()
+        if p.is_dir():
+            p.rmdir()
 
 
 class MpcWriter:

@@ -15,7 +15,7 @@ from ..data.mpc_input import read_mpc
 from ..limits import Limits
 from .forecast import Forecast
 from .mpc import MpcRun, MpcSettings
-from .mpc_output import MpcWriter, prepare
+from .mpc_output import MpcWriter, folder_lock, prepare
 
 
 def settings_of(book, case, window: float | None = None, duration: float | None = None) -> MpcSettings:
@@ -48,16 +48,31 @@ def say_progress(info: dict[str, Any], stream=None) -> None:
 
 def run_mpc(workbook: str | Path, out: str | Path, profile: str | Path | None = None, window: float | None = None,
             duration: float | None = None, limits: Limits | None = None,
-            progress: Callable[[dict], None] | None = None) -> MpcRun:
+            progress: Callable[[dict], None] | None = None, lock=None) -> MpcRun:
     """Run the loop into ``out`` (module docstring; the report is the caller's:
     mgdispatch.report.mpc_report).  An interruption propagates as KeyboardInterrupt after the
     datasets and summary.json (``status: interrupted``, ``stopped_at_s``) are written; any other
-    error after summary.json says ``status: failed`` with the error in its notes."""
-    book, case = read_mpc(workbook, limits=limits, profile_path=profile)
-    settings = settings_of(book, case, window, duration)
-    run = MpcRun(case, book.truth, settings, progress=progress, limits=limits)  # its size checked: before the folder
+    error after summary.json says ``status: failed`` with the error in its notes.  One run at a time
+    writes into ``out``: a run already writing there is refused at once (OutputError), before the
+    workbook is read.  ``lock`` (mpc_output.folder_lock(out)) is the caller's to hold beyond the run
+    (the report); without it the run takes and releases its own."""
     out = Path(out)
-    prepare(out)
+    own = lock is None
+    lock = folder_lock(out) if own else lock
+    lock.check()
+    try:
+        book, case = read_mpc(workbook, limits=limits, profile_path=profile)
+        settings = settings_of(book, case, window, duration)
+        run = MpcRun(case, book.truth, settings, progress=progress, limits=limits)  # its size checked: before the folder
+        prepare(out, lock, marker={"workbook": str(workbook), "mgdispatch": __version__,
+                                   "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+        return _run(workbook, out, book, case, run)
+    finally:
+        if own:
+            lock.release()
+
+
+def _run(workbook, out: Path, book, case, run: MpcRun) -> MpcRun:
     run.writer = writer = MpcWriter(out)
     run.notes.extend(str(i) for i in book.issues)
     t0 = time.perf_counter()
