@@ -39,6 +39,8 @@ class Limits:
     profile_rows: int = 5_000_000  # rows of a load profile (mgdispatch mpc: a sheet, a .csv or .parquet file)
     profile_mib: float = 500.0  # a load-profile file (.csv, .parquet) itself
     mpc_intervals: int = 50_000  # set-point intervals of one mpc run (about 35 h at 2.5 s; each a re-solve)
+    sim_fastest_mode: float = 2000.0  # 1/s: the fastest mode a governor or battery may give the simulation
+    # (the explicit integrator's step is ~3.3 / that rate: 1.65 ms, a sixth of its largest; data/size.py)
 
     @classmethod
     def names(cls) -> list[str]:

@@ -179,3 +179,93 @@ def test_simulation_restarts_are_limited():
     with pytest.raises(WorkbookError, match="restart their integrator about"):
         _with_limits(rec, "restarts", Limits(sim_restarts=est.sim_restarts - 1))
     _with_limits(rec, "restarts", Limits(sim_restarts=est.sim_restarts))
+
+
+BESS = SHIP.with_name("shipboard18_bess.xlsx")
+
+
+def _set(src, sheet, column, value, limits=None):
+    rec = records_of(read_case(src))
+    for row in rec[sheet]:
+        row[column] = value
+    return _with_limits(rec, f"{column}={value:g}", limits or Limits())
+
+
+def _jacobian_fastest(case) -> float:
+    """|lambda| of the fastest eigenvalue of the simulator's own right-hand side at Case 0's t0
+    (a finite-difference Jacobian, network solve included): the independent computation."""
+    import importlib
+
+    import numpy as np
+
+    from mgdispatch.studies.paper_cases import case0
+
+    sim = importlib.import_module("mgdispatch.sim.simulate")
+    got = {}
+
+    class Stop(Exception):
+        pass
+
+    def capture(rhs, span, y0, **kw):
+        got.update(rhs=rhs, t=span[0], y=np.array(y0, dtype=float))
+        raise Stop
+
+    real = sim.solve_ivp
+    sim.solve_ivp = capture
+    try:
+        with pytest.raises(Stop):
+            case0(case)
+    finally:
+        sim.solve_ivp = real
+    rhs, t, y = got["rhs"], got["t"], got["y"]
+    f0 = np.asarray(rhs(t, y))
+    J = np.empty((y.size, y.size))
+    for i in range(y.size):
+        h = 1e-7 * max(1.0, abs(y[i]))
+        yp = y.copy()
+        yp[i] += h
+        J[:, i] = (np.asarray(rhs(t, yp)) - f0) / h
+    return float(np.abs(np.linalg.eigvals(J)).max())
+
+
+@pytest.mark.parametrize("sheet, column, value", [
+    ("storage", "K_b", 1e5),  # the droop's oscillatory pair, sqrt(K_b / (tau_b M_sys))
+    ("storage", "M_b", 1e3),  # the lag and virtual inertia, (1 + M_b / M_sys) / tau_b
+    ("generators", "tau", 1e-3),  # the governor's lag, 1 / tau
+    ("generators", "inv_R", 1e4),  # the governor's pair, sqrt(inv_R / (M tau))
+])
+def test_the_fastest_mode_estimate_is_the_jacobians(sheet, column, value):
+    """The estimate check_stiffness compares with the limit, against the eigenvalues of the simulator's
+    Jacobian (within 2 %: the network's coupling and the damping D/M move them a little)."""
+    from mgdispatch.data.size import fastest_modes
+
+    case = _set(BESS, sheet, column, value, Limits(sim_fastest_mode=1e9))
+    assert fastest_modes(case)[1] == pytest.approx(_jacobian_fastest(case), rel=0.02)
+
+
+@pytest.mark.parametrize("sheet, column, value, cell, bound", [
+    ("storage", "K_b", 1e9, "storage!L2", "K_b <= 3.34e+06"),  # issue 32 item 4: validated, then never finished
+    ("storage", "M_b", 1e4, "storage!M2", "M_b <= 1.65e+03"),
+    ("generators", "tau", 1e-4, "generators!J2", "tau >= 0.0005 s"),
+    ("generators", "inv_R", 1e7, "generators!K2", "inv_R <= 2.18e+06"),
+    ("generators", "D", 1e5, "generators!I2", "D <= 7.28e+03"),
+])
+def test_a_loop_too_stiff_for_the_integrator_is_refused_at_its_cell(sheet, column, value, cell, bound):
+    """Issue 32 item 4: storage!K_b = 1e9 validated with one warning and the simulation never finished
+    (measured: K_b = 40 runs in 14.5 s, 3e8 in 178 s).  Every governor and battery gain or lag that makes
+    a mode beyond sim_fastest_mode (2000 /s) is refused at its cell with its stable range, from the
+    bounds of fastest_modes: K_b <= L^2 tau_b M_sys = 2000^2 x 0.05 x 16.69 (shipboard18's sum M);
+    M_b <= (L tau_b - 1) M_sys = 99 x 16.69; tau >= 1 / L; inv_R <= L^2 M tau = 4e6 x 3.64 x 0.15 and
+    D <= L M = 2000 x 3.64 for its first generator (M = 3.64 s, tau = 0.15 s)."""
+    with pytest.raises(WorkbookError) as exc:
+        _set(BESS, sheet, column, value)
+    errs = [str(i) for i in exc.value.issues if i.severity == "error"]
+    assert errs and errs[0].startswith(f"{cell}: ") and bound in errs[0] and "sim_fastest_mode" in errs[0], errs
+    _set(BESS, sheet, column, value, Limits(sim_fastest_mode=1e9))  # the user's to raise
+
+
+def test_a_loop_at_its_stable_bound_is_accepted():
+    """K_b at the bound the refusal names (2000 /s: shipboard18_bess ran in 32 s against 14.5 s)."""
+    _set(BESS, "storage", "K_b", 3.3e6)
+    with pytest.raises(WorkbookError, match="storage!L2"):
+        _set(BESS, "storage", "K_b", 3.4e6)

@@ -120,10 +120,111 @@ def check_size(case: Case, limits: Limits | None = None) -> list[Issue]:
                          f"set-point interval, each of the {n_ev} events" + (f", every AGC sample of {sample:g} s" if
                                                                                 sample > 0 else "")
                          + f"), more than the limit of {limits.sim_restarts:,}; {how_to_raise('sim_restarts')}"))
+    out += check_stiffness(case, limits)
     if est.result_rows > SHEET_ROWS - 1 and not out:
         out.append(Issue("system", cell["T"],
                          f"the results would need {est.result_rows:.3g} rows per sheet ({grid} x {max(N, E, G)} "
                          f"elements), more than a spreadsheet's {SHEET_ROWS:,} rows; shorten T or coarsen dt_D"))
+    return out
+
+
+#: The stability interval of the simulator's integrator on the negative real axis, |h lambda| <= R_STABLE
+#: (scipy's RK45, Dormand-Prince 5(4): its stability function from the tableau, 3.3066; 2.3-3.4 for the
+#: damped oscillatory modes of a droop loop, 60-88 degrees from that axis).  An explicit integrator takes
+#: steps h <= R_STABLE / |lambda| for the fastest mode lambda whatever its accuracy asks, so the cost of a
+#: simulation grows with |lambda| beyond R_STABLE / SIM_STEP_S (330 /s): measured on shipboard18_bess
+#: (mgdispatch run, LP and three simulations), 14.5 s at K_b = 40 (35 /s), 32 s at 2000 /s, 63 s at
+#: 6000 /s, 178 s at 19,000 /s (K_b = 3e8), minutes more at K_b = 1e9 (35,000 /s).
+R_STABLE = 3.3
+
+
+def fastest_modes(case: Case) -> tuple[list[tuple[str, str, float, str, str]], float]:
+    """The fastest mode [1/s] each governor and the batteries give the simulation, estimated from
+    their loops (docs/untrusted_workbooks.md, "Stiffness"): rows ``(sheet, key, rate, column, stable
+    range of that column)``, the column being the one that sets the rate, and the rate to compare.
+
+    With M_sys = sum M_g (the centre of inertia the batteries measure), per generator the governor
+    loop s^2 + s/tau + inv_R/(M tau) (Eqs. 19-20 of one machine) and the damping D/M:
+    ``max(1/tau, sqrt(inv_R / (M tau)), D / M)``.  The batteries together (a battery's injection
+    moves d(dw_coi)/dt by P_b / M_sys, which its M_b term feeds back): the lag and inertia term
+    ``max_b 1/tau_b + sum_b M_b / (tau_b M_sys)`` (the rank-one loop's largest real rate) and the droop
+    term ``sqrt(sum_b K_b / (tau_b M_sys))``.  For one unit each is the magnitude of its loop's
+    fastest root or a bound on it: within 2 % of the Jacobian's eigenvalues on shipboard18_bess
+    (tests/test_limits.py)."""
+    def num(x) -> float:
+        try:
+            x = float(x)
+        except (TypeError, ValueError):
+            return math.nan
+        return x if math.isfinite(x) else math.nan
+
+    G = case.generators
+    M = [num(m) for m in G["M"]] if len(G) else []
+    M_sys = sum(m for m in M if m > 0)
+    out: list[tuple[str, str, float, str, str]] = []
+    lam = 0.0
+    for key, row in G.iterrows():
+        m, d, tau, r = (num(row[c]) for c in ("M", "D", "tau", "inv_R"))
+        if not (m > 0 and tau > 0 and d >= 0 and r >= 0):
+            continue
+        terms = {"tau": 1 / tau, "inv_R": math.sqrt(r / (m * tau)), "D": d / m}
+        col = max(terms, key=terms.get)
+        rng = {"tau": lambda L, m=m, r=r: f"tau >= {max(1 / L, r / (L * L * m)):.3g} s",
+               "inv_R": lambda L, m=m, tau=tau: f"inv_R <= {L * L * m * tau:.3g} (with tau = {tau:g} s, M = {m:g} s)",
+               "D": lambda L, m=m: f"D <= {L * m:.3g} (with M = {m:g} s)"}[col]
+        out.append(("generators", str(key), terms[col], col, rng))
+    st = case.storage
+    if len(st) and M_sys > 0:
+        rows = {str(k): tuple(num(row[c]) for c in ("tau_b", "K_b", "M_b")) for k, row in st.iterrows()}
+        rows = {k: v for k, v in rows.items() if v[0] > 0 and v[1] >= 0 and v[2] >= 0}
+        if rows:
+            inv_tau = max(1 / t for t, _, _ in rows.values())
+            inertia = {k: mb / (t * M_sys) for k, (t, _, mb) in rows.items()}
+            droop = {k: kb / (t * M_sys) for k, (t, kb, _) in rows.items()}
+            lag = inv_tau + sum(inertia.values())
+            osc = math.sqrt(sum(droop.values()))
+            if osc >= lag:
+                k = max(droop, key=droop.get)
+                t = rows[k][0]
+                rest = sum(droop.values()) - droop[k]
+                rng = lambda L, t=t, rest=rest: (f"K_b <= {max(t * (L * L - rest) * M_sys, 0.0):.3g} (with tau_b = {t:g} "
+                                                 f"s, the machines' sum M = {M_sys:g} s)")
+                out.append(("storage", k, osc, "K_b", rng))
+            elif sum(inertia.values()) >= inv_tau:
+                k = max(inertia, key=inertia.get)
+                t = rows[k][0]
+                rest = sum(inertia.values()) - inertia[k]
+                rng = lambda L, t=t, rest=rest: (f"M_b <= {max(t * (L - inv_tau - rest) * M_sys, 0.0):.3g} (with tau_b "
+                                                 f"= {t:g} s, the machines' sum M = {M_sys:g} s)")
+                out.append(("storage", k, lag, "M_b", rng))
+            else:
+                k = min(rows, key=lambda k: rows[k][0])
+                rest = sum(inertia.values()) - inertia[k]
+                mb = rows[k][2]
+                rng = lambda L, mb=mb, rest=rest: (f"tau_b >= {(1 + mb / M_sys) / max(L - rest, 1e-300):.3g} s (with "
+                                                   f"M_b = {mb:g}, the machines' sum M = {M_sys:g} s)")
+                out.append(("storage", k, lag, "tau_b", rng))
+    for *_, rate, _, _ in out:
+        lam = max(lam, rate)
+    return out, lam
+
+
+def check_stiffness(case: Case, limits: Limits | None = None) -> list[Issue]:
+    """An error at the cell of each governor or battery whose loop would be faster than
+    ``limits.sim_fastest_mode`` (fastest_modes), with the stable range of that cell: the simulator's
+    explicit integrator would take steps of R_STABLE / rate and not finish in any useful time."""
+    limits = limits or Limits.current()
+    L = limits.sim_fastest_mode
+    out = []
+    for sheet, key, rate, col, rng in fastest_modes(case)[0]:
+        if rate > L:
+            out.append(Issue(sheet, case.locator.cell(sheet, key, col),
+                             f"{'generator' if sheet == 'generators' else 'storage'} {key!r}: {col} = "
+                             f"{case.tables[sheet].loc[key, col]:g}{' s' if col in ('tau', 'tau_b') else ''} makes the simulation's fastest mode about "
+                             f"{rate:.3g} /s, beyond the {L:g} /s its integrator takes: its steps would shrink to "
+                             f"{R_STABLE / rate:.2g} s (from {SIM_STEP_S:g} s) and the simulations take about "
+                             f"{rate * SIM_STEP_S / R_STABLE:.2g} x as long; the stable range is {rng(L)} "
+                             f"(docs/untrusted_workbooks.md, \"Stiffness\"), or {how_to_raise('sim_fastest_mode')}"))
     return out
 
 
