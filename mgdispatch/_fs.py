@@ -72,6 +72,45 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], Any], suffix: s
     return path
 
 
+def atomic_writes(writes: list[tuple[str | os.PathLike, Callable[[str], Any], str]]) -> list[Path]:
+    """Several files as one: each ``(path, write, suffix)`` written through ``write(tmp_path)`` into a
+    temporary beside its path, and only when every one is written are they renamed into place.  A
+    failure (a full disk, an interruption) before that leaves every earlier file as it was, and
+    removes the temporaries and the folders this call created for them (no empty folder)."""
+    made: list[Path] = []
+    tmps: list[tuple[str, Path]] = []
+    try:
+        for path, write, suffix in writes:
+            path = Path(path)
+            missing = [p for p in (path.parent, *path.parent.parents) if not p.exists()]
+            path.parent.mkdir(parents=True, exist_ok=True)
+            made += reversed(missing)
+            remove_stale(path)
+            fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=suffix, dir=path.parent)
+            os.close(fd)
+            tmps.append((tmp, path))
+            write(tmp)
+            os.chmod(tmp, file_mode())
+        for tmp, path in tmps:
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in tmps:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        for d in reversed(made):  # the deepest first; only if empty (a rename above may have landed)
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+        raise
+    return [path for _, path in tmps]
+
+
+def json_text(data: Any) -> str:
+    """``data`` as the indented JSON every summary is written in (numpy numbers as floats)."""
+    return json.dumps(data, indent=2, default=float)
+
+
 def write_text(path: str | os.PathLike, text: str) -> Path:
     """``text`` (UTF-8) into ``path``, atomically."""
     return atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"), suffix=Path(path).suffix)
@@ -79,7 +118,7 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
 
 def write_json(path: str | os.PathLike, data: Any) -> Path:
     """``data`` as indented JSON (numpy numbers as floats) into ``path``, atomically."""
-    return write_text(path, json.dumps(data, indent=2, default=float))
+    return write_text(path, json_text(data))
 
 
 def make_staging(target: Path) -> Path:

@@ -162,6 +162,48 @@ def test_an_unwritable_output_exits_1_with_a_message(cmd, a_file, capsys):
     assert err.startswith("error: ") and str(a_file) in err
 
 
+@pytest.mark.parametrize("fails", ["results.xlsx", "summary.json"])
+def test_a_full_disk_under_run_out_leaves_no_folder_and_an_earlier_result_intact(fails, tmp_path, monkeypatch,
+                                                                                  capsys):
+    """Issue 32: a full disk while ``run --out`` wrote left an empty output folder (and, had the second
+    file failed, a new results.xlsx beside the earlier summary.json).  Both files are written to
+    temporaries first and renamed in together: the failure is one error line (exit 1), a new folder is
+    gone, an earlier run's two files are as they were, and no temporary is left."""
+    import errno
+    import os
+    from pathlib import Path
+
+    import mgdispatch.data.xlsx_write as xw
+
+    real_bytes, real_text = xw.write_bytes, Path.write_text
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    if fails == "results.xlsx":
+        monkeypatch.setattr(xw, "write_bytes", full)
+    else:
+        monkeypatch.setattr(Path, "write_text", lambda self, *a, **k: full() if self.name.startswith(
+            ".summary.json") else real_text(self, *a, **k))
+    new = tmp_path / "deep" / "new"
+    code, _, err = run_cli(["run", TINY, "--case", "0", "--no-simulate", "--out", new], capsys)
+    assert code == 1 and err.startswith(f"error: cannot write the results to {new}: No space left on device"), err
+    assert not (tmp_path / "deep").exists()  # the folders the run made for its files are gone
+    earlier = tmp_path / "earlier"
+    earlier.mkdir()
+    (earlier / "results.xlsx").write_bytes(b"old results")
+    (earlier / "summary.json").write_bytes(b'{"old": true}')
+    (earlier / "mine.txt").write_bytes(b"keep me")
+    code, _, err = run_cli(["run", TINY, "--case", "0", "--no-simulate", "--out", earlier], capsys)
+    assert code == 1
+    assert {p.name: p.read_bytes() for p in earlier.iterdir()} == {
+        "results.xlsx": b"old results", "summary.json": b'{"old": true}', "mine.txt": b"keep me"}
+    monkeypatch.setattr(xw, "write_bytes", real_bytes)
+    monkeypatch.setattr(Path, "write_text", real_text)
+    assert run_cli(["run", TINY, "--case", "0", "--no-simulate", "--out", earlier], capsys)[0] == 0
+    assert json.loads((earlier / "summary.json").read_text())["cases"]["0"]
+
+
 def test_export_with_an_unknown_suffix_exits_1(tmp_path, capsys):
     code, _, err = run_cli(["export", TINY, "-o", tmp_path / "model.txt"], capsys)
     assert code == 1 and "--format" in err

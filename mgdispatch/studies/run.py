@@ -32,7 +32,7 @@ from typing import Any
 import pandas as pd
 
 from .. import __version__
-from .._fs import unwritable_reason, write_json
+from .._fs import atomic_writes, json_text, unwritable_reason, why_unwritable
 from ..data.case import Case
 from ..data.validate import read_case
 from ..errors import Issue, OutputError, WorkbookError
@@ -229,11 +229,19 @@ def write_run(summary: RunSummary, out: Path, extra: dict[str, pd.DataFrame] | N
     and ``out/summary.json``, whose ``timings_s["write"]`` is the time of results.xlsx (timed by
     ``stages``; default: silently, into the summary's timings)."""
     stages = stages if stages is not None else Stages(timings_s=summary.timings_s)
-    with stages("write", str(out / "results.xlsx")):
-        sheets = {**(extra or {}), **trajectory_sheets(summary.results)}
-        summary.lp_results.to_excel(out / "results.xlsx", extra=sheets)
-    write_json(out / "summary.json", summary.to_json())
-    return [out / "results.xlsx", out / "summary.json"]
+    sheets = {**(extra or {}), **trajectory_sheets(summary.results)}
+
+    def results(tmp):
+        with stages("write", str(out / "results.xlsx")):
+            summary.lp_results.to_excel(tmp, extra=sheets)
+
+    try:  # both or neither: a full disk leaves the earlier results as they were, and no empty folder
+        return atomic_writes([(out / "results.xlsx", results, ".xlsx"),
+                              (out / "summary.json", lambda tmp: Path(tmp).write_text(
+                                  json_text(summary.to_json()), encoding="utf-8"), ".json")])
+    except OSError as exc:
+        raise OutputError(f"cannot write the results to {out}: {why_unwritable(out, exc)}; nothing was written "
+                          "(an earlier run's files there are as they were)") from None
 
 
 def trajectory_sheets(results: dict[str, CaseResult]) -> dict[str, pd.DataFrame]:
