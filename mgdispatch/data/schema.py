@@ -222,7 +222,7 @@ GENERATORS = Sheet(
         Column("X_g", "float", "pu", "Reactance behind which the constant EMF sits (transient reactance), system base (Eq. 16).", gt=0),
         Column("M", "float", "s", "Inertia constant M = 2H, per-unit on the system base (Table I, Eq. 19).", gt=0),
         Column("D", "float", "pu", "Damping constant, per-unit on the system base (Table I, Eq. 19).", ge=0),
-        Column("tau", "float", "s", "Governor time constant (Table I, Eq. 20).", gt=0),
+        Column("tau", "float", "s", "Governor time constant (Table I, Eq. 20); with inv_R, M and D bounded by the simulator's stiffness limit (docs/untrusted_workbooks.md, \"Stiffness\").", gt=0),
         Column("inv_R", "float", "pu", "Inverse droop 1/R, per-unit on the system base (Table I, Eq. 20).", gt=0),
         Column("a", "float", "$/(MW^2 h)", "Quadratic cost coefficient a_g (Table II).", ge=0),
         Column("b", "float", "$/MWh", "Linear cost coefficient b_g (Table II)."),
@@ -318,9 +318,11 @@ STORAGE = Sheet(
                "current control); at least 1 ms (faster is instantaneous on the 0.05 s grid, and the simulation's "
                "cost grows as 1/tau_b).", default=0.05, ge=0.001),
         Column("K_b", "float", "pu", "Frequency droop gain on the system base: -K_b dw of injection per pu of "
-               "frequency deviation (like a generator's 1/R); 0 = no droop.", default=0.0, ge=0),
+               "frequency deviation (like a generator's 1/R); 0 = no droop; bounded with tau_b by the simulator's "
+               "stiffness limit (docs/untrusted_workbooks.md, \"Stiffness\").", default=0.0, ge=0),
         Column("M_b", "float", "pu*s", "Virtual-inertia gain on the system base: -M_b d(dw)/dt of injection "
-               "(like a generator's M); 0 = none.", default=0.0, ge=0),
+               "(like a generator's M); 0 = none; bounded with tau_b by the simulator's stiffness limit "
+               "(docs/untrusted_workbooks.md, \"Stiffness\").", default=0.0, ge=0),
         Column("throughput_cost", "float", "$/MWh", "Cost of the energy charged plus discharged (cell wear).",
                default=0.0, ge=0),
         Column("SoC_T_rule", "str", "-", "State of charge at the end of the horizon: at_least_initial (SoC(T) >= "
