@@ -22,7 +22,7 @@ BUNDLED = Path(__file__).resolve().parent.parent / "data_xlsx" / "shipboard18.xl
 BUNDLED_STUDY = BUNDLED.with_name("shipboard18_sweep.xlsx")
 BUNDLED_MPC = BUNDLED.with_name("shipboard18_mpc.xlsx")
 
-EPILOG = """exit codes: 0 ok, 1 bad input, 2 solver failure, 3 missing backend, 4 a sweep with failed scenarios"""
+EPILOG = """exit codes: 0 ok, 1 bad input, 2 solver failure, 3 missing backend, 4 a sweep with failed or invalid scenarios"""
 
 
 def _cmd_validate(args) -> int:
@@ -541,7 +541,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      "scenario's id)")
     sp.add_argument("--retry-failed", action="store_true", help="compute the failed rows again")
     sp.add_argument("--check", action="store_true",
-                    help="check the definition and every scenario, print the scenario count, run nothing")
+                    help="check the definition and every scenario, print the scenario count, run nothing "
+                         "(exit 4 when a scenario is invalid, as the sweep would)")
     sp.add_argument("--no-report", action="store_true", help="the dataset only (no report.html)")
 
     sp = add("solvers", _cmd_solvers, "list the LP solvers mgdispatch knows and whether they are installed",
