@@ -1,7 +1,7 @@
 """The ``mgdispatch`` command: thin subcommands over the library.
 
 Exit codes: 0 ok, 1 bad input (workbook, arguments, files), 2 solver failure,
-3 missing backend, 4 a sweep with failed or invalid scenarios; 130 interrupted (Ctrl-C, SIGINT),
+3 missing backend, 4 a sweep with failed or invalid scenarios (``sweep --check``: invalid ones); 130 interrupted (Ctrl-C, SIGINT),
 143 terminated (SIGTERM).
 """
 from __future__ import annotations
@@ -23,7 +23,7 @@ BUNDLED = Path(__file__).resolve().parent.parent / "data_xlsx" / "shipboard18.xl
 BUNDLED_STUDY = BUNDLED.with_name("shipboard18_sweep.xlsx")
 BUNDLED_MPC = BUNDLED.with_name("shipboard18_mpc.xlsx")
 
-EPILOG = """exit codes: 0 ok, 1 bad input, 2 solver failure, 3 missing backend, 4 a sweep with failed scenarios"""
+EPILOG = """exit codes: 0 ok, 1 bad input, 2 solver failure, 3 missing backend, 4 a sweep with failed or invalid scenarios"""
 
 
 def _cmd_validate(args) -> int:
@@ -247,6 +247,9 @@ def _cmd_sweep(args) -> int:
         for s in defn.scenarios:
             if s.invalid:
                 print(f"  invalid {s.id} {s.values}: {s.invalid}")
+        if invalid:  # the code the sweep would exit with (its rows would be invalid): a CI gate must not pass
+            print(f"error: {invalid} scenario(s) invalid", file=sys.stderr)
+            return EXIT_SCENARIOS_FAILED
         return EXIT_OK
     out = Path(args.out) if args.out else Path("reports") / Path(args.workbook).stem
     check_folder(out)
@@ -269,14 +272,21 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_mpc(args) -> int:
-    from .report.mpc_report import write_mpc_report
-    from .studies.mpc_run import run_mpc, say_progress
+    from .studies.mpc_output import folder_lock
 
     stem = Path(args.workbook).stem
     out = Path(args.out) if args.out else Path("reports") / (stem if stem.endswith("_mpc") else stem + "_mpc")
+    with folder_lock(out) as lock:  # held from the run through its report: one run per folder
+        return _mpc_locked(args, out, lock)
+
+
+def _mpc_locked(args, out: Path, lock) -> int:
+    from .report.mpc_report import write_mpc_report
+    from .studies.mpc_run import run_mpc, say_progress
+
     try:
         run = run_mpc(args.workbook, out, profile=args.profile, window=args.window, duration=args.duration,
-                      progress=None if args.quiet else say_progress)
+                      progress=None if args.quiet else say_progress, lock=lock)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -547,7 +557,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      "scenario's id)")
     sp.add_argument("--retry-failed", action="store_true", help="compute the failed rows again")
     sp.add_argument("--check", action="store_true",
-                    help="check the definition and every scenario, print the scenario count, run nothing")
+                    help="check the definition and every scenario, print the scenario count, run nothing "
+                         "(exit 4 when a scenario is invalid, as the sweep would)")
     sp.add_argument("--no-report", action="store_true", help="the dataset only (no report.html)")
 
     sp = add("solvers", _cmd_solvers, "list the LP solvers mgdispatch knows and whether they are installed",

@@ -4,6 +4,7 @@ summary and the report; an interruption (Ctrl-C, SIGTERM) writes what was done a
 run stopped."""
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
@@ -15,7 +16,7 @@ from ..data.mpc_input import MpcBook, read_mpc
 from ..limits import Limits
 from .forecast import Forecast
 from .mpc import MpcRun, MpcSettings
-from .mpc_output import MpcWriter, prepare
+from .mpc_output import MpcWriter, folder_lock, prepare
 
 
 def settings_of(book, case, window: float | None = None, duration: float | None = None) -> MpcSettings:
@@ -27,7 +28,8 @@ def settings_of(book, case, window: float | None = None, duration: float | None 
     d = duration if duration is not None else s.get("duration")
     d = float(case.settings["T"] if d is None else d)
     for name, v in (("--window", w), ("--duration", d)):
-        if not (round(v / dt_S) >= 1 and abs(v / dt_S - round(v / dt_S)) < 1e-9):  # at least one interval
+        n = v / dt_S  # inf and nan are no multiple either (round() of them would raise)
+        if not (math.isfinite(n) and round(n) >= 1 and abs(n - round(n)) < 1e-9):  # at least one interval
             raise ValueError(f"{name} {v:g} s must be a positive multiple of dt_S = {dt_S:g} s")
     fc = Forecast(case, book.truth, s["forecast"], sigma=float(s["forecast_sigma"]), bias=float(s["forecast_bias"]),
                   delay=float(s["forecast_delay"]), seed=int(s["forecast_seed"]), other=book.forecast_profile)
@@ -58,14 +60,29 @@ def check_mpc(workbook: str | Path, profile: str | Path | None = None, window: f
 
 def run_mpc(workbook: str | Path, out: str | Path, profile: str | Path | None = None, window: float | None = None,
             duration: float | None = None, limits: Limits | None = None,
-            progress: Callable[[dict], None] | None = None) -> MpcRun:
+            progress: Callable[[dict], None] | None = None, lock=None) -> MpcRun:
     """Run the loop into ``out`` (module docstring; the report is the caller's:
     mgdispatch.report.mpc_report).  An interruption propagates as KeyboardInterrupt after the
     datasets and summary.json (``status: interrupted``, ``stopped_at_s``) are written; any other
-    error after summary.json says ``status: failed`` with the error in its notes."""
-    book, case, run = check_mpc(workbook, profile, window, duration, limits, progress)  # before the folder
+    error after summary.json says ``status: failed`` with the error in its notes.  One run at a time
+    writes into ``out``: a run already writing there is refused at once (OutputError), before the
+    workbook is read.  ``lock`` (mpc_output.folder_lock(out)) is the caller's to hold beyond the run
+    (the report); without it the run takes and releases its own."""
     out = Path(out)
-    prepare(out)
+    own = lock is None
+    lock = folder_lock(out) if own else lock
+    lock.check()
+    try:
+        book, case, run = check_mpc(workbook, profile, window, duration, limits, progress)  # before the folder
+        prepare(out, lock, marker={"workbook": str(workbook), "mgdispatch": __version__,
+                                   "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+        return _run(workbook, out, book, case, run)
+    finally:
+        if own:
+            lock.release()
+
+
+def _run(workbook, out: Path, book, case, run: MpcRun) -> MpcRun:
     run.writer = writer = MpcWriter(out)
     run.notes.extend(str(i) for i in book.issues)
     t0 = time.perf_counter()
