@@ -97,8 +97,10 @@ def _gib(b: float) -> str:
 
 def check_size(case: Case, limits: Limits | None = None) -> list[Issue]:
     """Errors for a case whose LP or simulations would exceed ``limits`` (or whose results cannot fit a
-    spreadsheet), at the cell that makes it big, the message naming every cell that contributes."""
-    return check_sizes(case.settings, Counts.of(case), lambda k: case.locator.cell("system", k, "value"), limits)
+    spreadsheet), at the cell that makes it big, the message naming every cell that contributes; and
+    for a parameter that makes the simulation too stiff for its integrator (check_stiffness)."""
+    cell = lambda k: case.locator.cell("system", k, "value")  # noqa: E731
+    return check_sizes(case.settings, Counts.of(case), cell, limits) + check_stiffness(case, limits)
 
 
 def check_sizes(s: dict, counts: Counts, cell_of=lambda k: None, limits: Limits | None = None) -> list[Issue]:
@@ -146,7 +148,6 @@ def check_sizes(s: dict, counts: Counts, cell_of=lambda k: None, limits: Limits 
                          f"set-point interval, each of the {n_ev} events" + (f", every AGC sample of {sample:g} s" if
                                                                                 sample > 0 else "")
                          + f"), more than the limit of {limits.sim_restarts:,}; {how_to_raise('sim_restarts')}"))
-    out += check_stiffness(case, limits)
     if est.result_rows > SHEET_ROWS - 1 and not out:
         out.append(Issue("system", cell["T"],
                          f"the results would need {est.result_rows:.3g} rows per sheet ({grid} x {max(N, E, G)} "
