@@ -117,3 +117,55 @@ def test_security_lp_on_the_reduced_grid_is_the_papers_on_a_lossless_network():
     for sa, sb in zip(a.extension.scenarios, b.extension.scenarios):
         assert abs(sa.gen["f_Hz"].min() - sb.gen["f_Hz"].min()) < 1e-5
     assert b.report.constraints < a.report.constraints
+
+
+def _meshed(r: dict) -> dict:
+    """tiny2 grown to three buses: a transformer (tap 1.05, shift 0.1 rad), line charging, bus shunts
+    drawing and injecting, a second load, an event that also steps Q (scale_Q 1.3)."""
+    r = copy.deepcopy(r)
+    b3 = dict(r["buses"][1], bus="3", G_s=0.2, B_s=0.3)
+    r["buses"][0].update(B_s=-0.1, G_s=0.05)
+    r["buses"].append(b3)
+    line = r["lines"][0]
+    line["b_sh"] = 0.02
+    r["lines"] += [dict(line, line="T1", from_bus="2", to_bus="3", x=0.08, tap=1.05, shift=0.1, b_sh=0.0),
+                   dict(line, line="L3", from_bus="1", to_bus="3", x=0.1, b_sh=0.01)]
+    r["loads"].append(dict(r["loads"][0], load_id="D2", bus="3", P_d=4.0, Q_d=2.0))
+    r["events"][0]["scale_Q"] = 1.3
+    return r
+
+
+def _both(r: dict) -> dict:
+    out = {}
+    for fg in ("network", "reduced"):
+        rr = copy.deepcopy(r)
+        rr["system"]["fast_grid"] = fg
+        out[fg] = solve_opf(case_from_records(rr), solver="highs")
+    return out
+
+
+def test_transformers_and_shunts_are_in_the_linear_response():
+    """The meshed variant, lossless (r = 0): (R1) carries the taps, the shift (a constant), b_sh and the
+    shunts, so the optimum is the paper formulation's to 1e-6 relative (measured 3.5e-8) and the
+    frequency to 0.01 mHz (measured 1.3e-4 mHz)."""
+    out = _both(_meshed(records_of(read_case(TINY))))
+    a, b = out["network"], out["reduced"]
+    assert b.summary.objective == pytest.approx(a.summary.objective, rel=1e-6)
+    assert (a.results.gen["f_Hz"] - b.results.gen["f_Hz"]).abs().max() < 1e-5
+
+
+def test_a_lossy_event_inside_an_interval_keeps_its_own_losses():
+    """Lossy lines (r = x / 2), the step at 3.0 s, inside the second interval: the steps on both sides of
+    the change are network steps (59 and 60), so no step before the event anchors on the post-event
+    losses.  Against the paper's formulation (loss_penalty blank: both LPs raise it to 0.278 $/(pu s)):
+    the cost to 1e-5 relative and the frequency to 0.5 mHz (measured 6e-8 and 0.048 mHz; anchoring the
+    steps before the change on the step after it gave 1.1e-4 and 1.75 mHz)."""
+    r = _meshed(records_of(read_case(TINY)))
+    for line in r["lines"]:
+        line["r"] = 0.5 * line["x"]
+    r["events"][0]["t"] = 3.0
+    out = _both(r)
+    a, b = out["network"], out["reduced"]
+    assert {59, 60} <= set(_plain(reduce_fast_grid(to_pyomo_data(case_from_records(r))))["TN"])
+    assert b.summary.cost_usd == pytest.approx(a.summary.cost_usd, rel=1e-5)
+    assert (a.results.gen["f_Hz"] - b.results.gen["f_Hz"]).abs().max() < 5e-4

@@ -187,3 +187,15 @@ def test_losses_forced_as_a_dump_load_are_reported_after_the_repairs():
     assert s["loss_relaxation_gap_MW"] > 1.0
     assert any("loss_penalty raised" in r for r in s["loss_repairs"])
     assert any("dump load" in w and "still so" in w for w in d.report.warnings)
+
+
+def test_a_cold_solve_with_a_fixed_domain_is_told_the_workbook_cells():
+    """The same dump, theta_bar given (its domains fixed: no resize) and loss_penalty blank: the
+    cold solve raises the penalty and its warning names the workbook's way out ("still so with
+    loss_penalty"), not the re-solve engine's set_loss_penalty (the text once chosen from the repair
+    flags, which a fixed theta_bar made look like the engine's)."""
+    gens = [dict(gen="A", bus="1", P_g_max=20.0, a=0.1, b=10.0, **(GEN | dict(P_g_min=12.0)))]
+    case = two_bus(line=dict(r=0.05, x=0.1), gens=gens, theta_bar=1.0)
+    d = solve_opf(case, dynamics=False, solver="highs")
+    assert any("dump load" in w and "still so" in w for w in d.report.warnings)
+    assert not any("set_loss_penalty" in w or "Dispatcher" in w for w in d.report.warnings)

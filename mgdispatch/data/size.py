@@ -77,8 +77,13 @@ def estimate_from(s: dict, counts: Counts) -> SizeEstimate | None:
         return None
     N, E, G, B = counts.buses, counts.lines, counts.generators, counts.storage
     n, n_s = _count(T / dD), _count(T / dS)
-    cols = n * (2 * N + 7 * E + E * S + 7 * G + G * H + 4 * B) + G * n_s + G + B * n_s  # B: P_b, P_dis, P_ch, SoC; P_b_r
-    rows = n * (2 * N + 7 * E + 7 * G + 3 * B) + 1  # B: (B1)-(B3)
+    # the network's families (balances, flows, losses, Q^e) at each network step: every fast step in the
+    # paper's formulation; with fast_grid = reduced at most t0, both sides of each event and each interval's
+    # end (opf.fast_grid), the machines' families (and Eq. (R1)'s row per machine) at every step
+    n_net = n if s.get("fast_grid", "network") != "reduced" else min(n, 2 + n_s + 2 * counts.events)
+    cols = (n_net * (2 * N + 7 * E + E * S + G) + n * (6 * G + G * H + 4 * B)
+            + G * n_s + G + B * n_s)  # B: P_b, P_dis, P_ch, SoC; P_b_r
+    rows = n_net * (2 * N + 7 * E + G) + n * (6 * G + 3 * B) + 1  # B: (B1)-(B3)
     sample = s.get("agc_T_sample") or 0.0
     restarts = n_s + counts.events + (_count(T / sample) if sample > 0 else 0)
     points = _count(T / SIM_STEP_S) + n + 2 * restarts

@@ -3,8 +3,9 @@ grid", docs/decisions.md): the network on a few steps, the machines on every ste
 
 In the paper's formulation every fast step t of T^D carries the whole linearized network (Eqs.
 (3)-(17)); the frequency dynamics (21b)-(21d) only read each machine's electrical output P^e.  Here
-the network is stated on the *network steps* T^N (the first step, the step a load changes at, and the
-last step of each set-point interval, so the final state too), and on every other step t (the set
+the network is stated on the *network steps* T^N (the first step, the steps on both sides of every load
+change and of the onset of shedding, and the last step of each set-point interval, so the final state
+too), and on every other step t (the set
 T^R) P^e is the network's own linear response to the machines' angles and the buses' injections
 around the next network step a(t) (its *anchor*):
 
@@ -29,15 +30,21 @@ import numpy as np
 DROP = 1e-10
 
 
-def network_steps(TD: list[int], ts_of: dict, P_d: dict, Q_d: dict, buses: list) -> list[int]:
-    """T^N: the first step, every step whose loads differ from the step before, and the last step
-    of each set-point interval (the last step of T^D among them)."""
+def network_steps(TD: list[int], ts_of: dict, P_d: dict, Q_d: dict, buses: list,
+                  also: tuple[int, ...] = ()) -> list[int]:
+    """T^N: the first step, both steps around every change of the loads (the last before it and the
+    first after it, so that no step anchors across a change: its frozen losses are of its own loads),
+    the last step of each set-point interval (the last step of T^D among them), and around each step
+    of ``also`` (where shedding starts, Eq. (S1))."""
     out = {TD[0], TD[-1]}
+    present = set(TD)
     for prev, k in zip(TD, TD[1:]):
         if ts_of[k] != ts_of[prev]:
             out.add(prev)
         if any(P_d[i, k] != P_d[i, prev] or Q_d[i, k] != Q_d[i, prev] for i in buses):
-            out.add(k)
+            out |= {prev, k}
+    for k in also:
+        out |= {j for j in (k - 1, k) if j in present}
     return sorted(out)
 
 
@@ -91,7 +98,12 @@ def sensitivities(d: dict, gens: list, buses: list, p_buses: list, q_buses: list
         E[n + pos[i], len(p_buses) + k] = 1.0
     sel = np.array([pos[d["bus"][g]] for g in gens], dtype=int)
     inv_x = np.array([1.0 / d["X_g"][g] for g in gens])
-    rows = np.linalg.solve(J.T, np.eye(2 * n)[:, sel]).T  # the rows of J^-1 at the machines' theta: G x 2n
+    try:
+        rows = np.linalg.solve(J.T, np.eye(2 * n)[:, sel]).T  # the rows of J^-1 at the machines' theta: G x 2n
+    except np.linalg.LinAlgError:
+        raise ValueError("fast_grid = reduced: the linearized network has no unique solution for the machines' "
+                         "angles (a bus or island that reaches no machine, or reactances that cancel); set "
+                         "system.fast_grid to network") from None
     K = inv_x[:, None] * (np.eye(len(gens)) + rows @ B_delta)  # d(delta) - d(theta) = d(delta) + rows (B d(delta) + E d(inj))
     L = inv_x[:, None] * (rows @ E)
     return K, L[:, :len(p_buses)], L[:, len(p_buses):]
@@ -115,7 +127,8 @@ def reduce_fast_grid(data: dict, all_load_buses: bool = False) -> dict:
     val = lambda name: d[name][None]  # noqa: E731  a set or scalar, unwrapped
     TD, buses, gens = list(val("TD")), list(val("N")), list(val("G"))
     P_d, Q_d = d["P_d"], d["Q_d"]
-    TN = network_steps(TD, d["ts_of"], P_d, Q_d, buses)
+    shed_from = (int(d["shed_from"][None]),) if val("L_shed") and "shed_from" in d else ()
+    TN = network_steps(TD, d["ts_of"], P_d, Q_d, buses, also=shed_from)
     anchor = anchors(TD, TN)
     if all_load_buses:
         p_buses = q_buses = buses

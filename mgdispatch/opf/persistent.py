@@ -102,7 +102,7 @@ class Dispatcher:
         # kept from solve to solve (keep_penalty), the penalty stops where one cold solve's repairs can take it
         cap = loss_penalty_of(case) * PENALTY_STEP ** MAX_REPAIRS
         self.problem = Problem(case, self.options, measured=measured,
-                               repairs=RepairPolicy.of(case, resize_from_angles=False, penalty_cap=cap),
+                               repairs=RepairPolicy.of(case, resize_from_angles=False, penalty_cap=cap, warm=True),
                                attempts=(Attempt(engine),))
         self.times = fast_times(case) if dynamics else fast_times(case)[:1]
         self.rebuilds: list[str] = []

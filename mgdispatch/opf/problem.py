@@ -102,7 +102,9 @@ class RepairPolicy:
     all): ``widen_when_infeasible`` every loss domain x theta_bar_margin after an infeasible solve;
     ``resize_from_angles`` the domains from the solution's angles where one binds; ``raise_penalty``
     the loss_penalty x PENALTY_STEP while the loss relaxation is inexact (up to ``penalty_cap``).
-    ``checks``: the solution's loss checks become warnings (off where the caller checks, security)."""
+    ``checks``: the solution's loss checks become warnings (off where the caller checks, security).
+    ``warm``: the policy of a warm engine (opf.persistent), which keeps its structure: its warnings
+    say what to change there (build a new engine, set_loss_penalty) instead of the workbook's cells."""
 
     widen_when_infeasible: bool = False
     resize_from_angles: bool = False
@@ -110,14 +112,16 @@ class RepairPolicy:
     budget: int = MAX_REPAIRS
     penalty_cap: float | None = None
     checks: bool = True
+    warm: bool = False
 
     @classmethod
-    def of(cls, case: Case, resize_from_angles: bool = True, penalty_cap: float | None = None) -> "RepairPolicy":
+    def of(cls, case: Case, resize_from_angles: bool = True, penalty_cap: float | None = None,
+           warm: bool = False) -> "RepairPolicy":
         """The repairs a workbook allows: a blank theta_bar lets the loop size the domains, a blank
         loss_penalty lets it raise the penalty (docs/decisions.md)."""
         auto_domain, auto_penalty = case.settings.get("theta_bar") is None, case.settings.get("loss_penalty") is None
         return cls(widen_when_infeasible=auto_domain, resize_from_angles=auto_domain and resize_from_angles,
-                   raise_penalty=auto_penalty, penalty_cap=penalty_cap)
+                   raise_penalty=auto_penalty, penalty_cap=penalty_cap, warm=warm)
 
 
 #: No repair at all (an LP whose loss settings are decided elsewhere: the security LP).
@@ -465,8 +469,7 @@ def loss_warnings(case: Case, policy: RepairPolicy, s: LPSummary, penalty: float
     out = []
     used = s.loss_domain_max_used or 0.0
     gap = s.loss_relaxation_gap_MW or 0.0
-    if not policy.resize_from_angles and (policy.widen_when_infeasible or policy.raise_penalty):
-        # a warm engine keeps its structure: it neither resizes domains nor rebuilds for them
+    if policy.warm:  # a warm engine keeps its structure: it neither resizes domains nor rebuilds for them
         if used >= DOMAIN_WARN:
             out.append(f"a line's loss-linearization domain binds (used {used:.3f}); the Dispatcher keeps the "
                        "domains it was built with: build a new one (solve_opf resizes them)")
