@@ -81,7 +81,7 @@ def tiny2_records() -> dict:
     for sheet in ("buses", "lines", "loads", "generators", "agc"):
         prov.insert(0, dict(sheet=sheet, key="*", column="*", source=illustrative))
     for k in ("S_base", "V_base", "S", "H", "theta_bar", "theta_bar_margin", "kappa", "loss_penalty", "load_scale",
-              "loss_terms", "fast_grid", "S_sides", "agc_K_I", "agc_K_P", "agc_beta", "agc_T_sample"):
+              "loss_terms", "discretization", "fast_grid", "S_sides", "agc_K_I", "agc_K_P", "agc_beta", "agc_T_sample"):
         prov.append(dict(sheet="system", key=k, column="value", source=illustrative))
     prov.append(dict(sheet="system", key="f_min", column="value",
                      source="reconstructed: blank, not enforced (the tiny case has no contingencies)"))
@@ -134,6 +134,9 @@ MODEL_PROVENANCE = [
          source="reconstructed: continuous integrator (docs/decisions.md)"),
     dict(sheet="system", key="loss_terms", column="value",
          source="reconstructed: modelling choice, the paper's loss g theta^2 (Eq. 8)"),
+    dict(sheet="system", key="discretization", column="value",
+         source="reconstructed: modelling choice, backward Euler (docs/decisions.md: the printed forward Euler is "
+                "unstable at 0.05 s); the values of the paper's table were computed with it"),
     dict(sheet="system", key="fast_grid", column="value",
          source="reconstructed: modelling choice, the paper's formulation: the network at every fast step (docs/model.md)"),
     dict(sheet="system", key="S_sides", column="value",

@@ -150,7 +150,7 @@ def test_standard_opf_is_one_steady_state_snapshot(tiny_case):
 
 def test_unknown_discretization_is_refused():
     with pytest.raises(ValueError, match="discretization"):
-        ModelOptions(discretization="trapezoidal")
+        ModelOptions(discretization="crank-nicolson")
 
 
 @pytest.mark.parametrize("dynamics", [True, False])

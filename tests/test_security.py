@@ -303,3 +303,20 @@ def test_a_tripped_reference_unit_hands_the_loss_mismatch_to_a_unit_left():
     for n, start in enumerate(sched.times):
         took = (left if start >= c.t else ref)
         assert sched.P_r[n, took] == pytest.approx(1.01) and sched.P_r[n].sum() == pytest.approx(len(gens) + 0.01)
+
+
+def test_single_machine_nadir_with_the_trapezoidal_rule(step_records):
+    """discretization = trapezoidal (docs/decisions.md): the same closed-form step, the LP's nadir at the
+    default 0.05 s within 4 mHz of the exact one (measured -3.3 mHz; backward Euler: +28.7 mHz) and
+    0.5 mHz at 0.0125 s (measured -0.22; backward Euler +9.8): second order, where backward Euler is first."""
+    gen = step_records["generators"][0]
+    dP = (STEP - 1.0) * step_records["loads"][0]["P_d"] / step_records["system"]["S_base"]
+    exact, _ = closed_form(gen, dP, 60.0)
+    errors = {}
+    for disc, dt in (("trapezoidal", 0.05), ("trapezoidal", 0.0125), ("implicit", 0.05)):
+        r = copy.deepcopy(step_records)
+        r["system"].update(dt_D=dt, discretization=disc)
+        d = sec.solve_security(case_from_records(r, name=f"single-{disc}-{dt}"), solver="highs")
+        errors[disc, dt] = float(d.extension.scenarios[0].gen["f_Hz"].min()) - exact
+    assert abs(errors["trapezoidal", 0.05]) < 4e-3 and abs(errors["trapezoidal", 0.0125]) < 5e-4, errors
+    assert errors["implicit", 0.05] > 5 * abs(errors["trapezoidal", 0.05])

@@ -117,18 +117,27 @@ def _sparse(M: np.ndarray, rows: list, cols: list) -> dict:
             if abs(M[a, b]) > tol}
 
 
-def reduce_fast_grid(data: dict, all_load_buses: bool = False) -> dict:
+def load_jumps(TD: list[int], P_d: dict, Q_d: dict, buses: list, also: tuple[int, ...] = ()) -> list[int]:
+    """The steps k whose loads differ from step k - 1's (and the steps of ``also``: where shedding starts):
+    where the trapezoidal rule reads P^e just before the step (model.add_swing_dynamics, Eq. (R2))."""
+    out = {k for prev, k in zip(TD, TD[1:])
+           if any(P_d[i, k] != P_d[i, prev] or Q_d[i, k] != Q_d[i, prev] for i in buses)}
+    return sorted(out | {k for k in also if k in set(TD[1:])})
+
+
+def reduce_fast_grid(data: dict, all_load_buses: bool = False, reduce: bool = True) -> dict:
     """Add T^N, T^R, the anchors and (R1)'s sensitivities to a model data dict ``{None: {...}}`` (in
     place; returned).  The buses whose injections (R1) follows: those whose P^d (Q^d) changes over
     the horizon, with a battery or a sheddable load; ``all_load_buses`` (a re-solve engine, whose loads
     change after the build) every bus.  Recomputed from the dict's own sets, so a contingency
-    scenario's data (its steps, its machines) gets its own."""
+    scenario's data (its steps, its machines) gets its own.  With ``reduce=False`` only the
+    sensitivities and the load jumps (what the trapezoidal rule's Eq. (R2) reads; the network on every step)."""
     d = data[None]
     val = lambda name: d[name][None]  # noqa: E731  a set or scalar, unwrapped
     TD, buses, gens = list(val("TD")), list(val("N")), list(val("G"))
     P_d, Q_d = d["P_d"], d["Q_d"]
     shed_from = (int(d["shed_from"][None]),) if val("L_shed") and "shed_from" in d else ()
-    TN = network_steps(TD, d["ts_of"], P_d, Q_d, buses, also=shed_from)
+    TN = network_steps(TD, d["ts_of"], P_d, Q_d, buses, also=shed_from) if reduce else TD
     anchor = anchors(TD, TN)
     if all_load_buses:
         p_buses = q_buses = buses
@@ -143,7 +152,8 @@ def reduce_fast_grid(data: dict, all_load_buses: bool = False) -> dict:
     weight = {a: 1 for a in TN}  # the fast steps a network step's losses stand for (Eq. (21a)'s loss weight)
     for a in anchor.values():
         weight[a] += 1
-    d.update(TN={None: TN}, TR={None: [k for k in TD if k in anchor]}, anchor=dict(anchor),
-             N_P={None: p_buses}, N_Q={None: q_buses}, net_weight=weight,
+    d.update(N_P={None: p_buses}, N_Q={None: q_buses}, T_jump={None: load_jumps(TD, P_d, Q_d, buses, shed_from)},
              K_fg=_sparse(K, gens, gens), LP_fg=_sparse(LP, gens, p_buses), LQ_fg=_sparse(LQ, gens, q_buses))
+    if reduce:
+        d.update(TN={None: TN}, TR={None: [k for k in TD if k in anchor]}, anchor=dict(anchor), net_weight=weight)
     return data

@@ -42,7 +42,7 @@ STORAGE_TIE_BREAK = 1e-6
 
 
 #: How (18)-(20) become (21b)-(21d): which step's state the right-hand sides read.
-DISCRETIZATIONS = ("explicit", "symplectic", "implicit")
+DISCRETIZATIONS = ("explicit", "symplectic", "implicit", "trapezoidal")
 #: How the families are stated: as printed, or the equivalent compact LP (module docstring).
 FORMULATIONS = ("paper", "compact")
 #: The fast grid: the network at every step (the paper) or on the network steps with Eq. (R1) between
@@ -60,7 +60,7 @@ class ModelOptions:
     """Variants of the one model."""
 
     dynamics: bool = True
-    discretization: str = "implicit"  # or "explicit" ((21b)-(21d) as printed) or "symplectic"
+    discretization: str = "implicit"  # or "explicit" ((21b)-(21d) as printed), "symplectic" or "trapezoidal"
     formulation: str = "paper"  # or "compact" (the same LP with fewer rows and columns)
     fast_grid: str = "network"  # or "reduced" (opf.fast_grid: the network on few steps, Eq. (R1) between)
     initial_state: str = "steady"  # or "measured" (dw, delta, P_m at t0 are data) or "linked"
@@ -207,13 +207,16 @@ def add_params(m, o: ModelOptions):
                    doc="T^R = T^D - T^N: the steps of Eq. (R1) (none in the paper's formulation)")
     m.anchor = pyo.Param(m.TR, within=m.TN, doc="Eq. (R1) the network step a(t) a step's P^e is stated around")
     m.net_weight = pyo.Param(m.TN, default=1, doc="fast steps whose losses a network step stands for (Eq. (21a))")
-    m.N_P = pyo.Set(within=m.N, ordered=True, initialize=None if reduced else [],
+    sens = reduced or (o.discretization == "trapezoidal" and o.dynamics)  # (R1), (R2) read the sensitivities
+    m.N_P = pyo.Set(within=m.N, ordered=True, initialize=None if sens else [],
                     doc="Eq. (R1) buses whose active injection changes over the horizon")
-    m.N_Q = pyo.Set(within=m.N, ordered=True, initialize=None if reduced else [],
+    m.N_Q = pyo.Set(within=m.N, ordered=True, initialize=None if sens else [],
                     doc="Eq. (R1) buses whose reactive injection changes over the horizon")
+    m.T_jump = pyo.Set(within=m.TD, ordered=True, initialize=None if sens else [],
+                       doc="Eq. (R2) steps whose loads differ from the step before's (or where shedding starts)")
     m.K_fg = pyo.Param(m.G, m.G, default=0.0, doc="Eq. (R1) dP^e_g / d(delta_h) through the network [pu/rad]")
-    m.LP_fg = pyo.Param(m.G, m.N, default=0.0, doc="Eq. (R1) dP^e_g / dP^inj_i through the network [-]")
-    m.LQ_fg = pyo.Param(m.G, m.N, default=0.0, doc="Eq. (R1) dP^e_g / dQ^inj_i through the network [-]")
+    m.LP_fg = pyo.Param(m.G, m.N, default=0.0, doc="Eq. (R1), (R2) dP^e_g / dP^inj_i through the network [-]")
+    m.LQ_fg = pyo.Param(m.G, m.N, default=0.0, doc="Eq. (R1), (R2) dP^e_g / dQ^inj_i through the network [-]")
 
 
 def _incidence(end: str, over: str):
@@ -586,18 +589,18 @@ def add_storage(m, o: ModelOptions):
     m.eq_storage_split = pyo.Constraint(m.B, m.TD, rule=lambda m, b, k: m.P_b[b, k] == m.P_dis[b, k] - m.P_ch[b, k],
                                         doc="Eq. (B1) net injection = discharge - charge")
     if o.dynamics:
-        implicit = o.discretization == "implicit"  # else the right-hand sides read t, as (21c)-(21d)
+        disc = "explicit" if o.discretization == "symplectic" else o.discretization  # read as (21c)-(21d)
 
         def lag(m, b, k):
             nxt = m.TD_next[k]
-            r = nxt if implicit else k
-            return storage_lag_row(m, b, m.P_b[b, nxt], m.P_b[b, k], m.P_b_r[b, m.ts_of[k]], m.P_b[b, r],
-                                   m.dw_coi[r], m.dw_coi[nxt], m.dw_coi[k])
+            return storage_lag_row(m, b, m.P_b[b, nxt], m.P_b[b, k], m.P_b_r[b, m.ts_of[k]],
+                                   read(disc, m.P_b[b, k], m.P_b[b, nxt]), read(disc, m.dw_coi[k], m.dw_coi[nxt]),
+                                   m.dw_coi[nxt], m.dw_coi[k])
 
         def soc(m, b, k):
             nxt = m.TD_next[k]
-            r = nxt if implicit else k
-            return soc_row(m, b, m.SoC[b, nxt], m.SoC[b, k], m.P_dis[b, r], m.P_ch[b, r])
+            return soc_row(m, b, m.SoC[b, nxt], m.SoC[b, k], read(disc, m.P_dis[b, k], m.P_dis[b, nxt]),
+                           read(disc, m.P_ch[b, k], m.P_ch[b, nxt]))
 
         m.eq_storage_lag = pyo.Constraint(m.B, m.TD_step, rule=lag,
                                           doc="Eq. (B2) converter lag with droop and virtual inertia")
@@ -754,31 +757,63 @@ def add_swing_dynamics(m, o: ModelOptions):
       the interval of t.  Forward Euler as printed is unstable on the 0.05 s grid for the fast
       inter-machine modes (|1 + lambda dt| > 1); ``"symplectic"`` reads t except dw[t+1] in (21b).
     """
-    disc = o.discretization
-    # the step whose state the right-hand side reads: t ("explicit"), t + dt ("implicit");
-    # "symplectic" reads t except for the speed in (21b).
-    def rhs(m, k):
-        return m.TD_next[k] if disc == "implicit" else k
-
-    def speed_at(m, k):
-        return k if disc == "explicit" else m.TD_next[k]
+    # what the right-hand sides read (read()): step t ("explicit"), t + dt ("implicit"), the mean of both
+    # ("trapezoidal"); "symplectic" reads t except for the speed in (21b), which it reads at t + dt
+    disc = "explicit" if o.discretization == "symplectic" else o.discretization
+    speed = "implicit" if o.discretization == "symplectic" else disc
 
     def angle(m, g, k):
         nxt = m.TD_next[k]
-        return angle_row(m, m.delta[g, nxt], m.delta[g, k], m.dw[g, speed_at(m, k)])
+        return angle_row(m, m.delta[g, nxt], m.delta[g, k], read(speed, m.dw[g, k], m.dw[g, nxt]))
 
     def swing(m, g, k):
-        nxt, r = m.TD_next[k], rhs(m, k)
-        return swing_row(m, g, m.dw[g, nxt], m.dw[g, k], m.P_m[g, r], m.dw[g, r], m.P_e[g, r])
+        nxt = m.TD_next[k]
+        P_e_next = m.P_e[g, nxt] - load_jump(m, g, nxt) if disc == "trapezoidal" and nxt in m.T_jump else m.P_e[g, nxt]
+        return swing_row(m, g, m.dw[g, nxt], m.dw[g, k], read(disc, m.P_m[g, k], m.P_m[g, nxt]),
+                         read(disc, m.dw[g, k], m.dw[g, nxt]), read(disc, m.P_e[g, k], P_e_next))
 
     def governor(m, g, k):
-        nxt, r = m.TD_next[k], rhs(m, k)
-        return governor_row(m, g, m.P_m[g, nxt], m.P_m[g, k], m.P_r[g, m.ts_of[k]], m.P_m[g, r], m.dw[g, r])
+        nxt = m.TD_next[k]
+        return governor_row(m, g, m.P_m[g, nxt], m.P_m[g, k], m.P_r[g, m.ts_of[k]],
+                            read(disc, m.P_m[g, k], m.P_m[g, nxt]), read(disc, m.dw[g, k], m.dw[g, nxt]))
 
     m.eq_angle = pyo.Constraint(m.G, m.TD_step, rule=angle, doc="Eq. (21b) rotor angle, d(delta)/dt = omega_s dw")
     m.eq_swing = pyo.Constraint(m.G, m.TD_step, rule=swing, doc="Eq. (21c) swing equation")
     m.eq_governor = pyo.Constraint(m.G, m.TD_step, rule=governor,
                                    doc="Eq. (21d) governor with droop, set-point held over each interval of T^S")
+
+
+def load_jump(m, g, k):
+    """Eq. (R2): the jump of P^e_g at step k where the loads step there (or shedding starts), the rotor
+    angles held: sum_i LP_gi dP^inj_i + sum_i LQ_gi dQ^inj_i with the change of the loads (and of the shed
+    load) from step k - 1 to k (opf.fast_grid's sensitivities).  P^e_g,k - this is P^e just before the
+    step, which the trapezoidal rule reads over [t_k - dt, t_k]: the loads change at t_k, not half a step
+    earlier (without it the event leaks into the step before and rings the inter-machine modes)."""
+    prev = m.TD.prev(k)
+    out = 0.0
+    for i in m.N_P:
+        c = m.LP_fg[g, i]
+        if c != 0:
+            d = -(m.P_d[i, k] - m.P_d[i, prev])
+            if m.L_shed_at[i] and k == m.shed_from:
+                d = d + sum(m.P_shed[l] for l in m.L_shed_at[i])
+            out = out + c * d
+    for i in m.N_Q:
+        c = m.LQ_fg[g, i]
+        if c != 0:
+            d = -(m.Q_d[i, k] - m.Q_d[i, prev])
+            if m.L_shed_at[i] and k == m.shed_from:
+                d = d + sum(m.shed_q[l] * m.P_shed[l] for l in m.L_shed_at[i])
+            out = out + c * d
+    return out
+
+
+def read(discretization: str, now, nxt):
+    """A right-hand side's value over one fast step: at t (``explicit``), at t + dt (``implicit``,
+    backward Euler) or their mean (``trapezoidal``, the trapezoidal rule: second order, A-stable)."""
+    if discretization == "trapezoidal":
+        return 0.5 * (now + nxt)
+    return nxt if discretization == "implicit" else now
 
 
 def angle_row(m, delta_next, delta_now, dw):
@@ -915,6 +950,8 @@ EQUATIONS = {
     "21a": ("add_objective", ("objective",), "cost plus frequency-deviation penalty"),
     "R1": ("add_reduced_network", ("eq_P_e_reduced", "anchor", "K_fg", "LP_fg", "LQ_fg"),
            "P^e between network steps as the network's linear response (fast_grid = reduced)"),
+    "R2": ("load_jump", ("LP_fg", "LQ_fg"),
+           "P^e just before a load step, read by the trapezoidal rule (discretization = trapezoidal)"),
     "21b": ("add_swing_dynamics", ("eq_angle",), "rotor angle"),
     "21c": ("add_swing_dynamics", ("eq_swing",), "swing equation"),
     "21d": ("add_swing_dynamics", ("eq_governor",), "governor with droop"),

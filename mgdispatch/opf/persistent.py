@@ -95,6 +95,7 @@ class Dispatcher:
         self.dynamics = dynamics
         self.options = ModelOptions(dynamics=dynamics, formulation="compact", mutable=True,
                                     fast_grid=case.settings["fast_grid"] if dynamics else "network",
+                                    discretization=case.settings["discretization"],
                                     initial_state="measured" if measured is not None else "steady",
                                     electrical_limits=electrical_limits, prime_mover_band=prime_mover_band)
         self._clarabel_options = {**(options or {}), "presolve_enable": False, "input_sparse_dropzeros": False}

@@ -198,9 +198,10 @@ class Problem:
     def reduced(self, data: dict) -> dict:
         """``data`` with the reduced fast grid's sets and sensitivities where the options ask for it
         (:func:`mgdispatch.opf.fast_grid.reduce_fast_grid`; a contingency scenario's data too)."""
-        if self.options.fast_grid != "reduced":
+        reduce = self.options.fast_grid == "reduced"
+        if not (reduce or self.options.discretization == "trapezoidal") or not self.options.dynamics:
             return data
-        return reduce_fast_grid(data, all_load_buses=self.options.mutable)
+        return reduce_fast_grid(data, all_load_buses=self.options.mutable, reduce=reduce)
 
     def build(self, loss: LossSettings | None = None, soft: bool = False):
         """The one build: the instance of the one model for the case, with the extension's blocks and

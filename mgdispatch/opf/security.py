@@ -228,12 +228,29 @@ def _scenario_domains(case: Case, d: dict, P, c: Contingency) -> None:
             d["loss_icpt"][e, sidx] = segs[e]["intercepts"][n]
 
 
-def add_event_transition(top, blocks: list, cons: list[Contingency]) -> None:
+def add_event_transition(top, blocks: list, cons: list[Contingency], discretization: str = "implicit") -> None:
     """(K1): Eqs. (21b)-(21d) across the event step, backward Euler as the model's own rows: from the
     base's state at k_c - 1 to the scenario's at k_c, with the set-point of the base's interval of
-    k_c - 1; and dE of every machine left equal to the base's (the EMF is constant, Eq. (16))."""
+    k_c - 1; and dE of every machine left equal to the base's (the EMF is constant, Eq. (16)).
+
+    With the trapezoidal rule the event happens at t_c itself: the states (delta, dw, P_m and the
+    batteries' P_b, SoC) are continuous there, so the scenario's state at k_c is the base's at k_c
+    (the base's rows carry it across [t_c - dt, t_c] with the loads before the event), and only the
+    algebraic P^e jumps."""
     base = top.base
     idx = [(n, g) for n, b in enumerate(blocks) for g in b.G]
+    if discretization == "trapezoidal":
+        def same(name):
+            return lambda top, n, g: getattr(blocks[n], name)[g, cons[n].k] == getattr(base, name)[g, cons[n].k]
+        top.eq_event_angle = pyo.Constraint(idx, rule=same("delta"), doc="(K1) Eq. (21b): the angle is continuous")
+        top.eq_event_swing = pyo.Constraint(idx, rule=same("dw"), doc="(K1) Eq. (21c): the speed is continuous")
+        top.eq_event_governor = pyo.Constraint(idx, rule=same("P_m"), doc="(K1) Eq. (21d): P_m is continuous")
+        top.eq_event_dE = pyo.Constraint(idx, rule=lambda top, n, g: blocks[n].dE[g] == base.dE[g],
+                                         doc="(K1) the constant EMF of each machine left is the base's")
+        bidx = [(n, j) for n, b in enumerate(blocks) for j in b.B]
+        top.eq_event_storage_lag = pyo.Constraint(bidx, rule=same("P_b"), doc="(K1) Eq. (B2): P_b is continuous")
+        top.eq_event_soc = pyo.Constraint(bidx, rule=same("SoC"), doc="(K1) Eq. (B3): the charge is continuous")
+        return
 
     # the model's own rows (model.angle_row, swing_row, governor_row), the implicit discretization
     # the base is built with: the right-hand sides read the scenario's state at k_c
@@ -384,7 +401,7 @@ class Scenarios:
             b.objective.deactivate()
         blocks = self.blocks(top)
         top.base.objective.deactivate()
-        add_event_transition(top, blocks, cons)
+        add_event_transition(top, blocks, cons, problem.options.discretization)
         add_setpoint_links(top, blocks, cons)
         add_frequency_limits(top, blocks, cons, limits, case, soft, dict(self.nadir_margin or {}))
         top.objective = pyo.Objective(
@@ -493,7 +510,7 @@ def security_problem(case: Case, solver: str | None = None, method: str | None =
                                       f"with the limits priced at security_penalty ({SOFT_SOLVER}, interior point "
                                       "with crossover)"))
     return Problem(case, ModelOptions(formulation=formulation or preferred_formulation(solver),
-                                      fast_grid=s["fast_grid"]),
+                                      fast_grid=s["fast_grid"], discretization=s["discretization"]),
                    extension=Scenarios(tuple(cons), nadir_margin),
                    loss=LossSettings(loss_penalty, dict(theta_bar_at_least or {})), repairs=NO_REPAIRS,
                    attempts=attempts, label=f"security LP (Case 0 and {len(cons)} contingencies)")

@@ -31,7 +31,7 @@ def opf_problem(case: Case, dynamics: bool = True, solver: str | None = None, me
     native = {**workbook_options(case, solver), **(native or {})}
     if str(solver).lower() in BACKENDS:  # an unknown solver is find()'s to report (BackendUnavailable)
         check_native(str(solver).lower(), native)
-    kw = {"discretization": discretization} if discretization else {}
+    kw = {"discretization": discretization or s["discretization"]}
     opts = ModelOptions(dynamics=dynamics, formulation=formulation or preferred_formulation(solver),
                         fast_grid=s["fast_grid"] if dynamics else "network",
                         initial_state="steady" if measured is None else "measured", **kw)
@@ -46,7 +46,7 @@ def build_instance(case: Case, dynamics: bool = True, discretization: str | None
     """The concrete Pyomo instance of the case (Case 0's LP, or the standard OPF), in the ``paper``
     formulation (default) or the equivalent ``compact`` one (mgdispatch.opf.model), with the loss
     settings given (opf.problem.LossSettings); ``measured`` states the state at t0 as data."""
-    kw = {"discretization": discretization} if discretization else {}
+    kw = {"discretization": discretization or case.settings["discretization"]}
     opts = ModelOptions(dynamics=dynamics, formulation=formulation or "paper",
                         fast_grid=case.settings["fast_grid"] if dynamics else "network", initial_state="steady" if measured is None else "measured", **kw)
     loss = LossSettings(loss_penalty, dict(theta_bar_at_least or {}), dict(u_bar_at_least or {}))
