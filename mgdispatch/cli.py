@@ -134,21 +134,21 @@ def _versus(summary, quantity: str, unit: str) -> str:
     r = summary.references.get(quantity)
     if r is None:
         return ""
-    value = f"${r['value']:g}" if unit == "$" else f"{r['value']:g} {unit}"
-    pct = "" if r["difference_pct"] is None else f", {r['difference_pct']:+.2f} %"
-    return f" ({r['source']} {value}{pct})"
+    value = f"${r.value:g}" if unit == "$" else f"{r.value:g} {unit}"
+    pct = "" if r.difference_pct is None else f", {r.difference_pct:+.2f} %"
+    return f" ({r.source} {value}{pct})"
 
 
 def _print_opf(summary) -> None:
     c = summary.cases["opf"]
-    print(f"standard OPF: cost {c['cost_usd_per_h']:.4f} $/h{_versus(summary, 'opf_cost_usd_per_h', '$/h')}, "
-          f"losses {c['losses_MW']:.4f} MW, " + ", ".join(f"{g} {p:.3f} MW" for g, p in c["P_g_MW"].items()))
+    print(f"standard OPF: cost {c.cost_usd_per_h:.4f} $/h{_versus(summary, 'opf_cost_usd_per_h', '$/h')}, "
+          f"losses {c.losses_MW:.4f} MW, " + ", ".join(f"{g} {p:.3f} MW" for g, p in c.P_g_MW.items()))
 
 
 def _print_savings(summary) -> None:
     if summary.savings_pct is not None:
         r = summary.references.get("savings_pct")
-        ref = f" ({r['source']} {r['value']:g} %)" if r else ""
+        ref = f" ({r.source} {r.value:g} %)" if r else ""
         print(f"savings of Case 0 against Case 1: {summary.savings_pct:.2f} %{ref}")
 
 
@@ -161,9 +161,9 @@ def _cmd_run(args) -> int:
         if key == "opf":
             _print_opf(summary)
             continue
-        extra = f", LP cost ${c['cost_lp_usd']:.4f}, objective {c['objective']:.4f}" if "objective" in c else ""
-        nadir = f", nadir {min(c['nadir_hz'].values()):.3f} Hz" if "nadir_hz" in c else ""
-        print(f"case {key}: cost ${c['cost_usd']:.4f}{_versus(summary, f'case{key}_cost_usd', '$')}{extra}{nadir}")
+        extra = f", LP cost ${c.cost_lp_usd:.4f}, objective {c.lp.objective:.4f}" if c.lp is not None else ""
+        nadir = f", nadir {c.metrics.lowest_nadir_hz:.3f} Hz" if c.metrics is not None else ""
+        print(f"case {key}: cost ${c.cost_usd:.4f}{_versus(summary, f'case{key}_cost_usd', '$')}{extra}{nadir}")
     _print_savings(summary)
     _print_security(summary)
     if args.out:
@@ -176,12 +176,12 @@ def _print_security(summary) -> None:
     if summary.security is None:
         return
     sec = summary.security.summary()
-    for o in sec["scenarios"]:
-        shed = f", shed {o['shed_mw']:.3f} MW" if o["shed_mw"] > 0 else ""
-        verdict = "secure" if o["secure"] else "NOT secure"
-        print(f"security {o['id']}: nadir {o['nadir_hz']:.3f} Hz, RoCoF {o['rocof_hz_s']:.3f} Hz/s{shed}, "
-              f"cost ${o['cost_usd']:.4f}: {verdict}")
-    print(f"cost of security: ${sec['cost_of_security_usd']:.4f}")
+    for o in sec.scenarios:
+        shed = f", shed {o.shed_mw:.3f} MW" if o.shed_mw > 0 else ""
+        verdict = "secure" if o.secure else "NOT secure"
+        print(f"security {o.scenario}: nadir {o.nadir_hz:.3f} Hz, RoCoF {o.rocof_hz_s:.3f} Hz/s{shed}, "
+              f"cost ${o.cost_usd:.4f}: {verdict}")
+    print(f"cost of security: ${sec.cost_of_security_usd:.4f}")
 
 
 def _cmd_calibrate(args) -> int:
@@ -304,12 +304,12 @@ def _mpc_locked(args, out: Path, lock) -> int:
     if not args.no_report:
         print(f"wrote {write_mpc_report(out)}")
     s = run.summary()
-    for key, st in s["strategies"].items():
-        print(f"{key:12s} cost ${st['cost_usd']:.4f}, lowest nadir {st['nadir_hz']:.4f} Hz, "
-              f"{st['time_outside_band_s']:.2f} s outside +-{s['settings']['f_band_mhz']:g} mHz, "
-              f"solve median {st['solve_s']['median']:.3f} s / max {st['solve_s']['max']:.3f} s")
-    print(f"simulated {s['simulated_s']:g} s in {s['real_time']['wall_s']:.1f} s (real-time factor "
-          f"{s['real_time']['real_time_factor']:.2f}x); wrote {out}")
+    for key, st in s.strategies.items():
+        print(f"{key:12s} cost ${st.cost_usd:.4f}, lowest nadir {st.nadir_hz:.4f} Hz, "
+              f"{st.time_outside_band_s:.2f} s outside +-{s.settings.f_band_mhz:g} mHz, "
+              f"solve median {st.solve_s.median:.3f} s / max {st.solve_s.max:.3f} s")
+    print(f"simulated {s.simulated_s:g} s in {s.real_time.wall_s:.1f} s (real-time factor "
+          f"{s.real_time.real_time_factor:.2f}x); wrote {out}")
     return EXIT_OK
 
 
@@ -317,8 +317,10 @@ def _mpc_stopped(out: Path) -> str:
     import json
 
     try:
-        return f"{json.loads((out / 'summary.json').read_text())['mpc']['stopped_at_s']:g}"
-    except (OSError, ValueError, KeyError, TypeError):
+        from .studies.run import RunSummary
+
+        return f"{RunSummary.of_mpc_file(json.loads((out / 'summary.json').read_text())).mpc.stopped_at_s:g}"
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return "?"
 
 

@@ -67,18 +67,18 @@ def test_perfect_forecast_on_the_paper_step_is_case0(ship):
     Tolerances of the issue: cost within 0.1 %, nadir within 1 mHz of Case 0's simulation."""
     c0 = case0(ship)
     run, rows = _run(ship)
-    mpc = run.summary()["strategies"]["mpc"]
-    assert mpc["cost_usd"] == pytest.approx(c0.cost_usd, rel=1e-3)
-    assert abs(mpc["nadir_hz"] - c0.metrics["nadir_hz"].min()) < 1e-3
+    mpc = run.summary().strategies["mpc"]
+    assert mpc.cost_usd == pytest.approx(c0.cost_usd, rel=1e-3)
+    assert abs(mpc.nadir_hz - c0.metrics["nadir_hz"].min()) < 1e-3
     # the first interval's set-points are Case 0's (the same LP; its slack's loss mismatch added alike)
     first = rows.traj[0]
     for k, g in enumerate(ship.generators.index):
         assert first[f"P_r[{g}]"].iloc[0] == pytest.approx(c0.setpoints.P_r[0, k] * ship.settings["S_base"], abs=1e-6)
-    assert mpc["failed_solves"] == 0 and run.status == "complete"
+    assert mpc.failed_solves == 0 and run.status == "complete"
     # the baselines ran the same three intervals, and the cost sums the intervals
     df = rows.frame()
     assert sorted(df["strategy"].unique()) == ["mpc", "opf_agc", "opf_primary"]
-    assert mpc["cost_usd"] == pytest.approx(rows.frame("mpc")["cost_usd"].sum(), rel=1e-12)
+    assert mpc.cost_usd == pytest.approx(rows.frame("mpc")["cost_usd"].sum(), rel=1e-12)
 
 
 def test_zero_error_noise_forecast_is_the_perfect_forecast_exactly(tiny):
@@ -138,9 +138,9 @@ def test_seeded_forecast_error_still_returns_frequency_to_the_band(ship):
 
 def test_solve_stats():
     s = solve_stats([0.1, 0.2, 0.3, 3.0], budget=2.5)
-    assert s["median"] == pytest.approx(0.25) and s["max"] == 3.0 and s["over_budget"] == 1 and s["n"] == 4
-    assert s["p95"] == 3.0  # nearest rank: ceil(0.95 * 4) = 4th of 4
-    assert solve_stats([], 2.5)["n"] == 0
+    assert s.median == pytest.approx(0.25) and s.max == 3.0 and s.over_budget == 1 and s.n == 4
+    assert s.p95 == 3.0  # nearest rank: ceil(0.95 * 4) = 4th of 4
+    assert solve_stats([], 2.5).n == 0
 
 
 def test_writer_parts_read_back(tmp_path, tiny):
@@ -326,7 +326,7 @@ def test_a_failed_redispatch_holds_the_set_points_and_the_agc_integrator(tiny, m
     failed = df[df["status"] == "failed"]
     assert sorted(failed["strategy"]) == ["opf_agc", "opf_primary"] and set(failed["interval"]) == {2}
     assert calls == [True, True, False, True]  # interval 2: the held base points keep what z integrated
-    assert run.summary()["strategies"]["opf_agc"]["failed_solves"] == 1
+    assert run.summary().strategies["opf_agc"].failed_solves == 1
     held = [t for t in run.writer.traj if t["strategy"].iloc[0] == "opf_primary"]
     assert held[2]["P_r[2]"].iloc[0] == held[1]["P_r[2]"].iloc[0]
 

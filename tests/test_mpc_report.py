@@ -15,6 +15,7 @@ import pytest
 from mgdispatch.report import mpc_report as mr
 from mgdispatch.report.write import ReportError
 from mgdispatch.studies.mpc import STRATEGIES, solve_stats
+from mgdispatch.studies.mpc_summary import MpcSummary
 from mgdispatch.studies.mpc_output import MpcWriter, read_intervals
 from test_report import CSP, PNG_MAGIC, find_browser, html_tables, md_tables, probe_in_browser, shown
 
@@ -75,7 +76,7 @@ def strategy_block(key: str, rows: list[dict]) -> dict:
             "nadir_hz": nadir["nadir_hz"], "nadir_t_s": nadir["nadir_t_s"], "peak_hz": max(r["peak_hz"] for r in rows),
             "rocof_max_hz_s": max(r["rocof_max_hz_s"] for r in rows),
             "failed_solves": sum(r["status"] == "failed" for r in rows),
-            "solve_s": solve_stats([r["solve_s"] for r in rows], DT_S)}
+            "solve_s": solve_stats([r["solve_s"] for r in rows], DT_S).to_json()}
 
 
 def make_run(out, keys=("mpc", "opf_agc", "opf_primary"), stop_after: int | None = None, batteries: bool = True,
@@ -152,7 +153,7 @@ def test_the_whole_run_table_is_the_summary(full):
     parsed, _ = html_tables(page)
     mpc = summary["mpc"]
     rows = cells(parsed, "whole_run")
-    assert [r["strategy"][0] for r in rows] == [mr.strategy_label(k, mpc) for k in ("mpc", "opf_agc", "opf_primary")]
+    assert [r["strategy"][0] for r in rows] == [mr.strategy_label(k, MpcSummary.from_json(mpc)) for k in ("mpc", "opf_agc", "opf_primary")]
     band = f"time outside ±{BAND_MHZ:g} mHz [s]"
     keys = {"cost [$]": "cost_usd", "of it batteries [$]": "storage_cost_usd", "energy [MWh]": "energy_MWh",
             "load energy [MWh]": "load_energy_MWh", "lowest nadir [Hz]": "nadir_hz", "at t [s]": "nadir_t_s",
@@ -174,7 +175,7 @@ def test_the_mpc_against_each_baseline(full):
     st = summary["mpc"]["strategies"]
     rows = cells(parsed, "mpc_vs_baselines")
     baselines = ("opf_agc", "opf_primary")
-    assert [r["baseline"][0] for r in rows] == [mr.strategy_label(k, summary["mpc"]) for k in baselines]
+    assert [r["baseline"][0] for r in rows] == [mr.strategy_label(k, MpcSummary.from_json(summary["mpc"])) for k in baselines]
     for r, k in zip(rows, ("opf_agc", "opf_primary")):
         ours, theirs = st["mpc"]["cost_usd"], st[k]["cost_usd"]
         assert value(r["baseline cost [$]"]) == theirs and value(r["MPC cost [$]"]) == ours
@@ -279,10 +280,10 @@ def test_ids_and_messages_are_escaped_everywhere(full):
 def test_figure_labels_escape_mathtext(full):
     out, summary, *_ = full
     df = mr.power_frame(out, "mpc", 2000)
-    fig = mr.fig_setpoints(df, summary["mpc"])
+    fig = mr.fig_setpoints(df, MpcSummary.from_json(summary["mpc"]))
     titles = [ax.get_title() for ax in fig.axes if ax.get_visible()]
     assert titles == ["(1) generator " + GENS[0], "(2) generator " + GENS[1].replace("$", r"\$")]
-    fig = mr.fig_batteries({"mpc": df}, summary["mpc"])
+    fig = mr.fig_batteries({"mpc": df}, MpcSummary.from_json(summary["mpc"]))
     labels = fig.axes[0].get_legend_handles_labels()[1]
     assert labels == [f"{BATTERY}, mpc"]
 
@@ -316,7 +317,7 @@ def test_the_frequency_figure_draws_the_exact_lowest_frequency(full):
     s = series["mpc"]
     assert len(s["f_min"]) <= 202 and len(s["f_min"]) < N * PER
     assert s["f_min"].min() == DIP[2] and s["t_min"][np.argmin(s["f_min"])] == pytest.approx(DIP[1] * DT_D)
-    fig = mr.fig_frequency(series, summary["mpc"], 60.0)
+    fig = mr.fig_frequency(series, MpcSummary.from_json(summary["mpc"]), 60.0)
     ax = fig.axes[0]
     line = next(ln for ln in ax.lines if ln.get_label() == "lowest machine frequency")
     assert np.min(line.get_ydata()) == DIP[2]

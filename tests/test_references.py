@@ -185,9 +185,10 @@ def test_report_case_opf_compares_with_an_opf_reference(tmp_path):
     rep = make_report(wb, tmp_path / "rep", cases="opf")
     ref = rep.summary.to_json()["references"]
     assert list(ref) == ["opf_cost_usd_per_h"]  # case0 is named but not run: not compared
-    ours = rep.summary.cases["opf"]["cost_usd_per_h"]
+    ours = rep.summary.cases["opf"].cost_usd_per_h
     assert ref["opf_cost_usd_per_h"]["difference"] == pytest.approx(ours - 200.0)
     (row,) = [dict(zip(rep.tables["opf"].labels, r)) for r in rep.tables["opf"].rows]
     assert row[f"{OTHER} [$/h]"] == 200.0 and row["difference [$/h]"] == pytest.approx(ours - 200.0)
     assert f"| {OTHER} [$/h] |" in (rep.out / "report.md").read_text()
-    assert run_cases(wb, cases="opf").references == ref  # the same comparison as `mgdispatch run --case opf`
+    # the same comparison as `mgdispatch run --case opf`
+    assert {q: c.to_json() for q, c in run_cases(wb, cases="opf").references.items()} == ref

@@ -47,10 +47,10 @@ def test_standard_opf_alone_is_the_economic_dispatch_within_the_segment_error(tm
     got = summary.cases["opf"]
     G = case.generators
     chord = sum(G.at[g, "a"] * ((G.at[g, "P_g_max"] - G.at[g, "P_g_min"]) / case.settings["H"] / 2) ** 2 for g in G.index)
-    assert cost - 1e-6 <= got["cost_usd_per_h"] <= cost + chord + 1e-6
-    assert sum(got["P_g_MW"].values()) == pytest.approx(sum(P.values()), abs=1e-5)  # lossless: generation = load
-    assert got["losses_MW"] == pytest.approx(0.0, abs=1e-9)
-    assert json.loads((tmp_path / "summary.json").read_text())["cases"]["opf"]["cost_usd_per_h"] == got["cost_usd_per_h"]
+    assert cost - 1e-6 <= got.cost_usd_per_h <= cost + chord + 1e-6
+    assert sum(got.P_g_MW.values()) == pytest.approx(sum(P.values()), abs=1e-5)  # lossless: generation = load
+    assert got.losses_MW == pytest.approx(0.0, abs=1e-9)
+    assert json.loads((tmp_path / "summary.json").read_text())["cases"]["opf"]["cost_usd_per_h"] == got.cost_usd_per_h
     assert (tmp_path / "results.xlsx").exists() and not summary.results  # nothing simulated
 
 
@@ -61,9 +61,9 @@ def test_with_fine_segments_the_standard_opf_converges_to_the_economic_dispatch(
     case = case_from_records(rec, "fine")
     P, cost = economic_dispatch(case)
     got = run_cases(TINY, cases="opf", case=case).cases["opf"]
-    assert got["cost_usd_per_h"] == pytest.approx(cost, abs=0.01)
+    assert got.cost_usd_per_h == pytest.approx(cost, abs=0.01)
     for g, p in P.items():
-        assert got["P_g_MW"][g] == pytest.approx(p, abs=0.1 + 1e-6)
+        assert got.P_g_MW[g] == pytest.approx(p, abs=0.1 + 1e-6)
 
 
 def test_cli_run_case_opf(capsys):
@@ -88,5 +88,5 @@ def test_a_lossless_line_has_no_loss_domain_to_cap_its_flow(formulation):
     a = solve_opf(base, formulation=formulation, solver="highs")
     b = solve_opf(tight, formulation=formulation, solver="highs")
     assert b.report.solve_status.objective == pytest.approx(a.report.solve_status.objective, rel=1e-7)
-    assert run_cases(TINY, cases="opf", case=tight).cases["opf"]["cost_usd_per_h"] == pytest.approx(
-        run_cases(TINY, cases="opf", case=base).cases["opf"]["cost_usd_per_h"], rel=1e-7)
+    assert run_cases(TINY, cases="opf", case=tight).cases["opf"].cost_usd_per_h == pytest.approx(
+        run_cases(TINY, cases="opf", case=base).cases["opf"].cost_usd_per_h, rel=1e-7)

@@ -429,9 +429,9 @@ def test_the_example_sweeps_40_percent_point_is_todays_run_exactly(tmp_path):
     for key in ("0", "1", "2"):
         row = s.rows[s.rows["study"] == key].iloc[0]
         case = ref.cases[key]
-        assert row["cost_usd"] == case["cost_usd"]  # bit for bit: the same LP and simulation
-        assert row["nadir_hz"] == min(case["nadir_hz"].values())
-        assert row["rocof_max_hz_s"] == max(case["rocof_max_hz_s"].values())
+        assert row["cost_usd"] == case.cost_usd  # bit for bit: the same LP and simulation
+        assert row["nadir_hz"] == case.metrics.lowest_nadir_hz
+        assert row["rocof_max_hz_s"] == max(case.metrics.rocof_max_hz_s.values())
 
 
 def test_the_scenario_count_is_checked_before_anything_is_drawn_or_built(tmp_path):

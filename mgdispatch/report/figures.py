@@ -130,7 +130,7 @@ def fig_comparison(summary: RunSummary, case: Case | None = None):
     fig = _new_figure(10, 4.0)
     ax_cost, ax_nadir = fig.subplots(1, 2)
     x = np.arange(len(keys))
-    ours = [summary.cases[k]["cost_usd"] for k in keys]
+    ours = [summary.cases[k].cost_usd for k in keys]
     refs = [case.reference(f"case{k}_cost_usd") if case is not None else None for k in keys]
     sources = list(dict.fromkeys(r.source for r in refs if r is not None))
     width = 0.8 / (1 + len(sources))
@@ -150,7 +150,7 @@ def fig_comparison(summary: RunSummary, case: Case | None = None):
                 title="(a) operation cost over the horizon", ylim=(0, 1.25 * max(max(top), 1e-9)))
     ax_cost.legend(loc="upper left", ncols=2, fontsize=9)
     f_nom = float(summary.case_info["f_nom_Hz"])
-    drop = [1e3 * (f_nom - min(summary.cases[k]["nadir_hz"].values())) for k in keys]
+    drop = [1e3 * (f_nom - summary.cases[k].metrics.lowest_nadir_hz) for k in keys]
     b3 = ax_nadir.bar(x, drop, 0.5, color=["tab:green", "tab:orange", "tab:purple"][:len(keys)])
     ax_nadir.bar_label(b3, fmt="%.0f", fontsize=8)
     ax_nadir.set(ylim=(0, 1.2 * max(drop + [1e-3])), xticks=x, xticklabels=[f"Case {k}" for k in keys],
@@ -236,7 +236,7 @@ def build_figures(case: Case, summary: RunSummary) -> dict[str, Any]:
     results = summary.results
     if not results:
         return {}
-    lo = min(min(c["nadir_hz"].values()) for c in summary.cases.values())
+    lo = min(c.metrics.lowest_nadir_hz for c in summary.cases.values())
     hi = max(float(np.max(r.sim.f_hz)) for r in results.values())
     pad = 0.06 * max(hi - lo, 1e-3)
     ylim = (lo - pad, hi + pad)

@@ -40,6 +40,8 @@ from .. import __version__
 from .._fs import write_text
 from ..studies.mpc import STRATEGIES
 from ..studies.mpc_output import read_intervals, read_trajectories
+from ..studies.mpc_summary import MpcSummary, SolveStats
+from ..studies.run import RunSummary
 from .figures import _new_figure, _short, _text, figure_png
 from .render import FIGURES_DIR, _is_number, html_page, html_sections, md_table, md_text, write_figures
 from .tables import Col, Table
@@ -76,8 +78,9 @@ FIGURES = {
 # ----------------------------------------------------------------------------- the folder
 
 
-def read_summary(out: Path) -> dict[str, Any]:
-    """summary.json of a run folder; ReportError when it is missing, unreadable or has no ``mpc`` block."""
+def read_summary(out: Path) -> RunSummary:
+    """summary.json of a run folder (RunSummary.of_mpc_file: leniently, a field it lacks is None);
+    ReportError when it is missing, unreadable or has no ``mpc`` block."""
     path = Path(out) / "summary.json"
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
@@ -87,17 +90,23 @@ def read_summary(out: Path) -> dict[str, Any]:
         raise ReportError(f"cannot read {path}: {exc}") from None
     if not isinstance(data, dict) or not isinstance(data.get("mpc"), dict):
         raise ReportError(f"{path} has no mpc block: not an mgdispatch mpc run")
-    return data
+    return RunSummary.of_mpc_file(data)
 
 
-def strategy_keys(mpc: dict) -> list[str]:
+def _or(v: Any, default: Any) -> Any:
+    """``v``, or ``default`` when the file does not say (None)."""
+    return default if v is None else v
+
+
+def strategy_keys(mpc: MpcSummary) -> list[str]:
     """The run's strategies, in report order (those of :data:`STRATEGIES` first)."""
-    have = list(mpc.get("strategies", {}))
+    have = list(mpc.strategies)
     return [k for k in STRATEGIES if k in have] + [k for k in have if k not in STRATEGIES]
 
 
-def strategy_label(key: str, mpc: dict | None = None) -> str:
-    name = ((mpc or {}).get("strategies", {}).get(key, {}) or {}).get("name") or STRATEGIES.get(key, "")
+def strategy_label(key: str, mpc: MpcSummary | None = None) -> str:
+    st = mpc.strategies.get(key) if mpc is not None else None
+    name = (st.name if st is not None else None) or STRATEGIES.get(key, "")
     return f"{key}: {name}" if name else key
 
 
@@ -105,12 +114,11 @@ def color(key: str, i: int = 0) -> str:
     return COLORS.get(key, OTHER_COLORS[i % len(OTHER_COLORS)])
 
 
-def nominal_hz(summary: dict, intervals: pd.DataFrame | None = None) -> tuple[float | None, bool]:
+def nominal_hz(summary: RunSummary, intervals: pd.DataFrame | None = None) -> tuple[float | None, bool]:
     """(the nominal frequency, whether it was assumed): ``case_info.f_nom_Hz`` or ``settings.f_nom_hz``
     of summary.json; else the one of :data:`NOMINALS` nearest the frequencies at the intervals' ends
     (assumed); None without either."""
-    s = summary["mpc"].get("settings", {})
-    for v in (summary.get("case_info", {}).get("f_nom_Hz"), s.get("f_nom_hz"), s.get("f_nom_Hz")):
+    for v in (summary.case_info.get("f_nom_Hz"), summary.mpc.settings.f_nom_hz):
         if _is_number(v):
             return float(v), False
     if intervals is not None and len(intervals) and "f_end_hz" in intervals:
@@ -142,38 +150,37 @@ def forecast_words(fc: dict) -> str:
     return kind
 
 
-def stopped_text(mpc: dict) -> str | None:
+def stopped_text(mpc: MpcSummary) -> str | None:
     """What an unfinished run says first (None for a complete one)."""
-    status = mpc.get("status")
+    status = mpc.status
     if status == "complete":
         return None
-    s = mpc.get("settings", {})
-    where = f"t = {_g(mpc.get('stopped_at_s'))} s of {_g(s.get('duration_s'))} s"
+    where = f"t = {_g(mpc.stopped_at_s)} s of {_g(mpc.settings.duration_s)} s"
     if status == "interrupted":
-        return (f"Interrupted at {where} ({mpc.get('intervals', '?')} of {mpc.get('intervals_planned', '?')} "
+        return (f"Interrupted at {where} ({_or(mpc.intervals, '?')} of {_or(mpc.intervals_planned, '?')} "
                 "intervals): every table and figure covers the part simulated.")
     return (f"Stopped at {where} with status {status}: the run ended before its duration (an error?); every "
             "table and figure covers the part simulated.")
 
 
-def intro_text(summary: dict) -> str:
-    mpc = summary["mpc"]
-    s = mpc.get("settings", {})
-    fc = s.get("forecast", {}) or {}
-    workbook = Path(str(summary.get("workbook", "?"))).name
+def intro_text(summary: RunSummary) -> str:
+    mpc = summary.mpc
+    s = mpc.settings
+    fc = s.forecast
+    workbook = Path(str(_or(summary.workbook, "?"))).name
     keys = strategy_keys(mpc)
     against = [k for k in keys if k != "mpc"]
     text = (f"Workbook {workbook}: the dynamics-aware OPF as a receding-horizon controller, re-solved every "
-            f"{_g(s.get('dt_S'))} s over a {_g(s.get('window_s'))} s window from the measured state, in closed loop "
+            f"{_g(s.dt_S)} s over a {_g(s.window_s)} s window from the measured state, in closed loop "
             "with the nonlinear simulator as the plant")
     text += (f", against {' and '.join(strategy_label(k, mpc) for k in against)}." if against
              else " (no baselines).")
-    reached = f"{_g(mpc.get('simulated_s'))} s of {_g(s.get('duration_s'))} s simulated"
-    text += (f" {reached}." if mpc.get("status") == "complete"
-             else f" {reached}: {mpc.get('status', '?')} at t = {_g(mpc.get('stopped_at_s'))} s.")
-    text += f" Forecast: {forecast_words(fc)}. Loads (the truth): {s.get('profile', '?')}."
+    reached = f"{_g(mpc.simulated_s)} s of {_g(s.duration_s)} s simulated"
+    text += (f" {reached}." if mpc.status == "complete"
+             else f" {reached}: {_or(mpc.status, '?')} at t = {_g(mpc.stopped_at_s)} s.")
+    text += f" Forecast: {forecast_words(fc)}. Loads (the truth): {_or(s.profile, '?')}."
     f_nom, assumed = nominal_hz(summary)
-    band = f"±{_g(s.get('f_band_mhz'))} mHz"
+    band = f"±{_g(s.f_band_mhz)} mHz"
     text += f" Band: {band} around {_g(f_nom)} Hz." if f_nom is not None and not assumed else f" Band: {band}."
     return text
 
@@ -186,30 +193,30 @@ def _listed(names: list[str]) -> str:
     return shown + (f", ... ({len(names)} in all)" if len(names) > MAX_LISTED else "")
 
 
-def run_table(summary: dict, intervals: pd.DataFrame, ids: dict[str, list[str]] | None = None) -> Table:
+def run_table(summary: RunSummary, intervals: pd.DataFrame, ids: dict[str, list[str]] | None = None) -> Table:
     """The run's settings and what it reached; ``ids``: the generators and batteries of its trajectories."""
-    mpc = summary["mpc"]
-    s = mpc.get("settings", {})
-    dt_S = s.get("dt_S")
-    window = s.get("window_s")
+    mpc = summary.mpc
+    s = mpc.settings
+    dt_S = s.dt_S
+    window = s.window_s
     per = f" ({window / dt_S:g} set-point intervals)" if _is_number(window) and _is_number(dt_S) and dt_S else ""
     f_nom, assumed = nominal_hz(summary, intervals)
-    band = f"±{_g(s.get('f_band_mhz'))} mHz"
+    band = f"±{_g(s.f_band_mhz)} mHz"
     if f_nom is not None:
         band += f" around {f_nom:g} Hz" + (" (nominal assumed: summary.json does not give it)" if assumed else "")
-    status = str(mpc.get("status", "?"))
+    status = str(_or(mpc.status, "?"))
     if status != "complete":
-        status += f" at t = {_g(mpc.get('stopped_at_s'))} s"
+        status += f" at t = {_g(mpc.stopped_at_s)} s"
     keys = strategy_keys(mpc)
     items: list[list[Any]] = [
-        ["workbook", str(summary.get("workbook", ""))], ["mgdispatch of the run", str(summary.get("mgdispatch", "?"))],
+        ["workbook", str(_or(summary.workbook, ""))], ["mgdispatch of the run", str(_or(summary.version, "?"))],
         ["status", status],
-        ["simulated", f"{_g(mpc.get('simulated_s'))} s of {_g(s.get('duration_s'))} s "
-                      f"({mpc.get('intervals', '?')} of {mpc.get('intervals_planned', '?')} intervals)"],
+        ["simulated", f"{_g(mpc.simulated_s)} s of {_g(s.duration_s)} s "
+                      f"({_or(mpc.intervals, '?')} of {_or(mpc.intervals_planned, '?')} intervals)"],
         ["window", f"{_g(window)} s{per}"], ["set-point interval dt_S", _g(dt_S, " s")],
-        ["fast step dt_D", _g(s.get("dt_D"), " s")], *([["LP engine", str(s["engine"])]] if "engine" in s else []),
-        ["forecast", forecast_words(s.get("forecast", {}) or {})],
-        ["profile (the true loads)", str(s.get("profile", "?"))], ["frequency band", band],
+        ["fast step dt_D", _g(s.dt_D, " s")], *([["LP engine", str(s.engine)]] if s.engine is not None else []),
+        ["forecast", forecast_words(s.forecast)],
+        ["profile (the true loads)", str(_or(s.profile, "?"))], ["frequency band", band],
         ["strategies", "; ".join(strategy_label(k, mpc) for k in keys) or "none"]]
     for what in ("generators", "batteries"):
         if ids and ids.get(what):
@@ -220,46 +227,45 @@ def run_table(summary: dict, intervals: pd.DataFrame, ids: dict[str, list[str]] 
                       or ", ".join(f"{k} {n}" for k, n in counts.items())])
     else:
         items.append(["intervals in the dataset", "none"])
-    rebuilds = pd.Series([str(r) for r in mpc.get("rebuilds", []) or []], dtype=object).value_counts(sort=False)
+    rebuilds = pd.Series([str(r) for r in mpc.rebuilds], dtype=object).value_counts(sort=False)
     items.append(["LP rebuilds", "; ".join(r if n == 1 else f"{r} (x{n})" for r, n in rebuilds.items()) or "none"])
-    notes = [str(n) for n in mpc.get("notes", []) or []]
+    notes = list(mpc.notes)
     items += [["note", n] for n in notes[:MAX_NOTES]]
     note = f"{len(notes) - MAX_NOTES} more notes in summary.json." if len(notes) > MAX_NOTES else ""
     return Table("run", "Settings and progress", [Col("item"), Col("value")], items, note=note)
 
 
-def _band_label(mpc: dict) -> str:
-    return f"time outside ±{_g(mpc.get('settings', {}).get('f_band_mhz'))} mHz [s]"
+def _band_label(mpc: MpcSummary) -> str:
+    return f"time outside ±{_g(mpc.settings.f_band_mhz)} mHz [s]"
 
 
-def whole_run_table(mpc: dict) -> Table:
+def whole_run_table(mpc: MpcSummary) -> Table:
     cols = [Col("strategy"), Col("cost [$]", ".4f"), Col("of it batteries [$]", ".4f"), Col("energy [MWh]", ".4f"),
             Col("load energy [MWh]", ".4f"), Col("lowest nadir [Hz]", ".4f"), Col("at t [s]", ".3f"),
             Col("highest frequency [Hz]", ".4f"), Col(_band_label(mpc), ".3f"),
             Col("largest |RoCoF| [Hz/s]", ".4f"), Col("failed solves", ".0f")]
     rows = []
     for k in strategy_keys(mpc):
-        s = mpc["strategies"][k]
-        rows.append([strategy_label(k, mpc), s.get("cost_usd"), s.get("storage_cost_usd"), s.get("energy_MWh"),
-                     s.get("load_energy_MWh"), s.get("nadir_hz"), s.get("nadir_t_s"), s.get("peak_hz"),
-                     s.get("time_outside_band_s"), s.get("rocof_max_hz_s"), s.get("failed_solves")])
+        s = mpc.strategies[k]
+        rows.append([strategy_label(k, mpc), s.cost_usd, s.storage_cost_usd, s.energy_MWh, s.load_energy_MWh,
+                     s.nadir_hz, s.nadir_t_s, s.peak_hz, s.time_outside_band_s, s.rocof_max_hz_s, s.failed_solves])
     note = ("Cost: the quadratic cost of the simulated P_m plus the batteries' throughput cost, summed over the "
             "intervals; energy: the generators' mechanical energy; load energy: the true loads'. Nadir, highest "
             "frequency and RoCoF: over every machine and the whole run (the simulator's own steps).")
     return Table("whole_run", "Whole run", cols, rows, note=note)
 
 
-def savings_table(mpc: dict) -> Table | None:
+def savings_table(mpc: MpcSummary) -> Table | None:
     """The MPC's cost against each baseline's (None without the MPC or a baseline)."""
-    st = mpc.get("strategies", {})
+    st = mpc.strategies
     if "mpc" not in st:
         return None
-    ours = st["mpc"].get("cost_usd")
+    ours = st["mpc"].cost_usd
     rows = []
     for k in strategy_keys(mpc):
         if k == "mpc":
             continue
-        theirs = st[k].get("cost_usd")
+        theirs = st[k].cost_usd
         diff = ours - theirs if _is_number(ours) and _is_number(theirs) else None
         pct = 100.0 * diff / theirs if diff is not None and theirs else None
         rows.append([strategy_label(k, mpc), theirs, ours, diff, pct])
@@ -271,15 +277,15 @@ def savings_table(mpc: dict) -> Table | None:
                  note="Negative: the MPC is cheaper. Per cent of the baseline's cost.")
 
 
-def _solver_rows(mpc: dict) -> list[tuple[str, str, dict]]:
+def _solver_rows(mpc: MpcSummary) -> list[tuple[str, str, SolveStats]]:
     """(solver, strategies, solve_s block): the MPC's dynamics-aware LP; the baselines' standard OPF once
     when they share their solves (identical blocks), else once per baseline."""
-    st = mpc.get("strategies", {})
+    st = mpc.strategies
     out = []
     if "mpc" in st:
-        out.append(("dynamics-aware OPF over the window", "mpc", st["mpc"].get("solve_s", {}) or {}))
+        out.append(("dynamics-aware OPF over the window", "mpc", st["mpc"].solve_s))
     base = [k for k in strategy_keys(mpc) if k != "mpc"]
-    blocks = [st[k].get("solve_s", {}) or {} for k in base]
+    blocks = [st[k].solve_s for k in base]
     if base and all(b == blocks[0] for b in blocks):
         out.append(("standard OPF (one solve per interval, shared)", ", ".join(base), blocks[0]))
     else:
@@ -287,15 +293,15 @@ def _solver_rows(mpc: dict) -> list[tuple[str, str, dict]]:
     return out
 
 
-def solve_table(mpc: dict) -> Table:
-    budget = (mpc.get("real_time", {}) or {}).get("budget_s")
+def solve_table(mpc: MpcSummary) -> Table:
+    budget = mpc.real_time.budget_s
     cols = [Col("solver"), Col("strategies"), Col("median [s]", ".4f"), Col("p95 [s]", ".4f"), Col("max [s]", ".4f"),
             Col("solves", ".0f"), Col(f"over the budget ({_g(budget)} s)", ".0f"), Col("over the budget [%]", ".2f")]
     rows = []
     for solver, keys, b in _solver_rows(mpc):
-        n, over = b.get("n"), b.get("over_budget")
+        n, over = b.n, b.over_budget
         share = 100.0 * over / n if _is_number(n) and n and _is_number(over) else None
-        rows.append([solver, keys, b.get("median"), b.get("p95"), b.get("max"), n, over, share])
+        rows.append([solver, keys, b.median, b.p95, b.max, n, over, share])
     note = (f"Budget: the set-point interval dt_S = {_g(budget)} s (a decision has to be ready before its interval "
             "starts). p95: the 95th percentile, nearest rank. The baselines (primary control, and primary control "
             "with the AGC) re-dispatch from the same standard OPF: one solve per interval serves both. Interval 0's "
@@ -303,17 +309,17 @@ def solve_table(mpc: dict) -> Table:
     return Table("solve_times", "Solve times", cols, rows, note=note)
 
 
-def real_time_table(mpc: dict) -> Table:
-    rt = mpc.get("real_time", {}) or {}
+def real_time_table(mpc: MpcSummary) -> Table:
+    rt = mpc.real_time
     cols = [Col("budget dt_S [s]", ".4g"), Col("simulated [s]", ".6g"), Col("wall [s]", ".3f"),
             Col("real-time factor [-]", ".4f")]
-    rows = [[rt.get("budget_s"), mpc.get("simulated_s"), rt.get("wall_s"), rt.get("real_time_factor")]]
+    rows = [[rt.budget_s, mpc.simulated_s, rt.wall_s, rt.real_time_factor]]
     return Table("real_time", "Real time", cols, rows,
                  note="Real-time factor: simulated seconds per wall second of the whole loop (every strategy's "
                       "solves and simulations, in one process); above 1 the loop runs faster than real time.")
 
 
-def failed_table(intervals: pd.DataFrame, mpc: dict) -> Table | None:
+def failed_table(intervals: pd.DataFrame, mpc: MpcSummary) -> Table | None:
     if not len(intervals) or "status" not in intervals:
         return None
     bad = intervals[intervals["status"] != "ok"]
@@ -455,17 +461,17 @@ def frequency_limits(lo: float, hi: float, f_nom: float | None, band: float | No
     return lo - pad, hi + pad, off_scale
 
 
-def fig_frequency(series: dict, mpc: dict, f_nom: float | None):
+def fig_frequency(series: dict, mpc: MpcSummary, f_nom: float | None):
     """One panel per strategy (shared axes): the lowest machine frequency and, thinner, the COI's;
     the band shaded (when in view: :func:`frequency_limits`); the run's nadir (summary.json) marked."""
-    keys = [k for k in strategy_keys(mpc) if k in series] + [k for k in series if k not in mpc.get("strategies", {})]
-    band_mhz = mpc.get("settings", {}).get("f_band_mhz")
+    keys = [k for k in strategy_keys(mpc) if k in series] + [k for k in series if k not in mpc.strategies]
+    band_mhz = mpc.settings.f_band_mhz
     band = float(band_mhz) * 1e-3 if _is_number(band_mhz) else None
     t_end = max(float(np.nanmax(s["t_min"])) for s in series.values())
     div, xlabel = _time_axis(t_end)
-    nadirs = {k: mpc.get("strategies", {}).get(k, {}) or {} for k in keys}
-    nadirs = {k: (float(v["nadir_t_s"]), float(v["nadir_hz"])) for k, v in nadirs.items()
-              if _is_number(v.get("nadir_hz")) and _is_number(v.get("nadir_t_s"))}
+    nadirs = {k: mpc.strategies[k] for k in keys if k in mpc.strategies}
+    nadirs = {k: (float(v.nadir_t_s), float(v.nadir_hz)) for k, v in nadirs.items()
+              if _is_number(v.nadir_hz) and _is_number(v.nadir_t_s)}
     lo = min([float(np.nanmin(s["f_min"])) for s in series.values()] + [f for _, f in nadirs.values()])
     hi = max(max(float(np.nanmax(s["f_min"])), float(np.nanmax(s["f_coi"]))) for s in series.values())
     lo, hi, off_scale = frequency_limits(lo, hi, f_nom, band)
@@ -500,7 +506,7 @@ def power_frame(out: Path, strategy: str, steps: int, points: int = MAX_POINTS) 
     return _sorted(read_trajectories(out, strategy=strategy, every=stride(steps, points)))
 
 
-def fig_setpoints(df: pd.DataFrame, mpc: dict):
+def fig_setpoints(df: pd.DataFrame, mpc: MpcSummary):
     """The MPC's P_m per generator (one panel each) with its set-points P_r as steps [MW]."""
     gens = _gen_ids(df.columns, "P_m")
     shown = gens[:MAX_GEN_PANELS]
@@ -531,7 +537,7 @@ def fig_setpoints(df: pd.DataFrame, mpc: dict):
     return fig
 
 
-def fig_load(series: dict, mpc: dict):
+def fig_load(series: dict, mpc: MpcSummary):
     """(a) the true total load and each strategy's forecast of it; (b) the forecast error [MW]."""
     fig = _new_figure(10, 5.6)
     ax_p, ax_e = fig.subplots(2, 1, sharex=True)
@@ -557,10 +563,10 @@ def fig_load(series: dict, mpc: dict):
     return fig
 
 
-def fig_solve_times(intervals: pd.DataFrame, mpc: dict):
+def fig_solve_times(intervals: pd.DataFrame, mpc: MpcSummary):
     """(a) each interval's solve time against its start, per solver, the budget dashed red, failed solves
     crossed; (b) the empirical CDF of the solve times with the budget."""
-    budget = (mpc.get("real_time", {}) or {}).get("budget_s")
+    budget = mpc.real_time.budget_s
     fig = _new_figure(10, 4.0)
     ax_t, ax_c = fig.subplots(1, 2, width_ratios=(1.6, 1.0))
     t_end = float(intervals["t_s"].max())
@@ -596,7 +602,7 @@ def fig_solve_times(intervals: pd.DataFrame, mpc: dict):
     return fig
 
 
-def fig_batteries(frames: dict[str, pd.DataFrame], mpc: dict):
+def fig_batteries(frames: dict[str, pd.DataFrame], mpc: MpcSummary):
     """(a) each battery's injection P_b [MW] under each strategy (the MPC solid), (b) its state of charge."""
     fig = _new_figure(10, 5.8)
     ax_p, ax_s = fig.subplots(2, 1, sharex=True)
@@ -627,17 +633,16 @@ def _every(k: int) -> str:
     return "every fast step drawn" if k <= 1 else f"one fast step in {k} drawn"
 
 
-def _steps(mpc: dict) -> int:
-    s = mpc.get("settings", {})
-    dt_D, sim = s.get("dt_D"), mpc.get("simulated_s")
+def _steps(mpc: MpcSummary) -> int:
+    dt_D, sim = mpc.settings.dt_D, mpc.simulated_s
     return int(round(sim / dt_D)) if _is_number(dt_D) and dt_D and _is_number(sim) else 0
 
 
-def build_figures(out: Path, summary: dict, intervals: pd.DataFrame,
+def build_figures(out: Path, summary: RunSummary, intervals: pd.DataFrame,
                   points: int = MAX_POINTS) -> tuple[list[tuple[str, str, str, Any]], dict[str, list[str]]]:
     """(file name, section, caption, Figure) of every figure the folder has data for, in report order;
     and the generator and battery ids of the trajectories (``{"generators": [...], "batteries": [...]}``)."""
-    mpc = summary["mpc"]
+    mpc = summary.mpc
     keys = strategy_keys(mpc)
     figs: list[tuple[str, str, str, Any]] = []
     ids: dict[str, list[str]] = {"generators": [], "batteries": []}
@@ -645,7 +650,7 @@ def build_figures(out: Path, summary: dict, intervals: pd.DataFrame,
     if not series:
         return figs, ids
     f_nom, assumed = nominal_hz(summary, intervals)
-    band = _g(mpc.get("settings", {}).get("f_band_mhz"))
+    band = _g(mpc.settings.f_band_mhz)
     cap = ("Frequency per strategy, one panel each: the lowest frequency of any machine (coloured) and the "
            "centre-of-inertia frequency (thin black) [Hz]; shaded between dashed lines: the band "
            f"±{band} mHz around {_g(f_nom)} Hz{' (nominal assumed)' if assumed else ''} (off the axis when the "
@@ -693,8 +698,8 @@ def build_figures(out: Path, summary: dict, intervals: pd.DataFrame,
 # ----------------------------------------------------------------------------- rendering
 
 
-def _sections(summary: dict, intervals: pd.DataFrame, figs, ids=None) -> list[tuple[str, list[Table], list]]:
-    mpc = summary["mpc"]
+def _sections(summary: RunSummary, intervals: pd.DataFrame, figs, ids=None) -> list[tuple[str, list[Table], list]]:
+    mpc = summary.mpc
     by = {}
     for name, head, cap, fig in figs:
         by.setdefault(head, []).append((name, cap, fig))
@@ -708,8 +713,8 @@ def _sections(summary: dict, intervals: pd.DataFrame, figs, ids=None) -> list[tu
     return [s for s in out if s[1] or s[2]]
 
 
-def _title(summary: dict, case_title: str | None) -> str:
-    return f"mgdispatch MPC report: {case_title or Path(str(summary.get('workbook', ''))).name}"
+def _title(summary: RunSummary, case_title: str | None) -> str:
+    return f"mgdispatch MPC report: {case_title or Path(str(_or(summary.workbook, ''))).name}"
 
 
 def render_markdown(title: str, intro: str, banner: str | None, sections) -> str:
@@ -744,7 +749,7 @@ def build_mpc_report(out: Path, case_title: str | None = None,
     figs, ids = build_figures(out, summary, intervals, points)
     sections = _sections(summary, intervals, figs, ids)
     pngs = {name: figure_png(fig) for name, _, _, fig in figs}
-    title, intro, banner = _title(summary, case_title), intro_text(summary), stopped_text(summary["mpc"])
+    title, intro, banner = _title(summary, case_title), intro_text(summary), stopped_text(summary.mpc)
     return (render_page(title, intro, banner, sections, pngs), render_markdown(title, intro, banner, sections), pngs)
 
 

@@ -144,12 +144,12 @@ def cost_rows(case: Case, summary: RunSummary) -> list[CostRow]:
     for k, c in summary.cases.items():
         if k not in summary.results:
             continue
-        ours, ref = float(c["cost_usd"]), case.reference(f"case{k}_cost_usd")
+        ours, ref = float(c.cost_usd), case.reference(f"case{k}_cost_usd")
         status = f"calibrated ({cal[k]})" if k in cal else "predicted"
         if k in cal and ref is not None and abs(ours - ref.value) > OFF_TARGET * abs(ref.value):
             status += ", off target"
         per = tuple(cost for _, _, cost in interval_costs(case, summary.results[k]))
-        rows.append(CostRow(k, c["name"], ours, per, ref, status))
+        rows.append(CostRow(k, c.name, ours, per, ref, status))
     return rows
 
 
@@ -160,7 +160,7 @@ def cost_table(case: Case, summary: RunSummary) -> Table:
     cols = [Col("case"), Col("what")]
     cols += [Col(f"cost {a:g}-{b:g} s [$]", ".4f") for a, b, _ in spans]
     cols += [Col("cost total [$]", ".4f")]
-    batteries = any("storage_cost_usd" in summary.cases[r.key] for r in crs)
+    batteries = any(summary.cases[r.key].storage is not None for r in crs)
     if batteries:  # the storage column: the batteries' throughput cost inside the total
         cols += [Col("of it, batteries [$]", ".4f")]
     ref_cols, ref_cells = reference_columns([r.reference for r in crs], "$", [col.label for col in cols]
@@ -170,7 +170,7 @@ def cost_table(case: Case, summary: RunSummary) -> Table:
         cols += ref_cols + [Col("difference [$]", "+.4f"), Col("difference [%]", "+.2f")]
     cols += [Col("ours is")]
     rows = [[r.key, r.name, *r.interval_costs_usd, r.cost_usd]
-            + ([summary.cases[r.key].get("storage_cost_usd")] if batteries else [])
+            + ([summary.cases[r.key].storage_cost_usd] if batteries else [])
             + (cells + [r.diff_usd, r.diff_pct] if compared else []) + [r.status]
             for r, cells in zip(crs, ref_cells)]
     note = ("Cost of a case: sum over the 0.05 s grid and the generators of C_g(P_m) dt / 3600 with "
@@ -211,7 +211,7 @@ def opf_table(case: Case, summary: RunSummary) -> Table:
     """The standard OPF alone (``--case opf``): its cost rate, the workbook's
     ``opf_cost_usd_per_h`` reference where it names one, the losses and the generation."""
     opf = summary.cases[OPF_KEY]
-    ours, ref = float(opf["cost_usd_per_h"]), case.reference("opf_cost_usd_per_h")
+    ours, ref = float(opf.cost_usd_per_h), case.reference("opf_cost_usd_per_h")
     cols = [Col("what"), Col("cost [$/h]", ".4f")]
     ref_cols, (cells,) = reference_columns([ref], "$/h", [col.label for col in cols] + [
         "difference [$/h]", "difference [%]", "generation [MW]", "losses [MW]", "status"])
@@ -219,8 +219,8 @@ def opf_table(case: Case, summary: RunSummary) -> Table:
         ref_cols += [Col("difference [$/h]", "+.4f"), Col("difference [%]", "+.2f")]
         cells += [ours - ref.value, 100 * (ours - ref.value) / abs(ref.value) if ref.value else None]
     cols += ref_cols + [Col("generation [MW]", ".4f"), Col("losses [MW]", ".4f"), Col("status")]
-    rows = [["standard OPF (steady dispatch at t0)", ours, *cells, sum(opf["P_g_MW"].values()),
-             opf["losses_MW"], opf.get("status", "")]]
+    rows = [["standard OPF (steady dispatch at t0)", ours, *cells, sum(opf.P_g_MW.values()),
+             opf.losses_MW, opf.lp.status]]
     note = ("The standard OPF alone: the steady snapshot at t0 without the dynamics of Case 0 and without a "
             "simulation; cost = Table II's cost rate C_g(P_g) of the dispatch, summed over the generators.")
     if ref is not None:
@@ -236,8 +236,8 @@ def opf_dispatch_table(case: Case, summary: RunSummary) -> Table:
     cols = [Col("generator"), Col("bus"), Col("P_g [MW]", ".4f"), Col("Q_g [MVAr]", ".4f"),
             Col("P_g_min [MW]", ".4f"), Col("P_g_max [MW]", ".4f"), Col("Q_g_min [MVAr]", ".4f"),
             Col("Q_g_max [MVAr]", ".4f")]
-    rows = [[g, G.loc[g, "bus"], p, opf["Q_g_MVAr"][g], G.loc[g, "P_g_min"], G.loc[g, "P_g_max"],
-             G.loc[g, "Q_g_min"], G.loc[g, "Q_g_max"]] for g, p in opf["P_g_MW"].items()]
+    rows = [[g, G.loc[g, "bus"], p, opf.Q_g_MVAr[g], G.loc[g, "P_g_min"], G.loc[g, "P_g_max"],
+             G.loc[g, "Q_g_min"], G.loc[g, "Q_g_max"]] for g, p in opf.P_g_MW.items()]
     return Table("opf_dispatch", "Standard OPF: dispatch per generator", cols, rows)
 
 
@@ -246,17 +246,18 @@ def nadir_table(case: Case, summary: RunSummary) -> Table:
     cols = [Col("case"), Col("generator"), Col("nadir [Hz]", ".3f"), Col("nadir at [s]", ".2f"),
             Col("largest |RoCoF| [Hz/s]", ".3f"), Col("deviation at T [mHz]", "+.2f"),
             Col("settling time [s]", ".2f", missing="not settled")]
-    batteries = any("storage" in c for c in summary.cases.values())
+    batteries = any(c.storage is not None for c in summary.cases.values())
     if batteries:  # the storage column: what the batteries gave at most while the frequency fell
         cols.append(Col("batteries' largest discharge [MW]", ".3f"))
     rows = []
     for k, c in summary.cases.items():
-        if "nadir_hz" not in c:
+        m = c.metrics
+        if m is None:
             continue
-        peak = sum(v["P_dis_max_MW"] for v in c.get("storage", {}).values())
-        for g in c["nadir_hz"]:
-            rows.append([k, g, c["nadir_hz"][g], c["nadir_t_s"][g], c["rocof_max_hz_s"][g], c["df_T_mhz"][g],
-                         c["settling_s"][g]] + ([peak] if batteries else []))
+        peak = sum(v["P_dis_max_MW"] for v in (c.storage or {}).values())
+        for g in m.nadir_hz:
+            rows.append([k, g, m.nadir_hz[g], m.nadir_t_s[g], m.rocof_max_hz_s[g], m.df_T_mhz[g],
+                         m.settling_s[g]] + ([peak] if batteries else []))
     note = (f"From the fine simulation. Settling time: after the first event, until the frequency stays "
             f"within +-{band:g} mHz of nominal ('not settled' if it is outside at T).")
     if batteries:
@@ -269,7 +270,7 @@ def storage_table(case: Case, summary: RunSummary) -> Table | None:
     lowest and final state of charge, the throughput cost; and for Case 0 the LP's check that no
     battery charges and discharges at once.  None without batteries."""
     rows = [[k, b, v["P_dis_max_MW"], v["P_ch_max_MW"], 1e3 * v["energy_MWh"], v["SoC_min"], v["SoC_T"], v["cost_usd"]]
-            for k, c in summary.cases.items() for b, v in c.get("storage", {}).items()]
+            for k, c in summary.cases.items() for b, v in (c.storage or {}).items()]
     if not rows:
         return None
     cols = [Col("case"), Col("battery"), Col("largest discharge [MW]", ".3f"), Col("largest charge [MW]", ".3f"),
@@ -287,18 +288,18 @@ def storage_table(case: Case, summary: RunSummary) -> Table | None:
 
 
 def lp_vs_sim_table(case: Case, summary: RunSummary) -> Table:
-    lv = summary.lp_vs_simulation or {}
+    lv = summary.lp_vs_simulation
     cols = [Col("generator"), Col("P_m at T, LP [MW]", ".4f"), Col("P_m at T, simulation [MW]", ".4f"),
             Col("difference [%]", "+.3f")]
-    rows = [[g, lv["steady_state_P_m_lp_MW"][g], lv["steady_state_P_m_sim_MW"][g],
-             lv["steady_state_P_m_diff_pct"][g]] for g in lv.get("steady_state_P_m_diff_pct", {})]
+    rows = [[g, lv.steady_state_P_m_lp_MW[g], lv.steady_state_P_m_sim_MW[g], lv.steady_state_P_m_diff_pct[g]]
+            for g in (lv.steady_state_P_m_diff_pct if lv is not None else {})]
     note = ""
-    if lv:
+    if lv is not None:
         c0 = summary.cases["0"]
-        note = (f"Largest transient difference {lv['max_transient_diff_MW']:.3f} MW (generator "
-                f"{lv['max_transient_diff_gen']}, t = {lv['max_transient_diff_t_s']:.2f} s). Case 0 cost: "
-                f"LP ${c0['cost_lp_usd']:.4f}, simulation ${c0['cost_usd']:.4f}; LP objective "
-                f"{c0['objective']:.4f} (with the frequency penalty), status {c0['status']}.")
+        note = (f"Largest transient difference {lv.max_transient_diff_MW:.3f} MW (generator "
+                f"{lv.max_transient_diff_gen}, t = {lv.max_transient_diff_t_s:.2f} s). Case 0 cost: "
+                f"LP ${c0.cost_lp_usd:.4f}, simulation ${c0.cost_usd:.4f}; LP objective "
+                f"{c0.lp.objective:.4f} (with the frequency penalty), status {c0.lp.status}.")
     return Table("lp_vs_sim", "Case 0: the LP against the simulation (the paper's Fig. 3 claim)", cols, rows, note)
 
 
@@ -350,7 +351,7 @@ def _violations_note(study) -> str:
     """The LP's priced violations per scenario (none: says so)."""
     found = []
     for o in study.outcomes["secure"]:
-        bad = {k: v for k, v in (o.lp or {}).get("violations", {}).items() if v > 1e-6}
+        bad = {k: v for k, v in (o.lp.violations if o.lp is not None else {}).items() if v > 1e-6}
         if bad:
             found.append(f"{o.scenario} (" + ", ".join(f"{k} {v:.4g}" for k, v in bad.items()) + ")")
     return ("The LP violates (and pays for) its limits in: " + "; ".join(found) + "." if found
@@ -373,10 +374,10 @@ def security_table(case: Case, summary: RunSummary) -> Table:
     sheds = [{}] + list(study.dispatch.extension.shed_MW)
     rows = []
     for head, o, shed in zip(scenario_heads(case, study), study.outcomes["secure"], sheds):
-        lp = o.lp or {}
-        row = head + [lp.get("nadir_hz"), o.nadir_hz, lp.get("rocof_hz_s"), o.rocof_hz_s]
+        lp = o.lp
+        row = head + [lp.nadir_hz if lp else None, o.nadir_hz, lp.rocof_hz_s if lp else None, o.rocof_hz_s]
         if qss:
-            row += [lp.get("qss_mhz"), o.qss_mhz]
+            row += [lp.qss_mhz if lp else None, o.qss_mhz]
         rows.append(row + [o.shed_mw, _shed_text(shed), o.cost_usd, yes_no(o.secure)])
     note = ("Base set-points of the security-constrained LP (and each scenario's corrective ones, where the "
             "contingency has a detection_delay), replayed in the nonlinear simulation with the LP's load shedding. "
@@ -433,18 +434,16 @@ def security_lp_table(summary: RunSummary) -> Table:
     """The security-constrained LP's solve: status, solver, size, objective, iterations, times and
     every warning of the dispatch (one row each)."""
     d = summary.security.dispatch
-    st, size = d.report.solve_status, summary.security.lp_size()
+    st, sec = d.report.solve_status, summary.security.summary()
+    its = sec.iterations
     rows: list[list[Any]] = [
         ["status", st.termination],
         ["solver", f"{st.solver} {st.solver_version or ''}".strip()],
         ["solver message", st.message],
-        ["size", f"{size.pop('variables', '?')} variables, {size.pop('constraints', '?')} constraints"],
-        ["objective [$]", f"{d.report.objective:.6f}"]]
-    if "soft_limits" in size:
-        rows.append(["limits priced (soft)", yes_no(bool(size.pop("soft_limits")))])
-    for k, v in size.items():
-        text = ", ".join(f"{a} {b}" for a, b in v.items()) if isinstance(v, dict) else str(v)
-        rows.append([k.replace("_", " "), text])
+        ["size", f"{sec.variables} variables, {sec.constraints} constraints"],
+        ["objective [$]", f"{d.report.objective:.6f}"],
+        ["limits priced (soft)", yes_no(bool(sec.soft_limits))],
+        ["iterations", ", ".join(f"{a} {b}" for a, b in its.items()) if isinstance(its, dict) else str(its)]]
     rows += [[f"time {k} [s]", f"{v:.3f}"] for k, v in summary.security.timings_s.items()]
     margins = summary.security.nadir_margin_hz
     rows.append(["f_min raised in the LP where the simulation fell short [Hz]",
@@ -500,12 +499,12 @@ def metadata_table(workbook: Path, summary: RunSummary, options: dict, timings: 
         st = summary.results["0"].dispatch.report.solve_status
         rows += [["LP solver (Case 0)", f"{st.solver} {st.solver_version or ''} via Pyomo interface {st.interface}"],
                  ["solver options", ", ".join(f"{k}={v}" for k, v in st.options.items()) or "(defaults)"],
-                 ["Case 0 LP size", f"{summary.cases['0']['variables']} variables, "
-                                    f"{summary.cases['0']['constraints']} constraints"]]
+                 ["Case 0 LP size", f"{summary.cases['0'].lp.variables} variables, "
+                                    f"{summary.cases['0'].lp.constraints} constraints"]]
     if OPF_KEY in summary.cases:
-        c = summary.cases[OPF_KEY]
-        rows += [["LP solver (standard OPF)", f"{c.get('solver', '')} {c.get('solver_version') or ''}".strip()],
-                 ["standard OPF LP size", f"{c.get('variables')} variables, {c.get('constraints')} constraints"]]
+        lp = summary.cases[OPF_KEY].lp
+        rows += [["LP solver (standard OPF)", f"{lp.solver} {lp.solver_version or ''}".strip()],
+                 ["standard OPF LP size", f"{lp.variables} variables, {lp.constraints} constraints"]]
     rows += [[f"option {k}", v] for k, v in options.items()]
     for k, v in timings.items():
         rows.append([f"time {k} [s]", f"{v:.3f}"])

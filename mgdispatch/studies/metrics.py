@@ -5,6 +5,7 @@ it); every study reads them, and the report shows them.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -79,7 +80,29 @@ def frequency_metrics(case: Case, sim: SimResult) -> pd.DataFrame:
     return pd.DataFrame.from_dict(rows, orient="index").rename_axis("gen")
 
 
-def lp_vs_simulation(case: Case, c0) -> dict[str, Any]:
+@dataclass(frozen=True)
+class LPVersusSimulation:
+    """Case 0's P_m from the LP against the simulation: per generator at T the difference [%] (0 where
+    the simulated P_m is 0), the LP's and the simulation's P_m [MW]; the largest transient difference
+    [MW], its generator and instant [s]."""
+
+    steady_state_P_m_diff_pct: dict[str, float]
+    steady_state_P_m_lp_MW: dict[str, float]
+    steady_state_P_m_sim_MW: dict[str, float]
+    max_transient_diff_MW: float
+    max_transient_diff_gen: str
+    max_transient_diff_t_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"steady_state_P_m_diff_pct": dict(self.steady_state_P_m_diff_pct),
+                "steady_state_P_m_lp_MW": dict(self.steady_state_P_m_lp_MW),
+                "steady_state_P_m_sim_MW": dict(self.steady_state_P_m_sim_MW),
+                "max_transient_diff_MW": self.max_transient_diff_MW,
+                "max_transient_diff_gen": self.max_transient_diff_gen,
+                "max_transient_diff_t_s": self.max_transient_diff_t_s}
+
+
+def lp_vs_simulation(case: Case, c0) -> LPVersusSimulation:
     """Case 0's P_m from the LP against the simulation (the paper's Fig. 3 claim): steady-state
     difference at T per generator (%), and the largest transient difference (MW, when)."""
     gens = list(case.generators.index)
@@ -88,12 +111,8 @@ def lp_vs_simulation(case: Case, c0) -> dict[str, Any]:
     sim = c0.grid.P_m * S_base
     diff = lp - sim
     k, j = np.unravel_index(np.argmax(np.abs(diff)), diff.shape)
-    return {
-        "steady_state_P_m_diff_pct": {g: float(100 * diff[-1, i] / sim[-1, i]) if sim[-1, i] else 0.0
-                                      for i, g in enumerate(gens)},
-        "steady_state_P_m_lp_MW": {g: float(lp[-1, i]) for i, g in enumerate(gens)},
-        "steady_state_P_m_sim_MW": {g: float(sim[-1, i]) for i, g in enumerate(gens)},
-        "max_transient_diff_MW": float(abs(diff[k, j])),
-        "max_transient_diff_gen": gens[j],
-        "max_transient_diff_t_s": float(c0.grid.t[k]),
-    }
+    return LPVersusSimulation({g: float(100 * diff[-1, i] / sim[-1, i]) if sim[-1, i] else 0.0
+                               for i, g in enumerate(gens)},
+                              {g: float(lp[-1, i]) for i, g in enumerate(gens)},
+                              {g: float(sim[-1, i]) for i, g in enumerate(gens)},
+                              float(abs(diff[k, j])), gens[j], float(c0.grid.t[k]))

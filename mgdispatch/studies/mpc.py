@@ -43,6 +43,7 @@ from ..sim.from_case import agc_settings, initial_state, machines, network, stor
 from ..sim.plant import Plant
 from .forecast import Forecast
 from .metrics import throughput_cost, trajectory_cost
+from .mpc_summary import MpcRunSettings, MpcSummary, RealTime, SolveStats, StrategySummary
 
 log = logging.getLogger(__name__)
 
@@ -114,14 +115,9 @@ def check_run_size(case: Case, settings: MpcSettings, limits: Limits | None = No
         raise WorkbookError(issues, path=case.source)
 
 
-def solve_stats(xs: list[float], budget: float) -> dict[str, Any]:
+def solve_stats(xs: list[float], budget: float) -> SolveStats:
     """Median, 95th percentile (nearest rank), largest, count, and how many exceed ``budget`` [s]."""
-    if not xs:
-        return {"median": None, "p95": None, "max": None, "n": 0, "over_budget": 0}
-    s = sorted(xs)
-    p95 = s[min(len(s) - 1, max(0, int(np.ceil(0.95 * len(s))) - 1))]
-    return {"median": statistics.median(s), "p95": p95, "max": s[-1], "n": len(s),
-            "over_budget": sum(x > budget for x in s)}
+    return SolveStats.of(xs, budget)
 
 
 class _Strategy:
@@ -159,12 +155,11 @@ class _Strategy:
         if writer is not None:
             writer.add(row, traj)
 
-    def summary(self, budget: float) -> dict[str, Any]:
-        out = {"name": STRATEGIES[self.key], **self.totals}
-        out["nadir_hz"] = None if not np.isfinite(out["nadir_hz"]) else out["nadir_hz"]
-        out["peak_hz"] = None if not np.isfinite(out["peak_hz"]) else out["peak_hz"]
-        out["solve_s"] = solve_stats(self.solve_s, budget)
-        return out
+    def summary(self, budget: float) -> StrategySummary:
+        tot = dict(self.totals)
+        tot["nadir_hz"] = None if not np.isfinite(tot["nadir_hz"]) else tot["nadir_hz"]
+        tot["peak_hz"] = None if not np.isfinite(tot["peak_hz"]) else tot["peak_hz"]
+        return StrategySummary(STRATEGIES[self.key], **tot, solve_s=solve_stats(self.solve_s, budget))
 
 
 class MpcRun:
@@ -415,22 +410,16 @@ class MpcRun:
                 "real_time_factor": sim_t / self.wall_s if self.wall_s > 0 else None,
                 "solve_median_s": statistics.median(xs) if xs else None, "solve_max_s": max(xs) if xs else None}
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> MpcSummary:
         """The ``mpc`` block of summary.json."""
         budget = self.dt_S
         sim_t = self.n * self.dt_S
-        return {
-            "status": self.status, "simulated_s": sim_t, "stopped_at_s": self.stopped_at_s,
-            "intervals": self.n, "intervals_planned": self.n_intervals,
-            "settings": {"window_s": self.s.window, "duration_s": self.s.duration, "dt_S": self.dt_S,
-                         "dt_D": self.dt_D, "f_band_mhz": self.s.f_band_mhz, "baselines": self.s.baselines,
-                         "forecast": self.s.forecast.describe(), "profile": self.truth.source,
-                         "engine": "clarabel"},
-            "strategies": {k: st.summary(budget) for k, st in self.strategies.items()},
-            "real_time": {"budget_s": budget, "wall_s": self.wall_s,
-                          "real_time_factor": sim_t / self.wall_s if self.wall_s > 0 else None},
-            "rebuilds": list(getattr(getattr(self, "dispatcher", None), "rebuilds", [])),
-            "loss_penalty": (float(self.dispatcher.instance.loss_penalty.value) if hasattr(self, "dispatcher")
-                             else None),
-            "notes": self.notes,
-        }
+        return MpcSummary(
+            self.status, sim_t, self.stopped_at_s, self.n, self.n_intervals,
+            MpcRunSettings(self.s.window, self.s.duration, self.dt_S, self.dt_D, self.s.f_band_mhz, self.s.baselines,
+                           self.s.forecast.describe(), self.truth.source, "clarabel"),
+            {k: st.summary(budget) for k, st in self.strategies.items()},
+            RealTime(budget, self.wall_s, sim_t / self.wall_s if self.wall_s > 0 else None),
+            list(getattr(getattr(self, "dispatcher", None), "rebuilds", [])),
+            float(self.dispatcher.instance.loss_penalty.value) if hasattr(self, "dispatcher") else None,
+            self.notes)

@@ -17,6 +17,7 @@ from ..limits import Limits
 from .forecast import Forecast
 from .mpc import MpcRun, MpcSettings
 from .mpc_output import MpcWriter, folder_lock, prepare
+from .run import RunSummary
 
 
 def settings_of(book, case, window: float | None = None, duration: float | None = None) -> MpcSettings:
@@ -102,8 +103,7 @@ def _run(workbook, out: Path, book, case, run: MpcRun) -> MpcRun:
 def summary_json(workbook, case, run: MpcRun, wall_s: float) -> dict[str, Any]:
     """summary.json of a run: the contract of ``mgdispatch run`` (no case studies) with its ``mpc``
     block."""
-    return {"workbook": str(workbook), "mgdispatch": __version__, "cases": {},
-            "case_info": {"buses": len(case.buses), "lines": len(case.lines), "generators": len(case.generators),
-                          "loads": len(case.loads), "batteries": len(case.storage),
-                          "f_nom_Hz": float(case.settings["f_nom"]), "S_base_MVA": float(case.settings["S_base"])},
-            "timings_s": {"mpc": wall_s}, "mpc": run.summary()}
+    info = {"buses": len(case.buses), "lines": len(case.lines), "generators": len(case.generators),
+            "loads": len(case.loads), "batteries": len(case.storage), "f_nom_Hz": float(case.settings["f_nom"]),
+            "S_base_MVA": float(case.settings["S_base"])}
+    return RunSummary(str(workbook), info, {}, {"mpc": wall_s}, mpc=run.summary()).to_json()

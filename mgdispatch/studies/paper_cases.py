@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
-from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from ..data.case import Case
@@ -30,6 +28,7 @@ from ..sim import SetpointSchedule, SimResult, simulate
 from ..sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
                              storage_schedule)
 from ..stages import Stages
+from .case_summary import CaseSummary, FrequencyMetrics, LPFields
 from .metrics import frequency_metrics, storage_cost, storage_metrics, trajectory_cost
 from .paper import CASE_KEYS, CASE_MODES, CASE_NAMES
 
@@ -59,30 +58,15 @@ class CaseResult:
         """The batteries' throughput cost inside ``cost_usd`` (0 without batteries)."""
         return float(sum(v["cost_usd"] for v in self.storage.values()))
 
-    def summary(self) -> dict[str, Any]:
-        m = self.metrics
-        out: dict[str, Any] = {
-            "name": self.name,
-            "mode": CASE_MODES[self.key],
-            "cost_usd": self.cost_usd,
-            "nadir_hz": m["nadir_hz"].to_dict(),
-            "nadir_t_s": m["nadir_t_s"].to_dict(),
-            "rocof_max_hz_s": m["rocof_max_hz_s"].to_dict(),
-            "df_T_mhz": m["df_T_mhz"].to_dict(),
-            "settling_s": {g: (None if np.isnan(v) else v) for g, v in m["settling_s"].items()},
-            "timings_s": self.timings_s,
-        }
-        if len(self.grid.storage_ids):
-            out["storage"] = self.storage
-            out["storage_cost_usd"] = self.storage_cost_usd
-        if self.key == "0":
-            s, r = self.dispatch.summary, self.dispatch.report
-            out.update(cost_lp_usd=s.cost_usd, objective=s.objective, status=r.status, solver=r.solver,
-                       variables=s.variables, constraints=s.constraints, warnings=list(r.warnings),
-                       lp_formulation=r.lp_formulation)
-        else:
-            out["opf_status"] = self.dispatch.report.status
-        return out
+    def summary(self) -> CaseSummary:
+        """The case's summary (``cases.<k>`` of summary.json)."""
+        batteries = bool(len(self.grid.storage_ids))
+        lp = LPFields.of(self.dispatch) if self.key == "0" else None
+        return CaseSummary(self.key, self.name, CASE_MODES[self.key], self.cost_usd, FrequencyMetrics.of(self.metrics),
+                           self.timings_s, storage=self.storage if batteries else None,
+                           storage_cost_usd=self.storage_cost_usd if batteries else None,
+                           cost_lp_usd=self.dispatch.summary.cost_usd if lp is not None else None, lp=lp,
+                           opf_status=None if lp is not None else self.dispatch.report.status)
 
 
 def _simulate(case: Case, key: str, dispatch: Solution, schedule_from_lp: bool,

@@ -39,7 +39,9 @@ from ..errors import Issue, OutputError, WorkbookError
 from ..opf.problem import Solution
 from ..opf.solve import solve_opf
 from ..stages import Stages
-from .metrics import lp_vs_simulation
+from .case_summary import AnyCaseSummary, LPCaseSummary, LPFields, OPFSummary
+from .metrics import LPVersusSimulation, lp_vs_simulation
+from .mpc_summary import MpcSummary
 from .paper import CASE_KEYS
 from .paper_cases import CaseResult, run_case_studies
 
@@ -50,45 +52,49 @@ class RunSummary:
     Case 0 against Case 1, Case 0's LP against its simulation, the stage timings, and (not in
     the JSON) the full results behind them."""
 
-    workbook: str
+    workbook: str | None  # None: an mpc file's that does not say (of_mpc_file)
     case_info: dict[str, Any]
-    cases: dict[str, dict[str, Any]]
+    cases: dict[str, AnyCaseSummary]
     timings_s: dict[str, float]
     savings_pct: float | None = None
-    lp_vs_simulation: dict[str, Any] | None = None
+    lp_vs_simulation: LPVersusSimulation | None = None
     results: dict[str, CaseResult] = field(default_factory=dict, repr=False)
     lp: Solution | None = field(default=None, repr=False)  # Case 0's LP (or the first case's OPF)
-    version: str = __version__
-    references: dict[str, dict[str, Any]] = field(default_factory=dict)  # quantity -> compare_references' entry
+    version: str | None = __version__
+    references: dict[str, Comparison] = field(default_factory=dict)  # quantity -> compare_references' entry
     security: Any = field(default=None, repr=False)  # studies.security.SecurityStudy (--case security)
+    mpc: MpcSummary | None = None  # an mpc run's (mgdispatch.studies.mpc_run)
+
+    @classmethod
+    def of_mpc_file(cls, data: dict[str, Any]) -> "RunSummary":
+        """An mpc run folder's summary.json (a JSON object with an ``mpc`` object), leniently: what the
+        report reads of it (the workbook, the mgdispatch, the case_info, the timings and the ``mpc``
+        block, MpcSummary.from_json); a field the file lacks is None (the workbook, the version) or empty."""
+        def obj(key):
+            v = data.get(key)
+            return dict(v) if isinstance(v, dict) else {}
+
+        wb, version = data.get("workbook"), data.get("mgdispatch")
+        return cls(None if wb is None else str(wb), obj("case_info"), {}, obj("timings_s"),
+                   version=None if version is None else str(version), mpc=MpcSummary.from_json(data["mpc"]))
 
     def to_json(self) -> dict[str, Any]:
         """The contents of summary.json."""
-        out: dict[str, Any] = {"workbook": self.workbook, "mgdispatch": self.version, "cases": self.cases,
+        out: dict[str, Any] = {"workbook": self.workbook, "mgdispatch": self.version,
+                               "cases": {k: c.to_json() for k, c in self.cases.items()},
                                "case_info": self.case_info, "timings_s": self.timings_s}
         if self.savings_pct is not None:
             out["savings_pct"] = self.savings_pct
         if self.lp_vs_simulation is not None:
-            out["lp_vs_simulation"] = self.lp_vs_simulation
+            out["lp_vs_simulation"] = self.lp_vs_simulation.to_json()
         if self.references:
-            out["references"] = self.references
+            out["references"] = {q: c.to_json() for q, c in self.references.items()}
         if self.security is not None:
-            out["security"] = self.security.summary()
+            out["security"] = self.security.summary().to_json()
+        if self.mpc is not None:
+            out["mpc"] = self.mpc.to_json()
         return out
 
-
-def lp_fields(sol: Solution) -> dict[str, Any]:
-    """What every LP-only case summary carries of its LP: the solve and the model (the loss checks
-    where the LP has lines)."""
-    s, r = sol.summary, sol.report
-    out: dict[str, Any] = {"objective": s.objective, "status": r.status, "solver": r.solver,
-                           "solver_version": r.solver_version, "timings_s": dict(r.timings_s),
-                           "variables": s.variables, "constraints": s.constraints, "warnings": list(r.warnings),
-                           "lp_formulation": r.lp_formulation}
-    for name in ("loss_relaxation_gap_MW", "loss_domain_max_used"):
-        if getattr(s, name) is not None:
-            out[name] = getattr(s, name)
-    return out
 
 #: ``--case opf``: the standard OPF alone.
 OPF_KEY = "opf"
@@ -107,11 +113,27 @@ REFERENCE_QUANTITIES = {
 def ours_of(summary: RunSummary, quantity: str) -> float | None:
     """This run's value of a reference quantity, or None when the run did not compute it."""
     key, name = REFERENCE_QUANTITIES[quantity]
-    value = getattr(summary, name) if key is None else summary.cases.get(key, {}).get(name)
+    value = getattr(summary if key is None else summary.cases.get(key), name, None)
     return None if value is None else float(value)
 
 
-def compare_references(case: Case, summary: RunSummary) -> dict[str, dict[str, Any]]:
+@dataclass(frozen=True)
+class Comparison:
+    """One published value against ours: the workbook's value and source, ours, the difference (ours -
+    value, in the quantity's unit) and it relative to the value [%] (None for a value of 0)."""
+
+    value: float
+    source: str
+    ours: float
+    difference: float
+    difference_pct: float | None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"value": self.value, "source": self.source, "ours": self.ours, "difference": self.difference,
+                "difference_pct": self.difference_pct}
+
+
+def compare_references(case: Case, summary: RunSummary) -> dict[str, Comparison]:
     """The workbook's references that this run can compare with (:meth:`Case.reference`): per
     quantity its value and source, ours and the difference.  Nothing for a quantity the workbook
     does not name: no published number is known to the package."""
@@ -120,8 +142,8 @@ def compare_references(case: Case, summary: RunSummary) -> dict[str, dict[str, A
         ref, ours = case.reference(q), ours_of(summary, q)
         if ref is None or ours is None:
             continue
-        out[q] = {"value": ref.value, "source": ref.source, "ours": ours, "difference": ours - ref.value,
-                  "difference_pct": 100.0 * (ours - ref.value) / abs(ref.value) if ref.value else None}
+        out[q] = Comparison(ref.value, ref.source, ours, ours - ref.value,
+                            100.0 * (ours - ref.value) / abs(ref.value) if ref.value else None)
     return out
 
 
@@ -141,26 +163,14 @@ def _case_keys(spec: str) -> list[str]:
     return keys
 
 
-def opf_summary(dispatch: Solution, case: Case) -> dict[str, Any]:
+def opf_summary(dispatch: Solution, case: Case) -> OPFSummary:
     """The standard OPF alone: the steady dispatch at t0, its cost rate [$/h] and its losses."""
     res = dispatch.results
     g = res.gen.xs(res.gen.index.get_level_values("t").min(), level="t")
     S_base = float(case.settings["S_base"])
-    out = {"cost_usd_per_h": float(g["cost"].sum()),
-           "P_g_MW": {str(k): float(v) * S_base for k, v in g["P_e"].items()},
-           "Q_g_MVAr": {str(k): float(v) * S_base for k, v in g["Q_e"].items()},
-           "losses_MW": float(dispatch.summary.P_loss_total_MW_t0)}
-    out.update(lp_fields(dispatch))
-    return out
-
-
-def lp_only_summary(dispatch: Solution) -> dict[str, Any]:
-    """Case 0 without the simulation: cost_usd is the quadratic cost of the LP's P_m."""
-    s = dispatch.summary
-    out = {"cost_usd": s.cost_usd, "cost_lp_usd": s.cost_lp_usd, "penalty_usd": s.penalty_usd,
-           "discretization": dispatch.report.discretization, **lp_fields(dispatch),
-           "cost_source": "LP P_m trajectory (not simulated)"}
-    return out
+    return OPFSummary(float(g["cost"].sum()), {str(k): float(v) * S_base for k, v in g["P_e"].items()},
+                      {str(k): float(v) * S_base for k, v in g["Q_e"].items()},
+                      float(dispatch.summary.P_loss_total_MW_t0), LPFields.of(dispatch))
 
 
 def run_cases(workbook: str | os.PathLike, cases: str = "0", out: str | os.PathLike | None = None,
@@ -190,7 +200,7 @@ def run_cases(workbook: str | os.PathLike, cases: str = "0", out: str | os.PathL
         summary.lp = d
     elif not simulate:
         d = solve_opf(case, solver=solver, method=method, tee=tee, stages=stages.sub("case0"))
-        summary.cases["0"] = lp_only_summary(d)
+        summary.cases["0"] = LPCaseSummary.of(d)
         summary.lp = d
     else:
         studied = [k for k in keys if k != SECURITY_KEY]

@@ -72,14 +72,14 @@ class Outcome:
     shed_mw: float
     cost_usd: float
     secure: bool
-    lp: dict[str, Any] | None = None  # the LP's own values (strategy "secure")
+    lp: LPJudgement | None = None  # the LP's own values (strategy "secure")
 
     def to_json(self) -> dict[str, Any]:
         out = {"id": self.scenario, "nadir_hz": self.nadir_hz, "nadir_t_s": self.nadir_t_s,
                "rocof_hz_s": self.rocof_hz_s, "qss_mhz": self.qss_mhz, "shed_mw": self.shed_mw,
                "secure": self.secure, "cost_usd": self.cost_usd}
         if self.lp is not None:
-            out["lp"] = self.lp
+            out["lp"] = self.lp.to_json()
         return out
 
 
@@ -95,33 +95,60 @@ class SecurityStudy:
     timings_s: dict[str, float] = field(default_factory=dict)
     nadir_margin_hz: dict[str, float] = field(default_factory=dict)  # scenario -> the LP's f_min raised by
 
-    def lp_size(self) -> dict[str, Any]:
-        """The security LP's size and solve: variables, constraints, whether its limits were priced,
-        the solver's iterations."""
-        r = self.dispatch.report
-        return {"variables": r.variables, "constraints": r.constraints, "soft_limits": r.soft_limits,
-                "iterations": r.solver_stats.get("iterations")}
-
     @property
     def cost_of_security_usd(self) -> float:
         return self.outcomes["secure"][0].cost_usd - self.cases["0"].cost_usd
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> "SecuritySummary":
         """The ``security`` block of summary.json."""
+        r = self.dispatch.report
+        return SecuritySummary(self.limits, dict(TOLERANCE), list(self.contingencies), list(self.outcomes["secure"]),
+                               {k: list(v) for k, v in self.outcomes.items() if k != "secure"},
+                               self.cost_of_security_usd, dict(self.nadir_margin_hz), r.objective, r.status, r.solver,
+                               r.variables, r.constraints, r.soft_limits, r.solver_stats.get("iterations"),
+                               dict(self.timings_s), list(r.warnings))
+
+
+@dataclass(frozen=True)
+class SecuritySummary:
+    """What the security study found (the ``security`` block of summary.json): the limits and the
+    verdict's tolerance, the contingencies, every scenario under the secured dispatch and under the
+    baselines (strategy -> [base, contingencies...]), the cost of security, where the LP's f_min
+    was raised, and the security LP's solve and size (whether its limits were priced, the solver's
+    iterations)."""
+
+    limits: Limits
+    tolerance: dict[str, float]
+    contingencies: list[Contingency]
+    scenarios: list[Outcome]
+    baselines: dict[str, list[Outcome]]
+    cost_of_security_usd: float
+    nadir_margin_hz: dict[str, float]
+    objective: float
+    status: str
+    solver: str
+    variables: int
+    constraints: int
+    soft_limits: bool | None
+    iterations: Any
+    timings_s: dict[str, float]
+    warnings: list[str]
+
+    def to_json(self) -> dict[str, Any]:
         lim = self.limits
         return {
             "limits": {"f_min_hz": lim.f_min, "rocof_max_hz_s": lim.rocof_max, "rocof_window_s": lim.rocof_window,
                        "qss_band_mhz": lim.qss_band_mhz, "qss_time_s": lim.qss_time, "ufls_delay_s": lim.ufls_delay},
-            "tolerance": dict(TOLERANCE),
+            "tolerance": dict(self.tolerance),
             "contingencies": [{"id": c.id, "kind": c.kind, "element": c.element, "t_s": c.t,
                                "corrective": c.corrective_from is not None} for c in self.contingencies],
-            "scenarios": [o.to_json() for o in self.outcomes["secure"]],
-            "baselines": {k: [o.to_json() for o in v] for k, v in self.outcomes.items() if k != "secure"},
+            "scenarios": [o.to_json() for o in self.scenarios],
+            "baselines": {k: [o.to_json() for o in v] for k, v in self.baselines.items()},
             "cost_of_security_usd": self.cost_of_security_usd,
             "nadir_margin_hz": dict(self.nadir_margin_hz),
-            "objective": self.dispatch.report.objective, "status": self.dispatch.report.status,
-            "solver": self.dispatch.report.solver, **self.lp_size(),
-            "timings_s": dict(self.timings_s), "warnings": list(self.dispatch.report.warnings),
+            "objective": self.objective, "status": self.status, "solver": self.solver,
+            "variables": self.variables, "constraints": self.constraints, "soft_limits": self.soft_limits,
+            "iterations": self.iterations, "timings_s": dict(self.timings_s), "warnings": list(self.warnings),
         }
 
 
@@ -166,26 +193,52 @@ def _judge(case: Case, lim: Limits, sim: SimResult, t_event: float) -> dict[str,
     return out
 
 
+@dataclass(frozen=True)
+class LPJudgement:
+    """A scenario as the security LP sees it (its own linearized trajectory on the fast grid): the
+    nadir [Hz], its priced violations per limit, the load it sheds [MW], RoCoF over rocof_window
+    [Hz/s] (None: no window after the event), the quasi-steady deviation [mHz] (``qss_judged``: the
+    limit is set; None: no instant after qss_time), the cost with the shed energy [$], and secure
+    (no violation above 1e-6)."""
+
+    nadir_hz: float
+    violations: dict[str, float]
+    shed_mw: float
+    rocof_hz_s: float | None
+    cost_usd: float
+    secure: bool
+    qss_mhz: float | None = None
+    qss_judged: bool = False
+
+    def to_json(self) -> dict[str, Any]:
+        out = {"nadir_hz": self.nadir_hz, "violations": self.violations, "shed_mw": self.shed_mw,
+               "rocof_hz_s": self.rocof_hz_s}
+        if self.qss_judged:
+            out["qss_mhz"] = self.qss_mhz
+        out.update(cost_usd=self.cost_usd, secure=self.secure)
+        return out
+
+
 def _lp_judgement(case: Case, lim: Limits, gen: pd.DataFrame, t_event: float, viol: dict, shed: float,
-                  shed_cost: float) -> dict[str, Any]:
+                  shed_cost: float) -> LPJudgement:
     """The LP's own nadir, RoCoF and quasi-steady deviation of a scenario (merged fast-grid table)."""
     f = gen["f_Hz"].unstack("gen")
     after = f.loc[f.index >= t_event - 1e-9]
-    out = {"nadir_hz": float(np.nanmin(after.to_numpy())), "violations": viol, "shed_mw": shed}
+    nadir = float(np.nanmin(after.to_numpy()))
     dt = float(case.settings["dt_D"])
     w = int(round(lim.rocof_window / dt))
     arr = f.to_numpy()
     k0 = max(w, int(round(t_event / dt)))
     rates = np.abs(arr[k0:] - arr[k0 - w:arr.shape[0] - w]) / lim.rocof_window if arr.shape[0] > k0 else np.zeros((0, 1))
-    out["rocof_hz_s"] = float(np.nanmax(rates)) if rates.size else None
+    rocof = float(np.nanmax(rates)) if rates.size else None
+    qss = None
     if lim.qss_band_mhz is not None:
         late = f.loc[f.index >= t_event + lim.qss_time - 1e-9].to_numpy()
-        out["qss_mhz"] = float(np.nanmax(np.abs(late - lim.f_nom)) * 1e3) if late.size else None
+        qss = float(np.nanmax(np.abs(late - lim.f_nom)) * 1e3) if late.size else None
     S = case.settings
     cost = gen["cost"].groupby(level="t").sum().sum() * float(S["dt_D"]) / 3600.0
-    out["cost_usd"] = float(cost + shed_cost)
-    out["secure"] = not any(v > 1e-6 for v in viol.values())
-    return out
+    return LPJudgement(nadir, viol, shed, rocof, float(cost + shed_cost), not any(v > 1e-6 for v in viol.values()),
+                       qss, lim.qss_band_mhz is not None)
 
 
 def merged_gen(base: pd.DataFrame, scen: pd.DataFrame, t_event: float) -> pd.DataFrame:
@@ -248,8 +301,8 @@ def short_nadirs(lim: Limits, secured: list[Outcome]) -> dict[int, float]:
     below f_min (beyond TOLERANCE) while the LP held it: the margin the next solve adds there."""
     if lim.f_min is None:
         return {}
-    return {p: o.lp["nadir_hz"] - o.nadir_hz for p, o in enumerate(secured)
-            if o.nadir_hz < lim.f_min - TOLERANCE["nadir_hz"] and o.lp["nadir_hz"] > o.nadir_hz}
+    return {p: o.lp.nadir_hz - o.nadir_hz for p, o in enumerate(secured)
+            if o.nadir_hz < lim.f_min - TOLERANCE["nadir_hz"] and o.lp.nadir_hz > o.nadir_hz}
 
 
 def run_security_study(case: Case, solver=None, method=None, tee: bool = False,

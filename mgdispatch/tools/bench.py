@@ -204,11 +204,12 @@ def _one_all(path: str, cfg: Config) -> dict[str, Any]:
     t["build_solve"] = t["build"] + t["solve"]
     cases = rep.summary.cases
     d0 = rep.results["0"].dispatch
-    return dict(times=t, iterations=d0.report.solver_stats.get("iterations", {}), objective=cases["0"]["objective"],
-                variables=cases["0"]["variables"], constraints=cases["0"]["constraints"],
-                termination=cases["0"]["status"], message=d0.report.solve_status.message,
+    lp0 = cases["0"].lp
+    return dict(times=t, iterations=d0.report.solver_stats.get("iterations", {}), objective=lp0.objective,
+                variables=lp0.variables, constraints=lp0.constraints,
+                termination=lp0.status, message=d0.report.solve_status.message,
                 formulation_used=d0.report.lp_formulation,
-                costs={k: c["cost_usd"] for k, c in cases.items()})
+                costs={k: c.cost_usd for k, c in cases.items()})
 
 
 def run_worker(path: str, cfg: Config, repeat: int) -> dict[str, Any]:

@@ -38,14 +38,15 @@ def run(workbook, duration: float | None = None, report=None) -> dict[str, Any]:
     measured = mpc["solve_s"].to_numpy(float)[1:]  # decision 0 is the steady LP, solved before the run starts
     q = (lambda p: float(np.quantile(measured, p))) if len(measured) else (lambda p: float("nan"))
     return {
-        "workbook": str(workbook), "environment": environment(), "simulated_s": s["simulated_s"], "wall_s": wall,
-        "real_time_factor": s["simulated_s"] / wall, "budget_s": s["real_time"]["budget_s"],
-        "solve_s": s["strategies"]["mpc"]["solve_s"], "first_solve_s": float(mpc["solve_s"].iloc[0]),
+        "workbook": str(workbook), "environment": environment(), "simulated_s": s.simulated_s, "wall_s": wall,
+        "real_time_factor": s.simulated_s / wall, "budget_s": s.real_time.budget_s,
+        "solve_s": s.strategies["mpc"].solve_s.to_json(), "first_solve_s": float(mpc["solve_s"].iloc[0]),
         "measured_quantiles_s": {"p05": q(0.05), "p25": q(0.25), "p50": q(0.5), "p75": q(0.75), "p99": q(0.99)},
-        "baseline_solve_median_s": s["strategies"].get("opf_primary", {}).get("solve_s", {}).get("median"),
-        "strategies": {k: {"cost_usd": v["cost_usd"], "nadir_hz": v["nadir_hz"], "peak_hz": v["peak_hz"],
-                           "time_outside_band_s": v["time_outside_band_s"]} for k, v in s["strategies"].items()},
-        "f_band_mhz": s["settings"]["f_band_mhz"], "failed_solves": s["strategies"]["mpc"]["failed_solves"],
+        "baseline_solve_median_s": s.strategies["opf_primary"].solve_s.median if "opf_primary" in s.strategies
+        else None,
+        "strategies": {k: {"cost_usd": v.cost_usd, "nadir_hz": v.nadir_hz, "peak_hz": v.peak_hz,
+                           "time_outside_band_s": v.time_outside_band_s} for k, v in s.strategies.items()},
+        "f_band_mhz": s.settings.f_band_mhz, "failed_solves": s.strategies["mpc"].failed_solves,
         "peak_rss_mib": _peak_mib(),
     }
 
