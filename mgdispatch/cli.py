@@ -261,7 +261,7 @@ def _cmd_sweep(args) -> int:
 
         print(f"wrote {write_sweep_report(summary.rows, summary.info, out)}")
     for study, c in summary.counts.items():
-        print(f"study {study}: {c['ok']} ok, {c['failed']} failed, {c['invalid']} invalid")
+        print(f"study {study}: {c.ok} ok, {c.failed} failed, {c.invalid} invalid")
     rerun = f" ({summary.rerun} rerun after a lost worker)" if summary.rerun else ""
     print(f"{summary.computed} scenario(s) computed{rerun}, {summary.present} row(s) already there; "
           f"dataset {out / 'rows'}")

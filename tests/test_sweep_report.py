@@ -6,6 +6,7 @@ untrusted text, the files written, the report of a real tiny sweep, and the page
 headless browser."""
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import html
 import math
@@ -19,7 +20,7 @@ import pytest
 from conftest import TINY
 from mgdispatch import __version__
 from mgdispatch.report import sweep_report as sr
-from mgdispatch.studies.sweep import METRICS  # the rows' value columns, as the sweep writes them
+from mgdispatch.studies.sweep import METRICS, SweepInfo  # METRICS: the rows' value columns, as the sweep writes them
 from test_report import CSP, PNG_MAGIC, find_browser, html_tables, probe_in_browser
 
 NAN = float("nan")
@@ -59,12 +60,13 @@ def dist_axis(name: str, samples: int, part: str = "mc") -> dict:
                              "samples": samples, "seed": 7}, "load_step": False}
 
 
-def make_info(axes: list[dict], studies, f_min=59.5, sets=None, name="test_sweep") -> dict:
-    info = {"name": name, "workbook": "shipboard18.xlsx", "studies": list(studies), "f_min_hz": f_min,
-            "scenarios": 0, "axes": axes}
+def make_info(axes: list[dict], studies, f_min=59.5, sets=None, name="test_sweep", scenarios=0,
+              workbook="shipboard18.xlsx") -> SweepInfo:
+    info = {"name": name, "workbook": workbook, "studies": list(studies), "f_min_hz": f_min,
+            "scenarios": scenarios, "axes": axes}
     if sets is not None:
         info["sets"] = sets
-    return info
+    return SweepInfo.from_json(info)
 
 
 def table(tables, key: str) -> sr.Table:
@@ -88,8 +90,7 @@ def step_sweep():
                 r.update(status="failed", message="solver: infeasible")
             records.append(r)
     rows = frame(records, ["step"])
-    info = make_info([values_axis("step", STEPS, load_step=True)], SLOPES)
-    info["scenarios"] = len(STEPS)
+    info = make_info([values_axis("step", STEPS, load_step=True)], SLOPES, scenarios=len(STEPS))
     return rows, info, *sr.build_sweep_report(rows, info)
 
 
@@ -135,7 +136,7 @@ def test_a_step_sweep_has_its_sections_and_figures(step_sweep):
 
 def test_without_f_min_no_largest_step_and_no_breach_probability(step_sweep):
     rows, info, *_ = step_sweep
-    _, pngs, tables = sr.build_sweep_report(rows, {**info, "f_min_hz": None})
+    _, pngs, tables = sr.build_sweep_report(rows, dataclasses.replace(info, f_min_hz=None))
     assert "load_step" not in [t.key for t in tables] and "sweep_load_step.png" not in pngs
     assert "not given" in dict((r[0], r[1]) for r in table(tables, "overview").rows)["f_min [Hz]"]
 
@@ -281,7 +282,7 @@ def zip_rows():
     return frame(records, ["step", "kappa", "lag"])
 
 
-def zip_info(chains: bool = True, combine: bool = True) -> dict:
+def zip_info(chains: bool = True, combine: bool = True) -> SweepInfo:
     """step and kappa zipped (one chain), lag gridded with them, in one part; without ``chains`` (or
     also without ``combine``) as older info has them."""
     axes = [values_axis("step", [s for s, _ in ZIPPED], load_step=True, part="z", chain=1),
@@ -351,8 +352,8 @@ def test_untrusted_text_is_escaped_and_the_figures_still_drawn():
                for v in (1.0, 1.1, 1.2) for st in ("0", "1")]
     records.append({"study": "1", AXIS: 1.3, "status": "failed", "message": MESSAGE})
     rows = frame(records, [AXIS])
-    info = make_info([values_axis(AXIS, [1.0, 1.1, 1.2, 1.3], load_step=True)], ["0", "1"], name=NAME)
-    info["workbook"] = "<img src=x onerror=alert(2)>.xlsx"
+    info = make_info([values_axis(AXIS, [1.0, 1.1, 1.2, 1.3], load_step=True)], ["0", "1"], name=NAME,
+                     workbook="<img src=x onerror=alert(2)>.xlsx")
     page, pngs, tables = sr.build_sweep_report(rows, info)
     assert "<script" not in page and "<b>" not in page and "<img src=x" not in page
     assert html.escape(MESSAGE) in page and html.escape(NAME) in page and html.escape(AXIS) in page

@@ -44,6 +44,7 @@ import pandas as pd
 from .. import __version__
 from .._fs import write_text
 from ..studies.paper import CASE_NAMES
+from ..studies.sweep import AxisInfo, SweepInfo
 from ..studies.sweep_rows import STATUSES
 from .figures import _new_figure, _text, figure_png
 from .render import FIGURES_DIR, _is_number, html_page, html_sections, write_figures
@@ -83,13 +84,13 @@ def _style(study: str, i: int) -> dict[str, Any]:
     return dict(color=color, marker=MARKERS[i % len(MARKERS)], label=_text(study_label(study)))
 
 
-def _studies(rows: pd.DataFrame, info: dict) -> list[str]:
+def _studies(rows: pd.DataFrame, info: SweepInfo) -> list[str]:
     """The sweep's studies, then any other found in the rows."""
-    return list(dict.fromkeys([*info.get("studies", []), *rows["study"]]))
+    return list(dict.fromkeys([*info.studies, *rows["study"]]))
 
 
-def _axes(info: dict, kind: str) -> list[dict]:
-    return [a for a in info.get("axes", []) if a.get("kind") == kind]
+def _axes(info: SweepInfo, kind: str) -> list[AxisInfo]:
+    return info.axes_of(kind)
 
 
 def _values(rows: pd.DataFrame, name: str) -> np.ndarray:
@@ -97,9 +98,9 @@ def _values(rows: pd.DataFrame, name: str) -> np.ndarray:
     return np.unique(rows[name].dropna().to_numpy(dtype=float))
 
 
-def _varying(rows: pd.DataFrame, axes: list[dict]) -> list[str]:
+def _varying(rows: pd.DataFrame, axes: list[AxisInfo]) -> list[str]:
     """The names of ``axes`` with two or more distinct values in ``rows``."""
-    return [a["name"] for a in axes if len(_values(rows, a["name"])) >= 2]
+    return [a.name for a in axes if len(_values(rows, a.name)) >= 2]
 
 
 def _ok(rows: pd.DataFrame) -> pd.DataFrame:
@@ -123,15 +124,15 @@ def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
 # ----------------------------------------------------------------------------- overview
 
 
-def overview_table(rows: pd.DataFrame, info: dict, studies: list[str]) -> Table:
-    f_min = info.get("f_min_hz")
+def overview_table(rows: pd.DataFrame, info: SweepInfo, studies: list[str]) -> Table:
+    f_min = info.f_min_hz
     items: list[list[Any]] = [
-        ["study name", str(info.get("name", ""))], ["case workbook", str(info.get("workbook", ""))],
-        ["scenarios", info.get("scenarios")], ["scenarios with results", rows["scenario_id"].nunique()],
+        ["study name", str(info.name)], ["case workbook", str(info.workbook)],
+        ["scenarios", info.scenarios], ["scenarios with results", rows["scenario_id"].nunique()],
         ["studies", "; ".join(study_label(s) for s in studies)],
         ["f_min [Hz]", f_min if f_min is not None else "not given: no breach probability, no largest load step"]]
-    if info.get("sets"):
-        items.append(["parts (independent sub-sweeps)", "; ".join(", ".join(map(str, s)) for s in info["sets"])])
+    if info.sets:
+        items.append(["parts (independent sub-sweeps)", "; ".join(", ".join(map(str, s)) for s in info.sets)])
     items.append(["mgdispatch of the rows", ", ".join(sorted(set(rows["mgdispatch"].astype(str)))) or "-"])
     return Table("overview", "Sweep", [Col("item"), Col("value")], items)
 
@@ -145,22 +146,21 @@ def status_table(rows: pd.DataFrame, studies: list[str]) -> Table:
     return Table("overview_status", "Rows per study and status", cols, out)
 
 
-def _tested(axis: dict) -> str:
+def _tested(axis: AxisInfo) -> str:
     """What an axis takes: its values, or its distribution with the samples and seed."""
-    if axis.get("kind") == "distribution":
-        d = dict(axis.get("distribution") or {})
+    if axis.kind == "distribution":
+        d = dict(axis.distribution or {})
         params = ", ".join(f"{k} {_num(v)}" for k, v in d.items()
                            if k not in ("name", "samples", "seed") and v is not None)
         return f"{d.get('name', '?')} ({params}), {d.get('samples', '?')} samples, seed {d.get('seed', '-')}"
-    values = list(axis.get("values", []))
+    values = list(axis.values)
     shown = ", ".join(_num(v) for v in values[:MAX_LISTED])
     return shown + (f", ... ({len(values)} values)" if len(values) > MAX_LISTED else "")
 
 
-def axes_table(info: dict) -> Table:
+def axes_table(info: SweepInfo) -> Table:
     cols = [Col("axis"), Col("target"), Col("mode"), Col("part"), Col("values tested"), Col("load step")]
-    out = [[a["name"], a.get("target", ""), a.get("mode", ""), a.get("part", ""), _tested(a),
-            "yes" if a.get("load_step") else "no"] for a in info.get("axes", [])]
+    out = [[a.name, a.target, a.mode, a.part, _tested(a), "yes" if a.load_step else "no"] for a in info.axes]
     return Table("axes", "Axes", cols, out)
 
 
@@ -197,52 +197,52 @@ def fig_axis(rows: pd.DataFrame, axis: str, studies: list[str], f_min: float | N
     return fig
 
 
-def axis_section(rows: pd.DataFrame, info: dict, studies: list[str]) -> list[tuple[str, str, Any]]:
+def axis_section(rows: pd.DataFrame, info: SweepInfo, studies: list[str]) -> list[tuple[str, str, Any]]:
     """(file name, caption, figure) per axis of listed values with two or more values."""
     out = []
-    for i, axis in enumerate(info.get("axes", [])):
-        name = axis["name"]
+    for i, axis in enumerate(info.axes):
+        name = axis.name
         sub = rows.dropna(subset=[name])
-        if axis.get("kind") != "values" or len(_values(sub, name)) < 2 or _ok(sub).empty:
+        if axis.kind != "values" or len(_values(sub, name)) < 2 or _ok(sub).empty:
             continue
-        others = [n for n in _varying(sub, info.get("axes", [])) if n != name]
+        others = [n for n in _varying(sub, info.axes) if n != name]
         cap = f"Cost and lowest nadir (over the generators) against {name}, per study (ok rows only)."
         if others:
             verb = "vary" if len(others) > 1 else "varies"
             cap += f" {', '.join(others)} {verb} in the same rows: the line is the mean over them, the band the min-max."
-        if info.get("f_min_hz") is not None:
+        if info.f_min_hz is not None:
             cap += " Dashed red: f_min."
-        out.append((f"{PREFIX}axis_{i}.png", cap, fig_axis(sub, name, studies, info.get("f_min_hz"))))
+        out.append((f"{PREFIX}axis_{i}.png", cap, fig_axis(sub, name, studies, info.f_min_hz)))
     return out
 
 
 # ----------------------------------------------------------------------------- two axes
 
 
-def chains(info: dict) -> dict[str, tuple[str, int]]:
+def chains(info: SweepInfo) -> dict[str, tuple[str, int]]:
     """Axis name -> (part, chain): axes with the same pair walk side by side (``combine = "zip"``: one
     value of each per scenario).  From each axis's ``chain`` where the info has it; else as the
     definition combines them (a ``zip`` axis joins the chain of the axis above it in its part); an
     axis with neither key is its own chain."""
     out: dict[str, tuple[str, int]] = {}
     last: dict[str, int] = {}  # part -> the chain of its last axis
-    for i, a in enumerate(info.get("axes", [])):
-        part = str(a.get("part", ""))
-        if "chain" in a:
-            chain = int(a["chain"])
-        elif a.get("combine") == "zip" and part in last:
+    for i, a in enumerate(info.axes):
+        part = str(a.part)
+        if a.chain is not None:
+            chain = int(a.chain)
+        elif a.combine == "zip" and part in last:
             chain = last[part]
         else:
             chain = -1 - i  # its own (negative: never a given chain number)
-        out[a["name"]] = (part, chain)
+        out[a.name] = (part, chain)
         last[part] = chain
     return out
 
 
-def grid_pairs(rows: pd.DataFrame, info: dict) -> list[tuple[str, str]]:
+def grid_pairs(rows: pd.DataFrame, info: SweepInfo) -> list[tuple[str, str]]:
     """Pairs of axes of listed values forming a grid (each two or more values where both are set; never
     two zipped axes of one chain, whose values only make a diagonal), the first few."""
-    names = [a["name"] for a in _axes(info, "values")]
+    names = [a.name for a in _axes(info, "values")]
     chain = chains(info)
     pairs = []
     for i, a in enumerate(names):
@@ -297,15 +297,15 @@ def fig_heatmap(rows: pd.DataFrame, a: str, b: str, studies: list[str], f_min: f
     return fig
 
 
-def heatmap_section(rows: pd.DataFrame, info: dict, studies: list[str]) -> list[tuple[str, str, Any]]:
+def heatmap_section(rows: pd.DataFrame, info: SweepInfo, studies: list[str]) -> list[tuple[str, str, Any]]:
     out = []
     for i, (a, b) in enumerate(grid_pairs(rows, info)):
         both = rows.dropna(subset=[a, b])
-        fig = fig_heatmap(both, a, b, studies, info.get("f_min_hz"))
+        fig = fig_heatmap(both, a, b, studies, info.f_min_hz)
         if fig is not None:
             cap = (f"Lowest nadir over {a} ({len(_values(both, a))} values) x {b} ({len(_values(both, b))} values), "
                    "per study: the mean of the ok rows in each cell (grey: none ok)"
-                   + ("; dashed red on the colour bar: f_min (where in its range)." if info.get("f_min_hz") is not None else "."))
+                   + ("; dashed red on the colour bar: f_min (where in its range)." if info.f_min_hz is not None else "."))
             out.append((f"{PREFIX}heatmap_{i}.png", cap, fig))
     return out
 
@@ -313,9 +313,9 @@ def heatmap_section(rows: pd.DataFrame, info: dict, studies: list[str]) -> list[
 # ----------------------------------------------------------------------------- Monte Carlo
 
 
-def populations(rows: pd.DataFrame, info: dict) -> list[tuple[list[str], pd.DataFrame]]:
+def populations(rows: pd.DataFrame, info: SweepInfo) -> list[tuple[list[str], pd.DataFrame]]:
     """(sampled axes, rows) of each Monte Carlo population: the rows setting the same distribution axes."""
-    names = [a["name"] for a in _axes(info, "distribution")]
+    names = [a.name for a in _axes(info, "distribution")]
     if not names:
         return []
     set_ = rows[names].notna().to_numpy()
@@ -393,12 +393,12 @@ def fig_montecarlo(rows: pd.DataFrame, studies: list[str], f_min: float | None, 
     return fig
 
 
-def montecarlo_section(rows: pd.DataFrame, info: dict, studies: list[str]):
+def montecarlo_section(rows: pd.DataFrame, info: SweepInfo, studies: list[str]):
     """The table and a figure per population (``sweep_montecarlo.png``; numbered when several)."""
     pops = [(names, part) for names, part in populations(rows, info) if not part.empty]
     if not pops:
         return [], []
-    f_min = info.get("f_min_hz")
+    f_min = info.f_min_hz
     figs = []
     for i, (names, part) in enumerate(pops):
         if _ok(part).empty:
@@ -415,17 +415,17 @@ def montecarlo_section(rows: pd.DataFrame, info: dict, studies: list[str]):
 # ----------------------------------------------------------------------------- largest load step
 
 
-def step_rows(rows: pd.DataFrame, axis: str, info: dict) -> tuple[pd.DataFrame, list[str]]:
+def step_rows(rows: pd.DataFrame, axis: str, info: SweepInfo) -> tuple[pd.DataFrame, list[str]]:
     """The rows of load-step ``axis``, every other axis of listed values varying there fixed at its first
     value (in the definition's order, among those tested); and the fixed values in words."""
     sub = rows.dropna(subset=[axis])
     fixed = []
     for a in _axes(info, "values"):
-        name = a["name"]
+        name = a.name
         if name == axis or len(_values(sub, name)) < 2:
             continue
         present = set(_values(sub, name))
-        first = next((float(v) for v in a.get("values", []) if float(v) in present), min(present))
+        first = next((float(v) for v in a.values if float(v) in present), min(present))
         sub = sub[sub[name] == first]
         fixed.append(f"{name} = {first:g}")
     return sub, fixed
@@ -449,10 +449,10 @@ def _pct(v: float | None) -> float | None:
     return None if v is None else 100.0 * (v - 1.0)
 
 
-def load_step_section(rows: pd.DataFrame, info: dict, studies: list[str]):
+def load_step_section(rows: pd.DataFrame, info: SweepInfo, studies: list[str]):
     """The largest-step table and figure, for the load-step axes (none without f_min)."""
-    f_min = info.get("f_min_hz")
-    axes = [a["name"] for a in _axes(info, "values") if a.get("load_step")]
+    f_min = info.f_min_hz
+    axes = [a.name for a in _axes(info, "values") if a.load_step]
     if f_min is None or not axes:
         return [], []
     out, notes, curves = [], [], []
@@ -509,8 +509,8 @@ def fig_load_step(curves, axes: list[str], studies: list[str], f_min: float):
 # ----------------------------------------------------------------------------- failed scenarios
 
 
-def failed_table(rows: pd.DataFrame, info: dict) -> Table:
-    names = [a["name"] for a in info.get("axes", [])]
+def failed_table(rows: pd.DataFrame, info: SweepInfo) -> Table:
+    names = [a.name for a in info.axes]
     bad = rows[rows["status"] != "ok"]
     cols = [Col("scenario"), Col("study"), *(Col(n, ".6g") for n in names), Col("status"), Col("message")]
     out = [[r["scenario_id"], study_label(r["study"]), *(r[n] for n in names), r["status"], r["message"]]
@@ -534,13 +534,13 @@ def render_page(title: str, intro: str, sections, pngs: dict[str, bytes]) -> str
     return html_page(title, intro, parts, footer)
 
 
-def _intro(rows: pd.DataFrame, info: dict, studies: list[str]) -> str:
-    return (f"Sweep {info.get('name', '')} of the case workbook {info.get('workbook', '')}: "
-            f"{info.get('scenarios', '?')} scenarios, {len(info.get('axes', []))} axes; studies "
+def _intro(rows: pd.DataFrame, info: SweepInfo, studies: list[str]) -> str:
+    return (f"Sweep {info.name} of the case workbook {info.workbook}: "
+            f"{'?' if info.scenarios is None else info.scenarios} scenarios, {len(info.axes)} axes; studies "
             f"{'; '.join(study_label(s) for s in studies)}. {len(rows)} result rows, {len(_ok(rows))} ok.")
 
 
-def build_sweep_report(rows: pd.DataFrame, info: dict) -> tuple[str, dict[str, bytes], list[Table]]:
+def build_sweep_report(rows: pd.DataFrame, info: SweepInfo) -> tuple[str, dict[str, bytes], list[Table]]:
     """(html text, {png file name: bytes}, tables) without writing anything (used by write and by tests)."""
     studies = _studies(rows, info)
     mc_tables, mc_figs = montecarlo_section(rows, info, studies)
@@ -555,12 +555,12 @@ def build_sweep_report(rows: pd.DataFrame, info: dict) -> tuple[str, dict[str, b
     sections = [s for s in sections if s[1] or s[2]]
     pngs = {name: figure_png(fig) for _, _, figs in sections for name, _, fig in figs}
     shown = [(head, tables, [(name, cap) for name, cap, _ in figs]) for head, tables, figs in sections]
-    title = f"mgdispatch sweep report: {info.get('name', '')}"
+    title = f"mgdispatch sweep report: {info.name}"
     page = render_page(title, _intro(rows, info, studies), shown, pngs)
     return page, pngs, [t for _, tables, _ in sections for t in tables]
 
 
-def write_sweep_report(rows: pd.DataFrame, info: dict, folder: Path) -> Path:
+def write_sweep_report(rows: pd.DataFrame, info: SweepInfo, folder: Path) -> Path:
     """Write folder/report.html and folder/figures/<name>.png; return the report.html path."""
     folder = Path(folder)
     page, pngs, _ = build_sweep_report(rows, info)

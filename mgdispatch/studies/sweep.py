@@ -80,15 +80,88 @@ class Axis:
         """An axis of an event's active-power step factor: the report finds the largest step taken."""
         return self.sheet == "events" and self.column == "scale_P" and self.mode == "set"
 
+    def info(self) -> "AxisInfo":
+        """The axis as sweep.json and the sweep report read it."""
+        return AxisInfo(self.name, self.part, self.combine, self.chain, self.target, self.sheet, self.key, self.column,
+                        self.mode, "distribution" if self.distribution else "values", list(self.values),
+                        self.load_step, dict(self.distribution) if self.distribution else None)
+
+    def to_json(self) -> dict[str, Any]:
+        return self.info().to_json()
+
+
+def _get(d: Any, key: str, default: Any = None) -> Any:
+    """``d[key]`` of a JSON object; ``default`` when ``d`` is not one or lacks the key (or holds null)."""
+    v = d.get(key) if isinstance(d, dict) else None
+    return default if v is None else v
+
+
+@dataclass(frozen=True)
+class AxisInfo:
+    """An axis as sweep.json states it (``axes[i]``): its name, part, how it combines (grid, zip) and
+    its zip chain, what it changes (``target``: sheet!key!column) and how (``mode``), ``kind``
+    (values or distribution) with its values or its distribution, and whether it is a load step.
+    :meth:`from_json` reads one leniently (a field it lacks: "" for the texts, None else)."""
+
+    name: str
+    part: str = ""
+    combine: str = ""
+    chain: int | None = None
+    target: str = ""
+    sheet: str = ""
+    key: str = ""
+    column: str = ""
+    mode: str = ""
+    kind: str = ""
+    values: list[float] = field(default_factory=list)
+    load_step: bool = False
+    distribution: dict[str, Any] | None = None
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> "AxisInfo":
+        dist = _get(d, "distribution")
+        return cls(str(d["name"]), *(_get(d, k, "") for k in ("part", "combine")), _get(d, "chain"),
+                   *(_get(d, k, "") for k in ("target", "sheet", "key", "column", "mode", "kind")),
+                   list(_get(d, "values", [])), bool(_get(d, "load_step", False)),
+                   dict(dist) if isinstance(dist, dict) else None)
+
     def to_json(self) -> dict[str, Any]:
         out = {"name": self.name, "part": self.part, "combine": self.combine, "chain": self.chain,
-               "target": self.target,
-               "sheet": self.sheet, "key": self.key, "column": self.column, "mode": self.mode,
-               "kind": "distribution" if self.distribution else "values", "values": list(self.values),
-               "load_step": self.load_step}
+               "target": self.target, "sheet": self.sheet, "key": self.key, "column": self.column, "mode": self.mode,
+               "kind": self.kind, "values": list(self.values), "load_step": self.load_step}
         if self.distribution:
             out["distribution"] = dict(self.distribution)
         return out
+
+
+@dataclass(frozen=True)
+class SweepInfo:
+    """A sweep's definition as sweep.json and the sweep report read it: its name, the case workbook
+    (its file name), the studies, f_min [Hz] (None: none), the scenario count, the axes, the parts'
+    axis names (``sets``), the case's fingerprint.  :meth:`from_json` reads one leniently."""
+
+    name: str = ""
+    workbook: str = ""
+    studies: list[str] = field(default_factory=list)
+    f_min_hz: float | None = None
+    scenarios: int | None = None
+    axes: list[AxisInfo] = field(default_factory=list)
+    sets: list[list[str]] = field(default_factory=list)
+    case_fingerprint: str | None = None
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> "SweepInfo":
+        return cls(str(_get(d, "name", "")), str(_get(d, "workbook", "")), [str(s) for s in _get(d, "studies", [])],
+                   _get(d, "f_min_hz"), _get(d, "scenarios"), [AxisInfo.from_json(a) for a in _get(d, "axes", [])],
+                   [list(x) for x in _get(d, "sets", [])], _get(d, "case_fingerprint"))
+
+    def axes_of(self, kind: str) -> list[AxisInfo]:
+        return [a for a in self.axes if a.kind == kind]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "workbook": self.workbook, "studies": list(self.studies), "f_min_hz": self.f_min_hz,
+                "scenarios": self.scenarios, "axes": [a.to_json() for a in self.axes],
+                "sets": [list(x) for x in self.sets], "case_fingerprint": self.case_fingerprint}
 
 
 @dataclass(frozen=True)
@@ -115,15 +188,14 @@ class SweepDefinition:
     case_fingerprint: str
     warnings: list[Issue] = field(default_factory=list)
 
-    def info(self) -> dict[str, Any]:
+    def info(self) -> SweepInfo:
         """The definition as the sweep report and sweep.json read it."""
         parts = {}
         for a in self.axes:
             parts.setdefault(a.part, []).append(a.name)
-        return {"name": self.name, "workbook": str(self.book.case_path).replace("\\", "/").rsplit("/", 1)[-1],
-                "studies": list(self.studies), "f_min_hz": self.f_min, "scenarios": len(self.scenarios),
-                "axes": [a.to_json() for a in self.axes], "sets": list(parts.values()),
-                "case_fingerprint": self.case_fingerprint}
+        return SweepInfo(self.name, str(self.book.case_path).replace("\\", "/").rsplit("/", 1)[-1], list(self.studies),
+                         self.f_min, len(self.scenarios), [a.info() for a in self.axes], list(parts.values()),
+                         self.case_fingerprint)
 
 
 # ----------------------------------------------------------------------------- the rows, by cell

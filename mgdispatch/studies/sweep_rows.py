@@ -27,6 +27,7 @@ import re
 import socket
 import stat
 import time
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,14 +51,62 @@ STATUSES = ("ok", "failed", "invalid")
 RUN_COLUMNS = ("solve_s", "simulate_s", "total_s", "worker", "mgdispatch")
 
 
-def empty_row(scenario_id: str, study: str, values: dict[str, float], status: str = "ok", message: str = "") -> dict:
-    row: dict[str, Any] = {"scenario_id": scenario_id, "study": study, **{k: float(v) for k, v in values.items()},
-                           "status": status, "message": message}
-    row.update({m: math.nan for m in METRICS})
-    row["secure"] = None
-    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
-    row["mgdispatch"] = __version__
-    return row
+def _worker() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+@dataclass
+class SweepRow:
+    """One study of one scenario (a row of the dataset): its key, the scenario's axis values, the
+    status (STATUSES) and message, the cost and frequency metrics (NaN where the study has none or
+    failed: sweep.METRICS, in that order), whether every scenario of the security study was
+    secure (None for the cases), where it ran and which mgdispatch.  ``to_json()`` is the row as the
+    dataset's columns read it (:func:`frame`)."""
+
+    scenario_id: str
+    study: str
+    values: dict[str, float]
+    status: str = "ok"
+    message: str = ""
+    cost_usd: float = math.nan
+    nadir_hz: float = math.nan
+    nadir_t_s: float = math.nan
+    rocof_max_hz_s: float = math.nan
+    rocof_windowed_hz_s: float = math.nan
+    settling_s: float = math.nan
+    df_T_mhz: float = math.nan
+    shed_mw: float = math.nan
+    storage_cost_usd: float = math.nan
+    solve_s: float = math.nan
+    simulate_s: float = math.nan
+    total_s: float = math.nan
+    secure: bool | None = None
+    worker: str = field(default_factory=_worker)
+    mgdispatch: str = __version__
+
+    def __post_init__(self):
+        self.values = {k: float(v) for k, v in self.values.items()}
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def failed(self, exc: BaseException) -> "SweepRow":
+        """This row as the failure ``exc`` (its type and message, at most 2000 characters)."""
+        self.status = "failed"
+        self.message = f"{type(exc).__name__}: {exc}"[:2000]
+        return self
+
+    def to_json(self) -> dict[str, Any]:
+        return {"scenario_id": self.scenario_id, "study": self.study, **self.values, "status": self.status,
+                "message": self.message, **{m: getattr(self, m) for m in METRICS}, "secure": self.secure,
+                "worker": self.worker, "mgdispatch": self.mgdispatch}
+
+
+def empty_row(scenario_id: str, study: str, values: dict[str, float], status: str = "ok",
+              message: str = "") -> SweepRow:
+    """A row without results yet (or of a scenario refused, ``status`` invalid, or lost, failed)."""
+    return SweepRow(scenario_id, study, values, status, message)
 
 
 def _metrics_of(cr) -> dict[str, float]:
@@ -77,14 +126,8 @@ def _seconds(timings: dict[str, float], prefixes: tuple[str, ...], stage: str) -
     return float(sum(v for k, v in timings.items() if k.startswith(prefixes) and k.endswith(stage)))
 
 
-def _failed(row: dict, exc: BaseException) -> dict:
-    row["status"] = "failed"
-    row["message"] = f"{type(exc).__name__}: {exc}"[:2000]
-    return row
-
-
 def run_scenario(case: Case, axes: dict[str, Axis], scenario_id: str, values: dict[str, float],
-                 studies: list[str]) -> list[dict]:
+                 studies: list[str]) -> list[SweepRow]:
     """The rows of one scenario: one per study of ``studies`` (module docstring), each solved with
     the case's own solver (system.solver: part of the scenario's id)."""
     from .paper_cases import case0, case1, case2
@@ -93,7 +136,7 @@ def run_scenario(case: Case, axes: dict[str, Axis], scenario_id: str, values: di
     try:
         work = apply(case, axes, values)
     except ValueError as exc:
-        return [_failed(empty_row(scenario_id, s, values), exc) for s in studies]
+        return [empty_row(scenario_id, s, values).failed(exc) for s in studies]
     rows, results = {}, {}
     timings: dict[str, float] = {}
     stages = Stages(timings_s=timings)
@@ -113,20 +156,19 @@ def run_scenario(case: Case, axes: dict[str, Axis], scenario_id: str, values: di
                 raise opf_error
             kw = {} if key == "0" else {"opf": opf}
             results[key] = run(work, stages=stages.sub(f"case{key}"), **kw)
-            row.update(_metrics_of(results[key]))
             pre = ("case0_",) if key == "0" else ("opf_",)
-            row["solve_s"] = _seconds(timings, pre, "solve")
-            row["simulate_s"] = _seconds(timings, (f"case{key}_",), "simulate")
+            row = replace(row, **_metrics_of(results[key]), solve_s=_seconds(timings, pre, "solve"),
+                          simulate_s=_seconds(timings, (f"case{key}_",), "simulate"))
         except Exception as exc:  # noqa: BLE001
-            _failed(row, exc)
-        row["total_s"] = time.perf_counter() - t0 if row["status"] == "ok" else math.nan
+            row.failed(exc)
+        row.total_s = time.perf_counter() - t0 if row.ok else math.nan
         rows[key] = row
     if "security" in studies:
         rows["security"] = _security_row(work, scenario_id, values, results)
     return [rows[s] for s in studies]
 
 
-def _security_row(work: Case, scenario_id: str, values: dict[str, float], results: dict) -> dict:
+def _security_row(work: Case, scenario_id: str, values: dict[str, float], results: dict) -> SweepRow:
     """The security study: the secured dispatch's base-case cost, and over the base case and every
     contingency (simulated): the lowest nadir, the largest RoCoF over the system's rocof_window
     (``rocof_windowed_hz_s``: the study's own measure, not the instantaneous ``rocof_max_hz_s`` of the
@@ -143,14 +185,14 @@ def _security_row(work: Case, scenario_id: str, values: dict[str, float], result
         out = study.outcomes["secure"]
         worst = min(out, key=lambda o: o.nadir_hz)
         rocofs = [o.rocof_hz_s for o in out if o.rocof_hz_s is not None]
-        row.update(cost_usd=float(out[0].cost_usd), nadir_hz=float(worst.nadir_hz), nadir_t_s=float(worst.nadir_t_s),
-                   rocof_windowed_hz_s=float(max(rocofs)) if rocofs else math.nan,
-                   shed_mw=float(max(o.shed_mw for o in out)), secure=bool(all(o.secure for o in out)),
-                   solve_s=_seconds(study.timings_s, ("",), "solve"),
-                   simulate_s=float(study.timings_s.get("simulate", math.nan)))
-        row["total_s"] = time.perf_counter() - t0
+        row = replace(row, cost_usd=float(out[0].cost_usd), nadir_hz=float(worst.nadir_hz),
+                      nadir_t_s=float(worst.nadir_t_s), rocof_windowed_hz_s=float(max(rocofs)) if rocofs else math.nan,
+                      shed_mw=float(max(o.shed_mw for o in out)), secure=bool(all(o.secure for o in out)),
+                      solve_s=_seconds(study.timings_s, ("",), "solve"),
+                      simulate_s=float(study.timings_s.get("simulate", math.nan)))
+        row.total_s = time.perf_counter() - t0
     except Exception as exc:  # noqa: BLE001
-        _failed(row, exc)
+        row.failed(exc)
     return row
 
 
@@ -168,10 +210,11 @@ _PART = re.compile(r"part-[0-9]{20}-[0-9]+-[0-9]{6}\.parquet")
 _SCENARIO_ID = re.compile(r"[0-9a-f]{16}")
 
 
-def frame(rows: list[dict], axes: list[str]) -> pd.DataFrame:
+def frame(rows: list[SweepRow], axes: list[str]) -> pd.DataFrame:
     """Rows as a DataFrame with the dataset's columns and types (the same in every part)."""
     cols = [*KEY_COLUMNS, *axes, *ROW_COLUMNS]
-    df = pd.DataFrame([{c: r.get(c, math.nan if c in axes else None) for c in cols} for r in rows], columns=cols)
+    records = [r.to_json() for r in rows]
+    df = pd.DataFrame([{c: r.get(c, math.nan if c in axes else None) for c in cols} for r in records], columns=cols)
     for c in ("scenario_id", "study", "status", "message", "worker", "mgdispatch"):
         df[c] = df[c].astype(str)
     for c in (*axes, *METRICS):
@@ -196,7 +239,7 @@ def _write(out: Path, df: pd.DataFrame) -> Path:
     return atomic_write(out / ROWS_DIR / _part_name(), lambda tmp: pq.write_table(table, tmp), suffix=".parquet")
 
 
-def write_part(out: Path, rows: list[dict], axes: list[str]) -> Path:
+def write_part(out: Path, rows: list[SweepRow], axes: list[str]) -> Path:
     """Rows as one new Parquet part of the dataset, atomically."""
     return _write(out, frame(rows, axes))
 

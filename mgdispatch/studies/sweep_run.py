@@ -41,7 +41,7 @@ from .. import __version__
 from .._fs import FolderLock, unwritable_reason, write_json
 from ..data.case import Case
 from ..errors import OutputError
-from .sweep import KEY_COLUMNS, ROW_COLUMNS, SweepDefinition
+from .sweep import KEY_COLUMNS, ROW_COLUMNS, SweepDefinition, SweepInfo
 from .sweep_rows import BAD_DIR, ROWS_DIR, STATUSES, compact, empty_row, read_rows, run_scenario, write_part
 
 log = logging.getLogger(__name__)
@@ -69,10 +69,10 @@ RETRIES = 2
 class SweepSummary:
     """What a sweep run did (sweep.json): rows by status, rows computed now and found already there."""
 
-    info: dict[str, Any]
+    info: SweepInfo
     engine: str
     workers: int | None
-    counts: dict[str, dict[str, int]]  # study -> status -> rows (of this definition)
+    counts: dict[str, StatusCounts]  # study -> its rows by status (of this definition)
     computed: int  # scenarios computed by this run
     present: int  # (scenario, study) rows found in the folder before this run
     refused: int  # invalid scenarios (written as rows without computing)
@@ -87,11 +87,12 @@ class SweepSummary:
     @property
     def failed(self) -> int:
         """Rows of this definition that are not ok (failed or invalid)."""
-        return sum(n for c in self.counts.values() for s, n in c.items() if s != "ok")
+        return sum(c.not_ok for c in self.counts.values())
 
     def to_json(self) -> dict[str, Any]:
-        return {"mgdispatch": __version__, **self.info, "engine": self.engine, "workers": self.workers,
-                "counts": self.counts, "computed_scenarios": self.computed, "rerun_scenarios": self.rerun,
+        return {"mgdispatch": __version__, **self.info.to_json(), "engine": self.engine, "workers": self.workers,
+                "counts": {k: c.to_json() for k, c in self.counts.items()}, "computed_scenarios": self.computed,
+                "rerun_scenarios": self.rerun,
                 "rows_present_before": self.present,
                 "invalid_scenarios": self.refused, "pending_rows": self.pending, "seconds": self.seconds,
                 "interrupted": self.interrupted, "failed_rows": self.failed, "unreadable_parts": self.broken_parts}
@@ -163,11 +164,27 @@ def _lock(out: Path) -> FolderLock:
     return FolderLock(out, LOCK, "sweep").acquire()
 
 
-def _counts(rows: pd.DataFrame, studies: list[str]) -> dict[str, dict[str, int]]:
+@dataclass(frozen=True)
+class StatusCounts:
+    """One study's rows by status (sweep_rows.STATUSES: ok, failed, invalid)."""
+
+    ok: int = 0
+    failed: int = 0
+    invalid: int = 0
+
+    @property
+    def not_ok(self) -> int:
+        return self.failed + self.invalid
+
+    def to_json(self) -> dict[str, int]:
+        return {k: getattr(self, k) for k in STATUSES}
+
+
+def _counts(rows: pd.DataFrame, studies: list[str]) -> dict[str, StatusCounts]:
     out = {}
     for s in studies:
         sel = rows[rows["study"] == s] if len(rows) else rows
-        out[s] = {k: int((sel["status"] == k).sum()) if len(sel) else 0 for k in STATUSES}
+        out[s] = StatusCounts(**{k: int((sel["status"] == k).sum()) if len(sel) else 0 for k in STATUSES})
     return out
 
 
@@ -382,7 +399,7 @@ def _run(defn, out, workers, scheduler, retry_failed, progress, t0, worker_wait)
             refused += 1
             continue
         tasks.append((sc, missing))
-    write_json(out / "sweep.json", {"mgdispatch": __version__, **defn.info(), "state": "running"})
+    write_json(out / "sweep.json", {"mgdispatch": __version__, **defn.info().to_json(), "state": "running"})
     if invalid:
         write_part(out, invalid, axis_names)
     progress = progress or Progress(len(tasks))
@@ -403,7 +420,7 @@ def _run(defn, out, workers, scheduler, retry_failed, progress, t0, worker_wait)
         buffer.extend(rows)
         if len(buffer) >= FLUSH_ROWS or time.perf_counter() - flushed[0] >= FLUSH_S:
             flush()
-        progress.step(any(r["status"] != "ok" for r in rows))
+        progress.step(any(not r.ok for r in rows))
 
     engine = "serial" if workers == 0 else ("dask:" + (scheduler or "LocalCluster"))
     link, n_workers, interrupted = None, (0 if workers == 0 else workers), False
