@@ -348,8 +348,8 @@ def test_security_tables_show_contingency_and_element_ids_literally(hostile_secu
     assert [md_unescape(r["scenario"]) for r in rows] == [o.scenario for o in study.outcomes["secure"]]
     assert [md_unescape(r["scenario"]) for r in rows[1:]] == list(CONTINGENCY_IDS)
     assert [md_unescape(r["element"]) for r in rows[1:]] == [GEN_IDS[0], AT]
-    assert any(mw > 0 for shed in study.dispatch.shed_MW for mw in shed.values())  # the trip sheds the load
-    for row, shed in zip(rows[1:], study.dispatch.shed_MW):  # the loads shed, by their (hostile) id
+    assert any(mw > 0 for shed in study.dispatch.extension.shed_MW for mw in shed.values())  # the trip sheds the load
+    for row, shed in zip(rows[1:], study.dispatch.extension.shed_MW):  # the loads shed, by their (hostile) id
         named = [f"{load}: " for load, mw in shed.items() if mw > 0]
         cell = md_unescape(row["shed per load [MW]"])
         assert all(n in cell for n in named) and (named or cell == "-"), cell

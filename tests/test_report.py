@@ -292,7 +292,7 @@ def test_markdown_metadata_names_the_versions(ship):
     assert meta["mgdispatch"] == __version__
     assert meta["pyomo"] == version("pyomo") and meta["highspy"] == version("highspy")
     assert meta["Python"].startswith(platform.python_version())
-    st = rep.results["0"].dispatch.status
+    st = rep.results["0"].dispatch.report.solve_status
     assert meta["LP solver (Case 0)"].startswith(f"{st.solver} {st.solver_version}")
     assert meta["workbook sha256"] == sha256(SHIP)
     for stage in ("read", "validate", "plot"):
