@@ -10,7 +10,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from contract_workbooks import RUNS, VOLATILE as RUN_VOLATILE, workbook
+from contract_workbooks import RUNS, VOLATILE as RUN_VOLATILE, strip, workbook
 import pandas as pd
 
 from mgdispatch.cli import main
@@ -27,15 +27,9 @@ MPC_ARGS = ("--duration", "10", "--no-report")
 VOLATILE = {*RUN_VOLATILE, "wall_s", "real_time_factor", "seconds", "solve_s", "profile", "case_fingerprint"}
 
 
-def strip_all(value, key=None):
+def strip_all(value):
     """``value`` with every volatile field's value blanked (its keys kept)."""
-    if key in VOLATILE:
-        return {k: None for k in value} if isinstance(value, dict) else None
-    if isinstance(value, dict):
-        return {k: strip_all(v, k) for k, v in value.items()}
-    if isinstance(value, list):
-        return [strip_all(v) for v in value]
-    return value
+    return strip(value, volatile=VOLATILE)
 
 
 def key_paths(value, path="") -> list[str]:

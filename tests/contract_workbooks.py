@@ -36,14 +36,14 @@ def workbook(name: str, folder: Path) -> Path:
     return TINY if name == "tiny2" else tiny2_contingencies(folder)
 
 
-def strip(value, key=None):
+def strip(value, key=None, volatile=VOLATILE):
     """``value`` with the volatile fields' values replaced by None (their keys kept)."""
-    if key in VOLATILE:
+    if key in volatile:
         return {k: None for k in value} if isinstance(value, dict) else None
     if isinstance(value, dict):
-        return {k: strip(v, k) for k, v in value.items()}
+        return {k: strip(v, k, volatile) for k, v in value.items()}
     if isinstance(value, list):
-        return [strip(v) for v in value]
+        return [strip(v, None, volatile) for v in value]
     return value
 
 
