@@ -19,24 +19,29 @@ from contract_workbooks import EXPECTED, RUNS, strip, workbook
 from mgdispatch.studies.run import run_cases
 
 REL, ABS = 1e-6, 1e-9
+#: fields compared more loosely, with why: the largest |RoCoF| is taken over the simulator's stored
+#: instants, which are the adaptive integrator's own steps and move with scipy's step-size control
+#: (measured: 2.5e-5 relative between two machines with the same code and different scipy builds);
+#: a formulation change moves them by far more than 1e-3
+LOOSE = {"rocof_max_hz_s": 1e-3}
 STORED = json.loads(EXPECTED.read_text())
 
 
-def differences(ours, theirs, path="") -> list[str]:
+def differences(ours, theirs, path="", rel=REL) -> list[str]:
     if isinstance(theirs, dict):
         if not isinstance(ours, dict):
             return [f"{path}: {type(ours).__name__}, expected an object"]
         out = [f"{path}.{k}: missing" for k in theirs if k not in ours]
         out += [f"{path}.{k}: not in the contract" for k in ours if k not in theirs]
         for k in theirs.keys() & ours.keys():
-            out += differences(ours[k], theirs[k], f"{path}.{k}")
+            out += differences(ours[k], theirs[k], f"{path}.{k}", LOOSE.get(k, rel))
         return out
     if isinstance(theirs, list):
         if not isinstance(ours, list) or len(ours) != len(theirs):
             return [f"{path}: {ours!r} != {theirs!r}"]
-        return [d for i, (a, b) in enumerate(zip(ours, theirs)) for d in differences(a, b, f"{path}[{i}]")]
+        return [d for i, (a, b) in enumerate(zip(ours, theirs)) for d in differences(a, b, f"{path}[{i}]", rel)]
     if isinstance(theirs, float) and not isinstance(ours, bool) and isinstance(ours, (int, float)):
-        same = (math.isnan(ours) and math.isnan(theirs)) or math.isclose(ours, theirs, rel_tol=REL, abs_tol=ABS)
+        same = (math.isnan(ours) and math.isnan(theirs)) or math.isclose(ours, theirs, rel_tol=rel, abs_tol=ABS)
         return [] if same else [f"{path}: {ours!r} != {theirs!r}"]
     if type(ours) is not type(theirs) or ours != theirs:
         return [f"{path}: {ours!r} ({type(ours).__name__}) != {theirs!r} ({type(theirs).__name__})"]

@@ -259,6 +259,8 @@ def synth_records(buses: int, gens: int, horizon: float = 7.5, dt_S: float = DT_
         ("theta_bar_margin", "default 3 (docs/decisions.md)"),
         ("loss_penalty", "blank = the lowest marginal cost, raised where inexact (docs/decisions.md)"),
         ("loss_terms", "theta, the paper's loss g theta^2 (Eq. 8)"), ("S_sides", "default 16 (no S_ij_max given)"),
+        ("fast_grid", "default network: the paper's every-step network (docs/decisions.md)"),
+        ("discretization", "default implicit: backward Euler, as the paper's table is computed"),
         ("agc_K_I", "1.0, uncalibrated placeholder"), ("agc_K_P", "0, pure integral AGC"),
         ("agc_beta", "blank = sum(D + 1/R)"), ("agc_T_sample", "0, continuous integrator"),
         ("f_min", "blank: no nadir limit (no contingencies)"), ("rocof_max", "blank: no RoCoF limit"),
