@@ -345,18 +345,31 @@ def _save_json(path, out) -> None:
 def _bench_suite(args, suite: str) -> int:
     """``--suite realtime`` (mgdispatch.tools.bench_realtime: --repeat = re-solves, at least 10),
     ``--suite security`` (mgdispatch.tools.bench_security), ``--suite sweep``
-    (mgdispatch.tools.bench_sweep, on a study workbook) or ``--suite mpc`` (mgdispatch.tools.bench_mpc, on
-    an mpc workbook): run it, print its table, write --json."""
+    (mgdispatch.tools.bench_sweep, on a study workbook), ``--suite mpc`` (mgdispatch.tools.bench_mpc, on
+    an mpc workbook) or ``--suite networks`` (mgdispatch.tools.bench_networks, on MATPOWER case files):
+    run it, print its table, write --json."""
     import json
 
     from ._fs import write_text
-    from .tools import bench_mpc, bench_realtime, bench_security, bench_sweep
+    from .tools import bench_mpc, bench_networks, bench_realtime, bench_security, bench_sweep
 
     if args.config or args.from_json:
         print(f"error: --suite {suite} takes no --config or --from-json", file=sys.stderr)
         return EXIT_BAD_INPUT
     say = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    if suite == "realtime":
+    if suite == "networks":
+        from .opf.backends import BACKENDS
+
+        mod = bench_networks
+        if args.solver and args.solver.lower() not in BACKENDS:
+            print(f"error: --solver {args.solver}: not a backend ({', '.join(sorted(BACKENDS))})", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        try:
+            out = mod.run(args.paths, solver=args.solver, timeout=args.timeout, report=say)
+        except mod.NoCases as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    elif suite == "realtime":
         mod = bench_realtime
         out = mod.run(args.workbook, resolves=max(args.repeat, 10), timeout=args.timeout, report=say)
     elif suite == "sweep":
@@ -398,7 +411,13 @@ def _cmd_bench(args) -> int:
     if args.json and Path(args.json).exists() and not args.force:  # checked before a long run, not after
         print(f"error: {args.json} exists; pass --force to replace it", file=sys.stderr)
         return EXIT_BAD_INPUT
-    if args.suite in ("realtime", "security", "sweep", "mpc"):  # the re-solve engine; the security LP; the sweeps; mpc
+    if args.suite != "networks":  # one workbook (default the bundled one); the networks suite takes case files
+        if len(args.paths) > 1 or args.solver:
+            print(f"error: --suite {args.suite} takes one workbook and no --solver (--suite networks takes several "
+                  "case files and --solver)", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        args.workbook = args.paths[0] if args.paths else str(BUNDLED)
+    if args.suite in ("realtime", "security", "sweep", "mpc", "networks"):  # the re-solve engine; the security LP; the sweeps; mpc
         return _bench_suite(args, args.suite)
     if args.from_json:  # render saved runs again (no solving), merged into one table
         if args.config or args.suite != "targets" or args.workbook != str(BUNDLED):
@@ -582,21 +601,27 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = add("bench", _cmd_bench, "time every stage per formulation and backend (medians, peak memory, iterations)",
              "mgdispatch bench data_xlsx/shipboard18.xlsx --repeat 5 --write-doc docs/performance.md")
-    sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
+    sp.add_argument("paths", nargs="*", metavar="WORKBOOK",
+                    help="workbook (.xlsx); default: the bundled shipboard case (--suite networks: MATPOWER case "
+                         "files (.m) or folders of them; default: case14, case30, case57, case118 of the matpower "
+                         "package)")
     sp.add_argument("--repeat", type=int, default=5, help="runs per configuration; medians are reported (default 5)")
     sp.add_argument("--suite", default="targets",
-                    choices=("quick", "targets", "methods", "realtime", "security", "sweep", "mpc"),
+                    choices=("quick", "targets", "methods", "realtime", "security", "sweep", "mpc", "networks"),
                     help="configurations to run (default: targets; see mgdispatch/tools/bench.py); realtime: the "
                          "persistent re-solve engine, mgdispatch/tools/bench_realtime.py (--repeat = re-solves, "
                          "at least 10); security: the security LP with 0, 1, 4 and 8 contingencies, "
                          "mgdispatch/tools/bench_security.py; sweep: mgdispatch sweep with 1 and 2 Dask workers "
                          "against a bare loop on a study workbook (default the bundled study), "
                          "mgdispatch/tools/bench_sweep.py; mpc: the receding-horizon loop on an mpc workbook (default "
-                         "the bundled 10-minute example), mgdispatch/tools/bench_mpc.py")
+                         "the bundled 10-minute example), mgdispatch/tools/bench_mpc.py; networks: the standard OPF "
+                         "and Case 0 (+10 %% load step) on imported MATPOWER cases, mgdispatch/tools/bench_networks.py")
+    sp.add_argument("--solver", help="--suite networks: solve with this backend instead of each imported workbook's")
     sp.add_argument("--config", action="append", metavar="SPEC",
                     help="instead of a suite: case:scope:formulation:solver:method[:key=value;...], e.g. "
                          "workbook:case0:compact:clarabel:ipm (repeatable)")
-    sp.add_argument("--timeout", type=float, help="give up on a configuration after this many seconds")
+    sp.add_argument("--timeout", type=float, help="give up on a configuration (--suite networks: a study of a case) "
+                                                  "after this many seconds")
     sp.add_argument("--json", help="also write the results as JSON here (the medians, every run's build + solve "
                                    "and total; render again with --from-json)")
     sp.add_argument("--force", action="store_true", help="replace an existing --json file")
