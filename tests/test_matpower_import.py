@@ -221,7 +221,9 @@ def test_condenser_negative_pmin_and_a_linear_pwl_cost(tmp_path):
     found = read_matpower(write_case(tmp_path, text))
     case = case_from_records(found.records)
     g = case.generators
-    assert g.loc["G1", "P_g_max"] == CONDENSER_P_MAX_MW and g.loc["G1", "Q_g_max"] == 50.0  # PMAX = PMIN = 0
+    # PMAX = PMIN = 0: a unit without active range and without governor, no placeholder range (issue 26)
+    assert g.loc["G1", "P_g_max"] == CONDENSER_P_MAX_MW == 0.0 and g.loc["G1", "Q_g_max"] == 50.0
+    assert g.loc["G1", "inv_R"] == 0.0 and g.loc["G1", "M"] > 0
     assert g.loc["G1", "X_g"] == pytest.approx(0.40 * 100 / 60)
     assert (g.loc["G2", "a"], g.loc["G2", "b"], g.loc["G2", "c"]) == (0.0, 20.0, 100.0)  # MODEL 1, collinear
     assert g.loc["G3", "P_g_min"] == 0.0  # PMIN -20 raised

@@ -49,7 +49,13 @@ CASES = {
     "empty required": (set_cell("generators", "gen", "3", "tau", None), "generators!J3", "empty value"),
     "M must be > 0": (set_cell("generators", "gen", "2", "M", 0), "generators!H2", "M must be > 0"),
     "tau must be > 0": (set_cell("generators", "gen", "2", "tau", -0.1), "generators!J2", "tau must be > 0"),
-    "inv_R must be > 0": (set_cell("generators", "gen", "3", "inv_R", 0), "generators!K3", "inv_R must be > 0"),
+    "inv_R must be >= 0": (set_cell("generators", "gen", "3", "inv_R", -1), "generators!K3", "inv_R must be >= 0"),
+    "P_g_max must be >= 0": (set_cell("generators", "gen", "3", "P_g_max", -5), "generators!D3", "P_g_max must be >= 0"),
+    # a unit without active range (P_g_min = P_g_max, a synchronous condenser) has no governor (issue 26)
+    "governor without range": (set_cell("generators", "gen", "3", "P_g_max", 0), "generators!K3", "give inv_R = 0"),
+    "no unit with a range": (lambda wb: [set_cell("generators", "gen", g, c, v)(wb) for g in ("2", "3")
+                                         for c, v in (("P_g_max", 0), ("inv_R", 0))],
+                             "generators!D:D", "no generator has an active range"),
     "X_g must be > 0": (set_cell("generators", "gen", "3", "X_g", 0), "generators!G3", "X_g must be > 0"),
     "r >= 0": (set_cell("lines", "line", "L1", "r", -0.01), "lines!D2", "r must be >= 0"),
     "P_min > P_max": (set_cell("generators", "gen", "2", "P_g_min", 25.0), "generators!C2", "greater than P_g_max"),

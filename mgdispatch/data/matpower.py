@@ -60,11 +60,11 @@ TAU_S = T_GOVERNOR_S + T_TURBINE_S  # one lag with the same mean delay as the tw
 #: Power System Analysis (McGraw-Hill, 1994), Table A.1 (from Kimbark): turbo-generator 0.23 pu,
 #: synchronous condenser 0.40 pu.
 XD_PRIME_GENERATOR, XD_PRIME_CONDENSER = 0.23, 0.40
-#: A synchronous condenser (PMAX = PMIN = 0) keeps its reactive range and inertia, but the schema
-#: needs P_g_max > 0: this much active-power range [MW], and (no prime mover) this inverse droop
-#: [pu, system base], small enough that it takes no part in frequency control.
-CONDENSER_P_MAX_MW = 1e-3
-CONDENSER_INV_R = 1e-3
+#: A synchronous condenser (PMAX = PMIN = 0) keeps its reactive range and inertia, no active range
+#: (P_g_max = 0) and no prime mover, so no governor (inv_R = 0): the schema's unit without active
+#: range (docs/model.md), no placeholder that would leave the LP ill-conditioned (issue 26).
+CONDENSER_P_MAX_MW = 0.0
+CONDENSER_INV_R = 0.0
 #: f_nom when not given: MATPOWER files hold no frequency; its IEEE test cases are North American.
 F_NOM_DEFAULT = 60.0
 #: V_base when no bus has a BASE_KV (as case14): a placeholder; mgdispatch computes nothing from it.
@@ -547,10 +547,8 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
             condensers.append(g)
             pmax = CONDENSER_P_MAX_MW
             prov_rows += [
-                (g, "P_g_max", f"{ASSUMED}: PMAX = 0 (a synchronous condenser): {CONDENSER_P_MAX_MW:g} MW, the schema "
-                               "needs P_g_max > 0"),
-                (g, "inv_R", f"{ASSUMED}: a synchronous condenser has no governor: inv_R = {CONDENSER_INV_R:g} pu "
-                             "(the schema needs inv_R > 0)"),
+                (g, "inv_R", f"{ASSUMED}: a synchronous condenser has no prime mover, so no governor: inv_R = "
+                             f"{CONDENSER_INV_R:g}"),
                 (g, "X_g", f"{ASSUMED}: x'_d = {XD_PRIME_CONDENSER:g} pu on the machine base (a synchronous condenser, "
                            "Grainger & Stevenson 1994 Table A.1) x S_base / S_rated"),
             ]
@@ -597,8 +595,8 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
     if raised:
         notes.append(f"negative PMIN raised to 0 MW (the schema has P_g_min >= 0): {_ids(raised, 10)}")
     if condensers:
-        notes.append(f"synchronous condensers (PMAX = PMIN = 0) kept with P_g_max = {CONDENSER_P_MAX_MW:g} MW and "
-                     f"no governor (the schema needs P_g_max > 0): {_ids(condensers, 10)}")
+        notes.append(f"synchronous condensers (PMAX = PMIN = 0) kept, with their inertia and reactive range, without "
+                     f"active range or governor (P_g_max = 0, inv_R = 0): {_ids(condensers, 10)}")
     if small_base:
         notes.append(f"MBASE below PMAX, so not a rating: S_rated = PMAX for the dynamics rules: {_ids(small_base, 10)}")
     if startup:

@@ -165,6 +165,32 @@ def check_generators(case: Case) -> list[Issue]:
     return out
 
 
+def check_active_range(case: Case) -> list[Issue]:
+    """A unit without active range (P_g_min = P_g_max: a synchronous condenser at 0) holds P_m at that
+    value, so no governor can act on it: its inv_R is 0 (else Eq. (20) would need a set-point that
+    follows the frequency: no solution after any event).  And some unit has a range (else nothing
+    can follow a load)."""
+    gens = case.tables["generators"]
+    if not len(gens):
+        return []
+    out = []
+    ranged = False
+    for g, row in gens.iterrows():
+        lo, hi, inv_R = row["P_g_min"], row["P_g_max"], row["inv_R"]
+        if not _given(lo, hi):
+            continue
+        if hi > lo:
+            ranged = True
+        elif hi == lo and _given(inv_R) and inv_R != 0:
+            out.append(Issue("generators", case.locator.cell("generators", g, "inv_R"),
+                             f"inv_R = {inv_R:g} for generator {g!r}, which has no active range (P_g_min = P_g_max "
+                             f"= {hi:g} MW: its P_m stays there, so no governor can act): give inv_R = 0"))
+    if not ranged and gens[["P_g_min", "P_g_max"]].notna().all().all():
+        out.append(Issue("generators", case.locator.cell("generators", None, "P_g_max"),
+                         "no generator has an active range (P_g_max > P_g_min): nothing can follow a load"))
+    return out
+
+
 def _multiple(a: float, b: float) -> bool:
     n = a / b
     return abs(n - round(n)) < 1e-9 * max(1.0, abs(n)) and round(n) >= 1
@@ -528,6 +554,7 @@ CHECKS: tuple[Callable[[Case], list[Issue]], ...] = (
     check_generators,
     check_foreign_keys,
     check_limits,
+    check_active_range,
     check_lines,
     check_connected,
     check_time_grid,

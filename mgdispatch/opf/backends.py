@@ -239,8 +239,6 @@ def solve(instance, name: str = DEFAULT, method: str = "auto", time_limit: float
         message = f"{backend.name} ended with termination '{term}': " + hints.get(term, "no solution loaded")
         if info:  # what the solver itself said (a matrix backend's status and iterations)
             message += f" ({info})"
-        if term == TC.other and backend.name == "clarabel":
-            message += "; try --solver highs (same LP, the paper formulation)"
     status = SolveStatus(ok, str(term), backend.name, _version(solver), wall, objective, message, pn, opts)
     log.info(message)
     if not ok and raise_on_failure:

@@ -185,6 +185,11 @@ def add_params(m, o: ModelOptions):
         setattr(m, name, pyo.Param(m.G, doc=doc))
     m.P_seg = pyo.Param(m.G, m.H, doc="Eq. (24) segment width P_hat_h - P_hat_{h-1} [pu]")
     m.beta = pyo.Param(m.G, m.H, doc="Eq. (22) cost slope of segment h [$/h per pu]")
+    m.G_P = pyo.Set(within=m.G, ordered=True, initialize=lambda m: [g for g in m.G if m.P_g_max[g] > m.P_g_min[g]],
+                    doc="units with an active range P_min < P_max (Eq. (17) on P^e; a synchronous condenser has none)")
+    m.GH = pyo.Set(within=m.G * m.H, ordered=True,
+                   initialize=lambda m: [(g, h) for g in m.G for h in m.H if m.P_seg[g, h] > 0],
+                   doc="Eq. (24) the cost segments of non-zero width (a unit without active range has none)")
     # time
     m.t = pyo.Param(m.TD, doc="time of fast step k [s]")
     m.ts_of = pyo.Param(m.TD, within=m.TS, doc="set-point interval t' of T^S containing fast step t")
@@ -291,13 +296,19 @@ def _add_voltage_loss_variables(m, o: ModelOptions):
 def add_generator_variables(m, o: ModelOptions):
     """Generator variables; (17), (24) and the signs of (21e) are their bounds.
 
+    Beyond the paper, for a unit without active range (P_min = P_max, a synchronous condenser at 0;
+    not in G_P): (17) does not bound its P^e, which is what its inertia gives after an event (its P_m
+    stays at P_min by (23)); as printed, (17) would pin its rotor to its bus's angle at every fast step
+    (P^e = 0), and a 1 kW range in its place leaves the interior point an LP it cannot finish
+    (docs/decisions.md).  Its (24) segments have zero width and are left out (GH).
+
     compact: P^e, Q^e are the Expressions (16) of the rotor angle and EMF, declared here with the
     variables they replace (an AbstractModel constructs components in declaration order, and the
     balances (14)-(15) read them); their limits (17) are rows (:func:`add_generator_output`)."""
     limits = o.electrical_limits
     if _P_e_variable(o):
-        m.P_e = pyo.Var(m.G, m.TD, bounds=lambda m, g, k: (m.P_g_min[g], m.P_g_max[g]) if limits else (None, None),
-                        doc="Eq. (17) electrical active output P^e_g [pu]")
+        m.P_e = pyo.Var(m.G, m.TD, bounds=lambda m, g, k: (m.P_g_min[g], m.P_g_max[g]) if limits and g in m.G_P
+                        else (None, None), doc="Eq. (17) electrical active output P^e_g [pu] (bounded on G_P)")
     if not _compact(o):
         m.Q_e = pyo.Var(m.G, m.TN, bounds=lambda m, g, k: (m.Q_g_min[g], m.Q_g_max[g]),
                         doc="Eq. (17) electrical reactive output Q^e_g [pu]")
@@ -313,8 +324,8 @@ def add_generator_variables(m, o: ModelOptions):
         m.Q_e = pyo.Expression(m.G, m.TN, rule=lambda m, g, k: (m.dE[g] - m.dV[m.bus[g], k]) / m.X_g[g],
                                doc="Eq. (16) reactive output behind X_g, Q^e = (dE - dV_i) / X_g [pu]")
     m.P_m = pyo.Var(m.G, m.TD, doc="mechanical power P^m_g [pu]")
-    m.p_m = pyo.Var(m.G, m.H, m.TD, bounds=lambda m, g, h, k: (0.0, m.P_seg[g, h]),
-                    doc="Eq. (24) cost-segment variable 0 <= p^m_g,h <= width [pu]")
+    m.p_m = pyo.Var(m.GH, m.TD, bounds=lambda m, g, h, k: (0.0, m.P_seg[g, h]),
+                    doc="Eq. (24) cost-segment variable 0 <= p^m_g,h <= width [pu], on the segments of non-zero width")
     m.P_r = pyo.Var(m.G, m.TS, doc="set-point P^r_g, constant over each interval of T^S [pu]")
 
 
@@ -691,7 +702,7 @@ def add_generator_output(m, o: ModelOptions):
     if not _P_e_variable(o):
         m.ineq_P_e = pyo.Constraint(
             m.G, m.TN, rule=lambda m, g, k: (m.P_g_min[g] * m.X_g[g], m.delta[g, k] - m.theta[m.bus[g], k],
-                                             m.P_g_max[g] * m.X_g[g]) if o.electrical_limits
+                                             m.P_g_max[g] * m.X_g[g]) if o.electrical_limits and g in m.G_P
             else pyo.Constraint.Skip,
             doc="Eq. (17) P_min <= P^e <= P_max, times X_g (Eq. (16))")
     m.ineq_Q_e = pyo.Constraint(
@@ -854,7 +865,7 @@ def add_generator_cost(m, o: ModelOptions):
     m.P_m_over = pyo.Var(m.G_band, m.TD, within=pyo.NonNegativeReals, doc="Eq. (M1) P_m above P_max [pu]")
 
     def segments(m, g, k):
-        made = m.P_g_min[g] + sum(m.p_m[g, h, k] for h in m.H)
+        made = m.P_g_min[g] + sum(m.p_m[g, h, k] for h in m.H if (g, h) in m.GH)
         return m.P_m[g, k] == (made - m.P_m_under[g, k] + m.P_m_over[g, k] if g in m.G_band else made)
 
     m.eq_P_m_segments = pyo.Constraint(m.G, m.TD, rule=segments,
@@ -865,7 +876,7 @@ def add_generator_cost(m, o: ModelOptions):
         m.P_m_under[g, k] + m.P_m_over[g, k] for g in m.G_band for k in m.TD),
         doc="Eq. (M1) price of P_m outside [P_min, P_max] [$]")
     m.cost_rate = pyo.Expression(
-        m.G, m.TD, rule=lambda m, g, k: m.C_min[g] + sum(m.beta[g, h] * m.p_m[g, h, k] for h in m.H),
+        m.G, m.TD, rule=lambda m, g, k: m.C_min[g] + sum(m.beta[g, h] * m.p_m[g, h, k] for h in m.H if (g, h) in m.GH),
         doc="Eq. (22) linearized cost rate C_hat_g(P^m_g,t) [$/h]")
 
 

@@ -318,6 +318,75 @@ class ColdEngine:
                    iterations if isinstance(iterations, int) else None)
 
 
+#: An active range P_g_max - P_g_min above 0 but below this share of S_base is a placeholder, not a
+#: machine's range: the old import of a synchronous condenser (1 kW at 100 MVA, 1e-5 pu, ten cost
+#: segments of 1e-6 pu, Eq. (17) pinning its rotor to its bus) left Clarabel at its iteration limit on
+#: PGLib's case14 and case57 (issue 26).
+NARROW_RANGE_PU = 1e-3
+#: An inverse droop above 0 but below this share of the case's largest is a placeholder for "no governor".
+WEAK_DROOP_SHARE = 1e-4
+#: Clarabel's own iteration limit (DefaultSettings.max_iter) where the options do not set one.
+CLARABEL_MAX_ITER_DEFAULT = 200
+
+
+def what_to_change(problem: Problem, status) -> list[str]:
+    """What in the workbook to change when the solver ended neither optimal nor with a verdict
+    (infeasible, unbounded): the placeholders that make the LP ill-conditioned for an interior point,
+    a limit it reached, the fast grid of a large network.  Each names its cell or setting; empty when
+    nothing is found."""
+    import re
+
+    term = str(getattr(status, "termination", status) or "")
+    if "infeasible" in term.lower() or "unbounded" in term.lower():
+        return []
+    case = problem.case
+    S_base = float(case.settings["S_base"])
+    G = case.generators
+    out = []
+    width = G["P_g_max"] - G["P_g_min"]
+    narrow = [g for g, w in width.items() if 0 < w < NARROW_RANGE_PU * S_base]
+    if narrow:
+        cells = ", ".join(_at(case, "generators", g, "P_g_max") for g in narrow[:5])
+        out.append(f"generator(s) {', '.join(map(str, narrow[:5]))}{' ...' if len(narrow) > 5 else ''} have an "
+                   f"active range of only {float(width[narrow].min()):g} MW ({cells}): a unit without active power "
+                   "(a synchronous condenser) is P_g_max = P_g_min with inv_R = 0, no placeholder range")
+    top = float(G["inv_R"].max()) if len(G) else 0.0
+    weak = [g for g, v in G["inv_R"].items() if 0 < v < WEAK_DROOP_SHARE * top]
+    if weak:
+        cells = ", ".join(_at(case, "generators", g, "inv_R") for g in weak[:5])
+        out.append(f"inv_R of generator(s) {', '.join(map(str, weak[:5]))}{' ...' if len(weak) > 5 else ''} is below "
+                   f"{WEAK_DROOP_SHARE:g} of the largest ({cells}): a unit without governor has inv_R = 0")
+    if problem.options.dynamics and problem.options.fast_grid == "network" and len(case.buses) > 10:
+        out.append(f"system.fast_grid = network repeats the {len(case.buses)}-bus network at every fast step: set "
+                   f"{_at(case, 'system', 'fast_grid', 'value')} to reduced (docs/model.md, the reduced fast grid)")
+    solver = str(getattr(status, "solver", "") or "")
+    found = re.search(r"(\d+) iterations", str(getattr(status, "message", "") or ""))
+    if solver == "clarabel" and found:
+        limit = int((getattr(status, "options", None) or {}).get("max_iter", CLARABEL_MAX_ITER_DEFAULT))
+        if int(found.group(1)) >= limit:
+            out.append(f"Clarabel stopped at its iteration limit ({limit}): raise it with system.solver_options = "
+                       f"\"max_iter={max(4 * limit, 1000)}\"")
+    if term == "maxTimeLimit":
+        out.append(f"raise system.time_limit (now {case.settings.get('time_limit')} s) or remove it")
+    return out
+
+
+def _at(case: Case, sheet: str, key: str, column: str) -> str:
+    """``sheet!CELL`` of a value, or ``sheet.column`` (``sheet.column of key``) for a case built in code."""
+    cell = case.locator.cell(sheet, key, column)
+    if cell and cell[0].isalpha() and cell[-1].isdigit():
+        return f"{sheet}!{cell}"
+    return f"{sheet}.{key}" if sheet == "system" else f"{sheet}.{column} of {key}"
+
+
+def with_what_to_change(problem: Problem, exc: SolveError) -> SolveError:
+    """``exc`` with :func:`what_to_change` appended to its message (itself when there is nothing)."""
+    hints = what_to_change(problem, exc.status)
+    if not hints:
+        return exc
+    return SolveError(f"{exc}; what to change: " + "; ".join(hints), exc.status)
+
+
 def infeasible(exc: SolveError) -> bool:
     """Whether a failed solve says the LP has no solution (the loss domains' caps may be why)."""
     st = exc.status
@@ -359,7 +428,7 @@ def solve(problem: Problem, engine=None, stages: Stages | None = None, tee: bool
                                  why=repairs[-1] if repairs else "")
             except SolveError as exc:
                 if not (policy.widen_when_infeasible and infeasible(exc)) or done == policy.budget:
-                    raise
+                    raise with_what_to_change(problem, exc) from None
                 loss = loss.widened(case)
                 repairs.append(f"LP infeasible: every loss domain widened x{float(case.settings['theta_bar_margin']):g}")
                 log.info("solving again: %s", repairs[-1])
@@ -527,4 +596,5 @@ def _add(total: dict[str, float], part: dict[str, float]) -> None:
 
 __all__ = ["Attempt", "ColdEngine", "DOMAIN_WARN", "Extension", "LossSettings", "MAX_REPAIRS", "NO_REPAIRS",
            "PENALTY_STEP", "Problem", "RepairPolicy", "Run", "Solution", "SolveReport", "asdict", "binding_domains",
-           "default_attempts", "infeasible", "instantiate", "loss_gap_tolerance_MW", "loss_warnings", "solve"]
+           "default_attempts", "infeasible", "instantiate", "loss_gap_tolerance_MW", "loss_warnings", "solve",
+           "what_to_change", "with_what_to_change"]
