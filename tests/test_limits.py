@@ -42,6 +42,14 @@ def errors_of(src, **settings) -> list[str]:
     return [str(i) for i in exc.value.issues if i.severity == "error"]
 
 
+def issues_of(src, **settings) -> list[str]:
+    """Every issue (errors and warnings) of the variant, whether it is refused or not."""
+    try:
+        return [str(i) for i in variant(src, **settings).issues]
+    except WorkbookError as exc:
+        return [str(i) for i in exc.issues]
+
+
 @pytest.mark.parametrize("src, settings", [
     (TINY, {}), (SHIP, {}), (SHIP, {"S": 3, "H": 5, "T": 5.0}), (SHIP, {"S": 7, "H": 2, "T": 10.0}),
 ])
@@ -76,15 +84,16 @@ def test_sim_points_estimate_bounds_the_simulated_instants():
 
 
 @pytest.mark.parametrize("settings, cell, what", [
-    ({"T": 1e5, "dt_D": 1e-6}, "T", "the Case 0 LP would have about"),  # the issue's horizon and step
-    ({"S": 10**6}, "S", "the Case 0 LP would have about"),
-    ({"H": 10**6}, "H", "the Case 0 LP would have about"),
+    # the issue's horizon and step: Case 0's LP (a warning at validate, refused when built, issue 26)
+    ({"T": 1e5, "dt_D": 1e-6}, "T", "warning: the Case 0 LP would have about"),
+    ({"S": 10**6}, "S", "the standard OPF's LP would have about"),  # too big even for one step: an error
+    ({"H": 10**6}, "H", "the standard OPF's LP would have about"),
     ({"agc_T_sample": 1e-6}, "agc_T_sample", "the simulations would keep about"),
 ])
 def test_size_blow_ups_are_refused_at_their_cell(settings, cell, what):
     base = read_case(SHIP)
     where = f"system!{base.locator.cell('system', cell, 'value')}"
-    errs = errors_of(SHIP, **settings)
+    errs = issues_of(SHIP, **settings) if what.startswith("warning") else errors_of(SHIP, **settings)
     mine = [e for e in errs if e.startswith(f"{where}: {what}")]
     assert mine, errs
     assert "--limit" in mine[0] and ENV in mine[0]
@@ -93,24 +102,46 @@ def test_size_blow_ups_are_refused_at_their_cell(settings, cell, what):
 
 
 def test_a_raised_limit_lets_the_same_case_validate():
-    """S = 2000 on the shipboard case: about 5.4e6 columns, some 21 GiB estimated: refused at the
-    default 8 GiB, accepted when the user raises lp_memory_gib (nothing is built here)."""
-    with pytest.raises(WorkbookError, match="more than the limit of 8 GiB"):
-        variant(SHIP, S=2000)
-    case = variant(SHIP, S=2000, limits=Limits(lp_memory_gib=64))
-    assert estimate(case).lp_columns > 5e6
+    """S = 2,000,000 on the shipboard case: the standard OPF's one step alone has 18 lines x 2e6 loss
+    segments = 3.6e7 columns, some 137 GiB estimated (x 4096 B): refused at the default 8 GiB, accepted
+    when the user raises lp_memory_gib (nothing is built here)."""
+    with pytest.raises(WorkbookError, match="standard OPF's LP .* more than the limit of 8 GiB"):
+        variant(SHIP, S=2_000_000)
+    case = variant(SHIP, S=2_000_000, limits=Limits(lp_memory_gib=1e6))
+    assert estimate(case, "standard").lp_columns > 3.6e7
+
+
+def test_the_lp_memory_is_checked_per_study(monkeypatch):
+    """Issue 26 item 3: S = 2000 on the shipboard case, about 5.4e6 columns and 21 GiB for Case 0's 150
+    steps but 0.4 GiB for the standard OPF's one (the estimate's formulas): the workbook reads with a
+    warning naming Case 0's LP; the standard OPF is not refused, Case 0 is when it is built, at S's
+    cell, and builds with the limit raised."""
+    from mgdispatch.opf.problem import check_lp_size
+    from mgdispatch.opf.solve import opf_problem
+
+    case = variant(SHIP, S=2000)
+    assert estimate(case).lp_columns > 5e6 and estimate(case).lp_memory_bytes > 8 * 1024**3
+    assert estimate(case, "standard").lp_memory_bytes < 1024**3
+    where = f"system!{case.locator.cell('system', 'S', 'value')}"
+    warned = [str(w) for w in case.warnings if "the Case 0 LP would have about" in w.message]
+    assert warned and warned[0].startswith(where) and "the standard OPF runs" in warned[0]
+    check_lp_size(opf_problem(case, dynamics=False))  # not refused
+    with pytest.raises(WorkbookError) as exc:
+        opf_problem(case).build()
+    assert str(exc.value.issues[0]).startswith(f"{where}: the Case 0 LP would have about")
+    check_lp_size(opf_problem(case), Limits(lp_memory_gib=64))
 
 
 def test_the_cli_limit_option_and_the_environment(tmp_path, capsys, monkeypatch):
     from mgdispatch.data.records import write_case
 
     path = tmp_path / "big.xlsx"
-    write_case(variant(SHIP, S=2000, limits=Limits(lp_memory_gib=64)), path)
+    write_case(variant(SHIP, S=2_000_000, limits=Limits(lp_memory_gib=1e6)), path)
     assert main(["validate", str(path)]) == 1
     assert "lp_memory_gib" in capsys.readouterr().out
-    assert main(["--limit", "lp_memory_gib=64", "validate", str(path)]) == 0
+    assert main(["--limit", "lp_memory_gib=1000", "validate", str(path)]) == 0
     capsys.readouterr()
-    monkeypatch.setenv(ENV, "lp_memory_gib=64")
+    monkeypatch.setenv(ENV, "lp_memory_gib=100000")  # Case 0 too: 5.4e9 columns x 4096 B, some 20,600 GiB
     assert validate_workbook(path) == []
     assert main(["--limit", "lp_memory_gb=64", "validate", str(path)]) == 1
     assert "expected name=value with name one of" in capsys.readouterr().err

@@ -324,11 +324,15 @@ def chain(n: int) -> str:
 def test_a_case_too_big_for_the_lp_is_refused_from_its_table_sizes_before_it_is_parsed(tmp_path, monkeypatch,
                                                                                        capsys):
     """Issue 32 item 5: a 200,000-bus chain took over 120 s and 2 GB before the workbook check refused it.
-    A 300-bus chain with the import's defaults (T 7.5 s, dt_D 0.05 s: 150 fast steps; S = H = 10): by
-    mgdispatch.data.size's formulas 405,001 rows + 855,004 columns x 4096 B + 300 MiB = 5.10 GiB, so a
-    limit of 5 GiB refuses it and 6 GiB does not."""
+    A 300-bus chain with the import's defaults (T 7.5 s, dt_D 0.05 s: 150 fast steps; S = H = 10).  The
+    LP's memory is checked per study (issue 26 item 3): the import is refused only when even the
+    standard OPF's one-step LP is too big, by mgdispatch.data.size's formulas (2,701 rows + 5,702
+    columns) x 4096 B + 300 MiB = 0.3250 GiB, so a limit of 0.3 GiB refuses it; Case 0's LP, 405,001 rows
+    + 855,004 columns = 5.10 GiB, is over a 5 GiB limit, which the import lets through (a warning
+    on the workbook; Case 0 is refused when it is built), and not over 6 GiB."""
     import mgdispatch.data.matpower as mp
     from mgdispatch.data.size import estimate
+    from mgdispatch.opf.solve import opf_problem
 
     path = write_case(tmp_path, chain(300), "chain.m")
     real_parse = mp.parse_case_text
@@ -337,21 +341,31 @@ def test_a_case_too_big_for_the_lp_is_refused_from_its_table_sizes_before_it_is_
         raise AssertionError("parsed before the size check")
 
     monkeypatch.setattr(mp, "parse_case_text", no_parse)
-    msg = str(pytest.raises(MatpowerError, read_matpower, path, limits=Limits(lp_memory_gib=5)).value)
+    msg = str(pytest.raises(MatpowerError, read_matpower, path, limits=Limits(lp_memory_gib=0.3)).value)
     assert msg.startswith("chain.m: 300 buses, 299 branches and 1 generators in service: the imported case would be "
-                          "refused: the Case 0 LP would have about 4.05e+05 rows x 8.55e+05 columns and need about "
-                          "5.1 GiB, more than the limit of 5 GiB"), msg
+                          "refused: the standard OPF's LP would have about 2.7e+03 rows x 5.7e+03 columns and need "
+                          "about 0.325 GiB, more than the limit of 0.3 GiB"), msg
     assert "--limit lp_memory_gib=VALUE" in msg
     out = tmp_path / "chain.xlsx"
-    code = main(["--limit", "lp_memory_gib=5", "import", str(path), "-o", str(out)])
+    code = main(["--limit", "lp_memory_gib=0.3", "import", str(path), "-o", str(out)])
     _, err = capsys.readouterr()
     assert code == 1 and err.startswith("error: chain.m: 300 buses") and "Traceback" not in err
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["chain.m"]
     monkeypatch.setattr(mp, "parse_case_text", real_parse)
-    case = case_from_records(records_from_matpower(path, limits=Limits(lp_memory_gib=6)))
+    from mgdispatch.errors import WorkbookError
+    from mgdispatch.limits import ENV
+
+    monkeypatch.setenv(ENV, "lp_memory_gib=5")  # the workbook's own check reads the limits of the run
+    case = case_from_records(records_from_matpower(path))
+    assert any("the Case 0 LP would have about" in w.message for w in case.warnings)
     est = estimate(case)  # one estimate: the workbook's own check sees the same LP
     assert (est.lp_rows, est.lp_columns) == (405_001, 855_004)
     assert est.lp_memory_bytes / 1024**3 == pytest.approx(5.0995, abs=1e-4)  # (405,001 + 855,004) x 4096 B + 300 MiB
+    from mgdispatch.opf.problem import check_lp_size
+
+    check_lp_size(opf_problem(case, dynamics=False))  # the standard OPF is not refused
+    with pytest.raises(WorkbookError, match="the Case 0 LP would have about"):
+        opf_problem(case).build()
 
 
 @pytest.mark.parametrize("how", ["same", "relative", "symlink", "hardlink"])

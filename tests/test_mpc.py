@@ -223,6 +223,16 @@ def test_a_run_too_long_or_a_window_too_big_is_refused_before_anything_runs(tiny
     with pytest.raises(WorkbookError, match="window's LP"):  # 1e6 s window: 2e7 fast steps
         check_run_size(tiny, MpcSettings(1e6, 7.5, Forecast(tiny, truth)), Limits())
     check_run_size(tiny, MpcSettings(7.5, 2.5 * 10, Forecast(tiny, truth)), Limits(mpc_intervals=10))  # at the limit
+    # the window's LP is a Case 0 LP, checked as one (issue 26: at read, Case 0's estimate is only a warning);
+    # 75 s window: 1,500 fast steps of tiny2, mgdispatch.data.size's estimate
+    from mgdispatch.data.size import estimate
+
+    w = tiny.copy()
+    w.settings["T"] = 75.0
+    gib = estimate(w).lp_memory_bytes / 1024**3
+    assert estimate(w, "standard").lp_memory_bytes / 1024**3 < 0.3 < gib
+    with pytest.raises(WorkbookError, match="window's LP .*the Case 0 LP would have about"):
+        check_run_size(tiny, MpcSettings(75.0, 75.0, Forecast(tiny, truth)), Limits(lp_memory_gib=0.3))
 
 
 def test_band_M1_holds_a_measured_P_m_below_P_min_and_is_unused_otherwise(tiny):

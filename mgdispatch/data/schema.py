@@ -685,7 +685,8 @@ def render_markdown() -> str:
         "  machine dynamics: docs/matpower_import.md) is a warning per sheet and column;",
         "- the solver is known and `solver_options` holds only options of its allow-list (no file or path);",
         "- the LP and the simulations this case makes, estimated before anything is built, are within the",
-        "  memory limits (`lp_memory_gib`, `sim_memory_gib`; raised with `--limit`), and the results fit",
+        "  memory limits (`lp_memory_gib`, `sim_memory_gib`; raised with `--limit`; the LP per study: the standard "
+        "OPF's here, Case 0's a warning here and refused when Case 0 is built), and the results fit",
         "  a spreadsheet's 1,048,576 rows.",
         "",
     ]

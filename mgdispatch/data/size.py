@@ -64,31 +64,42 @@ class Counts:
                    len(case.tables["events"]))
 
 
-def estimate(case: Case) -> SizeEstimate | None:
-    """The sizes, or None while a needed setting is missing (its own error is reported elsewhere)."""
-    return estimate_from(case.settings, Counts.of(case))
+#: The LP studies sized per study (issue 26 item 3): Case 0's dynamics-aware OPF over the horizon, and
+#: the standard OPF, one step (what Cases 1 and 2 start from).
+STUDIES = {"case0": "the Case 0 LP", "standard": "the standard OPF's LP"}
 
 
-def estimate_from(s: dict, counts: Counts) -> SizeEstimate | None:
+def estimate(case: Case, study: str = "case0") -> SizeEstimate | None:
+    """The sizes (``study``'s LP: Case 0's, or the one-step standard OPF's), or None while a needed
+    setting is missing (its own error is reported elsewhere)."""
+    return estimate_from(case.settings, Counts.of(case), study)
+
+
+def estimate_from(s: dict, counts: Counts, study: str = "case0") -> SizeEstimate | None:
     """:func:`estimate` from the system settings ``s`` and the table sizes alone: what a file that is
-    not yet a Case (a MATPOWER import) is checked by before its workbook is built."""
+    not yet a Case (a MATPOWER import) is checked by before its workbook is built.  ``study``
+    "standard": the LP of the one step t0 (T^D and T^S of one member); the simulations' numbers are
+    the same for both."""
     T, dD, dS, S, H = (s.get(k) for k in ("T", "dt_D", "dt_S", "S", "H"))
     if None in (T, dD, dS, S, H) or not (T > 0 and dD > 0 and dS > 0):
         return None
+    if study not in STUDIES:
+        raise ValueError(f"study must be one of {tuple(STUDIES)}, not {study!r}")
     N, E, G, B = counts.buses, counts.lines, counts.generators, counts.storage
-    n, n_s = _count(T / dD), _count(T / dS)
+    n_sim = _count(T / dD)
+    n, n_s = (n_sim, _count(T / dS)) if study == "case0" else (1, 1)
     cols = n * (2 * N + 7 * E + E * S + 7 * G + G * H + 4 * B) + G * n_s + G + B * n_s  # B: P_b, P_dis, P_ch, SoC; P_b_r
     rows = n * (2 * N + 7 * E + 7 * G + 3 * B) + 1  # B: (B1)-(B3)
     sample = s.get("agc_T_sample") or 0.0
-    restarts = n_s + counts.events + (_count(T / sample) if sample > 0 else 0)
-    points = _count(T / SIM_STEP_S) + n + 2 * restarts
+    restarts = _count(T / dS) + counts.events + (_count(T / sample) if sample > 0 else 0)
+    points = _count(T / SIM_STEP_S) + n_sim + 2 * restarts
     per_point = 7 * G + 2 * N + 3 + 3 * B  # dw, f_hz, P_m, P_e, Q_e, delta, P_r per generator; V, theta per bus; t, z,
     # dw_coi; P_b, P_b_r, SoC per battery
     return SizeEstimate(
-        fast_steps=n, setpoint_intervals=n_s, lp_rows=rows, lp_columns=cols,
+        fast_steps=n_sim, setpoint_intervals=_count(T / dS), lp_rows=rows, lp_columns=cols,
         lp_memory_bytes=float(LP_BYTES_PER_ENTRY) * (rows + cols) + BASE_BYTES,
         sim_points=points, sim_restarts=restarts, sim_memory_bytes=float(SIM_CASES * SIM_COPIES * 8) * points * per_point,
-        result_rows=max(N, E, G, B, 1) * n)
+        result_rows=max(N, E, G, B, 1) * n_sim)
 
 
 def _gib(b: float) -> str:
@@ -103,9 +114,40 @@ def check_size(case: Case, limits: Limits | None = None) -> list[Issue]:
     return check_sizes(case.settings, Counts.of(case), cell, limits) + check_stiffness(case, limits)
 
 
+def lp_size_issue(s: dict, counts: Counts, study: str, cell_of=lambda k: None, limits: Limits | None = None,
+                  severity: str = "error") -> Issue | None:
+    """The issue of ``study``'s LP (:data:`STUDIES`) when its estimated memory exceeds
+    ``limits.lp_memory_gib`` (None otherwise), at the cell that makes it big, naming every cell that
+    contributes: what a study is refused by when it is built (mgdispatch.opf.problem)."""
+    est = estimate_from(s, counts, study)
+    limits = limits or Limits.current()
+    lp_cap = limits.lp_memory_gib * 1024**3
+    if est is None or est.lp_memory_bytes <= lp_cap:
+        return None
+    N, E, G = counts.buses, counts.lines, counts.generators
+    cell = {k: cell_of(k) for k in ("T", "dt_D", "S", "H")}
+
+    def at(k):
+        return f"system!{cell[k]}" if cell[k] else f"system.{k} (default)"
+
+    n = est.fast_steps if study == "case0" else 1
+    terms = {"S": n * E * s["S"], "H": n * G * s["H"], "T": n * (4 * N + 14 * E + 14 * G)}
+    cause = max(terms, key=terms.get)
+    grid = (f"T = {s['T']:g} s / dt_D = {s['dt_D']:g} s = {est.fast_steps:g} fast steps ({at('T')}, {at('dt_D')}), "
+            if study == "case0" else "one step, ")
+    fix = "shorten T, coarsen dt_D or use fewer segments" if study == "case0" else "use fewer segments"
+    return Issue("system", cell[cause] if cause != "T" or study == "case0" else None,
+                 f"{STUDIES[study]} would have about {est.lp_rows:.3g} rows x {est.lp_columns:.3g} columns and "
+                 f"need about {_gib(est.lp_memory_bytes)}, more than the limit of {_gib(lp_cap)}: {grid}"
+                 f"S = {s['S']} ({at('S')}), H = {s['H']} ({at('H')}), {N} buses, {E} lines, {G} generators; {fix}, "
+                 f"or {how_to_raise('lp_memory_gib')}", severity)
+
+
 def check_sizes(s: dict, counts: Counts, cell_of=lambda k: None, limits: Limits | None = None) -> list[Issue]:
     """:func:`check_size` from the system settings ``s`` and the table sizes alone (``cell_of(setting)``:
-    the cell of a setting, None for a default)."""
+    the cell of a setting, None for a default).  The LP's memory is checked per study: an error when
+    even the standard OPF's LP (one step) is too big; a warning when only Case 0's is (it is refused
+    when it is built, mgdispatch.opf.problem.check_lp_size, and the standard OPF still runs)."""
     est = estimate_from(s, counts)
     if est is None:
         return []
@@ -119,16 +161,14 @@ def check_sizes(s: dict, counts: Counts, cell_of=lambda k: None, limits: Limits 
     grid = (f"T = {s['T']:g} s / dt_D = {s['dt_D']:g} s = {est.fast_steps:g} fast steps ({at('T')}, {at('dt_D')})")
     tables = f"{N} buses, {E} lines, {G} generators"
     out = []
-    lp_cap = limits.lp_memory_gib * 1024**3
-    if est.lp_memory_bytes > lp_cap:
-        n = est.fast_steps
-        terms = {"S": n * E * s["S"], "H": n * G * s["H"], "T": n * (4 * N + 14 * E + 14 * G)}
-        cause = max(terms, key=terms.get)
-        out.append(Issue("system", cell[cause],
-                         f"the Case 0 LP would have about {est.lp_rows:.3g} rows x {est.lp_columns:.3g} columns and "
-                         f"need about {_gib(est.lp_memory_bytes)}, more than the limit of {_gib(lp_cap)}: {grid}, "
-                         f"S = {s['S']} ({at('S')}), H = {s['H']} ({at('H')}), {tables}; shorten T, coarsen dt_D or "
-                         f"use fewer segments, or {how_to_raise('lp_memory_gib')}"))
+    lp = lp_size_issue(s, counts, "standard", cell_of, limits)
+    if lp is None:
+        lp = lp_size_issue(s, counts, "case0", cell_of, limits, severity="warning")
+        if lp is not None:
+            lp = Issue(lp.sheet, lp.cell, lp.message + " (Case 0 is refused when it is built; the standard OPF "
+                                                     "runs)", "warning")
+    if lp is not None:
+        out.append(lp)
     sim_cap = limits.sim_memory_gib * 1024**3
     if est.sim_memory_bytes > sim_cap:
         sample = s.get("agc_T_sample") or 0.0
@@ -148,7 +188,7 @@ def check_sizes(s: dict, counts: Counts, cell_of=lambda k: None, limits: Limits 
                          f"set-point interval, each of the {n_ev} events" + (f", every AGC sample of {sample:g} s" if
                                                                                 sample > 0 else "")
                          + f"), more than the limit of {limits.sim_restarts:,}; {how_to_raise('sim_restarts')}"))
-    if est.result_rows > SHEET_ROWS - 1 and not out:
+    if est.result_rows > SHEET_ROWS - 1 and not any(i.severity == "error" for i in out):
         out.append(Issue("system", cell["T"],
                          f"the results would need {est.result_rows:.3g} rows per sheet ({grid} x {max(N, E, G)} "
                          f"elements), more than a spreadsheet's {SHEET_ROWS:,} rows; shorten T or coarsen dt_D"))

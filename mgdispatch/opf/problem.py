@@ -200,7 +200,10 @@ class Problem:
 
     def build(self, loss: LossSettings | None = None, soft: bool = False):
         """The one build: the instance of the one model for the case, with the extension's blocks and
-        rows around it when there is one."""
+        rows around it when there is one; refused first when this study's LP is estimated beyond
+        the memory limit (:func:`check_lp_size`)."""
+        if self.extension is None:  # an extension checks its own size (opf.security: check_security_size)
+            check_lp_size(self)
         data = self.data(loss)
         base = instantiate(build_model(self.options), data)
         return base if self.extension is None else self.extension.build(self, base, data, soft)
@@ -210,6 +213,20 @@ class Problem:
         if attempt.formulation in (None, self.options.formulation):
             return self
         return replace(self, options=replace(self.options, formulation=attempt.formulation))
+
+
+def check_lp_size(problem: Problem, limits=None) -> None:
+    """A WorkbookError at the cell that makes it big when the problem's own study (Case 0, or the
+    one-step standard OPF) is estimated beyond ``limits.lp_memory_gib`` (default Limits.current()):
+    the check per study that read_case leaves as a warning for Case 0 (mgdispatch.data.size)."""
+    from ..data.size import Counts, lp_size_issue
+
+    case = problem.case
+    study = "case0" if problem.options.dynamics else "standard"
+    issue = lp_size_issue(case.settings, Counts.of(case), study, lambda k: case.locator.cell("system", k, "value"),
+                          limits)
+    if issue is not None:
+        raise WorkbookError([issue], path=case.source)
 
 
 # ----------------------------------------------------------------------------- the result
@@ -594,7 +611,7 @@ def _add(total: dict[str, float], part: dict[str, float]) -> None:
         total[k] = total.get(k, 0.0) + float(v)
 
 
-__all__ = ["Attempt", "ColdEngine", "DOMAIN_WARN", "Extension", "LossSettings", "MAX_REPAIRS", "NO_REPAIRS",
+__all__ = ["Attempt", "check_lp_size", "ColdEngine", "DOMAIN_WARN", "Extension", "LossSettings", "MAX_REPAIRS", "NO_REPAIRS",
            "PENALTY_STEP", "Problem", "RepairPolicy", "Run", "Solution", "SolveReport", "asdict", "binding_domains",
            "default_attempts", "infeasible", "instantiate", "loss_gap_tolerance_MW", "loss_warnings", "solve",
            "what_to_change", "with_what_to_change"]

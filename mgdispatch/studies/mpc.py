@@ -34,7 +34,7 @@ from ..data.case import Case
 from ..data.load_model import Profile
 from ..data.profiles import fast_times
 from .. import interrupts
-from ..data.size import check_size
+from ..data.size import Counts, check_size, lp_size_issue
 from ..errors import Issue, SolveError, WorkbookError
 from ..limits import Limits, how_to_raise
 from ..opf.params import MeasuredState
@@ -108,8 +108,9 @@ def check_run_size(case: Case, settings: MpcSettings, limits: Limits | None = No
                                          f"than the limit of {limits.mpc_intervals}; {how_to_raise('mpc_intervals')}"))
     w = case.copy()
     w.settings["T"] = float(settings.window)
+    lp = lp_size_issue(w.settings, Counts.of(w), "case0", limits=limits)  # the window's LP is a Case 0 LP
     issues += [Issue("mpc", None, f"the window's LP (T = window = {settings.window:g} s): {i.message}")
-               for i in check_size(w, limits) if i.severity == "error" and i.sheet == "system"]
+               for i in check_size(w, limits) + ([lp] if lp else []) if i.severity == "error" and i.sheet == "system"]
     if issues:
         raise WorkbookError(issues, path=case.source)
 

@@ -29,7 +29,7 @@ import numpy as np
 from ..data.case import Case
 from ..data.parse import convert, did_you_mean
 from ..data.schema import SHEETS, SWEEP
-from ..data.size import check_size
+from ..data.size import Counts, check_size, lp_size_issue
 from ..data.solver_options import check_solver_settings
 from ..data.study import StudyBook, read_study
 from ..data.validate import _given, check_case
@@ -402,14 +402,21 @@ def _checked(a: Axis, spec, what: str, old, v: float):
     return value
 
 
-def scenario_problems(case: Case, axes: dict[str, Axis], values: dict[str, float], limits: Limits) -> str:
+def scenario_problems(case: Case, axes: dict[str, Axis], values: dict[str, float], limits: Limits,
+                      case0: bool = True) -> str:
     """Why the scenario cannot run ("" when it can): a value that is not one of its column (a bound,
-    a whole number, a magnitude), a cross-sheet check of the case, the size limits."""
+    a whole number, a magnitude), a cross-sheet check of the case, the size limits (``case0``: the
+    scenario builds a dynamics-aware LP, study 0 or security, so Case 0's LP size is one of them)."""
     try:
         work = apply(case, axes, values)
     except ValueError as exc:
         return str(exc)
-    return "; ".join(str(i) for i in check_case(work) + check_size(work, limits) if i.severity == "error")
+    issues = check_case(work) + check_size(work, limits)
+    if case0:
+        lp = lp_size_issue(work.settings, Counts.of(work), "case0",
+                           lambda k: work.locator.cell("system", k, "value"), limits)
+        issues += [lp] if lp is not None else []
+    return "; ".join(str(i) for i in issues if i.severity == "error")
 
 
 def define_sweep(book: StudyBook, case: Case, limits: Limits | None = None, progress=None) -> SweepDefinition:
@@ -471,7 +478,8 @@ def define_sweep(book: StudyBook, case: Case, limits: Limits | None = None, prog
         if sid in seen:  # the same values reached twice (two parts, or a list repeating a value): run once
             continue
         seen.add(sid)
-        scenarios.append(Scenario(sid, part, values, scenario_problems(case, by_name, values, limits)))
+        scenarios.append(Scenario(sid, part, values, scenario_problems(case, by_name, values, limits,
+                                                                        case0=bool({"0", "security"} & set(studies)))))
         if progress and (n + 1) % 500 == 0:
             progress(f"checked {n + 1:,} of {len(combos):,} scenarios ({time.perf_counter() - t0:.0f} s)")
     warnings = [i for i in issues if i.severity == "warning"]
