@@ -121,11 +121,19 @@ def measure(path: str, study: str, solver: str | None = None) -> dict[str, Any]:
     r, s = d.report, d.summary
     out.update(status=r.status, solver=r.solver, objective=r.objective, constraints=r.constraints,
                variables=r.variables, build_s=r.timings_s.get("build"), solve_s=r.timings_s.get("solve"),
-               loss_gap_MW=r.loss_gap_MW, iterations=r.iterations, repairs=len(r.repairs),
+               loss_gap_MW=r.loss_gap_MW, iterations=_iterations(r), repairs=len(r.repairs),
                warnings=list(r.warnings), cost_usd=s.cost_usd, wall_s=time.perf_counter() - t0,
                # Table II's cost of P_m per hour: over the horizon T (Case 0), over one step dt_D (the snapshot)
                cost_usd_per_h=s.cost_usd * 3600.0 / float(case.settings["T" if study == "case0" else "dt_D"]))
     return out
+
+
+def _iterations(report) -> str | None:
+    """The solver's iterations of the last solve ("ipm 41", "simplex 1200, crossover 3"), or None."""
+    its = report.solver_stats.get("iterations", report.iterations)
+    if isinstance(its, dict):
+        return ", ".join(f"{k} {v}" for k, v in its.items()) or None
+    return None if its is None else str(its)
 
 
 def _worker_main() -> int:
