@@ -545,10 +545,32 @@ def _repair(case: Case, policy: RepairPolicy, loss: LossSettings, res: Results, 
     return nxt
 
 
+#: The LP's losses above the quadratic loss of its own angles (LPSummary.loss_model_excess_MW) beyond this
+#: share of the load are warned about: measured 0.013-0.08 % on MATPOWER's case9-case118 and PGLib's case3,
+#: case14, case30 and case57 (standard OPF within 1 % of the AC optimum where published), so 0.5 % is
+#: several times what an accurate loss model leaves.
+LOSS_MODEL_WARN_SHARE = 0.005
+
+
+def loss_model_warning(case: Case, s: LPSummary) -> list[str]:
+    """A warning when the piecewise-linear losses (9)-(13) over-state the quadratic loss of the
+    solution's own angles by more than LOSS_MODEL_WARN_SHARE of the load (issue 26: a standard OPF 6 %
+    above the AC optimum said nothing)."""
+    excess = s.loss_model_excess_MW
+    load = float(case.loads["P_d"].abs().sum() * case.settings["load_scale"])
+    if excess is None or load <= 0 or excess <= LOSS_MODEL_WARN_SHARE * load:
+        return []
+    return [f"the LP's losses at t0 exceed the quadratic loss g theta^2 of its own angles by {excess:.3g} MW, "
+            f"{100 * excess / load:.2g} % of the load: the piecewise-linear loss model (S = {case.settings['S']} "
+            "segments over each line's theta_bar) over-states losses and the cost with them; raise system.S, or "
+            "give system.theta_bar (blank: sized from a DC estimate of the flows; docs/decisions.md)"]
+
+
 def loss_warnings(case: Case, policy: RepairPolicy, s: LPSummary, penalty: float) -> list[str]:
-    """The loss model's checks of a solution as warnings: a binding domain, an inexact relaxation;
-    what to change is what the policy leaves to the user."""
-    out = []
+    """The loss model's checks of a solution as warnings: a binding domain, an inexact relaxation, a
+    loss model far above the quadratic losses (loss_model_warning); what to change is what the policy
+    leaves to the user."""
+    out = loss_model_warning(case, s)
     used = s.loss_domain_max_used or 0.0
     gap = s.loss_relaxation_gap_MW or 0.0
     if not policy.resize_from_angles and (policy.widen_when_infeasible or policy.raise_penalty):

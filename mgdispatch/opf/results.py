@@ -58,6 +58,9 @@ class LPSummary:
     constraints: int
     P_loss_total_MW_t0: float  # at the instance's first step
     loss_relaxation_gap_MW: float | None = None  # None without lines
+    # the LP's losses at the first step above the quadratic loss g theta^2 (+ g u^2, Eq. (8V)) of its own
+    # angles, summed over the lines: what the piecewise-linear loss model (9)-(13) over-states [MW]
+    loss_model_excess_MW: float | None = None
     loss_domain_max_used: float | None = None
     storage_simultaneous_MW: float | None = None  # None without batteries
     storage_cost_usd: float | None = None
@@ -231,6 +234,8 @@ def extract(inst, case, values: dict | None = None) -> Results:
     )
     if len(line):
         summary.loss_relaxation_gap_MW = _loss_relaxation_gap(inst, line) * S_base
+        first = line.xs(float(inst.t[inst.TD.first()]), level="t")
+        summary.loss_model_excess_MW = float((first["P_loss"] - first["P_loss_exact"]).sum() * S_base)
         summary.loss_domain_max_used = float(line["loss_domain_used"].max())
         if "u_domain_used" in line:
             summary.loss_domain_max_used = max(summary.loss_domain_max_used, float(line["u_domain_used"].max()))
