@@ -221,7 +221,9 @@ def test_condenser_negative_pmin_and_a_linear_pwl_cost(tmp_path):
     found = read_matpower(write_case(tmp_path, text))
     case = case_from_records(found.records)
     g = case.generators
-    assert g.loc["G1", "P_g_max"] == CONDENSER_P_MAX_MW and g.loc["G1", "Q_g_max"] == 50.0  # PMAX = PMIN = 0
+    # PMAX = PMIN = 0: a unit without active range and without governor, no placeholder range (issue 26)
+    assert g.loc["G1", "P_g_max"] == CONDENSER_P_MAX_MW == 0.0 and g.loc["G1", "Q_g_max"] == 50.0
+    assert g.loc["G1", "inv_R"] == 0.0 and g.loc["G1", "M"] > 0
     assert g.loc["G1", "X_g"] == pytest.approx(0.40 * 100 / 60)
     assert (g.loc["G2", "a"], g.loc["G2", "b"], g.loc["G2", "c"]) == (0.0, 20.0, 100.0)  # MODEL 1, collinear
     assert g.loc["G3", "P_g_min"] == 0.0  # PMIN -20 raised
@@ -322,11 +324,15 @@ def chain(n: int) -> str:
 def test_a_case_too_big_for_the_lp_is_refused_from_its_table_sizes_before_it_is_parsed(tmp_path, monkeypatch,
                                                                                        capsys):
     """Issue 32 item 5: a 200,000-bus chain took over 120 s and 2 GB before the workbook check refused it.
-    A 300-bus chain with the import's defaults (T 7.5 s, dt_D 0.05 s: 150 fast steps; S = H = 10): by
-    mgdispatch.data.size's formulas 405,001 rows + 855,004 columns x 4096 B + 300 MiB = 5.10 GiB, so a
-    limit of 5 GiB refuses it and 6 GiB does not."""
+    A 300-bus chain with the import's defaults (T 7.5 s, dt_D 0.05 s: 150 fast steps; S = H = 10).  The
+    LP's memory is checked per study (issue 26 item 3): the import is refused only when even the
+    standard OPF's one-step LP is too big, by mgdispatch.data.size's formulas (2,701 rows + 5,702
+    columns) x 4096 B + 300 MiB = 0.3250 GiB, so a limit of 0.3 GiB refuses it; Case 0's LP, 405,001 rows
+    + 855,004 columns = 5.10 GiB, is over a 5 GiB limit, which the import lets through (a warning
+    on the workbook; Case 0 is refused when it is built), and not over 6 GiB."""
     import mgdispatch.data.matpower as mp
     from mgdispatch.data.size import estimate
+    from mgdispatch.opf.solve import opf_problem
 
     path = write_case(tmp_path, chain(300), "chain.m")
     real_parse = mp.parse_case_text
@@ -335,21 +341,36 @@ def test_a_case_too_big_for_the_lp_is_refused_from_its_table_sizes_before_it_is_
         raise AssertionError("parsed before the size check")
 
     monkeypatch.setattr(mp, "parse_case_text", no_parse)
-    msg = str(pytest.raises(MatpowerError, read_matpower, path, limits=Limits(lp_memory_gib=5)).value)
+    msg = str(pytest.raises(MatpowerError, read_matpower, path, limits=Limits(lp_memory_gib=0.3)).value)
     assert msg.startswith("chain.m: 300 buses, 299 branches and 1 generators in service: the imported case would be "
-                          "refused: the Case 0 LP would have about 4.05e+05 rows x 8.55e+05 columns and need about "
-                          "5.1 GiB, more than the limit of 5 GiB"), msg
+                          "refused: the standard OPF's LP would have about 2.7e+03 rows x 5.7e+03 columns and need "
+                          "about 0.325 GiB, more than the limit of 0.3 GiB"), msg
     assert "--limit lp_memory_gib=VALUE" in msg
     out = tmp_path / "chain.xlsx"
-    code = main(["--limit", "lp_memory_gib=5", "import", str(path), "-o", str(out)])
+    code = main(["--limit", "lp_memory_gib=0.3", "import", str(path), "-o", str(out)])
     _, err = capsys.readouterr()
     assert code == 1 and err.startswith("error: chain.m: 300 buses") and "Traceback" not in err
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["chain.m"]
     monkeypatch.setattr(mp, "parse_case_text", real_parse)
-    case = case_from_records(records_from_matpower(path, limits=Limits(lp_memory_gib=6)))
+    from mgdispatch.errors import WorkbookError
+    from mgdispatch.limits import ENV
+
+    # the workbook's own check reads the limits of the run: 0.4 GiB holds the standard OPF (0.325 GiB, above)
+    # and not Case 0, whose network the importer states on the 5 network steps only (fast_grid = reduced)
+    monkeypatch.setenv(ENV, "lp_memory_gib=0.4")
+    case = case_from_records(records_from_matpower(path))
+    assert case.settings["fast_grid"] == "reduced"
+    assert any("the Case 0 LP would have about" in w.message for w in case.warnings)
     est = estimate(case)  # one estimate: the workbook's own check sees the same LP
-    assert (est.lp_rows, est.lp_columns) == (405_001, 855_004)
-    assert est.lp_memory_bytes / 1024**3 == pytest.approx(5.0995, abs=1e-4)  # (405,001 + 855,004) x 4096 B + 300 MiB
+    # size.estimate_from with N = 300, E = 299, G = 1, S = H = 10, 150 fast steps, 3 intervals, no event:
+    # rows 5 x (2N + 7E + G) + 150 x 6G + 1; columns 5 x (2N + 7E + E S + G) + 150 x (6G + G H) + 3G + G
+    assert (est.lp_rows, est.lp_columns) == (14_371, 30_824)
+    assert est.lp_memory_bytes / 1024**3 == pytest.approx(0.46537, abs=1e-4)  # (14,371 + 30,824) x 4096 B + 300 MiB
+    from mgdispatch.opf.problem import check_lp_size
+
+    check_lp_size(opf_problem(case, dynamics=False))  # the standard OPF is not refused
+    with pytest.raises(WorkbookError, match="the Case 0 LP would have about"):
+        opf_problem(case).build()
 
 
 @pytest.mark.parametrize("how", ["same", "relative", "symlink", "hardlink"])
