@@ -175,13 +175,15 @@ def _print_security(summary) -> None:
     """One line per scenario of the security study (its verdict from the simulation), and the cost."""
     if summary.security is None:
         return
+    from .report.tables import number
+
     sec = summary.security.summary()
     for o in sec.scenarios:
         shed = f", shed {o.shed_mw:.3f} MW" if o.shed_mw > 0 else ""
         verdict = "secure" if o.secure else "NOT secure"
         print(f"security {o.scenario}: nadir {o.nadir_hz:.3f} Hz, RoCoF {o.rocof_hz_s:.3f} Hz/s{shed}, "
               f"cost ${o.cost_usd:.4f}: {verdict}")
-    print(f"cost of security: ${sec.cost_of_security_usd:.4f}")
+    print(f"cost of security: ${number(sec.cost_of_security_usd, '.4f')}")
 
 
 def _cmd_calibrate(args) -> int:

@@ -129,3 +129,35 @@ def test_docs_architecture_lists_every_module():
             listed.add((folder if line.startswith("    ") else "") + name)
     actual = {str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py") if p.name != "__init__.py" or p.parent == PACKAGE}
     assert listed == actual, (listed ^ actual)
+
+
+def private_uses(path: Path) -> list[str]:
+    """Where ``path`` reaches into another module's private (underscore) names: ``from m import _x``
+    (a private module such as sim/_arrays is the folder's own; its public names may be aliased
+    ``as _x``), or ``Name._x`` on an imported name."""
+    tree = ast.parse(path.read_text())
+    where = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path.name
+    imported, out = set(), []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+            for a in node.names:
+                if a.name.startswith("_") and not a.name.startswith("__"):
+                    out.append(f"{where}:{node.lineno} imports {a.name} from {node.module}")
+                imported.add(a.asname or a.name)
+        elif isinstance(node, ast.Import):
+            imported |= {(a.asname or a.name).split(".")[0] for a in node.names}
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in imported
+                and node.attr.startswith("_") and not node.attr.startswith("__")):
+            out.append(f"{where}:{node.lineno} uses {node.value.id}.{node.attr}")
+    return out
+
+
+def test_no_module_uses_another_modules_private_helpers(tmp_path):
+    """Issue 25 item 4: a helper two modules share is public in one of them.  Not vacuous: both forms
+    are found in a planted file."""
+    found = [u for p in sorted(PACKAGE.rglob("*.py")) for u in private_uses(p)]
+    assert not found, found
+    planted = tmp_path / "planted.py"
+    planted.write_text("from .figures import _x\nfrom . import figures\nfigures._y()\n")
+    assert [u.split(" ", 1)[1] for u in private_uses(planted)] == ["imports _x from figures", "uses figures._y"]

@@ -271,3 +271,15 @@ def test_the_security_report_renders_in_a_headless_browser(sec, tmp_path):
     assert res.stdout.count("<img") == len(list((rep.out / "figures").iterdir()))
     for key in SECURITY_TABLES:
         assert f'<table id="{key}">' in res.stdout, key
+
+
+@pytest.mark.parametrize("value,spec,text", [
+    (-3e-7, ".4f", "0.0000"), (-3e-7, "+.6f", "+0.000000"), (-4e-5, ".4f", "0.0000"),
+    (-6e-5, ".4f", "-0.0001"), (-0.0, ".2f", "0.00"), (2e-7, "+.4f", "+0.0000"), (-1e-12, ".3g", "-1e-12"),
+    (-1234.5, ",.1f", "-1,234.5"), (float("-inf"), ".4f", "-inf"), (-0.004, ".2%", "-0.40%"), (-1e-6, ".2%", "0.00%")])
+def test_a_number_that_rounds_to_zero_is_printed_without_a_sign(value, spec, text):
+    """Issue 27 item 4: the bundled ship's cost of security, a solver's -3e-7 $, printed "$-0.0000"."""
+    from mgdispatch.report.tables import Col, number
+
+    assert number(value, spec) == text
+    assert Col("x", spec).text(value) == text

@@ -20,11 +20,11 @@ def two_bus(x=0.2, r=0.0, b_sh=0.0):
     return SimNetwork(["1", "2"], [0], [1], [r], [x], [b_sh])
 
 
-def single_machine(M=8.0, D=2.0, tau=0.5, inv_R=20.0, X=0.25, P_max=5.0):
+def single_machine(M=8.0, D=2.0, tau=0.5, inv_R=20.0, X=0.25, P_max=5.0, P_min=0.0):
     """One bus, no lines: the machine behind j X feeds a constant-power load at its bus, so
-    P_e = P_load exactly and Eqs. (19)-(20) are linear in (dw, P_m)."""
+    P_e = P_load exactly and Eqs. (19)-(20) are linear in (dw, P_m) (while P_m is inside its limits)."""
     net = SimNetwork(["1"], [], [], [], [], [])
-    mach = SimMachines(["G"], [0], [X], [M], [D], [tau], [inv_R], [0.0], [P_max])
+    mach = SimMachines(["G"], [0], [X], [M], [D], [tau], [inv_R], [P_min], [P_max])
     return net, mach
 
 
@@ -215,6 +215,47 @@ def test_single_machine_load_step_analytic():
     np.testing.assert_allclose(res.f_hz, 60.0 * (1 + res.dw), atol=0)
 
 
+@pytest.mark.parametrize("dP,P_min,P_max", [(0.15, 0.0, 0.7), (-0.15, 0.55, 5.0)], ids=["P_max", "P_min"])
+def test_single_machine_valve_limit_analytic(dP, P_min, P_max):
+    """Issue 27 item 2: the governor's valve limit, closed form.  Until P_m reaches its limit, (19)-(20)
+    are the linear ODE of the test above (x(t) = x_ss + expm(A t)(x0 - x_ss)); the limit is reached at
+    the first root t_s of P_m(t) = limit (brentq); from then on P_m = limit, since (20)'s input keeps
+    pushing outward (checked below), and (19) alone is M dw/dt = limit - P_load - D dw:
+    dw(t) = dw_inf + (dw(t_s) - dw_inf) exp(-D (t - t_s) / M), dw_inf = (limit - P_load) / D.
+    Without the limit (the test above) P_m would settle at P0 - inv_R dw_ss beyond it."""
+    from scipy.optimize import brentq
+
+    M, D, tau, inv_R, P0, t1 = 8.0, 2.0, 0.5, 20.0, 0.6, 1.0
+    limit = P_max if dP > 0 else P_min
+    net, mach = single_machine(M, D, tau, inv_R, P_max=P_max, P_min=P_min)
+    init = initialize(net, mach, [P0], [0.2], [P0], [1.0], "G")
+    loads = LoadProfile([P0], [0.2], [(t1, [P0 + dP], [0.2])])
+    res = simulate(net, mach, loads, init, "primary", t_end=20.0, max_step=0.05)
+    A = np.array([[-D / M, 1 / M], [-inv_R / tau, -1 / tau]])
+    dw_ss = -dP / (D + inv_R)
+    x_ss = np.array([dw_ss, P0 - inv_R * dw_ss])
+    assert abs(x_ss[1] - P0) > abs(limit - P0)  # the unlimited governor would pass the limit
+    x0 = np.array([0.0, P0])
+    lin = lambda s: x_ss + expm(A * s) @ (x0 - x_ss)  # noqa: E731
+    grid = np.linspace(0.0, 10.0, 10_001)
+    first = next(i for i, s in enumerate(grid) if (lin(s)[1] - limit) * np.sign(dP) >= 0)
+    t_s = brentq(lambda s: lin(s)[1] - limit, grid[first - 1], grid[first], xtol=1e-13)
+    dw_s, dw_inf = lin(t_s)[0], (limit - P0 - dP) / D
+    rel = res.t - t1
+    before = (rel > 1e-12) & (rel < t_s - 1e-3)
+    after = rel > t_s + 1e-3
+    exact_before = np.array([lin(s) for s in rel[before]])
+    exact_dw_after = dw_inf + (dw_s - dw_inf) * np.exp(-D * (rel[after] - t_s) / M)
+    # rtol 1e-8 / atol 1e-10 on states of size 1e-2..1; the limit is located by the step control
+    # (P_m passes it by ~rtol): 1e-7 absolute
+    np.testing.assert_allclose(res.dw[before, 0], exact_before[:, 0], atol=1e-7)
+    np.testing.assert_allclose(res.P_m[before, 0], exact_before[:, 1], atol=1e-7)
+    np.testing.assert_allclose(res.dw[after, 0], exact_dw_after, atol=1e-7)
+    np.testing.assert_allclose(res.P_m[after, 0], limit, atol=1e-7)
+    # (20)'s input pushes outward all along the saturated stretch: P_r - limit - inv_R dw has dP's sign
+    assert np.all(np.sign(dP) * (P0 - limit - inv_R * res.dw[after, 0]) > 0)
+
+
 def test_tolerance_convergence():
     net, mach, PL, QL, init = three_bus()
     loads = step_loads(PL, QL)
@@ -273,7 +314,8 @@ def test_agc_saturation_stops_integrator():
     net, mach = single_machine(M, D, tau, inv_R, P_max=P_max)
     init = initialize(net, mach, [P0], [0.2], [P0], [1.0], "G")
     loads = LoadProfile([P0], [0.2], [(0.5, [P0 + dP], [0.2])])
-    res = simulate(net, mach, loads, init, "agc", agc=AGCSettings([1.0], K_I=1.0), t_end=30.0,
+    # 60 s: with P_m at its valve limit only the damping restores, time constant M / D = 4 s
+    res = simulate(net, mach, loads, init, "agc", agc=AGCSettings([1.0], K_I=1.0), t_end=60.0,
                    max_step=0.05)
     assert res.P_r.max() <= P_max + 1e-15                      # clipped
     assert res.P_r[-1, 0] == pytest.approx(P_max, abs=1e-12)
@@ -281,9 +323,13 @@ def test_agc_saturation_stops_integrator():
     assert z_hi <= res.z[-1] <= z_hi * (1 + 1e-3)              # stops at the limit (1 step)
     late = res.t > 20.0
     assert np.ptp(res.z[late]) == 0.0                          # no further winding
-    # steady state with P_r = P_max: droop + damping carry the rest of the step
-    dw_ss = -(dP - (P_max - P0)) / (D + inv_R)
+    # (exp(-59.5 / 4) = 3e-7 of the transient left at 60 s)
+    # steady state with P_r = P_max: the governor would raise P_m beyond P_max (P_r - inv_R dw > P_max),
+    # so the valve holds P_m = P_max (issue 27 item 2) and the load's damping alone carries the rest
+    # of the step: 0 = P_max - (P0 + dP) - D dw_ss
+    dw_ss = -(dP - (P_max - P0)) / D
     assert res.dw[-1, 0] == pytest.approx(dw_ss, rel=1e-4)
+    assert res.P_m[-1, 0] == pytest.approx(P_max, abs=1e-7)
 
 
 def test_agc_one_unit_saturated_other_takes_rest():

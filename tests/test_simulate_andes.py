@@ -2,7 +2,8 @@
 
 ANDES is GPL-3: it is only *called* here, never copied or vendored.  The mapping follows
 docs/simulation.md: GENCLS (M, D, xd1 = X_g on Sn = system base),
-TGOV1N (T1 = tau, T2 = T3, Dt = 0, wide VMAX/VMIN, R = 1/inv_R on Tn = system base),
+TGOV1N (T1 = tau, T2 = T3, Dt = 0, VMAX/VMIN = the valve limits P_max/P_min, R = 1/inv_R on Tn =
+system base),
 PQ loads at constant power in the time domain (p2p = q2q = 1), load steps as Alter on
 Ppf/Qpf with method '*', a small fixed step; transformers as Line ``tap``/``phi`` (the same
 branch model as MATPOWER's and ours), bus shunts as ``Shunt`` (g, b on the system base),
@@ -72,8 +73,11 @@ def build_andes_system(net, machines, loads, init, *, t_end=7.5, tstep=0.002, f_
             ss.add("PV", static)
         ss.add("GENCLS", dict(idx=gid, bus=bus[i], gen=f"SG_{gid}", Sn=S_BASE, Vn=V_N, fn=f_nom,
                               M=machines.M[g], D=machines.D[g], ra=0.0, xd1=machines.X_g[g]))
+        # the valve limits: LagAntiWindup on T1's output (ours: mgdispatch.sim.simulate's docstring), the
+        # range widened to a t0 point outside it as ours is
         ss.add("TGOV1N", dict(idx=f"TG_{gid}", syn=gid, Tn=S_BASE, R=1.0 / machines.inv_R[g],
-                              T1=machines.tau[g], T2=1.0, T3=1.0, Dt=0.0, VMAX=1e3, VMIN=-1e3))
+                              T1=machines.tau[g], T2=1.0, T3=1.0, Dt=0.0,
+                              VMAX=max(machines.P_max[g], init.P_m[g]), VMIN=min(machines.P_min[g], init.P_m[g])))
     for i, b in enumerate(bus):
         if loads.P0[i] == 0 and loads.Q0[i] == 0:
             continue
@@ -142,6 +146,29 @@ def test_frequency_matches_andes_within_5_mhz():
     # at 5 ms on 18 buses)
     assert np.max(np.abs(res.f_hz - f_andes)) < 5e-3
     # mechanical power: same model, so it agrees to the same relative accuracy (1e-3 pu)
+    assert np.max(np.abs(res.P_m - pm_andes)) < 1e-3
+
+
+def test_a_governor_at_its_valve_limit_matches_andes():
+    """Issue 27 item 2: G2's prime mover limited to 0.1 pu above its t0 power, so that it saturates
+    about 0.3 s after the x1.4 step (its unlimited response would be about +0.23 pu): the frequency
+    within 1 mHz of ANDES's TGOV1N with VMAX = P_max (the issue's tolerance; 1 ms step, ANDES's
+    implicit trapezoid at 5 ms is ~0.4 mHz off even without a limit, the test above), P_m held at
+    the limit in both."""
+    net, mach, loads, init = four_bus_two_machines()
+    mach.P_max[1] = init.P_m[1] + 0.1
+    ss = build_andes_system(net, mach, loads, init, t_end=7.5, tstep=0.001)
+    assert ss.TDS.run(), "ANDES time-domain simulation failed"
+    t, f_andes, pm_andes = andes_trajectories(ss, mach)
+    res = simulate(net, mach, loads, init, "primary", t_end=7.5, output_times=t).on_grid(t)
+    free = simulate(net, four_bus_two_machines()[1], loads, init, "primary", t_end=7.5, output_times=t).on_grid(t)
+    assert free.P_m[:, 1].max() > mach.P_max[1] + 0.05        # the limit binds
+    assert res.P_m[:, 1].max() <= mach.P_max[1] + 1e-12 and pm_andes[:, 1].max() <= mach.P_max[1] + 1e-9
+    assert res.f_hz.min() < free.f_hz.min() - 5e-3             # and costs frequency
+    df = np.abs(res.f_hz - f_andes)
+    print(f"valve limit: max |df| {1e3 * df.max():.3f} mHz, nadir {res.f_hz.min():.5f} Hz "
+          f"(unlimited {free.f_hz.min():.5f} Hz)")
+    assert df.max() < 1e-3, f"max |f_mgdispatch - f_andes| = {1e3 * df.max():.3f} mHz"
     assert np.max(np.abs(res.P_m - pm_andes)) < 1e-3
 
 

@@ -25,7 +25,7 @@ from .load_profile import SUFFIXES, profile_file, profile_sheet
 from .profiles import profile_from_events
 from .parse import parse_sheet
 from .schema import MPC, PROFILE
-from .validate import _multiple, _on_grid, read_case
+from .validate import is_multiple, is_on_grid, read_case
 from .xlsx import file_beside, load_bytes, read_raw
 
 #: What a profile file named in the mpc sheet must be, in messages.
@@ -132,17 +132,17 @@ def check_settings(settings: dict[str, Any], case: Case, loc: Locator) -> list[I
     dS, dD, T = s["dt_S"], s["dt_D"], s["T"]
     out = []
     window = settings.get("window")
-    if window is not None and not _multiple(window, dS):
+    if window is not None and not is_multiple(window, dS):
         out.append(Issue(MPC.name, cell("window"), f"window = {window:g} s is not a whole multiple of dt_S = {dS:g} s "
                                                    "(system sheet: each re-solve covers whole set-point intervals)"))
     if settings.get("duration") is None and not failed("duration"):
         settings["duration"] = float(T)
     duration = settings.get("duration")
-    if duration is not None and not _multiple(duration, dS):
+    if duration is not None and not is_multiple(duration, dS):
         out.append(Issue(MPC.name, cell("duration"), f"duration = {duration:g} s is not a whole multiple of dt_S = "
                                                      f"{dS:g} s (system sheet)"))
     delay = settings.get("forecast_delay")
-    if delay is not None and not _on_grid(delay, dD):
+    if delay is not None and not is_on_grid(delay, dD):
         out.append(Issue(MPC.name, cell("forecast_delay"), f"forecast_delay = {delay:g} s is not a whole multiple of "
                                                            f"dt_D = {dD:g} s (system sheet; 0 allowed)"))
     bias = settings.get("forecast_bias")

@@ -58,7 +58,7 @@ def validate_workbook(source, limits: Limits | None = None) -> list[Issue]:
 # ----------------------------------------------------------------------------- cross-sheet checks
 
 
-def _given(*values) -> bool:
+def is_given(*values) -> bool:
     return all(v is not None and not (isinstance(v, float) and math.isnan(v)) for v in values)
 
 
@@ -80,7 +80,7 @@ def check_foreign_keys(case: Case) -> list[Issue]:
             names = [str(t) for t in case.tables[c.fk].index]
             bad = 0
             for key, v in df[c.name].items() if c.name != spec.key else zip(df.index, df.index):
-                if not _given(v) or (c.wildcard and v == "*"):
+                if not is_given(v) or (c.wildcard and v == "*"):
                     continue
                 if v not in targets:
                     cell = case.locator.cell(spec.name, key, c.name)
@@ -103,7 +103,7 @@ def _pair_check(case: Case, sheet: str, lo: str, hi: str) -> list[Issue]:
     out = []
     df = case.tables[sheet]
     for key, row in df.iterrows():
-        if _given(row[lo], row[hi]) and row[lo] > row[hi]:
+        if is_given(row[lo], row[hi]) and row[lo] > row[hi]:
             out.append(Issue(sheet, case.locator.cell(sheet, key, lo),
                              f"{lo} = {row[lo]:g} is greater than {hi} = {row[hi]:g} for {SHEETS[sheet].key} {key!r}"))
     return out
@@ -120,7 +120,7 @@ def check_lines(case: Case) -> list[Issue]:
     """A line joins two different buses."""
     out = []
     for key, row in case.tables["lines"].iterrows():
-        if _given(row["from_bus"]) and row["from_bus"] == row["to_bus"]:
+        if is_given(row["from_bus"]) and row["from_bus"] == row["to_bus"]:
             out.append(Issue("lines", case.locator.cell("lines", key, "to_bus"),
                              f"line {key!r} starts and ends at bus {row['from_bus']!r}"))
     return out
@@ -177,11 +177,11 @@ def check_active_range(case: Case) -> list[Issue]:
     ranged = False
     for g, row in gens.iterrows():
         lo, hi, inv_R = row["P_g_min"], row["P_g_max"], row["inv_R"]
-        if not _given(lo, hi):
+        if not is_given(lo, hi):
             continue
         if hi > lo:
             ranged = True
-        elif hi == lo and _given(inv_R) and inv_R != 0:
+        elif hi == lo and is_given(inv_R) and inv_R != 0:
             out.append(Issue("generators", case.locator.cell("generators", g, "inv_R"),
                              f"inv_R = {inv_R:g} for generator {g!r}, which has no active range (P_g_min = P_g_max "
                              f"= {hi:g} MW: its P_m stays there, so no governor can act): give inv_R = 0"))
@@ -191,7 +191,7 @@ def check_active_range(case: Case) -> list[Issue]:
     return out
 
 
-def _multiple(a: float, b: float) -> bool:
+def is_multiple(a: float, b: float) -> bool:
     n = a / b
     return abs(n - round(n)) < 1e-9 * max(1.0, abs(n)) and round(n) >= 1
 
@@ -204,9 +204,9 @@ def check_time_grid(case: Case) -> list[Issue]:
         return []
     cell = lambda k: case.locator.cell("system", k, "value")  # noqa: E731
     out = []
-    if not _multiple(dS, dD):
+    if not is_multiple(dS, dD):
         out.append(Issue("system", cell("dt_S"), f"dt_S = {dS:g} s is not a whole multiple of dt_D = {dD:g} s"))
-    if not _multiple(T, dS):
+    if not is_multiple(T, dS):
         out.append(Issue("system", cell("T"), f"T = {T:g} s is not a whole multiple of dt_S = {dS:g} s"))
     return out
 
@@ -221,7 +221,7 @@ def check_events(case: Case) -> list[Issue]:
     for key, row in case.tables["events"].iterrows():
         t = row["t"]
         cell = case.locator.cell("events", key, "t")
-        if not _given(t):
+        if not is_given(t):
             continue
         if t >= T:
             out.append(Issue("events", cell, f"event {key!r} at t = {t:g} s is outside the horizon [0, {T:g}) s"))
@@ -236,7 +236,7 @@ def _failed(case: Case, sheet: str, key: str, column: str) -> bool:
     return (sheet, key, column) in case.locator.failed
 
 
-def _on_grid(x: float, dt: float) -> bool:
+def is_on_grid(x: float, dt: float) -> bool:
     """x is a whole number (0 included) of steps dt."""
     n = x / dt
     return abs(n - round(n)) <= 1e-9 * max(1.0, abs(n))
@@ -267,7 +267,7 @@ def check_contingencies(case: Case) -> list[Issue]:
         label = f"contingency {key!r}"
         if str(key).strip().lower() == "base":  # the base case's id among the scenarios (opf.security.BASE_ID)
             issue(key, "contingency", f'{label}: "base" names the base case in the results; choose another id')
-        if _given(kind, element):
+        if is_given(kind, element):
             if kind == "gen_trip":
                 if element == "*":
                     issue(key, "element", f'{label}: a gen_trip trips one generator: element "*" must be a gen of '
@@ -283,35 +283,35 @@ def check_contingencies(case: Case) -> list[Issue]:
                                       f"(kind {kind}){hint(element, loads)}")
             if kind == "gen_trip":
                 extra = [c for c, v in (("scale_P", row["scale_P"]), ("scale_Q", row["scale_Q"]))
-                         if _given(v) and (c == "scale_Q" or v != 1.0)]
+                         if is_given(v) and (c == "scale_Q" or v != 1.0)]
                 if extra:
                     issue(key, extra[0], f"{label}: {' and '.join(extra)} ignored for a gen_trip (the generator's "
                                          "whole output leaves)", "warning")
-        if _given(t, T, dD):
+        if is_given(t, T, dD):
             n, last = t / dD, T / dD - 1  # the last fast step at which an event can still act
             if n > last + 1e-9 * max(1.0, last):
                 issue(key, "t", f"{label} at t = {t:g} s is outside the horizon: 0 < t <= T - dt_D = {T - dD:g} s")
-            elif not _on_grid(t, dD):
+            elif not is_on_grid(t, dD):
                 issue(key, "t", f"{label} at t = {t:g} s is not on the fast grid (a multiple of dt_D = {dD:g} s)")
         duration, period = row["duration"], row["period"]
         if kind == "load_pulse":
-            if not _given(duration):
+            if not is_given(duration):
                 if not _failed(case, "contingencies", key, "duration"):
                     issue(key, "duration", f"{label}: a load_pulse needs a duration (the pulse length) [s]")
-            elif _given(dD) and not _on_grid(duration, dD):
+            elif is_given(dD) and not is_on_grid(duration, dD):
                 issue(key, "duration", f"{label}: duration = {duration:g} s is not a whole multiple of dt_D = {dD:g} s")
-            if _given(period):
-                if _given(dD) and not _on_grid(period, dD):
+            if is_given(period):
+                if is_given(dD) and not is_on_grid(period, dD):
                     issue(key, "period", f"{label}: period = {period:g} s is not a whole multiple of dt_D = {dD:g} s")
-                elif _given(duration) and not period > duration:
+                elif is_given(duration) and not period > duration:
                     issue(key, "period", f"{label}: period = {period:g} s must be longer than duration = "
                                          f"{duration:g} s (blank = one pulse)")
-        elif _given(kind):
+        elif is_given(kind):
             for col, v in (("duration", duration), ("period", period)):
-                if _given(v):
+                if is_given(v):
                     issue(key, col, f"{label}: {col} is ignored for a {kind} (only a load_pulse has one)", "warning")
         delay = row["detection_delay"]
-        if _given(delay, t, T, dS) and math.ceil((t + delay) / dS - 1e-9) * dS >= T - 1e-9 * T:
+        if is_given(delay, t, T, dS) and math.ceil((t + delay) / dS - 1e-9) * dS >= T - 1e-9 * T:
             issue(key, "detection_delay",
                   f"{label}: no set-point interval starts at or after t + detection_delay = {t + delay:g} s within "
                   f"the horizon T = {T:g} s, so the scenario has no corrective set-points (preventive only)", "warning")
@@ -326,28 +326,28 @@ def check_security_settings(case: Case) -> list[Issue]:
     where = lambda k: f"system!{cell(k)}" if cell(k) else "system"  # noqa: E731
     out = []
     f_min, f_nom = s.get("f_min"), s.get("f_nom")
-    if _given(f_min, f_nom) and not f_min < f_nom:
+    if is_given(f_min, f_nom) and not f_min < f_nom:
         out.append(Issue("system", cell("f_min"), f"f_min = {f_min:g} Hz must be below f_nom = {f_nom:g} Hz "
                                                   "(the nadir limit of the security study)"))
     band, time = s.get("qss_band"), s.get("qss_time")
-    if _given(band) != _given(time):
-        given, blank = ("qss_band", "qss_time") if _given(band) else ("qss_time", "qss_band")
+    if is_given(band) != is_given(time):
+        given, blank = ("qss_band", "qss_time") if is_given(band) else ("qss_time", "qss_band")
         if not _failed(case, "system", blank, "value"):
             out.append(Issue("system", cell(blank),
                              f"{given} ({where(given)}) is given but {blank} ({where(blank)}) is blank: the quasi-steady "
                              "limit needs both qss_band and qss_time (or neither: not enforced)"))
     T, dD = s.get("T"), s.get("dt_D")
-    if not len(case.contingencies) or not _given(T, dD):
+    if not len(case.contingencies) or not is_given(T, dD):
         return out
     window, delay = s.get("rocof_window"), s.get("ufls_delay")
-    if _given(window):
-        if not _on_grid(window, dD):
+    if is_given(window):
+        if not is_on_grid(window, dD):
             out.append(Issue("system", cell("rocof_window"),
                              f"rocof_window = {window:g} s is not a whole multiple of dt_D = {dD:g} s"))
         elif window > T * (1 + 1e-9):
             out.append(Issue("system", cell("rocof_window"), f"rocof_window = {window:g} s is longer than the horizon "
                                                              f"T = {T:g} s"))
-    if _given(delay) and not _on_grid(delay, dD):
+    if is_given(delay) and not is_on_grid(delay, dD):
         out.append(Issue("system", cell("ufls_delay"),
                          f"ufls_delay = {delay:g} s is not on the fast grid (a multiple of dt_D = {dD:g} s)"))
     return out
@@ -360,7 +360,7 @@ def check_load_shedding(case: Case) -> list[Issue]:
         return out
     for key, row in case.loads.iterrows():
         shed = row["shed_max"]
-        if _given(shed) and shed > 0 and not _given(row["voll"]) and not _failed(case, "loads", key, "voll"):
+        if is_given(shed) and shed > 0 and not is_given(row["voll"]) and not _failed(case, "loads", key, "voll"):
             out.append(Issue("loads", case.locator.cell("loads", key, "voll"),
                              f"voll is required where shed_max > 0: load {key!r} may be shed (shed_max = {shed:g}) "
                              "but has no value of lost load [$/MWh]"))
@@ -384,13 +384,13 @@ def check_storage(case: Case) -> list[Issue]:
     for key, row in df.iterrows():
         lo, s0, hi = row["SoC_min"], row["SoC_0"], row["SoC_max"]
         cell = lambda c: case.locator.cell("storage", key, c)  # noqa: E731
-        if _given(lo, hi) and lo > hi:
+        if is_given(lo, hi) and lo > hi:
             out.append(Issue("storage", cell("SoC_min"), f"SoC_min = {lo:g} is greater than SoC_max = {hi:g} for "
                                                          f"storage {key!r}"))
-        elif _given(lo, s0, hi) and not lo <= s0 <= hi:
+        elif is_given(lo, s0, hi) and not lo <= s0 <= hi:
             out.append(Issue("storage", cell("SoC_0"), f"SoC_0 = {s0:g} is outside [SoC_min, SoC_max] = [{lo:g}, "
                                                        f"{hi:g}] for storage {key!r}"))
-        if row["in_service"] != "yes" or not _given(row["P_dis_max"], row["P_ch_max"], row["K_b"], row["M_b"]):
+        if row["in_service"] != "yes" or not is_given(row["P_dis_max"], row["P_ch_max"], row["K_b"], row["M_b"]):
             continue
         if row["P_dis_max"] == 0 and row["P_ch_max"] == 0:
             out.append(Issue("storage", cell("P_dis_max"), f"storage {key!r} can neither charge nor discharge "
@@ -399,7 +399,7 @@ def check_storage(case: Case) -> list[Issue]:
             continue
         responds = row["K_b"] > 0 or row["M_b"] > 0
         rule = row["SoC_T_rule"]
-        if responds and _given(lo, hi) and lo == hi:
+        if responds and is_given(lo, hi) and lo == hi:
             out.append(Issue("storage", cell("SoC_max"), f"storage {key!r} answers the frequency (K_b or M_b > 0) but "
                                                          f"has no energy window (SoC_min = SoC_max = {lo:g})"))
         if responds and row["P_ch_max"] == 0 and rule in ("at_least_initial", "equal_initial"):
@@ -410,7 +410,7 @@ def check_storage(case: Case) -> list[Issue]:
             out.append(Issue("storage", cell("SoC_T_rule"), f"storage {key!r} cannot discharge (P_dis_max = 0), so "
                                                             "after it charges it cannot return to SoC_0 as equal_initial "
                                                             "asks; give P_dis_max or another SoC_T_rule"))
-        if row["K_b"] > 0 and dip is not None and _given(s.get("S_base"), s.get("f_nom")):
+        if row["K_b"] > 0 and dip is not None and is_given(s.get("S_base"), s.get("f_nom")):
             band = row["P_dis_max"] / s["S_base"] / row["K_b"] * s["f_nom"]  # Hz at which the droop asks for the rating
             if band < dip:
                 out.append(Issue("storage", cell("K_b"), f"storage {key!r}: its droop asks for its whole P_dis_max "
@@ -426,10 +426,10 @@ def _expected_deviation_hz(case: Case) -> float | None:
     is set, else the steady deviation of the largest load step, dP / (sum D + sum 1/R + sum K_b) x f_nom
     (None without the data)."""
     s = case.settings
-    if _given(s.get("f_min"), s.get("f_nom")):
+    if is_given(s.get("f_min"), s.get("f_nom")):
         return float(s["f_nom"] - s["f_min"])
     gens, st, ev = case.generators, case.storage, case.events
-    if not len(ev) or not _given(s.get("S_base"), s.get("f_nom"), s.get("load_scale")):
+    if not len(ev) or not is_given(s.get("S_base"), s.get("f_nom"), s.get("load_scale")):
         return None
     try:
         P = float(case.loads["P_d"].sum()) * float(s["load_scale"]) / float(s["S_base"])

@@ -188,7 +188,7 @@ class ClarabelSolver:
             engine_time += time.perf_counter() - t1
             its += int(sol.iterations)
             solver_time += float(sol.solve_time)
-            term, note, x = self._status(lp, sol, stats)
+            term, note, x = self.solution_status(lp, sol, stats)
             if term == TC.optimal or str(sol.status) not in CLARABEL_RETRY_ON:
                 break
             log.info("clarabel stopped with %s; solving again with %s", sol.status, CLARABEL_RETRY)
@@ -199,7 +199,7 @@ class ClarabelSolver:
         return term, note
 
     @staticmethod
-    def _status(lp: "StandardForm", sol, stats: dict[str, Any]):
+    def solution_status(lp: "StandardForm", sol, stats: dict[str, Any]):
         """(termination, note, x) of one Clarabel solve."""
         import numpy as np
         from pyomo.opt import TerminationCondition as TC

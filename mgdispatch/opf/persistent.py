@@ -250,14 +250,14 @@ class Dispatcher:
         t = time.perf_counter()
         sol = self._engine.solve()
         stats: dict[str, Any] = {}
-        term, note, x = ClarabelSolver._status(lp, sol, stats)
+        term, note, x = ClarabelSolver.solution_status(lp, sol, stats)
         iterations = int(sol.iterations)
         if term != TC.optimal and str(sol.status) in CLARABEL_RETRY_ON:  # as ClarabelSolver: shorter steps
             cp = self.clarabel_problem
             retry = clarabel.DefaultSolver(_empty_P(cp.n), q, cp.A, b, cp.cones,
                                            clarabel_settings({**self._clarabel_options, **CLARABEL_RETRY}, tee))
             sol = retry.solve()
-            term, note, x = ClarabelSolver._status(lp, sol, stats)
+            term, note, x = ClarabelSolver.solution_status(lp, sol, stats)
             iterations += int(sol.iterations)
         tm["solve"] = time.perf_counter() - t
         if term != TC.optimal:

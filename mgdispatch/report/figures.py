@@ -25,11 +25,11 @@ STORAGE_FIGURE = "fig6_batteries.png"
 
 
 
-def _text(s) -> str:
+def plain_text(s) -> str:
     """Workbook text as plain text in a figure: a ``$`` would start matplotlib's mathtext."""
     return str(s).replace("$", r"\$")
 
-def _new_figure(width: float, height: float):
+def new_figure(width: float, height: float):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -40,11 +40,11 @@ def _new_figure(width: float, height: float):
 
 def fig_frequency(case: Case, cr, ylim: tuple[float, float] | None = None):
     """The paper's Fig. 2 (a-c): every generator's frequency in one case (fine simulation)."""
-    fig = _new_figure(8.5, 4.2)
+    fig = new_figure(8.5, 4.2)
     ax = fig.add_subplot()
     sim = cr.sim
     for j, g in enumerate(sim.gen_ids):
-        ax.plot(sim.t, sim.f_hz[:, j], lw=1.6, label=f"generator {_text(g)}")
+        ax.plot(sim.t, sim.f_hz[:, j], lw=1.6, label=f"generator {plain_text(g)}")
     f_nom = float(case.settings["f_nom"])
     ax.axhline(f_nom, color="0.4", lw=0.9, ls=":", label=f"nominal {f_nom:g} Hz")
     ax.set(xlabel="time t [s]", ylabel="frequency f [Hz]", xlim=(float(sim.t[0]), float(sim.t[-1])),
@@ -63,7 +63,7 @@ def fig_setpoints(case: Case, cr0):
     S_base = float(case.settings["S_base"])
     ncols = 2 if len(gens) > 1 else 1
     nrows = math.ceil(len(gens) / ncols)
-    fig = _new_figure(10, 3.3 * nrows + 0.4)
+    fig = new_figure(10, 3.3 * nrows + 0.4)
     lp = cr0.dispatch.results.gen
     sim = cr0.sim
     axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False).ravel()
@@ -76,7 +76,7 @@ def fig_setpoints(case: Case, cr0):
                 label="set-point P_r, LP")
         ax.plot(sim.t, sim.P_m[:, sim.gen_ids.index(g)] * S_base, color="tab:red", ls="--", lw=1.4,
                 label="P_m, simulation")
-        ax.set(title=f"({chr(ord('a') + j)}) generator {_text(g)}", xlabel="time t [s]", ylabel="power [MW]",
+        ax.set(title=f"({chr(ord('a') + j)}) generator {plain_text(g)}", xlabel="time t [s]", ylabel="power [MW]",
                xlim=(0.0, float(case.settings["T"])))
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
@@ -92,23 +92,23 @@ def fig_storage(case: Case, summary: RunSummary):
     (dotted); (b) the state of charge, LP and simulation, in MW and shares of E_max."""
     S_base = float(case.settings["S_base"])
     r0 = summary.results["0"]
-    fig = _new_figure(10, 6.4)
+    fig = new_figure(10, 6.4)
     ax_p, ax_s = fig.subplots(2, 1, sharex=True)
     sim = r0.sim
     for j, g in enumerate(sim.gen_ids):
-        ax_p.plot(sim.t, sim.P_m[:, j] * S_base, lw=1.0, alpha=0.6, label=f"P_m generator {_text(g)}")
+        ax_p.plot(sim.t, sim.P_m[:, j] * S_base, lw=1.0, alpha=0.6, label=f"P_m generator {plain_text(g)}")
     lp = r0.dispatch.results.storage
     for j, b in enumerate(sim.storage_ids):
         rows = lp.xs(b, level="storage")
         t = rows.index.to_numpy(dtype=float)
-        ax_p.plot(t, rows["P_b"].to_numpy() * S_base, color="black", lw=1.8, label=f"P_b {_text(b)}, LP")
-        ax_p.plot(sim.t, sim.P_b[:, j] * S_base, color="tab:red", ls="--", lw=1.5, label=f"P_b {_text(b)}, simulation")
-        ax_s.plot(t, rows["SoC"].to_numpy(), color="black", lw=1.8, label=f"SoC {_text(b)}, LP")
-        ax_s.plot(sim.t, sim.SoC[:, j], color="tab:red", ls="--", lw=1.5, label=f"SoC {_text(b)}, simulation")
+        ax_p.plot(t, rows["P_b"].to_numpy() * S_base, color="black", lw=1.8, label=f"P_b {plain_text(b)}, LP")
+        ax_p.plot(sim.t, sim.P_b[:, j] * S_base, color="tab:red", ls="--", lw=1.5, label=f"P_b {plain_text(b)}, simulation")
+        ax_s.plot(t, rows["SoC"].to_numpy(), color="black", lw=1.8, label=f"SoC {plain_text(b)}, LP")
+        ax_s.plot(sim.t, sim.SoC[:, j], color="tab:red", ls="--", lw=1.5, label=f"SoC {plain_text(b)}, simulation")
         for k in ("1", "2"):
             if k in summary.results:
                 other = summary.results[k].sim
-                ax_p.plot(other.t, other.P_b[:, j] * S_base, ls=":", lw=1.2, label=f"P_b {_text(b)}, Case {k}")
+                ax_p.plot(other.t, other.P_b[:, j] * S_base, ls=":", lw=1.2, label=f"P_b {plain_text(b)}, Case {k}")
     ax_p.set(ylabel="power [MW]", title="(a) Case 0: the generators' P_m and the batteries' injection P_b")
     ax_s.set(xlabel="time t [s]", ylabel="state of charge [-]", title="(b) state of charge",
              xlim=(0.0, float(case.settings["T"])))
@@ -127,7 +127,7 @@ def fig_comparison(summary: RunSummary, case: Case | None = None):
     """The cases side by side: cost (ours, and beside it each value of the workbook's references,
     one bar series per source, labelled with it; none without references) and the largest frequency drop."""
     keys = list(summary.cases)
-    fig = _new_figure(10, 4.0)
+    fig = new_figure(10, 4.0)
     ax_cost, ax_nadir = fig.subplots(1, 2)
     x = np.arange(len(keys))
     ours = [summary.cases[k].cost_usd for k in keys]
@@ -140,7 +140,7 @@ def fig_comparison(summary: RunSummary, case: Case | None = None):
     top = list(ours)
     for j, src in enumerate(sources, 1):
         vals = [r.value if r is not None and r.source == src else np.nan for r in refs]
-        label = _text(src)
+        label = plain_text(src)
         label = " " + label if label.startswith("_") else label  # matplotlib leaves "_..." out of a legend
         b = ax_cost.bar(left + j * width, vals, width, label=label,
                         color=REFERENCE_COLORS[(j - 1) % len(REFERENCE_COLORS)])
@@ -178,14 +178,14 @@ def lowest_online_hz(sim) -> np.ndarray:
     return np.nanmin(f, axis=1)
 
 
-def _short(text: str) -> str:
+def short_title(text: str) -> str:
     """``text`` cut to TITLE_CHARS characters (with "...")."""
     return text if len(text) <= TITLE_CHARS else text[:TITLE_CHARS - 3] + "..."
 
 
 def _panel_title(scenario: str, kind: str, element: str | None) -> str:
-    """The scenario's id over its kind and element, as plain text, each shortened (:func:`_short`)."""
-    return _text(_short(scenario) + "\n" + kind + (f" {_short(element)}" if element is not None else ""))
+    """The scenario's id over its kind and element, as plain text, each shortened (:func:`short_title`)."""
+    return plain_text(short_title(scenario) + "\n" + kind + (f" {short_title(element)}" if element is not None else ""))
 
 
 def fig_security(case: Case, study):
@@ -198,7 +198,7 @@ def fig_security(case: Case, study):
     n = len(heads)
     ncols = min(n, 4)
     nrows = math.ceil(n / ncols)
-    fig = _new_figure(3.3 * ncols, 2.7 * nrows + 0.9)
+    fig = new_figure(3.3 * ncols, 2.7 * nrows + 0.9)
     axes = fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False).ravel()
     T = float(case.settings["T"])
     f_min = study.limits.f_min

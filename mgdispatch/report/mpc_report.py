@@ -23,7 +23,7 @@ Failed solves
     the intervals whose solve failed (the previous set-points held), with the message.
 
 Generator and battery ids come from the user's workbook: the renderers escape them (HTML, Markdown,
-``figures._text`` in figures) and they never name a file.
+``figures.plain_text`` in figures) and they never name a file.
 """
 from __future__ import annotations
 
@@ -42,8 +42,8 @@ from ..studies.mpc import STRATEGIES
 from ..studies.mpc_output import read_intervals, read_trajectories
 from ..studies.mpc_summary import MpcSummary, SolveStats
 from ..studies.run import RunSummary
-from .figures import _new_figure, _short, _text, figure_png
-from .render import FIGURES_DIR, _is_number, html_page, html_sections, md_table, md_text, write_figures
+from .figures import new_figure, short_title, plain_text, figure_png
+from .render import FIGURES_DIR, is_number, html_page, html_sections, md_table, md_text, write_figures
 from .tables import Col, Table
 from .write import ReportError
 
@@ -119,7 +119,7 @@ def nominal_hz(summary: RunSummary, intervals: pd.DataFrame | None = None) -> tu
     of summary.json; else the one of :data:`NOMINALS` nearest the frequencies at the intervals' ends
     (assumed); None without either."""
     for v in (summary.case_info.get("f_nom_Hz"), summary.mpc.settings.f_nom_hz):
-        if _is_number(v):
+        if is_number(v):
             return float(v), False
     if intervals is not None and len(intervals) and "f_end_hz" in intervals:
         f = float(np.nanmedian(intervals["f_end_hz"].to_numpy(float)))
@@ -129,7 +129,7 @@ def nominal_hz(summary: RunSummary, intervals: pd.DataFrame | None = None) -> tu
 
 
 def _g(v: Any, unit: str = "") -> str:
-    if not _is_number(v):
+    if not is_number(v):
         return "-" if v is None else str(v)
     return f"{float(v):g}{unit}"
 
@@ -199,7 +199,7 @@ def run_table(summary: RunSummary, intervals: pd.DataFrame, ids: dict[str, list[
     s = mpc.settings
     dt_S = s.dt_S
     window = s.window_s
-    per = f" ({window / dt_S:g} set-point intervals)" if _is_number(window) and _is_number(dt_S) and dt_S else ""
+    per = f" ({window / dt_S:g} set-point intervals)" if is_number(window) and is_number(dt_S) and dt_S else ""
     f_nom, assumed = nominal_hz(summary, intervals)
     band = f"±{_g(s.f_band_mhz)} mHz"
     if f_nom is not None:
@@ -266,7 +266,7 @@ def savings_table(mpc: MpcSummary) -> Table | None:
         if k == "mpc":
             continue
         theirs = st[k].cost_usd
-        diff = ours - theirs if _is_number(ours) and _is_number(theirs) else None
+        diff = ours - theirs if is_number(ours) and is_number(theirs) else None
         pct = 100.0 * diff / theirs if diff is not None and theirs else None
         rows.append([strategy_label(k, mpc), theirs, ours, diff, pct])
     if not rows:
@@ -300,7 +300,7 @@ def solve_table(mpc: MpcSummary) -> Table:
     rows = []
     for solver, keys, b in _solver_rows(mpc):
         n, over = b.n, b.over_budget
-        share = 100.0 * over / n if _is_number(n) and n and _is_number(over) else None
+        share = 100.0 * over / n if is_number(n) and n and is_number(over) else None
         rows.append([solver, keys, b.median, b.p95, b.max, n, over, share])
     note = (f"Budget: the set-point interval dt_S = {_g(budget)} s (a decision has to be ready before its interval "
             "starts). p95: the 95th percentile, nearest rank. The baselines (primary control, and primary control "
@@ -466,16 +466,16 @@ def fig_frequency(series: dict, mpc: MpcSummary, f_nom: float | None):
     the band shaded (when in view: :func:`frequency_limits`); the run's nadir (summary.json) marked."""
     keys = [k for k in strategy_keys(mpc) if k in series] + [k for k in series if k not in mpc.strategies]
     band_mhz = mpc.settings.f_band_mhz
-    band = float(band_mhz) * 1e-3 if _is_number(band_mhz) else None
+    band = float(band_mhz) * 1e-3 if is_number(band_mhz) else None
     t_end = max(float(np.nanmax(s["t_min"])) for s in series.values())
     div, xlabel = _time_axis(t_end)
     nadirs = {k: mpc.strategies[k] for k in keys if k in mpc.strategies}
     nadirs = {k: (float(v.nadir_t_s), float(v.nadir_hz)) for k, v in nadirs.items()
-              if _is_number(v.nadir_hz) and _is_number(v.nadir_t_s)}
+              if is_number(v.nadir_hz) and is_number(v.nadir_t_s)}
     lo = min([float(np.nanmin(s["f_min"])) for s in series.values()] + [f for _, f in nadirs.values()])
     hi = max(max(float(np.nanmax(s["f_min"])), float(np.nanmax(s["f_coi"]))) for s in series.values())
     lo, hi, off_scale = frequency_limits(lo, hi, f_nom, band)
-    fig = _new_figure(10, 2.5 * len(keys) + 0.9)
+    fig = new_figure(10, 2.5 * len(keys) + 0.9)
     axes = fig.subplots(len(keys), 1, sharex=True, sharey=True, squeeze=False).ravel()
     for i, (ax, k) in enumerate(zip(axes, keys)):
         s = series[k]
@@ -489,7 +489,7 @@ def fig_frequency(series: dict, mpc: MpcSummary, f_nom: float | None):
         if off_scale:
             ax.text(0.01, 0.96, f"band ±{band_mhz:g} mHz: beyond this axis", transform=ax.transAxes, fontsize=7,
                     va="top", color="tab:blue")
-        ax.set_title(_text(strategy_label(k, mpc)), fontsize=9)
+        ax.set_title(plain_text(strategy_label(k, mpc)), fontsize=9)
         ax.set_ylabel("frequency [Hz]", fontsize=9)
         ax.ticklabel_format(axis="y", useOffset=False)
         ax.grid(True, alpha=0.3)
@@ -514,7 +514,7 @@ def fig_setpoints(df: pd.DataFrame, mpc: MpcSummary):
     div, xlabel = _time_axis(float(t.max()))
     ncols = 2 if len(shown) > 1 else 1
     nrows = math.ceil(len(shown) / ncols)
-    fig = _new_figure(10, 2.6 * nrows + 0.8)
+    fig = new_figure(10, 2.6 * nrows + 0.8)
     axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False).ravel()
     for j, g in enumerate(shown):
         ax = axes[j]
@@ -522,7 +522,7 @@ def fig_setpoints(df: pd.DataFrame, mpc: MpcSummary):
         if f"P_r[{g}]" in df:
             ax.step(t / div, df[f"P_r[{g}]"].to_numpy(float), where="post", color="black", ls="--", lw=1.0,
                     label="set-point P_r")
-        ax.set_title(_text(f"({j + 1}) generator {_short(g)}"), fontsize=9)
+        ax.set_title(plain_text(f"({j + 1}) generator {short_title(g)}"), fontsize=9)
         ax.set_ylabel("power [MW]", fontsize=9)
         ax.grid(True, alpha=0.3)
     for ax in axes[len(shown):]:
@@ -533,13 +533,13 @@ def fig_setpoints(df: pd.DataFrame, mpc: MpcSummary):
             ax.xaxis.set_tick_params(labelbottom=True)
     axes[0].legend(loc="best", fontsize=8)
     more = f" (the first {len(shown)} of {len(gens)} generators)" if len(gens) > len(shown) else ""
-    fig.suptitle(_text(f"MPC: mechanical power and set-points per generator{more}"), fontsize=10)
+    fig.suptitle(plain_text(f"MPC: mechanical power and set-points per generator{more}"), fontsize=10)
     return fig
 
 
 def fig_load(series: dict, mpc: MpcSummary):
     """(a) the true total load and each strategy's forecast of it; (b) the forecast error [MW]."""
-    fig = _new_figure(10, 5.6)
+    fig = new_figure(10, 5.6)
     ax_p, ax_e = fig.subplots(2, 1, sharex=True)
     t_true, p_true = series["truth"]
     div, xlabel = _time_axis(float(np.nanmax(t_true)))
@@ -550,9 +550,9 @@ def fig_load(series: dict, mpc: MpcSummary):
         first = k.split(", ")[0]
         style = dict(lw=0.8, alpha=0.85) if series.get("thinned") else dashes.get(first, dict(lw=1.0))
         label = "MPC's forecast" if k == "mpc" else f"{k}: load measured at each interval's start, held"
-        ax_p.plot(t / div, p, color=color(first, i), label=_text(label), **style)
+        ax_p.plot(t / div, p, color=color(first, i), label=plain_text(label), **style)
         te, e = series["error"][k]
-        ax_e.plot(te / div, e, color=color(first, i), label=_text(k), **style)
+        ax_e.plot(te / div, e, color=color(first, i), label=plain_text(k), **style)
     ax_e.axhline(0.0, color="0.4", lw=0.8)
     ax_p.set(ylabel="total load [MW]", title="(a) the true load and what each controller assumed")
     ax_e.set(ylabel="forecast - truth [MW]", xlabel=xlabel, title="(b) forecast error",
@@ -567,7 +567,7 @@ def fig_solve_times(intervals: pd.DataFrame, mpc: MpcSummary):
     """(a) each interval's solve time against its start, per solver, the budget dashed red, failed solves
     crossed; (b) the empirical CDF of the solve times with the budget."""
     budget = mpc.real_time.budget_s
-    fig = _new_figure(10, 4.0)
+    fig = new_figure(10, 4.0)
     ax_t, ax_c = fig.subplots(1, 2, width_ratios=(1.6, 1.0))
     t_end = float(intervals["t_s"].max())
     div, xlabel = _time_axis(t_end)
@@ -579,7 +579,7 @@ def fig_solve_times(intervals: pd.DataFrame, mpc: MpcSummary):
             continue
         x, y = rows["t_s"].to_numpy(float) / div, rows["solve_s"].to_numpy(float)
         positive &= bool(np.all(y > 0))
-        label = _text(f"{keys}: {solver}")
+        label = plain_text(f"{keys}: {solver}")
         c = color(first, i)
         ax_t.plot(x, y, marker=".", ms=3, lw=0.6, color=c, label=label)
         bad = (rows["status"] != "ok").to_numpy()
@@ -588,7 +588,7 @@ def fig_solve_times(intervals: pd.DataFrame, mpc: MpcSummary):
                       label=None if crossed else "failed solve")
             crossed = True
         ax_c.ecdf(y, color=c, lw=1.5, label=label)
-    if _is_number(budget):
+    if is_number(budget):
         ax_t.axhline(budget, color="tab:red", ls="--", lw=1.2, label=f"budget dt_S = {budget:g} s")
         ax_c.axvline(budget, color="tab:red", ls="--", lw=1.2)
     if positive:
@@ -604,7 +604,7 @@ def fig_solve_times(intervals: pd.DataFrame, mpc: MpcSummary):
 
 def fig_batteries(frames: dict[str, pd.DataFrame], mpc: MpcSummary):
     """(a) each battery's injection P_b [MW] under each strategy (the MPC solid), (b) its state of charge."""
-    fig = _new_figure(10, 5.8)
+    fig = new_figure(10, 5.8)
     ax_p, ax_s = fig.subplots(2, 1, sharex=True)
     styles = {"mpc": dict(ls="-", lw=1.4), "opf_agc": dict(ls=":", lw=1.2), "opf_primary": dict(ls="-.", lw=1.0)}
     t_end = 0.0
@@ -617,9 +617,9 @@ def fig_batteries(frames: dict[str, pd.DataFrame], mpc: MpcSummary):
         t = df["t"].to_numpy(float) / div
         for j, b in enumerate(_gen_ids(df.columns, "P_b")):
             c, st = palette[j % len(palette)], styles.get(k, dict(lw=1.0))
-            ax_p.plot(t, df[f"P_b[{b}]"].to_numpy(float), color=c, label=_text(f"{_short(b)}, {k}"), **st)
+            ax_p.plot(t, df[f"P_b[{b}]"].to_numpy(float), color=c, label=plain_text(f"{short_title(b)}, {k}"), **st)
             if f"SoC[{b}]" in df:
-                ax_s.plot(t, df[f"SoC[{b}]"].to_numpy(float), color=c, label=_text(f"{_short(b)}, {k}"), **st)
+                ax_s.plot(t, df[f"SoC[{b}]"].to_numpy(float), color=c, label=plain_text(f"{short_title(b)}, {k}"), **st)
     ax_p.axhline(0.0, color="0.4", lw=0.8)
     ax_p.set(ylabel="injection P_b [MW]", title="(a) battery injection (positive: discharging into the grid)")
     ax_s.set(ylabel="state of charge [-]", xlabel=xlabel, title="(b) state of charge", xlim=(0.0, t_end / div))
@@ -635,7 +635,7 @@ def _every(k: int) -> str:
 
 def _steps(mpc: MpcSummary) -> int:
     dt_D, sim = mpc.settings.dt_D, mpc.simulated_s
-    return int(round(sim / dt_D)) if _is_number(dt_D) and dt_D and _is_number(sim) else 0
+    return int(round(sim / dt_D)) if is_number(dt_D) and dt_D and is_number(sim) else 0
 
 
 def build_figures(out: Path, summary: RunSummary, intervals: pd.DataFrame,

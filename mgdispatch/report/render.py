@@ -109,7 +109,7 @@ def md_text(text: str) -> str:
     return escaped
 
 
-def _is_number(v: Any) -> bool:
+def is_number(v: Any) -> bool:
     return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
 
 
@@ -137,7 +137,7 @@ def md_table(t: Table) -> list[str]:
     and missing-value marks as formatted; one row "(none)" when it has no rows."""
     def cell(col: Col, v: Any) -> str:
         text = col.text(v)
-        return text if v is None or _is_number(v) else md_text(text)
+        return text if v is None or is_number(v) else md_text(text)
 
     def row(cells) -> str:
         return "| " + " | ".join(cells) + " |"
@@ -185,7 +185,7 @@ def html_cell(col: Col, v: Any) -> str:
     """One ``<td>``: the value as ``col`` formats it, escaped; a number (with a format) right-aligned
     with its exact value in ``data-value`` (empty for NaN)."""
     text = html.escape(col.text(v))
-    if _is_number(v) and col.fmt:
+    if is_number(v) and col.fmt:
         raw = "" if (isinstance(v, float) and math.isnan(v)) else repr(float(v))
         return f'<td class="num" data-value="{raw}">{text}</td>'
     return f"<td>{text}</td>"
@@ -243,7 +243,7 @@ def render_html(title: str, intro: str, tables: dict[str, Table], figures: dict[
     esc = html.escape
 
     def cell(col: Col, v: Any) -> str:
-        if col.label == "ours is" and not (_is_number(v) and col.fmt):
+        if col.label == "ours is" and not (is_number(v) and col.fmt):
             text = esc(col.text(v))
             kind = "calibrated" if text.startswith("calibrated") else "predicted"
             return f'<td><span class="tag {kind}">{text}</span></td>'

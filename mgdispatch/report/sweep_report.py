@@ -29,7 +29,7 @@ Failed scenarios
 
 A scenario's axis columns outside its part of the sweep are NaN; each analysis uses only the rows
 where its axes are set.  Text from the sweep definition, the workbook and error messages is escaped
-for HTML (:func:`html.escape`) and for figures (``figures._text``), and never part of a file name.
+for HTML (:func:`html.escape`) and for figures (``figures.plain_text``), and never part of a file name.
 """
 from __future__ import annotations
 
@@ -46,8 +46,8 @@ from .._fs import write_text
 from ..studies.paper import CASE_NAMES
 from ..studies.sweep import AxisInfo, SweepInfo
 from ..studies.sweep_rows import STATUSES
-from .figures import _new_figure, _text, figure_png
-from .render import FIGURES_DIR, _is_number, html_page, html_sections, write_figures
+from .figures import new_figure, plain_text, figure_png
+from .render import FIGURES_DIR, is_number, html_page, html_sections, write_figures
 from .tables import Col, Table
 
 STUDY_LABELS = {**{k: f"Case {k}: {name}" for k, name in CASE_NAMES.items()}, "security": "security-constrained dispatch"}
@@ -65,7 +65,7 @@ MAX_FAILED_ROWS = 200
 MAX_LISTED = 20
 #: Every figure file of the sweep report starts with this; only such files are removed as stale.
 PREFIX = "sweep_"
-COST = _text("cost [$]")
+COST = plain_text("cost [$]")
 NADIR = "lowest nadir [Hz]"
 #: The Monte Carlo table's upper bound of the breach probability.
 BREACH_OR_NOT_OK = "P(nadir < f_min), not-ok counted as breaches"
@@ -81,7 +81,7 @@ def study_label(study: str) -> str:
 def _style(study: str, i: int) -> dict[str, Any]:
     """Colour, marker and legend label of the ``i``-th study (the same in every figure)."""
     color = STUDY_COLORS.get(study, OTHER_COLORS[i % len(OTHER_COLORS)])
-    return dict(color=color, marker=MARKERS[i % len(MARKERS)], label=_text(study_label(study)))
+    return dict(color=color, marker=MARKERS[i % len(MARKERS)], label=plain_text(study_label(study)))
 
 
 def _studies(rows: pd.DataFrame, info: SweepInfo) -> list[str]:
@@ -108,7 +108,7 @@ def _ok(rows: pd.DataFrame) -> pd.DataFrame:
 
 
 def _num(v: Any) -> str:
-    return f"{v:g}" if _is_number(v) else str(v)
+    return f"{v:g}" if is_number(v) else str(v)
 
 
 def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -174,7 +174,7 @@ def _by_value(rows: pd.DataFrame, axis: str, column: str) -> pd.DataFrame:
 
 def fig_axis(rows: pd.DataFrame, axis: str, studies: list[str], f_min: float | None):
     """Cost and lowest nadir of the ok rows against ``axis``, one line per study; a band where rows share a value."""
-    fig = _new_figure(10, 4.0)
+    fig = new_figure(10, 4.0)
     ax_cost, ax_nadir = fig.subplots(1, 2, sharex=True)
     ok = _ok(rows)
     for i, s in enumerate(studies):
@@ -189,8 +189,8 @@ def fig_axis(rows: pd.DataFrame, axis: str, studies: list[str], f_min: float | N
                 ax.fill_between(x, st["min"], st["max"], color=style["color"], alpha=0.15, lw=0)
     if f_min is not None:
         ax_nadir.axhline(f_min, color="tab:red", ls="--", lw=1.0, label=f"f_min = {f_min:g} Hz")
-    ax_cost.set(xlabel=_text(axis), ylabel=COST, title="(a) cost")
-    ax_nadir.set(xlabel=_text(axis), ylabel=NADIR, title="(b) lowest nadir")
+    ax_cost.set(xlabel=plain_text(axis), ylabel=COST, title="(a) cost")
+    ax_nadir.set(xlabel=plain_text(axis), ylabel=NADIR, title="(b) lowest nadir")
     for ax in (ax_cost, ax_nadir):
         ax.grid(True, alpha=0.3)
     ax_nadir.legend(loc="best", fontsize=8)
@@ -280,7 +280,7 @@ def fig_heatmap(rows: pd.DataFrame, a: str, b: str, studies: list[str], f_min: f
     finite = finite[np.isfinite(finite)]
     if not finite.size:
         return None
-    fig = _new_figure(3.4 * len(shown) + 1.4, 3.8)
+    fig = new_figure(3.4 * len(shown) + 1.4, 3.8)
     axes = fig.subplots(1, len(shown), sharey=True, squeeze=False).ravel()
     cmap = colormaps["viridis"].with_extremes(bad="0.85")
     for ax, s, z in zip(axes, shown, grids):
@@ -288,9 +288,9 @@ def fig_heatmap(rows: pd.DataFrame, a: str, b: str, studies: list[str], f_min: f
                        vmin=finite.min(), vmax=finite.max())
         _ticks(ax.set_xticks, xs, rotation=90 if len(xs) > 8 else 0)
         _ticks(ax.set_yticks, ys)
-        ax.set_xlabel(_text(a))
-        ax.set_title(_text(study_label(s).replace(": ", ":\n", 1)), fontsize=8)
-    axes[0].set_ylabel(_text(b))
+        ax.set_xlabel(plain_text(a))
+        ax.set_title(plain_text(study_label(s).replace(": ", ":\n", 1)), fontsize=8)
+    axes[0].set_ylabel(plain_text(b))
     bar = fig.colorbar(im, ax=list(axes), label=NADIR)
     if f_min is not None and finite.min() <= f_min <= finite.max():
         bar.ax.axhline(f_min, color="tab:red", ls="--", lw=1.2)
@@ -367,7 +367,7 @@ def montecarlo_table(pops, studies: list[str], f_min: float | None) -> Table:
 
 def fig_montecarlo(rows: pd.DataFrame, studies: list[str], f_min: float | None, names: list[str]):
     """Histogram (left) and empirical CDF (right) of the nadir (top) and the cost (bottom), studies overlaid."""
-    fig = _new_figure(10, 7.0)
+    fig = new_figure(10, 7.0)
     panels = fig.subplots(2, 2)
     ok = _ok(rows)
     for (ax_hist, ax_cdf), col, label in zip(panels, ("nadir_hz", "cost_usd"), (NADIR, COST)):
@@ -389,7 +389,7 @@ def fig_montecarlo(rows: pd.DataFrame, studies: list[str], f_min: float | None, 
     for ax in panels.ravel():
         ax.grid(True, alpha=0.3)
     panels[0][1].legend(loc="best", fontsize=8)
-    fig.suptitle(_text("Monte Carlo over " + ", ".join(names)), fontsize=10)
+    fig.suptitle(plain_text("Monte Carlo over " + ", ".join(names)), fontsize=10)
     return fig
 
 
@@ -488,7 +488,7 @@ def load_step_section(rows: pd.DataFrame, info: SweepInfo, studies: list[str]):
 
 def fig_load_step(curves, axes: list[str], studies: list[str], f_min: float):
     """Per load-step axis a panel: the nadir against the step per study, f_min, the largest step starred."""
-    fig = _new_figure(5.2 * len(axes), 4.4)
+    fig = new_figure(5.2 * len(axes), 4.4)
     panels = dict(zip(axes, fig.subplots(1, len(axes), squeeze=False).ravel()))
     for axis, s, part, best in curves:
         ax, style = panels[axis], _style(s, studies.index(s))
@@ -498,7 +498,7 @@ def fig_load_step(curves, axes: list[str], studies: list[str], f_min: float):
             ax.plot([best[0]], [best[1]], marker="*", ms=15, color=style["color"], ls="none", mec="black")
     for axis, ax in panels.items():
         ax.axhline(f_min, color="tab:red", ls="--", lw=1.0, label=f"f_min = {f_min:g} Hz")
-        ax.set(xlabel=_text(f"{axis} (load scale factor)"), ylabel=NADIR)
+        ax.set(xlabel=plain_text(f"{axis} (load scale factor)"), ylabel=NADIR)
         ax.secondary_xaxis("top", functions=(lambda v: 100.0 * (v - 1.0), lambda p: 1.0 + p / 100.0)).set_xlabel(
             "load step [%]")
         ax.grid(True, alpha=0.3)

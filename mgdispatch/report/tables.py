@@ -36,6 +36,15 @@ OFF_TARGET = 0.005
 REFERENCE_FMT = ".10g"
 
 
+def number(v: float, spec: str) -> str:
+    """``format(v, spec)`` without the sign of a value that rounds to zero: a cost of security of
+    -3e-7 is "0.0000", not "-0.0000" (a '+' in ``spec`` still gives "+0.0000")."""
+    text = format(float(v), spec)
+    if text.lstrip().startswith("-") and math.isfinite(v) and float(text.replace(",", "").rstrip("%")) == 0:
+        return format(0.0, spec)
+    return text
+
+
 @dataclass(frozen=True)
 class Col:
     """A table column: header (with unit), Python format spec for numbers, text for a missing value."""
@@ -48,7 +57,7 @@ class Col:
         if v is None or (isinstance(v, float) and math.isnan(v)):
             return self.missing
         if self.fmt and isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool):
-            return format(float(v), self.fmt)
+            return number(v, self.fmt)
         return str(v)
 
 

@@ -76,7 +76,7 @@ class InitialState:
 
 
 
-def _gen_index(machines: SimMachines, gen) -> int:
+def gen_index(machines: SimMachines, gen) -> int:
     if isinstance(gen, (int, np.integer)) and not isinstance(gen, bool):
         if not 0 <= gen < machines.n_gen:
             raise ValueError(f"generator index {gen} out of range")
@@ -107,7 +107,7 @@ def initialize(net: SimNetwork, machines: SimMachines, loads_P0, loads_Q0, P_e_t
     n, ng = net.n_bus, machines.n_gen
     PL, QL = _vec(loads_P0, n, "loads_P0"), _vec(loads_Q0, n, "loads_Q0")
     Pt, Vt = _vec(P_e_target, ng, "P_e_target"), _vec(V_gen_target, ng, "V_gen_target")
-    s = _gen_index(machines, slack_gen)
+    s = gen_index(machines, slack_gen)
     bus = machines.bus_idx
     C = machines.incidence(n)
     codes = np.full(n, PQ)

@@ -5,7 +5,7 @@ advance.  A controller decides each interval's set-points from the state the pla
 :class:`Plant` keeps the integration state of :func:`simulate` (the state vector, the warm-started
 network solvers, the set-point law with the AGC integrator, the batteries) between calls of
 :meth:`Plant.advance`: one interval with its set-points and the true loads, then :meth:`Plant.state`
-for the next decision.  It is the same integration (``simulate._Run``), so a run stepped in
+for the next decision.  It is the same integration (``simulate.RunState``), so a run stepped in
 intervals with a schedule's rows is :func:`simulate` with that schedule, sample for sample
 (tests/test_plant.py).
 
@@ -23,7 +23,7 @@ from ._arrays import TIME_TOL
 from .control import AGCSettings, SetpointSchedule
 from .machines import InitialState, SimMachines
 from .network import SimNetwork
-from .simulate import MODES, SimResult, _check_storage, _Run, agc_samples, restarts
+from .simulate import MODES, SimResult, storage_of_run, RunState, agc_samples, restarts
 from .storage import SimStorage, StorageSchedule
 
 
@@ -68,8 +68,8 @@ class Plant:
         nb = 0 if storage is None else storage.n
         b0 = np.zeros(nb) if P_b_r0 is None else np.asarray(P_b_r0, dtype=float).reshape(nb)
         bat_first = StorageSchedule(times=np.zeros(1), P_b_r=b0.reshape(1, nb)) if nb else None
-        storage = _check_storage(storage, bat_first, net, init) if nb else None
-        self._run = _Run(net, machines, init, mode, first, agc, storage, bat_first, f_nom=f_nom, rtol=rtol,
+        storage = storage_of_run(storage, bat_first, net, init) if nb else None
+        self._run = RunState(net, machines, init, mode, first, agc, storage, bat_first, f_nom=f_nom, rtol=rtol,
                          atol=atol, max_step=max_step, method=method, net_tol=net_tol, dense=dense)
         self.agc = agc
         self.t = 0.0

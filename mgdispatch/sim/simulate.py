@@ -16,6 +16,16 @@ Per generator ``g`` (paper Eqs. (18)-(20), with Eq. (18) scaled by ``omega_s``):
     M_g d dw_g/dt = P_m,g - P_e,g - D_g dw_g               (19)
     tau_g d P_m,g/dt = P_r,g - P_m,g - inv_R_g dw_g        (20)
 
+with the prime mover's limits (valve limits, issue 27 item 2): ``P_m`` stays in ``[P_min, P_max]``
+(the workbook's ``P_g_min``, ``P_g_max``, the range the LP holds ``P_m`` in at every step, Eq. (23)),
+a non-windup lag: at ``P_max`` (``P_min``) the rate of (20) is 0 while it would raise (lower) ``P_m``,
+so ``P_m`` leaves the limit the moment (20)'s input turns back (ANDES's ``LagAntiWindup`` in
+``TGOV1N`` with ``VMAX``/``VMIN``).  The limits are located by the step control, not by event
+functions, as the batteries' are: the state may pass a limit by ~rtol, and what drives (19) and is
+reported as ``P_m`` is the state clipped to the limits.  A unit whose t0 equilibrium lies outside its
+range (a dispatch at ``P_max`` plus the simulator's own losses on the slack unit) has that range
+widened to its t0 value, so the run starts in equilibrium as before.
+
 ``P_e,g = Re(E_g conj(I_g))`` with ``I_g = (E_g - V_bus(g)) / (j X_g)``; the bus voltages solve
 the network equations at every right-hand-side evaluation (Newton, warm-started).
 
@@ -79,7 +89,7 @@ from scipy.integrate import solve_ivp
 from ..errors import SimulationError
 from ._arrays import TIME_TOL, coi_weights, vec as _vec
 from .control import AGCSettings, SetpointLaw, SetpointSchedule
-from .machines import InitialState, SimMachines, _gen_index
+from .machines import InitialState, SimMachines, gen_index
 from .network import LoadProfile, NetworkSolver, SimNetwork
 from .storage import SimStorage, StorageSchedule
 
@@ -256,7 +266,7 @@ def _check_trips(trips, machines, t_end):
         except (TypeError, ValueError):
             raise ValueError(f"trips: each entry must be a pair (t, gen), got {item!r}") from None
         try:
-            g = _gen_index(machines, gen)
+            g = gen_index(machines, gen)
         except ValueError:
             raise ValueError(f"trips: unknown generator {gen!r} (ids {machines.gen_ids} or "
                              f"indices 0..{machines.n_gen - 1})") from None
@@ -272,7 +282,7 @@ def _check_trips(trips, machines, t_end):
     return sorted(out)
 
 
-def _check_storage(storage, schedule, net, init):
+def storage_of_run(storage, schedule, net, init):
     """The storage of a run, or None (also for a SimStorage of no battery).  ValueError for a
     schedule without storage, a schedule of the wrong width or a bus index outside the
     network; a warning when the initial state's t0 injections (``init.P_inj0``) are not those
@@ -342,21 +352,23 @@ class _Batteries:
         return P_inj
 
 
-def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on, bat=None):
+def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on, valve, bat=None):
     """Right-hand side of Eqs. (18)-(20) (+ AGC integrator, + the batteries' ``P_b`` and ``SoC``)
-    on one segment; the machines with ``on`` false are tripped: their derivatives are 0 (states
+    on one segment, (20) with the valve limits ``valve = (P_lo, P_hi)`` of the module docstring; the machines with ``on`` false are tripped: their derivatives are 0 (states
     frozen).  The batteries' injections enter the network solve; their measured ``dw_coi`` and
     ``d(dw_coi)/dt`` weigh the machines online (``coi_weights``), the latter from the Eq. (19)
     rates just computed."""
     ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
     M, D, tau, inv_R = machines.M, machines.D, machines.tau, machines.inv_R
+    P_lo, P_hi = valve
     wM = coi_weights(M, on)
     off = np.flatnonzero(~on)
     frozen = np.concatenate([off, ng + off, 2 * ng + off])
 
     def rhs(t, y):
         counter[0] += 1
-        delta, dw, Pm = y[:ng], y[ng:2 * ng], y[2 * ng:3 * ng]
+        delta, dw = y[:ng], y[ng:2 * ng]
+        Pm = np.clip(y[2 * ng:3 * ng], P_lo, P_hi)
         E = E_mag * np.exp(1j * delta)
         if bat is not None:
             bat.inject(solver, y)
@@ -369,7 +381,8 @@ def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on, bat=None):
             Pr = law.Pr
         out[:ng] = omega_s * dw                      # (18)
         out[ng:2 * ng] = (Pm - Pe - D * dw) / M      # (19)
-        out[2 * ng:3 * ng] = (Pr - Pm - inv_R * dw) / tau   # (20)
+        rate = (Pr - Pm - inv_R * dw) / tau                 # (20)
+        out[2 * ng:3 * ng] = np.where(((Pm >= P_hi) & (rate > 0)) | ((Pm <= P_lo) & (rate < 0)), 0.0, rate)
         if frozen.size:
             out[frozen] = 0.0
         if bat is not None:
@@ -425,11 +438,17 @@ def _mask_tripped(dw, P_m, online):
 def _coi_series(dw, online, M):
     """``dw_coi`` per row from the speed STATES ``dw`` (frozen, finite, for a tripped machine):
     sum(M dw)/sum(M) over the machines online in that row.  Every row is first computed as
-    without trips, ``dw @ (M / M.sum())`` on the same strided view of the states, so before a
+    without trips, ``sum_g dw_g M_g / sum(M)`` column by column, so before a
     trip the result is bit-for-bit that of the run without it; rows with a machine offline are
     then replaced."""
     up = online > 0
-    coi = dw @ (M / M.sum())
+    w_all = M / M.sum()
+    # summed column by column in a fixed order: each row's value does not depend on how many rows
+    # there are (a matrix-vector product's blocking does, in the last bits: a run stepped interval by
+    # interval would not be the run in one piece bit for bit)
+    coi = np.zeros(dw.shape[0])
+    for j in range(dw.shape[1]):
+        coi = coi + dw[:, j] * w_all[j]
     if up.all():
         return coi
     part = ~up.all(axis=1)
@@ -472,8 +491,8 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
     wall0 = time.perf_counter()
     _check_inputs(net, machines, loads, init, mode, setpoints, agc, t_end)
     trip_list = _check_trips(trips, machines, t_end)
-    storage = _check_storage(storage, storage_setpoints, net, init)
-    run = _Run(net, machines, init, mode, setpoints, agc, storage, storage_setpoints, f_nom=f_nom,
+    storage = storage_of_run(storage, storage_setpoints, net, init)
+    run = RunState(net, machines, init, mode, setpoints, agc, storage, storage_setpoints, f_nom=f_nom,
                rtol=rtol, atol=atol, max_step=max_step, method=method, net_tol=net_tol, dense=dense,
                trips=trip_list)
     bps = _breakpoints(loads, setpoints, agc, mode, t_end, [t for t, _ in trip_list],
@@ -488,7 +507,7 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
     return res
 
 
-class _Run:
+class RunState:
     """The integration state of one run, carried from segment to segment: the state vector ``y``,
     the two warm-started network solvers, the set-point law (with the AGC integrator), the
     batteries and the machines online.  :func:`simulate` integrates its segments in one call;
@@ -507,6 +526,8 @@ class _Run:
         self.solver = NetworkSolver(net, machines, init.V, phi0, tol=net_tol)
         self.out_solver = NetworkSolver(net, machines, init.V, phi0, tol=net_tol)
         self.y = np.concatenate([init.delta, init.dw, init.P_m] + ([[self.law.z]] if self.law.continuous else []))
+        # the valve limits (module docstring), widened to a t0 equilibrium outside them
+        self.valve = (np.minimum(machines.P_min, init.P_m), np.maximum(machines.P_max, init.P_m))
         self.bat = None
         if storage is not None:
             self.bat = _Batteries(storage, storage_setpoints, net.n_bus, self.y.size)
@@ -534,7 +555,7 @@ class _Run:
         inner = grid[(grid > a + TIME_TOL) & (grid < b - TIME_TOL)]
         t_eval = np.concatenate([[a], inner, [b]])
         rhs = _make_rhs(self.solver, self.machines, self.law, self.E_mag, self.omega_s, self.counter, self.on,
-                        self.bat)
+                        self.valve, self.bat)
         sol = solve_ivp(rhs, (a, b), self.y, t_eval=t_eval, **self.kw)
         if sol.status != 0:
             raise SimulationError(f"integration failed on [{a}, {b}] s: {sol.message}")
@@ -552,7 +573,7 @@ class _Run:
         online = np.concatenate([p["online"] for p in pieces])
         rec = {k: [v for p in pieces for v in p[k]] for k in pieces[0] if k not in ("t", "Y", "online", "dense")}
         dw_coi = _coi_series(Yall[:, ng:2 * ng], online, machines.M)
-        dw, P_m = _mask_tripped(Yall[:, ng:2 * ng], Yall[:, 2 * ng:3 * ng], online)
+        dw, P_m = _mask_tripped(Yall[:, ng:2 * ng], np.clip(Yall[:, 2 * ng:3 * ng], *self.valve), online)
         Vc = np.array(rec["Vc"])
         extra = {}
         if self.bat is not None:

@@ -32,7 +32,7 @@ from ..data.schema import SHEETS, SWEEP
 from ..data.size import Counts, check_size, lp_size_issue
 from ..data.solver_options import check_solver_settings
 from ..data.study import StudyBook, read_study
-from ..data.validate import _given, check_case
+from ..data.validate import is_given, check_case
 from ..errors import Issue, WorkbookError
 from ..limits import Limits, how_to_raise
 
@@ -310,7 +310,7 @@ def _axis_of(name: str, row, cell, case: Case) -> tuple[Axis | None, list[Issue]
     issues += _target_issues(row, cell, case)
     values, dist = [], None
     text = _text(row["values"])
-    if not _given(row["distribution"]):
+    if not is_given(row["distribution"]):
         if not text:
             issues.append(Issue(SWEEP.name, cell("values"), "no values: give a list (1.1, 1.2), a range "
                                                             "(start:stop:step) or a distribution"))
@@ -320,7 +320,7 @@ def _axis_of(name: str, row, cell, case: Case) -> tuple[Axis | None, list[Issue]
             except ValueError as exc:
                 issues.append(Issue(SWEEP.name, cell("values"), str(exc)))
         for c in ("low", "high", "mean", "std", "samples", "seed"):
-            if _given(row[c]):
+            if is_given(row[c]):
                 issues.append(Issue(SWEEP.name, cell(c), f"{c} is given but the axis has no distribution: it is "
                                                          "ignored", "warning"))
     else:
@@ -343,23 +343,23 @@ def _axis_of(name: str, row, cell, case: Case) -> tuple[Axis | None, list[Issue]
 
 def _text(v) -> str:
     """A text cell as text ("" when blank: None, NaN or "")."""
-    return str(v).strip() if _given(v) else ""
+    return str(v).strip() if is_given(v) else ""
 
 
 def _distribution(row, cell, text: str) -> tuple[dict | None, list[Issue]]:
     name = row["distribution"]
     need = {"uniform": ("low", "high"), "normal": ("mean", "std"), "truncnormal": ("mean", "std")}[name]
     issues = [Issue(SWEEP.name, cell(c), f"a {name} distribution needs {c}") for c in (*need, "samples", "seed")
-              if not _given(row[c])]
+              if not is_given(row[c])]
     if text:
         issues.append(Issue(SWEEP.name, cell("values"), "give values or a distribution, not both"))
     for c in {"uniform": ("mean", "std"), "normal": ("low", "high"), "truncnormal": ()}[name]:
-        if _given(row[c]):
+        if is_given(row[c]):
             issues.append(Issue(SWEEP.name, cell(c), f"a {name} distribution has no {c}: it is ignored", "warning"))
-    lo, hi = (row[c] if _given(row[c]) else None for c in ("low", "high"))
+    lo, hi = (row[c] if is_given(row[c]) else None for c in ("low", "high"))
     if name != "normal" and lo is not None and hi is not None and not lo < hi:
         issues.append(Issue(SWEEP.name, cell("high"), f"high ({hi:g}) must be greater than low ({lo:g})"))
-    if _given(row["samples"]) and int(row["samples"]) > MAX_VALUES:
+    if is_given(row["samples"]) and int(row["samples"]) > MAX_VALUES:
         issues.append(Issue(SWEEP.name, cell("samples"), f"{int(row['samples']):,} samples, more than {MAX_VALUES:,}"))
     if any(i.severity == "error" for i in issues):
         return None, issues
@@ -465,7 +465,7 @@ def apply(case: Case, axes: dict[str, Axis], values: dict[str, float]) -> Case:
 
 def _checked(a: Axis, spec, what: str, old, v: float):
     if a.mode == "scale":
-        if not _given(old):
+        if not is_given(old):
             raise ValueError(f"{a.sheet}!{what} is blank: there is nothing to scale")
         v = float(old) * v
     value, err, _ = convert(float(v), spec)
@@ -500,7 +500,7 @@ def define_sweep(book: StudyBook, case: Case, limits: Limits | None = None, prog
     issues = list(book.issues)
     axes: list[Axis] = []
     for name, row in book.sweep.iterrows():
-        if any(f[:2] == (SWEEP.name, name) for f in book.locator.failed) or not _given(row["sheet"], row["column"]):
+        if any(f[:2] == (SWEEP.name, name) for f in book.locator.failed) or not is_given(row["sheet"], row["column"]):
             continue  # a cell of the row is reported already (book.issues)
         ax, more = _axis_of(str(name), row, lambda c, nm=str(name): book.cell(nm, c), case)
         issues += more

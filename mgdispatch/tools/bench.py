@@ -159,7 +159,7 @@ def suite(name: str, available: set[str]) -> list[Config]:
 # ----------------------------------------------------------------------------- the worker
 
 
-def _peak_mib() -> float:
+def peak_mib() -> float:
     kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux, bytes on macOS
     return kib / (1024.0 * 1024.0) if sys.platform == "darwin" else kib / 1024.0
 
@@ -222,13 +222,13 @@ def run_worker(path: str, cfg: Config, repeat: int) -> dict[str, Any]:
     import gc
 
     logging.getLogger("mgdispatch").setLevel(logging.ERROR)
-    rss0 = _peak_mib()
+    rss0 = peak_mib()
     one = _one_all if cfg.scope == "all" else _one_case0
     runs = []
     for _ in range(repeat):
         runs.append(one(path, cfg))
         gc.collect()
-    return dict(config=asdict(cfg), runs=runs, peak_rss_mib=_peak_mib(), rss_after_imports_mib=rss0)
+    return dict(config=asdict(cfg), runs=runs, peak_rss_mib=peak_mib(), rss_after_imports_mib=rss0)
 
 
 def _worker_main() -> int:
@@ -238,7 +238,7 @@ def _worker_main() -> int:
     try:
         out = run_worker(req["path"], cfg, int(req["repeat"]))
     except Exception as exc:  # noqa: BLE001 - reported as a failed configuration, not a crash of the bench
-        out = dict(config=asdict(cfg), runs=[], error=f"{type(exc).__name__}: {exc}", peak_rss_mib=_peak_mib())
+        out = dict(config=asdict(cfg), runs=[], error=f"{type(exc).__name__}: {exc}", peak_rss_mib=peak_mib())
     sys.stdout.write(json.dumps(out, default=float) + "\n")
     return 0
 
@@ -422,7 +422,7 @@ def evaluate_targets(results: list[Result]) -> list[dict[str, Any]]:
     return out
 
 
-def _cell(text: str) -> str:
+def md_cell(text: str) -> str:
     """Text safe inside one Markdown table cell (one line, no column separators)."""
     return " ".join(str(text).split()).replace("|", "\\|")
 
@@ -458,7 +458,7 @@ def render_markdown(out: dict[str, Any]) -> str:
         form = c.formulation if c.scope == "case0" else f"{r.extra.get('formulation_used') or '-'} (solver's)"
         if r.error:
             lines.append(f"| {c.case} | {c.scope} | {form} | {c.solver} / {c.method}{opts} | 0 | - | - | - | - | "
-                         f"failed: {_cell(r.error)[:160]} | - | - | - | - | - | - | - | {_f(r.peak_rss_mib, '{:.0f}')} |")
+                         f"failed: {md_cell(r.error)[:160]} | - | - | - | - | - | - | - | {_f(r.peak_rss_mib, '{:.0f}')} |")
             continue
         t = r.times
         solve = _f(t.get("solve"))

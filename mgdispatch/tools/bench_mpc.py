@@ -21,7 +21,7 @@ def run(workbook, duration: float | None = None, report=None) -> dict[str, Any]:
 
     from ..studies.mpc_output import read_intervals
     from ..studies.mpc_run import run_mpc
-    from .bench import _peak_mib, environment
+    from .bench import peak_mib, environment
 
     logging.getLogger("mgdispatch").setLevel(logging.ERROR)
     if report:
@@ -47,7 +47,7 @@ def run(workbook, duration: float | None = None, report=None) -> dict[str, Any]:
         "strategies": {k: {"cost_usd": v.cost_usd, "nadir_hz": v.nadir_hz, "peak_hz": v.peak_hz,
                            "time_outside_band_s": v.time_outside_band_s} for k, v in s.strategies.items()},
         "f_band_mhz": s.settings.f_band_mhz, "failed_solves": s.strategies["mpc"].failed_solves,
-        "peak_rss_mib": _peak_mib(),
+        "peak_rss_mib": peak_mib(),
     }
 
 

@@ -194,7 +194,7 @@ def _f(v, fmt: str = "{:.2f}") -> str:
 
 def render_markdown(out: dict[str, Any]) -> str:
     """The table of docs/performance.md's networks section (write_doc puts it between BEGIN and END)."""
-    from .bench import _cell
+    from .bench import md_cell
 
     env = out["environment"]
     lim = f", at most {out['timeout']:g} s per study" if out.get("timeout") else ""
@@ -212,7 +212,7 @@ def render_markdown(out: dict[str, Any]) -> str:
             r = row.get(study, {})
             buses = r.get("buses") or next((o["buses"] for o in map(row.get, STUDIES) if o and o.get("buses")), None)
             if "error" in r:
-                lines.append(f"| {row['case']} | {_f(buses, '{}')} | {study} | failed: {_cell(r['error'])[:200]} | "
+                lines.append(f"| {row['case']} | {_f(buses, '{}')} | {study} | failed: {md_cell(r['error'])[:200]} | "
                              f"- | - | - | - | - | - | - | - | - |")
                 continue
             rpb = r["constraints"] / buses if buses else None

@@ -80,7 +80,7 @@ def _measure(path: str, resolves: int, cold_repeat: int, engine: str) -> dict[st
     from ..opf.persistent import Dispatcher
     from ..opf.solve import solve_opf
     from ..stages import Stages
-    from .bench import _peak_mib as peak_mib
+    from .bench import peak_mib
 
     logging.getLogger("mgdispatch").setLevel(logging.ERROR)
     case = read_case(path)
