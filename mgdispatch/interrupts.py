@@ -17,6 +17,7 @@ import gc
 import logging
 import signal
 import sys
+import threading
 
 
 class Terminated(KeyboardInterrupt):
@@ -25,11 +26,16 @@ class Terminated(KeyboardInterrupt):
 
 _received: list[int] = []  # signals not raised again yet (raise_if_received)
 _interrupted: list[int] = []  # every signal since install()
+_holding: list[int] = []  # the depth of deferred() blocks the handler is inside
+_held: list[int] = []  # signals that came inside them, raised when the outermost ends
 
 
 def _handler(signum, frame):
     _received.append(signum)
     _interrupted.append(signum)
+    if _holding:  # inside deferred(): raised when the block ends
+        _held.append(signum)
+        return
     # Libraries that catch the exception broadly log it with a traceback (Pyomo's SolverFactory does):
     # the run is ending, so from here on only mgdispatch's own words reach stderr.
     logging.disable(logging.CRITICAL)
@@ -78,6 +84,7 @@ def restore(previous: dict[object, object]) -> None:
             signal.signal(key, handler)
     _received.clear()
     _interrupted.clear()
+    _held.clear()
     logging.disable(logging.NOTSET)
 
 
@@ -102,14 +109,33 @@ def raise_if_received() -> None:
 def deferred():
     """Hold SIGINT and SIGTERM for the block (a few bookkeeping lines that must be done whole): a
     signal that comes in the block is delivered, and raised, when it ends.  Where signals cannot be
-    blocked (not the main thread, no ``pthread_sigmask``) the block runs unprotected."""
+    blocked (not the main thread, no ``pthread_sigmask``) or are delivered to another thread, the
+    handler of :func:`install` holds them until the block ends (without it installed the block runs
+    unprotected there)."""
     mask = {signal.SIGINT, signal.SIGTERM}
+    # a process-directed signal may be delivered to another thread, which this thread's mask does not
+    # cover: the handler of install() (it runs on the main thread) holds it too, for the main thread's blocks
+    hold = threading.current_thread() is threading.main_thread()
+    if hold:
+        _holding.append(1)
     try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, mask)
-    except (AttributeError, ValueError, OSError):
-        yield
-        return
-    try:
-        yield
+        try:
+            old = signal.pthread_sigmask(signal.SIG_BLOCK, mask)
+        except (AttributeError, ValueError, OSError):
+            old = None
+        try:
+            yield
+        finally:
+            if old is not None:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a signal blocked here is handled now
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if hold:
+            _holding.pop()
+    if hold and not _holding and _held:
+        signum = _held[-1]
+        _held.clear()
+        _received.clear()
+        if signum == signal.SIGTERM:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as the handler: a second SIGTERM ends at once
+            raise Terminated()
+        raise KeyboardInterrupt()

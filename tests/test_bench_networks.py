@@ -68,3 +68,23 @@ def test_case_files_of_a_folder_and_what_is_refused(tmp_path):
     res = subprocess.run([sys.executable, "-m", "mgdispatch", "bench", "--suite", "security", "a.xlsx", "b.xlsx"],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 1 and "takes one workbook" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_bench_in_this_process_leaves_the_package_log_as_it_was():
+    """The benches quiet the package's log while they run; in a test's process they set it to ERROR
+    for good, and every later test that reads a warning from the log (caplog) failed."""
+    import logging
+
+    from mgdispatch.tools.bench import package_log_quiet
+
+    log = logging.getLogger("mgdispatch")
+    before = log.level
+
+    @package_log_quiet()
+    def fails():
+        assert log.level == logging.ERROR
+        raise RuntimeError("a failed study")
+
+    with pytest.raises(RuntimeError):
+        fails()
+    assert log.level == before

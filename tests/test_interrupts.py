@@ -387,3 +387,27 @@ def test_a_signal_a_library_turned_into_its_own_error_still_ends_as_the_signal(m
     monkeypatch.setattr(cli, "_cmd_solvers", dying)
     assert cli.main(["solvers"]) == 143
     assert "terminated" in capsys.readouterr().err
+
+
+def test_deferred_holds_a_signal_another_thread_took():
+    """A process-directed signal may land on any thread that does not block it (a solver's or Dask's
+    threads), which the main thread's mask does not cover: the handler itself holds it inside the
+    block (seen: the test above failed in the full suite, KeyboardInterrupt at once).  Here the
+    handler is called as Python calls it on the main thread for a signal another thread received."""
+    import signal
+
+    from mgdispatch import interrupts
+
+    previous = interrupts.install()
+    done = []
+    try:
+        with pytest.raises(interrupts.Terminated):
+            with interrupts.deferred():
+                with interrupts.deferred():  # nested: raised when the outermost block ends
+                    interrupts._handler(signal.SIGTERM, None)
+                    done.append("inner")
+                done.append("outer")
+            done.append("after the block")
+    finally:
+        interrupts.restore(previous)
+    assert done == ["inner", "outer"]

@@ -26,6 +26,7 @@ are noisy: compare ratios within one run.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -159,6 +160,19 @@ def suite(name: str, available: set[str]) -> list[Config]:
 # ----------------------------------------------------------------------------- the worker
 
 
+@contextlib.contextmanager
+def package_log_quiet():
+    """The package's log at ERROR while a bench runs (its warnings would interleave with the table),
+    restored after: a bench run in a test's process must not silence the next test's log."""
+    log = logging.getLogger("mgdispatch")
+    before = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        log.setLevel(before)
+
+
 def peak_mib() -> float:
     kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux, bytes on macOS
     return kib / (1024.0 * 1024.0) if sys.platform == "darwin" else kib / 1024.0
@@ -212,6 +226,7 @@ def _one_all(path: str, cfg: Config) -> dict[str, Any]:
                 costs={k: c.cost_usd for k, c in cases.items()})
 
 
+@package_log_quiet()
 def run_worker(path: str, cfg: Config, repeat: int) -> dict[str, Any]:
     """Run one configuration ``repeat`` times in this process; every run's numbers and the peak RSS.
 
@@ -221,7 +236,6 @@ def run_worker(path: str, cfg: Config, repeat: int) -> dict[str, Any]:
     next read, build + solve 2.7-3.9 s against 2.1-2.5 s)."""
     import gc
 
-    logging.getLogger("mgdispatch").setLevel(logging.ERROR)
     rss0 = peak_mib()
     one = _one_all if cfg.scope == "all" else _one_case0
     runs = []

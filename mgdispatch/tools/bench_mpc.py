@@ -9,21 +9,21 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .bench import package_log_quiet
+
 BEGIN = "<!-- mpc bench: begin (mgdispatch bench --suite mpc --write-doc docs/performance.md) -->"
 END = "<!-- mpc bench: end -->"
 
 
+@package_log_quiet()
 def run(workbook, duration: float | None = None, report=None) -> dict[str, Any]:
     """One run of the loop (no report): the summary's numbers and the solve-time distribution."""
-    import logging
-
     import numpy as np
 
     from ..studies.mpc_output import read_intervals
     from ..studies.mpc_run import run_mpc
     from .bench import peak_mib, environment
 
-    logging.getLogger("mgdispatch").setLevel(logging.ERROR)
     if report:
         report(f"mpc bench: {Path(workbook).name}")
     with tempfile.TemporaryDirectory(prefix="mgbench-mpc-") as tmp:

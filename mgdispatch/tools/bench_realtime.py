@@ -31,6 +31,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .bench import package_log_quiet
+
 #: The suite's cases: horizon multiples of the workbook, and the synthetic case of docs/performance.md.
 CASES = ("x1", "x2", "x4", "x10", "synth-100x20")
 #: Cases also re-solved by HiGHS's warm-started dual simplex (its cold first solve is ~20 s at x1, so
@@ -67,9 +69,9 @@ ENGINE_KEYS = ("dispatcher_cold_s", "dispatcher_build_s", "dispatcher_first_solv
                "resolve_iterations", "resolve_failed")
 
 
+@package_log_quiet()
 def _measure(path: str, resolves: int, cold_repeat: int, engine: str) -> dict[str, Any]:
     import gc
-    import logging
 
     import numpy as np
 
@@ -82,7 +84,6 @@ def _measure(path: str, resolves: int, cold_repeat: int, engine: str) -> dict[st
     from ..stages import Stages
     from .bench import peak_mib
 
-    logging.getLogger("mgdispatch").setLevel(logging.ERROR)
     case = read_case(path)
     out: dict[str, Any] = {"buses": len(case.buses), "generators": len(case.generators), "T_s": case.settings["T"]}
     cold = []
