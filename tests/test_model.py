@@ -188,8 +188,8 @@ def test_docs_table_matches_EQUATIONS():
 @pytest.mark.parametrize("eq", sorted(EQUATIONS))
 def test_each_equation_component_exists_and_cites_it(tiny_case, eq):
     """The function named for each equation defines or uses its components, and each component of
-    the built model carries doc "Eq. (...k...)"."""
-    inst = build_instance(tiny_case)
+    the built model carries doc "Eq. (...k...)" (Eqs. (X1), (X2) in the model built with the exact step)."""
+    inst = build_instance(tiny_case, discretization="exact") if eq in ("X1", "X2") else build_instance(tiny_case)
     func, comps, _ = EQUATIONS[eq]
     src = inspect.getsource(resolve_function(func))
     for c in comps:

@@ -320,3 +320,38 @@ def test_single_machine_nadir_with_the_trapezoidal_rule(step_records):
         errors[disc, dt] = float(d.extension.scenarios[0].gen["f_Hz"].min()) - exact
     assert abs(errors["trapezoidal", 0.05]) < 4e-3 and abs(errors["trapezoidal", 0.0125]) < 5e-4, errors
     assert errors["implicit", 0.05] > 5 * abs(errors["trapezoidal", 0.05])
+
+
+def test_single_machine_nadir_with_the_exact_step(step_records):
+    """discretization = exact (Eq. (X1), docs/decisions.md): on a single bus P^e is the load, constant
+    after the step, so the exact step has no error of its own: the LP's nadir within 1 mHz of the closed
+    form at the default 0.05 s (the issue's tolerance), read at the steps and in their middles (what is
+    left is the LP's sampling of the trajectory, f'' (dt/2)^2 / 8 at most)."""
+    gen = step_records["generators"][0]
+    dP = (STEP - 1.0) * step_records["loads"][0]["P_d"] / step_records["system"]["S_base"]
+    exact, _ = closed_form(gen, dP, 60.0)
+    r = copy.deepcopy(step_records)
+    r["system"].update(discretization="exact")
+    d = sec.solve_security(case_from_records(r, name="single-exact"), solver="highs")
+    gen = d.extension.scenarios[0].gen
+    at_steps = float(gen["f_Hz"].min()) - exact
+    # at the steps alone the LP is the closed form sampled every 0.05 s: 1.474 mHz above its nadir (the
+    # closed form evaluated on the same grid, computed by hand: 1.4740 mHz); with the middle of each step
+    # (Eq. (X2)) the sampling is twice as fine
+    assert at_steps == pytest.approx(1.474e-3, abs=1e-5), at_steps
+    error = min(float(gen["f_Hz"].min()), float(gen["f_mid_Hz"].min())) - exact
+    assert abs(error) < 1e-3, error
+    # the whole trajectory, at the steps and in their middles, is the closed form's (module docstring:
+    # x(t) = A^-1 (exp(A t) - I) b after the step); the LP's own accuracy, 1e-7 Hz
+    g0 = step_records["generators"][0]
+    M, D, tau, inv_R = g0["M"], g0["D"], g0["tau"], g0["inv_R"]
+    A = np.array([[-D / M, 1.0 / M], [-inv_R / tau, -1.0 / tau]])
+    b = np.array([-dP / M, 0.0])
+    x = lambda t: (np.linalg.solve(A, (expm(A * t) - np.eye(2)) @ b))[0]  # noqa: E731
+    own = gen.xs(gen.index.get_level_values("gen")[0], level="gen")
+    t = own.index.to_numpy(dtype=float) - 2.5
+    dt = float(step_records["system"]["dt_D"])
+    for col, shift in (("f_Hz", 0.0), ("f_mid_Hz", 0.5 * dt)):
+        ok = np.isfinite(own[col].to_numpy())
+        want = [60.0 * (1.0 + x(s + shift)) for s in t[ok]]
+        np.testing.assert_allclose(own[col].to_numpy()[ok], want, rtol=0, atol=1e-7)

@@ -36,13 +36,19 @@ from dataclasses import dataclass
 
 import pyomo.environ as pyo
 
+from .exact_step import machine_step
+
 INF = float("inf")
 #: Eq. (B6)'s tie-break [$/(pu s)] on the energy a battery cycles (add_storage).
 STORAGE_TIE_BREAK = 1e-6
 
 
 #: How (18)-(20) become (21b)-(21d): which step's state the right-hand sides read.
-DISCRETIZATIONS = ("explicit", "symplectic", "implicit", "trapezoidal")
+DISCRETIZATIONS = ("explicit", "symplectic", "implicit", "trapezoidal", "exact")
+#: The discretizations whose states are continuous at an event: the row over the step that ends at a
+#: load step reads P^e just before it (Eq. (R2)), and a contingency scenario starts from the base's
+#: state at its event step (opf.security, (K1)).
+CONTINUOUS_AT_EVENTS = ("trapezoidal", "exact")
 #: How the families are stated: as printed, or the equivalent compact LP (module docstring).
 FORMULATIONS = ("paper", "compact")
 #: The fast grid: the network at every step (the paper) or on the network steps with Eq. (R1) between
@@ -60,7 +66,7 @@ class ModelOptions:
     """Variants of the one model."""
 
     dynamics: bool = True
-    discretization: str = "implicit"  # or "explicit" ((21b)-(21d) as printed), "symplectic" or "trapezoidal"
+    discretization: str = "implicit"  # or "explicit" ((21b)-(21d) as printed), "symplectic", "trapezoidal", "exact"
     formulation: str = "paper"  # or "compact" (the same LP with fewer rows and columns)
     fast_grid: str = "network"  # or "reduced" (opf.fast_grid: the network on few steps, Eq. (R1) between)
     initial_state: str = "steady"  # or "measured" (dw, delta, P_m at t0 are data) or "linked"
@@ -212,7 +218,7 @@ def add_params(m, o: ModelOptions):
                    doc="T^R = T^D - T^N: the steps of Eq. (R1) (none in the paper's formulation)")
     m.anchor = pyo.Param(m.TR, within=m.TN, doc="Eq. (R1) the network step a(t) a step's P^e is stated around")
     m.net_weight = pyo.Param(m.TN, default=1, doc="fast steps whose losses a network step stands for (Eq. (21a))")
-    sens = reduced or (o.discretization == "trapezoidal" and o.dynamics)  # (R1), (R2) read the sensitivities
+    sens = reduced or (o.discretization in CONTINUOUS_AT_EVENTS and o.dynamics)  # (R1), (R2) read the sensitivities
     m.N_P = pyo.Set(within=m.N, ordered=True, initialize=None if sens else [],
                     doc="Eq. (R1) buses whose active injection changes over the horizon")
     m.N_Q = pyo.Set(within=m.N, ordered=True, initialize=None if sens else [],
@@ -600,7 +606,8 @@ def add_storage(m, o: ModelOptions):
     m.eq_storage_split = pyo.Constraint(m.B, m.TD, rule=lambda m, b, k: m.P_b[b, k] == m.P_dis[b, k] - m.P_ch[b, k],
                                         doc="Eq. (B1) net injection = discharge - charge")
     if o.dynamics:
-        disc = "explicit" if o.discretization == "symplectic" else o.discretization  # read as (21c)-(21d)
+        # read as (21c)-(21d); under "exact" the batteries' first-order rows take the trapezoidal rule
+        disc = {"symplectic": "explicit", "exact": "trapezoidal"}.get(o.discretization, o.discretization)
 
         def lag(m, b, k):
             nxt = m.TD_next[k]
@@ -772,6 +779,9 @@ def add_swing_dynamics(m, o: ModelOptions):
     # ("trapezoidal"); "symplectic" reads t except for the speed in (21b), which it reads at t + dt
     disc = "explicit" if o.discretization == "symplectic" else o.discretization
     speed = "implicit" if o.discretization == "symplectic" else disc
+    if disc == "exact":
+        add_exact_dynamics(m)
+        return
 
     def angle(m, g, k):
         nxt = m.TD_next[k]
@@ -779,7 +789,7 @@ def add_swing_dynamics(m, o: ModelOptions):
 
     def swing(m, g, k):
         nxt = m.TD_next[k]
-        P_e_next = m.P_e[g, nxt] - load_jump(m, g, nxt) if disc == "trapezoidal" and nxt in m.T_jump else m.P_e[g, nxt]
+        P_e_next = P_e_before(m, g, nxt) if disc == "trapezoidal" else m.P_e[g, nxt]
         return swing_row(m, g, m.dw[g, nxt], m.dw[g, k], read(disc, m.P_m[g, k], m.P_m[g, nxt]),
                          read(disc, m.dw[g, k], m.dw[g, nxt]), read(disc, m.P_e[g, k], P_e_next))
 
@@ -792,6 +802,56 @@ def add_swing_dynamics(m, o: ModelOptions):
     m.eq_swing = pyo.Constraint(m.G, m.TD_step, rule=swing, doc="Eq. (21c) swing equation")
     m.eq_governor = pyo.Constraint(m.G, m.TD_step, rule=governor,
                                    doc="Eq. (21d) governor with droop, set-point held over each interval of T^S")
+
+
+def P_e_before(m, g, k):
+    """P^e_g just before step k: P^e_g,k less the jump of Eq. (R2) where the loads step at k."""
+    return m.P_e[g, k] - load_jump(m, g, k) if k in m.T_jump else m.P_e[g, k]
+
+
+def add_exact_dynamics(m):
+    """Eq. (X1), ``discretization = "exact"``: (21b)-(21d) as the exact step of each machine's linear
+    dynamics (opf.exact_step): x[t+1] = Phi x[t] + a0 P^e[t] + a1 P^e[t+1]^- + r P^r[t'], x = (delta,
+    dw, P_m), P^r the set-point of the interval of t held over the step and P^e linear over it
+    (P^e[t+1]^- the value just before a load step at t + 1, Eq. (R2)).  The rows keep the names of
+    (21b)-(21d), one per state."""
+    def step(m, g, within=1.0):  # machine_step is memoized on its numbers
+        return machine_step(*(float(pyo.value(p[g])) for p in (m.M, m.D, m.tau, m.inv_R)),
+                            float(pyo.value(m.omega_s)), float(pyo.value(m.dt_D)), within)
+
+    def row(i):
+        def rule(m, g, k):
+            nxt, c = m.TD_next[k], step(m, g)
+            now = (m.delta[g, k], m.dw[g, k], m.P_m[g, k])
+            new = (m.delta[g, nxt], m.dw[g, nxt], m.P_m[g, nxt])
+            return exact_row(new[i], now, c, i, m.P_e[g, k], P_e_before(m, g, nxt), m.P_r[g, m.ts_of[k]])
+        return rule
+
+    m.eq_angle = pyo.Constraint(m.G, m.TD_step, rule=row(0), doc="Eq. (X1) the exact step: rotor angle (21b)")
+    m.eq_swing = pyo.Constraint(m.G, m.TD_step, rule=row(1), doc="Eq. (X1) the exact step: speed (21c)")
+    m.eq_governor = pyo.Constraint(m.G, m.TD_step, rule=row(2), doc="Eq. (X1) the exact step: P_m (21d)")
+
+    def middle(m, g, k):
+        c = step(m, g, 0.5)
+        now = (m.delta[g, k], m.dw[g, k], m.P_m[g, k])
+        return exact_terms(now, c, 1, m.P_e[g, k], P_e_before(m, g, m.TD_next[k]), m.P_r[g, m.ts_of[k]])
+
+    m.dw_mid = pyo.Expression(m.G, m.TD_step, rule=middle,
+                              doc="Eq. (X2) the speed at the middle of the step from t (the exact step over dt/2)")
+
+
+def exact_row(new, now, c, i, P_e_now, P_e_next, P_r):
+    """Row i of Eq. (X1): state i after the step = :func:`exact_terms`."""
+    return new == exact_terms(now, c, i, P_e_now, P_e_next, P_r)
+
+
+def exact_terms(now, c, i, P_e_now, P_e_next, P_r):
+    """sum_j Phi_ij x_j + a0_i P^e + a1_i P^e_next + r_i P^r (coefficients below 1e-15 of the largest
+    left out: the exponential's round-off)."""
+    terms = [(float(c.Phi[i, j]), now[j]) for j in range(3)]
+    terms += [(float(c.a0[i]), P_e_now), (float(c.a1[i]), P_e_next), (float(c.r[i]), P_r)]
+    big = max(abs(a) for a, _ in terms)
+    return sum(a * x for a, x in terms if abs(a) > 1e-15 * big)
 
 
 def load_jump(m, g, k):
@@ -962,7 +1022,10 @@ EQUATIONS = {
     "R1": ("add_reduced_network", ("eq_P_e_reduced", "anchor", "K_fg", "LP_fg", "LQ_fg"),
            "P^e between network steps as the network's linear response (fast_grid = reduced)"),
     "R2": ("load_jump", ("LP_fg", "LQ_fg"),
-           "P^e just before a load step, read by the trapezoidal rule (discretization = trapezoidal)"),
+           "P^e just before a load step, read by the trapezoidal rule and the exact step (discretization = trapezoidal, exact)"),
+    "X1": ("add_exact_dynamics", ("eq_angle", "eq_swing", "eq_governor"),
+           "the exact step of each machine's linear dynamics (discretization = exact)"),
+    "X2": ("add_exact_dynamics", ("dw_mid",), "the speed in the middle of each step (discretization = exact)"),
     "21b": ("add_swing_dynamics", ("eq_angle",), "rotor angle"),
     "21c": ("add_swing_dynamics", ("eq_swing",), "swing equation"),
     "21d": ("add_swing_dynamics", ("eq_governor",), "governor with droop"),

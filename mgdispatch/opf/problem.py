@@ -33,7 +33,7 @@ from ..errors import Issue, SolveError, WorkbookError
 from ..stages import Stages
 from .backends import BACKENDS, solve as backend_solve
 from .fast_grid import reduce_fast_grid
-from .model import ModelOptions, build_model
+from .model import CONTINUOUS_AT_EVENTS, ModelOptions, build_model
 from .params import MeasuredState, loss_penalty_of, theta_bar_of, to_pyomo_data, voltage_loss_domain
 from .results import LPSummary, Results, extract
 
@@ -199,7 +199,7 @@ class Problem:
         """``data`` with the reduced fast grid's sets and sensitivities where the options ask for it
         (:func:`mgdispatch.opf.fast_grid.reduce_fast_grid`; a contingency scenario's data too)."""
         reduce = self.options.fast_grid == "reduced"
-        if not (reduce or self.options.discretization == "trapezoidal") or not self.options.dynamics:
+        if not (reduce or self.options.discretization in CONTINUOUS_AT_EVENTS) or not self.options.dynamics:
             return data
         return reduce_fast_grid(data, all_load_buses=self.options.mutable, reduce=reduce)
 

@@ -24,7 +24,7 @@ from .params import quadratic_cost_rate
 
 UNITS = {
     "P_m": "pu", "P_e": "pu", "Q_e": "pu", "P_r": "pu", "dw": "pu of omega_s", "delta": "rad",
-    "P_m_MW": "MW", "f_Hz": "Hz", "cost": "$/h (Table II quadratic of P_m)", "cost_rate": "$/h (linearized, Eq. 22)",
+    "P_m_MW": "MW", "f_Hz": "Hz", "f_mid_Hz": "Hz (in the middle of the step from t; discretization = exact)", "cost": "$/h (Table II quadratic of P_m)", "cost_rate": "$/h (linearized, Eq. 22)",
     "theta": "rad", "dV": "pu", "P_d": "pu", "Q_d": "pu",
     "P_ij": "pu", "P_ji": "pu", "Q_ij": "pu", "Q_ji": "pu", "P_loss": "pu", "P_loss_exact": "pu (g theta^2, Eq. 8)",
     "P_b": "pu (battery net injection, discharge > 0)", "P_dis": "pu", "P_ch": "pu", "SoC": "share of E_max",
@@ -188,6 +188,10 @@ def extract(inst, case, values: dict | None = None) -> Results:
     gen["cost"] = quadratic_cost_rate(case, Pm, gens).T.reshape(-1)
     gen["P_m_MW"] = gen["P_m"] * S_base
     gen["f_Hz"] = f_nom * (1.0 + gen["dw"])
+    if hasattr(inst, "dw_mid"):  # discretization = exact: the frequency in the middle of the step from t, Eq. (X2)
+        last = inst.TD.last()
+        gen["f_mid_Hz"] = [f_nom * (1.0 + float(pyo.value(inst.dw_mid[g, k]))) if k != last else np.nan
+                           for g in inst.G for k in inst.TD]
     bus = _table(inst, inst.N, ["theta", "dV"], values, steps=inst.TN)
     bus["P_d"] = [pyo.value(inst.P_d[i, k]) for i in inst.N for k in inst.TN]
     bus["Q_d"] = [pyo.value(inst.Q_d[i, k]) for i in inst.N for k in inst.TN]

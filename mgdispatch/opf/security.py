@@ -38,7 +38,8 @@ from ..data.size import check_security_size
 from ..errors import Issue, WorkbookError
 from ..stages import Stages
 from .backends import preferred_formulation
-from .model import ModelOptions, angle_row, build_model, governor_row, soc_row, storage_lag_row, swing_row
+from .model import (CONTINUOUS_AT_EVENTS, ModelOptions, angle_row, build_model, governor_row, soc_row, storage_lag_row,
+                    swing_row)
 from .params import chords, dc_flow_bound, line_admittance, loss_segments, voltage_loss_domain
 from .problem import (DOMAIN_WARN, NO_REPAIRS, Attempt, LossSettings, Problem, Solution, instantiate, solve)
 from .results import Results, extract
@@ -233,13 +234,13 @@ def add_event_transition(top, blocks: list, cons: list[Contingency], discretizat
     base's state at k_c - 1 to the scenario's at k_c, with the set-point of the base's interval of
     k_c - 1; and dE of every machine left equal to the base's (the EMF is constant, Eq. (16)).
 
-    With the trapezoidal rule the event happens at t_c itself: the states (delta, dw, P_m and the
+    With the trapezoidal rule and the exact step (CONTINUOUS_AT_EVENTS) the event happens at t_c itself: the states (delta, dw, P_m and the
     batteries' P_b, SoC) are continuous there, so the scenario's state at k_c is the base's at k_c
     (the base's rows carry it across [t_c - dt, t_c] with the loads before the event), and only the
     algebraic P^e jumps."""
     base = top.base
     idx = [(n, g) for n, b in enumerate(blocks) for g in b.G]
-    if discretization == "trapezoidal":
+    if discretization in CONTINUOUS_AT_EVENTS:
         def same(name):
             return lambda top, n, g: getattr(blocks[n], name)[g, cons[n].k] == getattr(base, name)[g, cons[n].k]
         top.eq_event_angle = pyo.Constraint(idx, rule=same("delta"), doc="(K1) Eq. (21b): the angle is continuous")
@@ -344,6 +345,14 @@ def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Lim
         idx = [(p, g, k) for p in positions for g in gens(p) for k in steps if k >= start(p)[0]]
         top.ineq_nadir = pyo.Constraint(idx, rule=lambda top, p, g, k: dw(p, g, k) + top.v_nadir[p] / f_nom >= dw_min[p],
                                         doc="(F1) frequency at or above f_min (plus the position's margin)")
+        if hasattr(base, "dw_mid"):  # the exact step: also in the middle of every step (Eq. (X2))
+            def mid(p, g, k):
+                return (base if p == 0 or k < cons[p - 1].k else blocks[p - 1]).dw_mid[g, k]
+
+            idx = [(p, g, k) for p in positions for g in gens(p) for k in steps[:-1] if k >= start(p)[0] - 1]
+            top.ineq_nadir_mid = pyo.Constraint(
+                idx, rule=lambda top, p, g, k: mid(p, g, k) + top.v_nadir[p] / f_nom >= dw_min[p],
+                doc="(F1) frequency at or above f_min in the middle of each step too (Eq. (X2), the exact step)")
     if limits.rocof_max is not None:
         w = limits.window_steps(dt)
         cap = limits.rocof_max * limits.rocof_window / f_nom

@@ -225,6 +225,11 @@ def _lp_judgement(case: Case, lim: Limits, gen: pd.DataFrame, t_event: float, vi
     f = gen["f_Hz"].unstack("gen")
     after = f.loc[f.index >= t_event - 1e-9]
     nadir = float(np.nanmin(after.to_numpy()))
+    if "f_mid_Hz" in gen:  # the exact step: the middle of every step from the one ending at the event on (X2)
+        mid = gen["f_mid_Hz"].unstack("gen")
+        t = mid.index.to_numpy(dtype=float)
+        dt_D = float(case.settings["dt_D"])
+        nadir = min(nadir, float(np.nanmin(mid.loc[t >= t_event - dt_D - 1e-9].to_numpy(), initial=np.inf)))
     dt = float(case.settings["dt_D"])
     w = int(round(lim.rocof_window / dt))
     arr = f.to_numpy()
