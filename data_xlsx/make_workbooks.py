@@ -268,6 +268,43 @@ def shipboard18_bess_records() -> dict:
     return records
 
 
+#: The unit out for maintenance in shipboard18_maintenance.xlsx: ATG 4 (aft, 15 MW).
+MAINTENANCE_OUT = "4"
+
+
+def shipboard18_maintenance_records() -> dict:
+    """The shipboard case with one unit out for maintenance, where frequency security binds (issue 27
+    item 5): shipboard18.xlsx as it is on disk (its calibrated cells included) without ATG 4 (its
+    generators row, its AGC row and its trip contingency) and without the paper's published costs
+    (they are the four-unit line-up's), with the exact step of the fast dynamics; nothing else differs.  Three units carry the same load, and a trip of MTG 2 or MTG 3 under Case
+    0's dispatch takes the frequency below f_min = 59.5 Hz in simulation."""
+    from mgdispatch.data.records import records_of
+    from mgdispatch.data.validate import read_case
+
+    records = records_of(read_case(HERE / "shipboard18.xlsx"))
+    out = MAINTENANCE_OUT
+    records["generators"] = [g for g in records["generators"] if str(g["gen"]) != out]
+    records["agc"] = [a for a in records["agc"] if str(a["gen"]) != out]
+    gone = {c["contingency"] for c in records["contingencies"] if c["kind"] == "gen_trip" and str(c["element"]) == out}
+    records["contingencies"] = [c for c in records["contingencies"] if c["contingency"] not in gone]
+    records["provenance"] = [r for r in records["provenance"]
+                             if not (r["sheet"] in ("generators", "agc") and str(r["key"]) == out)
+                             and not (r["sheet"] == "contingencies" and r["key"] in gone)]
+    # the paper's published costs are of the four-unit line-up: not a reference for this one
+    records["references"] = []
+    records["provenance"] = [r for r in records["provenance"] if r["sheet"] != "references"]
+    records["system"]["discretization"] = "exact"
+    for r in records["provenance"]:
+        if r["sheet"] == "system" and r["key"] == "discretization":
+            r["source"] = ("reconstructed: the exact step (docs/decisions.md, issue 27), so that the LP's own "
+                           "post-trip nadir is close to the simulated one and the study's tightening stays small")
+    records["provenance"].append(dict(
+        sheet="generators", key="*", column="*",
+        source=f"reconstructed: shipboard18.xlsx's line-up with unit {out} (ATG 4) out for maintenance: its "
+               "generators row, its agc row and its trip contingency removed; every other value as there"))
+    return records
+
+
 #: The receding-horizon example's settings (sheet mpc; docs/mpc.md), each with the rule it follows.
 MPC_SETTINGS = {
     "window": (7.5, "reconstructed: the paper's horizon T = 7.5 s as the look-ahead window (3 set-point intervals)"),
@@ -358,7 +395,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--force", action="store_true",
                     help="overwrite existing workbooks (keeping their calibrated settings)")
-    ap.add_argument("which", nargs="*", default=["tiny2", "shipboard18", "shipboard18_bess", *STUDIES, *MPC_BOOKS])
+    ap.add_argument("which", nargs="*", default=["tiny2", "shipboard18", "shipboard18_bess", "shipboard18_maintenance",
+                                                 *STUDIES, *MPC_BOOKS])
     args = ap.parse_args()
     for name in args.which:
         if name in STUDIES:
@@ -374,9 +412,10 @@ def main() -> None:
             print(f"wrote {out} ({len(book.truth.rows)} profile rows, {len(book.issues)} warning(s))")
             continue
         records = {"tiny2": tiny2_records, "shipboard18": shipboard18_records,
-                   "shipboard18_bess": shipboard18_bess_records}[name]()
+                   "shipboard18_bess": shipboard18_bess_records,
+                   "shipboard18_maintenance": shipboard18_maintenance_records}[name]()
         target = HERE / f"{name}.xlsx"
-        if args.force and target.exists() and name != "shipboard18_bess":
+        if args.force and target.exists() and name not in ("shipboard18_bess", "shipboard18_maintenance"):
             for k in keep_calibrated(records, target):
                 print(f"{name}: kept calibrated {k} = {records['system'][k]!r}")
         case = case_from_records(records, name=name)

@@ -184,6 +184,11 @@ def _print_security(summary) -> None:
         print(f"security {o.scenario}: nadir {o.nadir_hz:.3f} Hz, RoCoF {o.rocof_hz_s:.3f} Hz/s{shed}, "
               f"cost ${o.cost_usd:.4f}: {verdict}")
     print(f"cost of security: ${number(sec.cost_of_security_usd, '.4f')}")
+    if sec.limits.f_min is not None:
+        binds = sec.binding()
+        print(f"nadir limit f_min = {sec.limits.f_min:g} Hz binds in: " + (", ".join(binds) if binds else "no scenario"))
+        bad = sec.insecure_under("0")
+        print("Case 0's dispatch in simulation: " + ("NOT secure under " + ", ".join(bad) if bad else "secure under every scenario"))
 
 
 def _cmd_calibrate(args) -> int:

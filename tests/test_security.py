@@ -11,6 +11,7 @@ whose solution from rest is z(t) = A^-1 (e^{A t} - I) b, z = (x, y), b = (-dP / 
 matrix exponential), its nadir where x'(t) = [1 0] e^{A t} b = 0.
 """
 import copy
+import json
 
 import numpy as np
 import pytest
@@ -355,3 +356,29 @@ def test_single_machine_nadir_with_the_exact_step(step_records):
         ok = np.isfinite(own[col].to_numpy())
         want = [60.0 * (1.0 + x(s + shift)) for s in t[ok]]
         np.testing.assert_allclose(own[col].to_numpy()[ok], want, rtol=0, atol=1e-7)
+
+
+def test_with_one_unit_out_security_binds_and_costs(tmp_path, capsys):
+    """Issue 27 item 5, the bundled data_xlsx/shipboard18_maintenance.xlsx (ATG 4 out for maintenance,
+    data_xlsx/README.md): under Case 0's dispatch a trip of MTG 2 or MTG 3 takes the simulated frequency
+    below f_min = 59.5 Hz; the secured dispatch holds every scenario in simulation, at a cost, and the
+    trips that bind are named.  The numbers are the study's own (no stored value): insecure means below
+    f_min - TOLERANCE in the simulation; binding, the LP's nadir at its limit (BINDS_HZ)."""
+    from mgdispatch.cli import main
+
+    book = SHIP.parent / "shipboard18_maintenance.xlsx"
+    case = read_case(book)
+    assert "4" not in case.generators.index and case.settings["f_min"] == 59.5
+    code = main(["run", str(book), "--case", "security", "--out", str(tmp_path / "run")])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())["security"]
+    case0 = {o["id"]: o for o in s["baselines"]["0"]}
+    assert {"trip_2", "trip_3"} <= {k for k, o in case0.items() if not o["secure"]}
+    assert all(case0[k]["nadir_hz"] < 59.5 - 0.005 for k in ("trip_2", "trip_3"))
+    assert all(o["secure"] and o["nadir_hz"] >= 59.5 - 0.005 for o in s["scenarios"])
+    assert s["cost_of_security_usd"] > 0.01  # secured minus Case 0, both simulated: a real price
+    line = next(l for l in out.splitlines() if l.startswith("nadir limit f_min = 59.5 Hz binds in:"))
+    assert "trip_2" in line and "trip_3" in line
+    assert "Case 0's dispatch in simulation: NOT secure under trip_2, trip_3" in out
+    assert "cost of security: $0." in out and "$-" not in out

@@ -26,7 +26,7 @@ from ..data.profiles import slow_of_fast, slow_times
 from ..studies.metrics import throughput_cost, trajectory_cost
 from ..studies.run import OPF_KEY, RunSummary
 from ..opf.security import base_event_time
-from ..studies.security import BASE_ID, STRATEGIES, TOLERANCE
+from ..studies.security import BASE_ID, BINDS_HZ, STRATEGIES, TOLERANCE
 from ..versions import DEPENDENCIES, version
 
 #: A calibrated case further than this (relative) from its reference cost is flagged "off target"
@@ -379,21 +379,23 @@ def security_table(case: Case, summary: RunSummary) -> Table:
     if qss:
         cols += [Col("quasi-steady deviation, LP [mHz]", ".2f"), Col("quasi-steady deviation, simulation [mHz]", ".2f")]
     cols += [Col("shed [MW]", ".4f"), Col("shed per load [MW]"), Col("cost, simulation [$]", ".6f"),
-             Col("secure (simulation)")]
+             Col("secure (simulation)"), Col("nadir limit binds (LP)")]
     sheds = [{}] + list(study.dispatch.extension.shed_MW)
+    binds = set(study.summary().binding())
     rows = []
     for head, o, shed in zip(scenario_heads(case, study), study.outcomes["secure"], sheds):
         lp = o.lp
         row = head + [lp.nadir_hz if lp else None, o.nadir_hz, lp.rocof_hz_s if lp else None, o.rocof_hz_s]
         if qss:
             row += [lp.qss_mhz if lp else None, o.qss_mhz]
-        rows.append(row + [o.shed_mw, _shed_text(shed), o.cost_usd, yes_no(o.secure)])
+        rows.append(row + [o.shed_mw, _shed_text(shed), o.cost_usd, yes_no(o.secure), yes_no(o.scenario in binds)])
     note = ("Base set-points of the security-constrained LP (and each scenario's corrective ones, where the "
             "contingency has a detection_delay), replayed in the nonlinear simulation with the LP's load shedding. "
             "LP: its own linearized trajectory on the fast grid; simulation: exact extrema of the integrator's "
             "dense output, over the machines online, from the event on (the base case: from its first event). "
             "Cost: Table II's cost of the simulated P_m plus the shed energy at the value of lost load. "
-            + _violations_note(study))
+            "The nadir limit binds where the LP's nadir sits at f_min (plus the scenario's margin) within "
+            f"{1e3 * BINDS_HZ:g} mHz: those scenarios set the cost of security. " + _violations_note(study))
     return Table("security", "Frequency security of the secured dispatch per scenario: LP against simulation",
                  cols, rows, note=note)
 

@@ -51,6 +51,10 @@ STRATEGIES = {"secure": "dynamics-aware OPF with security limits", "0": CASE_NAM
 #: solve's tolerances and the exact-extremum search.  Not the LP's accuracy: its backward-Euler
 #: trajectory is up to 80 mHz optimistic right after an unannounced event (docs/validation.md).
 TOLERANCE = {"nadir_hz": 0.005, "qss_mhz": 5.0, "rocof_hz_s": 0.02}
+#: How close [Hz] the LP's nadir sits to its limit when the limit binds (SecuritySummary.binding): the
+#: solvers' feasibility tolerance on the (F1) rows is 1e-7 pu of frequency (6e-6 Hz); 0.1 mHz is above it
+#: and far below any slack the optimum would leave
+BINDS_HZ = 1e-4
 
 #: The LP's f_min is raised where the simulation falls short (run_security_study) at most this many
 #: times, each time by the gap seen plus TIGHTEN_EXTRA [Hz].
@@ -133,6 +137,18 @@ class SecuritySummary:
     iterations: Any
     timings_s: dict[str, float]
     warnings: list[str]
+
+    def binding(self) -> list[str]:
+        """The scenarios whose nadir limit binds the secured dispatch: the LP's nadir at f_min (plus the
+        scenario's margin) within BINDS_HZ.  Empty without f_min."""
+        if self.limits.f_min is None:
+            return []
+        return [o.scenario for o in self.scenarios if o.lp is not None
+                and o.lp.nadir_hz <= self.limits.f_min + self.nadir_margin_hz.get(o.scenario, 0.0) + BINDS_HZ]
+
+    def insecure_under(self, strategy: str) -> list[str]:
+        """The scenarios the simulation finds not secure under ``strategy``'s set-points ("0", "1", "2")."""
+        return [o.scenario for o in self.baselines.get(strategy, []) if not o.secure]
 
     def to_json(self) -> dict[str, Any]:
         lim = self.limits
