@@ -84,7 +84,8 @@ def test_docs_compact_table_matches_COMPACT_EQUATIONS():
 
 @pytest.mark.parametrize("eq", sorted(COMPACT_EQUATIONS))
 def test_each_compact_component_exists_and_cites_its_equation(tiny, eq):
-    inst = build_instance(tiny, formulation="compact")
+    exact = {"discretization": "exact"} if eq in ("X1", "X2") else {}  # the exact step's rows (Eqs. X1, X2)
+    inst = build_instance(tiny, formulation="compact", **exact)
     func, comps, _ = COMPACT_EQUATIONS[eq]
     src = inspect.getsource(resolve_function(func))
     for c in comps:
