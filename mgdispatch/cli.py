@@ -184,6 +184,10 @@ def _print_security(summary) -> None:
         print(f"security {o.scenario}: nadir {o.nadir_hz:.3f} Hz, RoCoF {o.rocof_hz_s:.3f} Hz/s{shed}, "
               f"cost ${o.cost_usd:.4f}: {verdict}")
     print(f"cost of security: ${number(sec.cost_of_security_usd, '.4f')}")
+    left = {k: v for k, v in sec.remaining_violation.items() if v is not None and v > sec.tolerance[k]}
+    print(f"security loop: {sec.rounds} round(s) of solve and simulate; "
+          + ("every limit held in simulation (within the verdict's tolerance)" if not left else
+             "still beyond the limits in simulation: " + ", ".join(f"{k} {v:.4g}" for k, v in left.items())))
     if sec.limits.f_min is not None:
         binds = sec.binding()
         print(f"nadir limit f_min = {sec.limits.f_min:g} Hz binds in: " + (", ".join(binds) if binds else "no scenario"))

@@ -382,3 +382,34 @@ def test_with_one_unit_out_security_binds_and_costs(tmp_path, capsys):
     assert "trip_2" in line and "trip_3" in line
     assert "Case 0's dispatch in simulation: NOT secure under trip_2, trip_3" in out
     assert "cost of security: $0." in out and "$-" not in out
+    # the security loop (issue 27 item 3): at most 3 rounds on a bundled case, nothing left beyond the limits
+    assert 1 <= s["rounds"] <= 3 and s["remaining_violation"]["nadir_hz"] <= 0.005
+    assert s["remaining_violation"]["rocof_hz_s"] is None and s["remaining_violation"]["qss_mhz"] is None
+    assert f"security loop: {s['rounds']} round(s) of solve and simulate; every limit held" in out
+
+
+def test_the_security_loop_cuts_each_limit_the_simulation_breaks_by_the_gap_it_sees():
+    """shortfalls (studies.security): where the simulation breaks a limit beyond its tolerance and the LP
+    held it (its value the better), the cut is the gap LP - simulation; nowhere else.  remaining_violation:
+    the largest excess per limit, 0 where held, None where not enforced."""
+    from types import SimpleNamespace
+
+    from mgdispatch.studies import security as study
+
+    lim = SimpleNamespace(f_min=59.5, rocof_max=0.5, qss_band_mhz=50.0)
+
+    def outcome(nadir, rocof, qss, lp):
+        return SimpleNamespace(nadir_hz=nadir, rocof_hz_s=rocof, qss_mhz=qss,
+                               lp=SimpleNamespace(nadir_hz=lp[0], rocof_hz_s=lp[1], qss_mhz=lp[2]))
+
+    secured = [outcome(59.52, 0.40, 30.0, (59.53, 0.38, 28.0)),   # holds everything: no cut
+               outcome(59.48, 0.40, 30.0, (59.51, 0.38, 28.0)),   # nadir 20 mHz below f_min, LP 30 mHz above it
+               outcome(59.4975, 0.55, 60.0, (59.50, 0.49, 45.0)),  # nadir within tolerance; RoCoF, band broken
+               outcome(59.40, 0.60, 30.0, (59.39, 0.70, 28.0))]   # LP already worse than the simulation: no cut
+    gaps = study.shortfalls(lim, secured)
+    assert gaps["nadir"] == {1: pytest.approx(0.03)}
+    assert gaps["rocof"] == {2: pytest.approx(0.06)} and gaps["qss"] == {2: pytest.approx(15.0)}
+    left = study.remaining_violation(lim, secured)
+    assert left == {"nadir_hz": pytest.approx(0.10), "rocof_hz_s": pytest.approx(0.10), "qss_mhz": pytest.approx(10.0)}
+    assert study.remaining_violation(SimpleNamespace(f_min=None, rocof_max=None, qss_band_mhz=None), secured) == {
+        "nadir_hz": None, "rocof_hz_s": None, "qss_mhz": None}

@@ -304,7 +304,8 @@ def add_setpoint_links(top, blocks: list, cons: list[Contingency]) -> None:
 
 
 def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Limits, case: Case,
-                         soft: bool = True, nadir_margin: dict[int, float] | None = None) -> None:
+                         soft: bool = True, nadir_margin: dict[int, float] | None = None,
+                         rocof_margin: dict[int, float] | None = None, qss_margin: dict[int, float] | None = None) -> None:
     """(F1)-(F3) on the base (position 0) and every scenario (1..|K|), each softened by one violation
     variable per scenario, in pu of frequency (of frequency per window for RoCoF):
 
@@ -317,8 +318,10 @@ def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Lim
     priced in: stated in pu of frequency their price would be f_nom times larger, and the interior
     point stalls on the spread of the objective's coefficients (measured with Clarabel).  With
     ``soft=False`` the violations are fixed at 0: the limits are hard rows (solve_security's first
-    attempt).  ``nadir_margin`` raises (F1)'s f_min of single positions by that many Hz: the study's
-    tightening where the simulation finds the LP's nadir optimistic (studies.security)."""
+    attempt).  ``nadir_margin`` raises (F1)'s f_min of single positions by that many Hz, ``rocof_margin``
+    lowers (F2)'s rocof_max by that many Hz/s and ``qss_margin`` narrows (F3)'s band by that many mHz
+    (never below 0): the study's cuts where the simulation finds the LP's trajectory optimistic
+    (studies.security)."""
     base = top.base
     dt = float(base.dt_D.value)
     positions = list(range(len(blocks) + 1))
@@ -355,25 +358,27 @@ def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Lim
                 doc="(F1) frequency at or above f_min in the middle of each step too (Eq. (X2), the exact step)")
     if limits.rocof_max is not None:
         w = limits.window_steps(dt)
-        cap = limits.rocof_max * limits.rocof_window / f_nom
+        r_margin = rocof_margin or {}
+        cap = {p: max(limits.rocof_max - r_margin.get(p, 0.0), 0.0) * limits.rocof_window / f_nom for p in positions}
         top.v_rocof = pyo.Var(positions, bounds=bounds, doc="(F2) largest RoCoF violation [Hz/s]")
         per = limits.rocof_window / f_nom  # Hz/s -> pu of frequency over the window
         idx = [(p, g, k) for p in positions for g in gens(p) for k in steps if k >= max(w, start(p)[0])]
         top.ineq_rocof_up = pyo.Constraint(
-            idx, rule=lambda top, p, g, k: dw(p, g, k) - dw(p, g, k - w) - per * top.v_rocof[p] <= cap,
+            idx, rule=lambda top, p, g, k: dw(p, g, k) - dw(p, g, k - w) - per * top.v_rocof[p] <= cap[p],
             doc="(F2) rise of frequency over the window at most rocof_max x window")
         top.ineq_rocof_down = pyo.Constraint(
-            idx, rule=lambda top, p, g, k: dw(p, g, k) - dw(p, g, k - w) + per * top.v_rocof[p] >= -cap,
+            idx, rule=lambda top, p, g, k: dw(p, g, k) - dw(p, g, k - w) + per * top.v_rocof[p] >= -cap[p],
             doc="(F2) fall of frequency over the window at most rocof_max x window")
     if limits.qss_band_mhz is not None:
-        band = limits.qss_band_mhz * 1e-3 / f_nom
+        q_margin = qss_margin or {}
+        band = {p: max(limits.qss_band_mhz - q_margin.get(p, 0.0), 0.0) * 1e-3 / f_nom for p in positions}
         top.v_qss = pyo.Var(positions, bounds=bounds, doc="(F3) largest quasi-steady violation [Hz]")
         times = {k: float(base.t[k]) for k in steps}
         idx = [(p, g, k) for p in positions for g in gens(p) for k in steps
                if k >= start(p)[0] and times[k] >= start(p)[1] + limits.qss_time - 1e-9]
-        top.ineq_qss_up = pyo.Constraint(idx, rule=lambda top, p, g, k: dw(p, g, k) - top.v_qss[p] / f_nom <= band,
+        top.ineq_qss_up = pyo.Constraint(idx, rule=lambda top, p, g, k: dw(p, g, k) - top.v_qss[p] / f_nom <= band[p],
                                          doc="(F3) frequency inside the quasi-steady band (above)")
-        top.ineq_qss_down = pyo.Constraint(idx, rule=lambda top, p, g, k: dw(p, g, k) + top.v_qss[p] / f_nom >= -band,
+        top.ineq_qss_down = pyo.Constraint(idx, rule=lambda top, p, g, k: dw(p, g, k) + top.v_qss[p] / f_nom >= -band[p],
                                            doc="(F3) frequency inside the quasi-steady band (below)")
 
 
@@ -392,10 +397,13 @@ class Scenarios:
     """The contingency scenarios as an extension of the one pipeline (mgdispatch.opf.problem): the
     base instance (Case 0's LP) as block ``base``, scenario c as block ``scenario_<n>`` (n its
     position in ``contingencies``), the rows (K1), (K2), (F1)-(F3) and the objective (module
-    docstring); ``nadir_margin`` (position -> Hz, 0 the base) raises f_min there."""
+    docstring); ``nadir_margin`` (position -> Hz, 0 the base) raises f_min there, ``rocof_margin``
+    (Hz/s) lowers rocof_max and ``qss_margin`` (mHz) narrows the quasi-steady band (add_frequency_limits)."""
 
     contingencies: tuple[Contingency, ...]
     nadir_margin: Mapping[int, float] | None = None
+    rocof_margin: Mapping[int, float] | None = None
+    qss_margin: Mapping[int, float] | None = None
     kind: str = "security-constrained"
 
     def build(self, problem: Problem, base, data: dict, soft: bool):
@@ -412,7 +420,8 @@ class Scenarios:
         top.base.objective.deactivate()
         add_event_transition(top, blocks, cons, problem.options.discretization)
         add_setpoint_links(top, blocks, cons)
-        add_frequency_limits(top, blocks, cons, limits, case, soft, dict(self.nadir_margin or {}))
+        add_frequency_limits(top, blocks, cons, limits, case, soft, dict(self.nadir_margin or {}),
+                             dict(self.rocof_margin or {}), dict(self.qss_margin or {}))
         top.objective = pyo.Objective(
             expr=top.base.operation + sum(b.shed_cost + SCENARIO_WEIGHT * b.operation for b in blocks)
             + (violation_cost(top, limits) if soft else 0.0), sense=pyo.minimize,
@@ -496,7 +505,8 @@ def check_coverable(case: Case, cons: list[Contingency]) -> None:
 def security_problem(case: Case, solver: str | None = None, method: str | None = None,
                      formulation: str | None = None, loss_penalty: float | None = None,
                      theta_bar_at_least: dict | None = None, native: dict | None = None,
-                     nadir_margin: dict[int, float] | None = None) -> Problem:
+                     nadir_margin: dict[int, float] | None = None, rocof_margin: dict[int, float] | None = None,
+                     qss_margin: dict[int, float] | None = None) -> Problem:
     """The security-constrained LP of the case's considered contingencies and limits as a Problem:
     first the limits as hard rows with the case's solver; where that fails (limits no dispatch and no
     shedding meets, or a stalled interior point) the limits priced (soft) with SOFT_SOLVER.
@@ -520,7 +530,7 @@ def security_problem(case: Case, solver: str | None = None, method: str | None =
                                       "with crossover)"))
     return Problem(case, ModelOptions(formulation=formulation or preferred_formulation(solver),
                                       fast_grid=s["fast_grid"], discretization=s["discretization"]),
-                   extension=Scenarios(tuple(cons), nadir_margin),
+                   extension=Scenarios(tuple(cons), nadir_margin, rocof_margin, qss_margin),
                    loss=LossSettings(loss_penalty, dict(theta_bar_at_least or {})), repairs=NO_REPAIRS,
                    attempts=attempts, label=f"security LP (Case 0 and {len(cons)} contingencies)")
 
@@ -528,11 +538,12 @@ def security_problem(case: Case, solver: str | None = None, method: str | None =
 def solve_security(case: Case, solver: str | None = None, method: str | None = None, formulation: str | None = None,
                    tee: bool = False, stages: Stages | None = None, loss_penalty: float | None = None,
                    theta_bar_at_least: dict | None = None, native: dict | None = None,
-                   nadir_margin: dict[int, float] | None = None) -> Solution:
+                   nadir_margin: dict[int, float] | None = None, rocof_margin: dict[int, float] | None = None,
+                   qss_margin: dict[int, float] | None = None) -> Solution:
     """Build, solve (SolveError unless optimal) and extract the :func:`security_problem`: its
     Solution's ``extension`` is the ScenarioResults, its ``results`` the base trajectory's."""
     problem = security_problem(case, solver, method, formulation, loss_penalty, theta_bar_at_least, native,
-                               nadir_margin)
+                               nadir_margin, rocof_margin, qss_margin)
     cons = list(problem.extension.contingencies)
     too_big = check_security_size(case, [c.k for c in cons])
     if too_big:

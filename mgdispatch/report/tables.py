@@ -395,7 +395,9 @@ def security_table(case: Case, summary: RunSummary) -> Table:
             "dense output, over the machines online, from the event on (the base case: from its first event). "
             "Cost: Table II's cost of the simulated P_m plus the shed energy at the value of lost load. "
             "The nadir limit binds where the LP's nadir sits at f_min (plus the scenario's margin) within "
-            f"{1e3 * BINDS_HZ:g} mHz: those scenarios set the cost of security. " + _violations_note(study))
+            f"{1e3 * BINDS_HZ:g} mHz: those scenarios set the cost of security. "
+            f"The security loop took {study.rounds} round(s) of solve and simulate (docs/decisions.md). "
+            + _violations_note(study))
     return Table("security", "Frequency security of the secured dispatch per scenario: LP against simulation",
                  cols, rows, note=note)
 

@@ -56,10 +56,13 @@ TOLERANCE = {"nadir_hz": 0.005, "qss_mhz": 5.0, "rocof_hz_s": 0.02}
 #: and far below any slack the optimum would leave
 BINDS_HZ = 1e-4
 
-#: The LP's f_min is raised where the simulation falls short (run_security_study) at most this many
-#: times, each time by the gap seen plus TIGHTEN_EXTRA [Hz].
+#: The security loop (run_security_study): where the simulation breaks a limit the LP held, the LP's
+#: limit of that scenario is tightened by the gap seen (LP minus simulation) plus TIGHTEN_EXTRA_BY in
+#: the limit's unit, and the LP solved again, at most MAX_TIGHTENINGS times (so at most 1 +
+#: MAX_TIGHTENINGS rounds of solve and simulate).  The extras are 40 % of each limit's verdict tolerance
+#: (TOLERANCE: 5 mHz, 0.02 Hz/s, 5 mHz), so a tightened scenario lands inside the verdict's band.
 MAX_TIGHTENINGS = 3
-TIGHTEN_EXTRA = 0.002
+TIGHTEN_EXTRA_BY = {"nadir": 0.002, "rocof": 0.008, "qss": 2.0}  # Hz, Hz/s, mHz
 
 
 @dataclass
@@ -98,6 +101,10 @@ class SecurityStudy:
     outcomes: dict[str, list[Outcome]]  # strategy -> [base, contingencies...]
     timings_s: dict[str, float] = field(default_factory=dict)
     nadir_margin_hz: dict[str, float] = field(default_factory=dict)  # scenario -> the LP's f_min raised by
+    rocof_margin_hz_s: dict[str, float] = field(default_factory=dict)  # scenario -> the LP's rocof_max lowered by
+    qss_margin_mhz: dict[str, float] = field(default_factory=dict)  # scenario -> the LP's band narrowed by
+    rounds: int = 1  # LP solves, each followed by the simulation of every scenario
+    remaining_violation: dict[str, float | None] = field(default_factory=dict)  # limit -> beyond it, simulated
 
     @property
     def cost_of_security_usd(self) -> float:
@@ -110,7 +117,8 @@ class SecurityStudy:
                                {k: list(v) for k, v in self.outcomes.items() if k != "secure"},
                                self.cost_of_security_usd, dict(self.nadir_margin_hz), r.objective, r.status, r.solver,
                                r.variables, r.constraints, r.soft_limits, r.solver_stats.get("iterations"),
-                               dict(self.timings_s), list(r.warnings))
+                               dict(self.timings_s), list(r.warnings), dict(self.rocof_margin_hz_s),
+                               dict(self.qss_margin_mhz), self.rounds, dict(self.remaining_violation))
 
 
 @dataclass(frozen=True)
@@ -137,6 +145,10 @@ class SecuritySummary:
     iterations: Any
     timings_s: dict[str, float]
     warnings: list[str]
+    rocof_margin_hz_s: dict[str, float] = field(default_factory=dict)
+    qss_margin_mhz: dict[str, float] = field(default_factory=dict)
+    rounds: int = 1
+    remaining_violation: dict[str, float | None] = field(default_factory=dict)
 
     def binding(self) -> list[str]:
         """The scenarios whose nadir limit binds the secured dispatch: the LP's nadir at f_min (plus the
@@ -165,6 +177,8 @@ class SecuritySummary:
             "objective": self.objective, "status": self.status, "solver": self.solver,
             "variables": self.variables, "constraints": self.constraints, "soft_limits": self.soft_limits,
             "iterations": self.iterations, "timings_s": dict(self.timings_s), "warnings": list(self.warnings),
+            "rocof_margin_hz_s": dict(self.rocof_margin_hz_s), "qss_margin_mhz": dict(self.qss_margin_mhz),
+            "rounds": self.rounds, "remaining_violation": dict(self.remaining_violation),
         }
 
 
@@ -320,10 +334,39 @@ def _secured(case: Case, lim: Limits, disp: Solution, first_event: float, net, m
 def short_nadirs(lim: Limits, secured: list[Outcome]) -> dict[int, float]:
     """Position -> Hz by which the LP's nadir was above the simulated one, where the simulation falls
     below f_min (beyond TOLERANCE) while the LP held it: the margin the next solve adds there."""
-    if lim.f_min is None:
-        return {}
-    return {p: o.lp.nadir_hz - o.nadir_hz for p, o in enumerate(secured)
-            if o.nadir_hz < lim.f_min - TOLERANCE["nadir_hz"] and o.lp.nadir_hz > o.nadir_hz}
+    return shortfalls(lim, secured)["nadir"]
+
+
+def shortfalls(lim: Limits, secured: list[Outcome]) -> dict[str, dict[int, float]]:
+    """Per limit ("nadir", "rocof", "qss"), position -> the gap between the LP's value and the simulated
+    one, where the simulation breaks the limit (beyond TOLERANCE) and the LP's value is the better: the
+    cut the next solve adds there (its limit tightened by that gap, run_security_study)."""
+    out: dict[str, dict[int, float]] = {"nadir": {}, "rocof": {}, "qss": {}}
+    for p, o in enumerate(secured):
+        lp = o.lp
+        if lp is None:
+            continue
+        if lim.f_min is not None and o.nadir_hz < lim.f_min - TOLERANCE["nadir_hz"] and lp.nadir_hz > o.nadir_hz:
+            out["nadir"][p] = lp.nadir_hz - o.nadir_hz
+        if (lim.rocof_max is not None and o.rocof_hz_s is not None and lp.rocof_hz_s is not None
+                and o.rocof_hz_s > lim.rocof_max + TOLERANCE["rocof_hz_s"] and lp.rocof_hz_s < o.rocof_hz_s):
+            out["rocof"][p] = o.rocof_hz_s - lp.rocof_hz_s
+        if (lim.qss_band_mhz is not None and o.qss_mhz is not None and lp.qss_mhz is not None
+                and o.qss_mhz > lim.qss_band_mhz + TOLERANCE["qss_mhz"] and lp.qss_mhz < o.qss_mhz):
+            out["qss"][p] = o.qss_mhz - lp.qss_mhz
+    return out
+
+
+def remaining_violation(lim: Limits, secured: list[Outcome]) -> dict[str, float | None]:
+    """Per limit, how far the simulated scenarios go beyond it at most (0: held everywhere; None: not
+    enforced): Hz below f_min, Hz/s above rocof_max, mHz outside the quasi-steady band."""
+    def worst(values):
+        return max([0.0, *[v for v in values if v is not None]])
+    return {"nadir_hz": None if lim.f_min is None else worst(lim.f_min - o.nadir_hz for o in secured),
+            "rocof_hz_s": None if lim.rocof_max is None else worst(
+                None if o.rocof_hz_s is None else o.rocof_hz_s - lim.rocof_max for o in secured),
+            "qss_mhz": None if lim.qss_band_mhz is None else worst(
+                None if o.qss_mhz is None else o.qss_mhz - lim.qss_band_mhz for o in secured)}
 
 
 def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
@@ -331,10 +374,15 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     """Cases 0, 1, 2 (or ``cases`` already run), the security-constrained LP, and every scenario under
     every strategy in simulation (module docstring).
 
-    Where the simulation of the secured dispatch falls below f_min while the LP held it (the LP's
-    trajectory is optimistic right after an unannounced event), that scenario's f_min is raised in the
-    LP by the gap seen plus TIGHTEN_EXTRA and the LP solved again, at most MAX_TIGHTENINGS times: the
-    nadir limit is then met in the simulation, not only in the LP (``nadir_margin_hz`` in the summary)."""
+    The security loop: solve, simulate every scenario under the secured dispatch, and where the
+    simulation breaks a limit that the LP held (its nadir, RoCoF or quasi-steady band: the LP's
+    linearized trajectory is optimistic there), add the cut the simulation implies: that scenario's
+    limit in the LP tightened by the gap between the LP's value and the simulated one (plus
+    TIGHTEN_EXTRA_BY), the gap taken as locally constant; then solve again.  It stops when every
+    scenario holds every limit in simulation, when the LP had to price its limits (no dispatch meets
+    them), or after MAX_TIGHTENINGS cuts; the summary reports the rounds, the cuts per scenario
+    (``nadir_margin_hz``, ``rocof_margin_hz_s``, ``qss_margin_mhz``) and what the simulation still
+    breaks (``remaining_violation``)."""
     stages = stages if stages is not None else Stages()
     cases = cases or run_case_studies(case, solver=solver, method=method, tee=tee, stages=stages)
     lim = limits_of(case)
@@ -343,26 +391,31 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     net, mach = network(case), machines(case)
     bats = storage(case, net)
     sub = stages.sub("security")
-    margins: dict[int, float] = {}
+    margins: dict[str, dict[int, float]] = {"nadir": {}, "rocof": {}, "qss": {}}
     simulate_s = 0.0
     for attempt in range(1 + MAX_TIGHTENINGS):
         disp = solve_security(case, solver=solver, method=method, tee=tee, stages=sub,
-                              loss_penalty=c0.loss_penalty, nadir_margin=margins)
+                              loss_penalty=c0.loss_penalty, nadir_margin=margins["nadir"],
+                              rocof_margin=margins["rocof"], qss_margin=margins["qss"])
         with sub("simulate", f"security: {len(disp.extension.contingencies) + 1} scenarios, the secured dispatch") as st:
             secured = _secured(case, lim, disp, first_event, net, mach, bats)
         simulate_s += st.seconds
-        short = short_nadirs(lim, secured)
+        gaps = shortfalls(lim, secured)
+        short = {p for g in gaps.values() for p in g}
         if not short or disp.report.soft_limits or attempt == MAX_TIGHTENINGS:
             break
-        for p, gap in short.items():
-            margins[p] = margins.get(p, 0.0) + gap + TIGHTEN_EXTRA
-        log.info("security: f_min raised in the LP by %s Hz", {p: round(m, 4) for p, m in margins.items()})
+        for limit, found in gaps.items():
+            for p, gap in found.items():
+                margins[limit][p] = margins[limit].get(p, 0.0) + gap + TIGHTEN_EXTRA_BY[limit]
+        log.info("security: the LP's limits tightened: %s", {k: {p: round(m, 4) for p, m in v.items()}
+                                                            for k, v in margins.items() if v})
     if c0.repairs:  # its widened loss domains are not carried over (only its loss_penalty)
         disp.report.warnings.append("Case 0's LP needed loss repairs (" + "; ".join(c0.repairs) + "); the security "
                              "LP starts from the workbook's loss domains, so its base case may differ from Case 0's")
     if short:
-        disp.report.warnings.append("the simulated nadir stays below f_min in " + ", ".join(secured[p].scenario for p in short)
-                             + f" after {attempt} tightening(s) of the LP's f_min")
+        disp.report.warnings.append("the simulation still breaks a limit the LP holds in "
+                                    + ", ".join(secured[p].scenario for p in sorted(short))
+                                    + f" after {attempt} tightening(s) of the LP's limits")
     cons = disp.extension.contingencies
     outcomes: dict[str, list[Outcome]] = {"secure": secured, **{k: [] for k in ("0", "1", "2")}}
     with sub("simulate", f"security: {len(cons) + 1} scenarios under Cases 0, 1, 2") as st:
@@ -385,4 +438,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     timings = {**disp.report.timings_s, "simulate": simulate_s + st.seconds}
     names = [BASE_ID, *(c.id for c in cons)]
     return SecurityStudy(lim, cons, disp, cases, outcomes, timings,
-                         nadir_margin_hz={names[p]: m for p, m in margins.items()})
+                         nadir_margin_hz={names[p]: m for p, m in margins["nadir"].items()},
+                         rocof_margin_hz_s={names[p]: m for p, m in margins["rocof"].items()},
+                         qss_margin_mhz={names[p]: m for p, m in margins["qss"].items()},
+                         rounds=attempt + 1, remaining_violation=remaining_violation(lim, secured))
