@@ -104,6 +104,16 @@ def _objectives(case, solver, method="ipm"):
     return out
 
 
+def test_compact_reaches_the_paper_optimum_with_the_exact_step(tiny):
+    """discretization = exact (Eq. X1) in both formulations: the same LP, objectives within 1e-6 relative
+    (measured 3.5e-8 with HiGHS)."""
+    from mgdispatch.opf.solve import solve_opf as solve
+
+    obj = [solve(tiny, solver="highs", formulation=f, discretization="exact").report.objective
+           for f in ("paper", "compact")]
+    assert obj[1] == pytest.approx(obj[0], rel=1e-6)
+
+
 @pytest.mark.parametrize("solver", ["highs", "clarabel"])
 def test_compact_reaches_the_paper_optimum_on_tiny2(tiny, solver):
     """Same LP, same optimum: objectives within 1e-6 relative (measured 1e-9 with HiGHS ipm, 1e-9

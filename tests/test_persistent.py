@@ -171,3 +171,19 @@ def test_a_re_solve_the_loss_domains_make_infeasible_is_rebuilt_wider():
     assert r.summary.objective == pytest.approx(cold.summary.objective, rel=1e-6)
     assert r.report.loss_penalty == cold.report.loss_penalty
     assert any("dump" in w or "exceed" in w for w in r.report.warnings) and cold.report.warnings
+
+
+def test_a_load_change_re_solved_with_the_exact_step_equals_the_cold_solve(tiny):
+    """discretization = exact (Eq. X1): its rows read the load jump of Eq. (R2), whose loads the
+    re-solve changes; the re-solve after +2 % equals the cold solve of the changed workbook."""
+    exact = tiny.copy()
+    exact.settings["discretization"] = "exact"
+    d = Dispatcher(exact)
+    d.solve()
+    changed = exact.copy()
+    changed.settings["load_scale"] = 1.02 * exact.settings["load_scale"]
+    d.set_loads_from(changed)
+    r = d.solve()
+    cold = solve_opf(changed, solver="clarabel")
+    assert r.summary.objective == pytest.approx(cold.summary.objective, rel=REL)
+    same_trajectory(r.results, cold.results)
