@@ -131,11 +131,12 @@ def deferred():
     finally:
         if hold:
             _holding.pop()
-    if hold and not _holding and _held:
-        signum = _held[-1]
-        _held.clear()
-        _received.clear()
-        if signum == signal.SIGTERM:
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as the handler: a second SIGTERM ends at once
-            raise Terminated()
-        raise KeyboardInterrupt()
+        if hold and not _holding and _held:  # the outermost block ends: raise what it held, also when the
+            signum = _held[-1]               # block itself raised (the signal wins, as it would have)
+            _held.clear()
+            _received.clear()
+            logging.disable(logging.CRITICAL)  # as the handler does when it raises
+            if signum == signal.SIGTERM:
+                signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as the handler: a second SIGTERM ends at once
+                raise Terminated()
+            raise KeyboardInterrupt()  # noqa: B012 - raising in finally is the point

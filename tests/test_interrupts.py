@@ -411,3 +411,24 @@ def test_deferred_holds_a_signal_another_thread_took():
     finally:
         interrupts.restore(previous)
     assert done == ["inner", "outer"]
+
+
+def test_a_held_signal_wins_over_an_error_of_the_block():
+    """A signal held by deferred() is raised when the block ends, also when the block itself raised
+    (an OSError while writing: the run still ends as interrupted, exit 143, not as bad input), and
+    nothing stays held for a later block."""
+    import signal
+
+    from mgdispatch import interrupts
+
+    previous = interrupts.install()
+    try:
+        with pytest.raises(interrupts.Terminated) as exc:
+            with interrupts.deferred():
+                interrupts._handler(signal.SIGTERM, None)
+                raise OSError("disk full")
+        assert isinstance(exc.value.__context__, OSError)
+        with interrupts.deferred():  # nothing left over
+            pass
+    finally:
+        interrupts.restore(previous)

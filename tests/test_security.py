@@ -413,3 +413,17 @@ def test_the_security_loop_cuts_each_limit_the_simulation_breaks_by_the_gap_it_s
     assert left == {"nadir_hz": pytest.approx(0.10), "rocof_hz_s": pytest.approx(0.10), "qss_mhz": pytest.approx(10.0)}
     assert study.remaining_violation(SimpleNamespace(f_min=None, rocof_max=None, qss_band_mhz=None), secured) == {
         "nadir_hz": None, "rocof_hz_s": None, "qss_mhz": None}
+
+
+def test_a_later_cut_replaces_an_earlier_one_where_the_gap_grew():
+    """tightened (studies.security): round 1 saw the LP 30 mHz above the simulation: f_min + 32 mHz.
+    Round 2, with that cut, saw 42 mHz: the cut is 44 mHz, not 32 + 44 (the round-2 gap is measured
+    against the LP that already had the first cut); a smaller gap never loosens a cut."""
+    from mgdispatch.studies import security as study
+
+    first = study.tightened({"nadir": {}, "rocof": {}, "qss": {}}, {"nadir": {2: 0.030}, "rocof": {}, "qss": {}})
+    assert first["nadir"] == {2: pytest.approx(0.032)}
+    second = study.tightened(first, {"nadir": {2: 0.042, 3: 0.010}, "rocof": {1: 0.05}, "qss": {}})
+    assert second["nadir"] == {2: pytest.approx(0.044), 3: pytest.approx(0.012)}
+    assert second["rocof"] == {1: pytest.approx(0.058)} and first["nadir"] == {2: pytest.approx(0.032)}
+    assert study.tightened(second, {"nadir": {2: 0.001}, "rocof": {}, "qss": {}})["nadir"][2] == pytest.approx(0.044)

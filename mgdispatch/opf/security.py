@@ -352,7 +352,9 @@ def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Lim
             def mid(p, g, k):
                 return (base if p == 0 or k < cons[p - 1].k else blocks[p - 1]).dw_mid[g, k]
 
-            idx = [(p, g, k) for p in positions for g in gens(p) for k in steps[:-1] if k >= start(p)[0] - 1]
+            # the base from its first step; a scenario from its event step (the step before is the base's)
+            idx = [(p, g, k) for p in positions for g in gens(p) for k in steps[:-1]
+                   if k >= (start(p)[0] - 1 if p == 0 else start(p)[0])]
             top.ineq_nadir_mid = pyo.Constraint(
                 idx, rule=lambda top, p, g, k: mid(p, g, k) + top.v_nadir[p] / f_nom >= dw_min[p],
                 doc="(F1) frequency at or above f_min in the middle of each step too (Eq. (X2), the exact step)")

@@ -139,5 +139,7 @@ class Plant:
         P_b = y[run.bat.iP].copy() if run.bat is not None else np.zeros(0)
         SoC = y[run.bat.iS].copy() if run.bat is not None else np.zeros(0)
         z = float(y[3 * ng]) if run.law.continuous else float(run.law.z)
-        return PlantState(self.t, y[:ng].copy(), y[ng:2 * ng].copy(), y[2 * ng:3 * ng].copy(), last.P_e[-1].copy(),
+        # P_m as the machines deliver it: the state clipped to the valve limits (sim.simulate), as result() reports it
+        return PlantState(self.t, y[:ng].copy(), y[ng:2 * ng].copy(), np.clip(y[2 * ng:3 * ng], *run.valve),
+                          last.P_e[-1].copy(),
                           last.theta[-1].copy(), last.V[-1].copy(), z, P_b, SoC)

@@ -255,11 +255,10 @@ def _lp_judgement(case: Case, lim: Limits, gen: pd.DataFrame, t_event: float, vi
     f = gen["f_Hz"].unstack("gen")
     after = f.loc[f.index >= t_event - 1e-9]
     nadir = float(np.nanmin(after.to_numpy()))
-    if "f_mid_Hz" in gen:  # the exact step: the middle of every step from the one ending at the event on (X2)
+    if "f_mid_Hz" in gen:  # the exact step: the middle of every step from the event on (X2)
         mid = gen["f_mid_Hz"].unstack("gen")
         t = mid.index.to_numpy(dtype=float)
-        dt_D = float(case.settings["dt_D"])
-        nadir = min(nadir, float(np.nanmin(mid.loc[t >= t_event - dt_D - 1e-9].to_numpy(), initial=np.inf)))
+        nadir = min(nadir, float(np.nanmin(mid.loc[t >= t_event - 1e-9].to_numpy(), initial=np.inf)))
     dt = float(case.settings["dt_D"])
     w = int(round(lim.rocof_window / dt))
     arr = f.to_numpy()
@@ -357,6 +356,18 @@ def shortfalls(lim: Limits, secured: list[Outcome]) -> dict[str, dict[int, float
     return out
 
 
+def tightened(margins: dict[str, dict[int, float]], gaps: dict[str, dict[int, float]]) -> dict[str, dict[int, float]]:
+    """The cuts after a round: where :func:`shortfalls` found a gap, the limit tightened by that gap plus
+    TIGHTEN_EXTRA_BY, never less than before.  The gap is measured against the LP of the round, which
+    already had the earlier cut: taking the gap as locally constant, the new cut replaces the old one
+    (adding them would count the earlier gap twice)."""
+    out = {k: dict(v) for k, v in margins.items()}
+    for limit, found in gaps.items():
+        for p, gap in found.items():
+            out.setdefault(limit, {})[p] = max(out.get(limit, {}).get(p, 0.0), gap + TIGHTEN_EXTRA_BY[limit])
+    return out
+
+
 def remaining_violation(lim: Limits, secured: list[Outcome]) -> dict[str, float | None]:
     """Per limit, how far the simulated scenarios go beyond it at most (0: held everywhere; None: not
     enforced): Hz below f_min, Hz/s above rocof_max, mHz outside the quasi-steady band."""
@@ -378,9 +389,10 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     simulation breaks a limit that the LP held (its nadir, RoCoF or quasi-steady band: the LP's
     linearized trajectory is optimistic there), add the cut the simulation implies: that scenario's
     limit in the LP tightened by the gap between the LP's value and the simulated one (plus
-    TIGHTEN_EXTRA_BY), the gap taken as locally constant; then solve again.  It stops when every
+    TIGHTEN_EXTRA_BY), the gap taken as locally constant (a later cut replaces an earlier one where it
+    is larger: the gap is measured against the tightened LP); then solve again.  It stops when every
     scenario holds every limit in simulation, when the LP had to price its limits (no dispatch meets
-    them), or after MAX_TIGHTENINGS cuts; the summary reports the rounds, the cuts per scenario
+    them; after a cut, the round before stands), or after MAX_TIGHTENINGS cuts; the summary reports the rounds, the cuts per scenario
     (``nadir_margin_hz``, ``rocof_margin_hz_s``, ``qss_margin_mhz``) and what the simulation still
     breaks (``remaining_violation``)."""
     stages = stages if stages is not None else Stages()
@@ -393,6 +405,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     sub = stages.sub("security")
     margins: dict[str, dict[int, float]] = {"nadir": {}, "rocof": {}, "qss": {}}
     simulate_s = 0.0
+    kept = None  # the last round with hard limits: (dispatch, outcomes, cuts, shortfalls, round)
     for attempt in range(1 + MAX_TIGHTENINGS):
         disp = solve_security(case, solver=solver, method=method, tee=tee, stages=sub,
                               loss_penalty=c0.loss_penalty, nadir_margin=margins["nadir"],
@@ -402,11 +415,18 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
         simulate_s += st.seconds
         gaps = shortfalls(lim, secured)
         short = {p for g in gaps.values() for p in g}
+        if disp.report.soft_limits and kept is not None:
+            # the cuts left no dispatch that meets the limits: the last round that met them as hard rows
+            # stands (its simulated shortfalls stay reported), not a priced dispatch of tightened limits
+            disp, secured, margins, gaps, attempt = kept
+            short = {p for g in gaps.values() for p in g}
+            disp.report.warnings.append("the LP with the tightened limits had to price them; the dispatch of the "
+                                        "round before, with the limits as hard rows, is kept")
+            break
         if not short or disp.report.soft_limits or attempt == MAX_TIGHTENINGS:
             break
-        for limit, found in gaps.items():
-            for p, gap in found.items():
-                margins[limit][p] = margins[limit].get(p, 0.0) + gap + TIGHTEN_EXTRA_BY[limit]
+        kept = (disp, secured, {k: dict(v) for k, v in margins.items()}, gaps, attempt)
+        margins = tightened(margins, gaps)
         log.info("security: the LP's limits tightened: %s", {k: {p: round(m, 4) for p, m in v.items()}
                                                             for k, v in margins.items() if v})
     if c0.repairs:  # its widened loss domains are not carried over (only its loss_penalty)
