@@ -135,7 +135,9 @@ def _versus(summary, quantity: str, unit: str) -> str:
     if r is None:
         return ""
     value = f"${r.value:g}" if unit == "$" else f"{r.value:g} {unit}"
-    pct = "" if r.difference_pct is None else f", {r.difference_pct:+.2f} %"
+    from .report.tables import number
+
+    pct = "" if r.difference_pct is None else f", {number(r.difference_pct, '+.2f')} %"
     return f" ({r.source} {value}{pct})"
 
 
