@@ -62,7 +62,8 @@ BINDS_HZ = 1e-4
 #: MAX_TIGHTENINGS rounds of solve and simulate).  The extras are 40 % of each limit's verdict tolerance
 #: (TOLERANCE: 5 mHz, 0.02 Hz/s, 5 mHz), so a tightened scenario lands inside the verdict's band.
 MAX_TIGHTENINGS = 3
-TIGHTEN_EXTRA_BY = {"nadir": 0.002, "rocof": 0.008, "qss": 2.0}  # Hz, Hz/s, mHz
+TIGHTEN_EXTRA_BY = {"nadir": 0.4 * TOLERANCE["nadir_hz"], "rocof": 0.4 * TOLERANCE["rocof_hz_s"],
+                    "qss": 0.4 * TOLERANCE["qss_mhz"]}  # 2 mHz, 0.008 Hz/s, 2 mHz
 
 
 @dataclass
@@ -328,12 +329,6 @@ def _secured(case: Case, lim: Limits, disp: Solution, first_event: float, net, m
                            trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + shed_cost,
                            j["secure"], lp))
     return out
-
-
-def short_nadirs(lim: Limits, secured: list[Outcome]) -> dict[int, float]:
-    """Position -> Hz by which the LP's nadir was above the simulated one, where the simulation falls
-    below f_min (beyond TOLERANCE) while the LP held it: the margin the next solve adds there."""
-    return shortfalls(lim, secured)["nadir"]
 
 
 def shortfalls(lim: Limits, secured: list[Outcome]) -> dict[str, dict[int, float]]:
