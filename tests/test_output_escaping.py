@@ -370,3 +370,9 @@ def test_security_report_md_renders_no_tags_or_links_and_xlsx_keeps_text(hostile
         assert all('src="figures/' in t for t in tags if t.startswith("<img"))
     assert (rep.out / "figures" / "fig5_frequency_per_contingency.png").is_file()  # mathtext in an id: drawn as text
     assert_text_only(rep.out / "results.xlsx", [*CONTINGENCY_IDS, GEN_IDS[0], AT])
+    import pandas as pd  # the trajectories' Parquet files keep the ids as they are (typed strings, no markup)
+
+    traces = pd.read_parquet(rep.out / "security_traces.parquet")
+    assert list(dict.fromkeys(traces["scenario"])) == [o.scenario for o in rep.summary.security.outcomes["secure"]]
+    assert list(dict.fromkeys(traces["scenario"]))[1:] == list(CONTINGENCY_IDS)
+    assert set(traces["gen"]) == {str(g) for g in rep.case.generators.index}

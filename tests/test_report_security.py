@@ -17,9 +17,12 @@ import numpy as np
 import pytest
 
 from conftest import SHIP, TINY
+from mgdispatch.data.profiles import fast_times
 from mgdispatch.data.validate import read_case
+from mgdispatch.opf.security import BASE_ID
 from mgdispatch.report import figures
 from mgdispatch.report import write as report
+from mgdispatch.studies.security_traces import PARQUET
 from test_output_escaping import md_unescape
 from test_report import PNG_MAGIC, find_browser, headless, html_tables, md_tables, shown
 
@@ -283,3 +286,55 @@ def test_a_number_that_rounds_to_zero_is_printed_without_a_sign(value, spec, tex
 
     assert number(value, spec) == text
     assert Col("x", spec).text(value) == text
+
+
+# ----------------------------------------------------------------------------- every scenario's trajectories
+
+
+def test_every_scenario_trajectory_is_in_results_xlsx_and_parquet(sec):
+    """sec_traces and sec_system (results.xlsx) and their Parquet files hold every strategy x scenario x
+    machine x fast step: the simulation's columns are the study's simulations sampled on the fast grid,
+    the LP's columns (strategy secure) the security LP's own scenario trajectories; the workbook and the
+    Parquet files hold the same values (1e-12: both written from one frame)."""
+    import pandas as pd
+
+    rep, data, *_ = sec
+    study = rep.summary.security
+    case = rep.case
+    n_t = len(fast_times(case))  # the LP's fast grid, t0 to T - dt^D
+    gens = list(case.generators.index)
+    scen = [BASE_ID] + [c["id"] for c in data["security"]["contingencies"]]
+    xl = pd.read_excel(rep.out / "results.xlsx", sheet_name=["sec_traces", "sec_system"])
+    pq = {k: pd.read_parquet(rep.out / f) for k, f in PARQUET.items()}
+    tr, sy = pq["sec_traces"], pq["sec_system"]
+    assert len(tr) == 4 * len(scen) * len(gens) * n_t and len(sy) == 4 * len(scen) * n_t
+    for name, df in pq.items():
+        sheet = xl[name]
+        assert list(sheet.columns) == list(df.columns)
+        assert (sheet.select_dtypes("number").fillna(-1e9) - df.select_dtypes("number").fillna(-1e9)).abs().max().max() < 1e-12
+        assert (sheet["scenario"].astype(str) == df["scenario"]).all()
+    S = float(case.settings["S_base"])
+    for strategy, outcomes in study.outcomes.items():
+        assert [o.scenario for o in outcomes] == scen
+        for o in outcomes:
+            rows = tr[(tr["strategy"] == strategy) & (tr["scenario"] == o.scenario)]
+            grid = o.sim.on_grid(rows["t"].unique())
+            for j, g in enumerate(grid.gen_ids):
+                mine = rows[rows["gen"] == str(g)]
+                np.testing.assert_allclose(mine["f_Hz_sim"], grid.f_hz[:, j], rtol=0, atol=1e-12)
+                np.testing.assert_allclose(mine["P_m_MW_sim"], grid.P_m[:, j] * S, rtol=0, atol=1e-12)
+            # the exact nadir (dense output) is at or below the sampled minimum (on the ship up to 5 mHz
+            # below: a machine's own frequency dips between two 0.05 s samples right after the step)
+            t_event = study.contingencies[scen.index(o.scenario) - 1].t if o.scenario != BASE_ID else \
+                float(case.events["t"].min())
+            sampled = rows[rows["t"] >= t_event - 1e-9]["f_Hz_sim"].min()
+            assert o.nadir_hz - 1e-9 <= sampled, (strategy, o.scenario, sampled, o.nadir_hz)
+            if strategy == "secure":  # the LP's own nadir is the minimum of its column from the event on
+                lp = rows[rows["t"] >= t_event - 1e-9]["f_Hz_lp"].min()
+                assert lp == pytest.approx(o.lp.nadir_hz, abs=1e-9)
+                lp_table = o.lp_gen.reset_index()
+                assert rows["f_Hz_lp"].notna().sum() == len(lp_table)
+            else:
+                assert rows["f_Hz_lp"].isna().all()
+            shed = sy[(sy["strategy"] == strategy) & (sy["scenario"] == o.scenario)]["shed_MW"]
+            assert shed.max() == pytest.approx(o.shed_mw, abs=1e-12) and shed.min() == 0.0

@@ -100,8 +100,8 @@ class Results:
         flat = {k: (json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in (record or self.summary.to_dict()).items()}
         pd.Series(flat, name="value").rename_axis("quantity").to_frame().to_excel(xw, sheet_name="res_summary")
         pd.Series(UNITS, name="unit").rename_axis("column").to_frame().to_excel(xw, sheet_name="res_units")
-        for name, df in (extra or {}).items():
-            df.to_excel(xw, sheet_name=name)
+        for name, df in (extra or {}).items():  # a MultiIndex written out on every row (a sheet to filter)
+            df.to_excel(xw, sheet_name=name, merge_cells=not isinstance(df.index, pd.MultiIndex))
         return write_xlsx(path, strings_as_text(xw.book), suffix=".xlsx")
 
     def to_dir(self, folder: str | os.PathLike, record: dict[str, Any] | None = None) -> Path:

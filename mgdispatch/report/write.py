@@ -8,7 +8,11 @@ frequency-security study) and writes, into ``reports/<workbook stem>/`` by defau
     report.html    self-contained: tables, figures as base64 PNG, inline CSS, no scripts
     report.md      the same tables, figures linked from figures/
     summary.json   exactly the contract of ``mgdispatch run`` (see mgdispatch/studies/run.py)
-    results.xlsx   report_* tables, input_* (the workbook echoed), res_* (Case 0 LP), sim_case<k>
+    results.xlsx   report_* tables, input_* (the workbook echoed), res_* (Case 0 LP), sim_case<k>,
+                   with ``cases="security"`` sec_traces and sec_system (every scenario's trajectories,
+                   the LP's beside the simulation's: mgdispatch.studies.security_traces)
+    security_traces.parquet, security_system.parquet
+                   the same two tables (``cases="security"`` only)
     figures/       fig2a-c (frequency per case), fig3 (Case 0 P_m and P_r), fig4 (comparison),
                    fig5 (frequency per contingency, ``cases="security"`` only); not written for
                    the standard OPF alone (a steady case: no trajectories to draw)
@@ -35,12 +39,14 @@ from ..data.validate import read_case
 from ..errors import OutputError
 from ..stages import Progress, Stages
 from ..studies.run import RunSummary, run_cases, write_run
+from ..studies.security_traces import PARQUET
 from .figures import build_figures, figure_png
 from .render import FIGURES_DIR, intro_text, render_html, render_markdown
 from .tables import Table, build_tables, input_sheets
 
 #: The entries a report folder holds; an existing folder with anything else is never replaced.
-REPORT_ENTRIES = frozenset({"report.html", "report.md", "summary.json", "results.xlsx", "figures"})
+REPORT_ENTRIES = frozenset({"report.html", "report.md", "summary.json", "results.xlsx", "figures",
+                            *PARQUET.values()})
 
 
 class ReportError(OutputError):

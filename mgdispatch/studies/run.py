@@ -39,6 +39,7 @@ from ..errors import Issue, OutputError, WorkbookError
 from ..opf.problem import Solution
 from ..opf.solve import solve_opf
 from ..stages import Stages
+from . import security_traces
 from .case_summary import AnyCaseSummary, LPCaseSummary, LPFields, OPFSummary
 from .metrics import LPVersusSimulation, lp_vs_simulation
 from .mpc_summary import MpcSummary
@@ -248,15 +249,19 @@ def write_run(summary: RunSummary, out: Path, extra: dict[str, pd.DataFrame] | N
     ``stages``; default: silently, into the summary's timings)."""
     stages = stages if stages is not None else Stages(timings_s=summary.timings_s)
     sheets = {**(extra or {}), **trajectory_sheets(summary.results)}
+    traces = summary.security.traces if summary.security is not None else {}
+    sheets.update(security_traces.sheets(traces))
 
     def results(tmp):
         with stages("write", str(out / "results.xlsx")):
             summary.lp.results.to_excel(tmp, extra=sheets, record=summary.lp.record())
 
-    try:  # both or neither: a full disk leaves the earlier results as they were, and no empty folder
+    parquet = [(out / security_traces.PARQUET[name], lambda tmp, df=df: df.to_parquet(tmp, engine="pyarrow", index=False),
+                ".parquet") for name, df in traces.items()]
+    try:  # all or none: a full disk leaves the earlier results as they were, and no empty folder
         return atomic_writes([(out / "results.xlsx", results, ".xlsx"),
                               (out / "summary.json", lambda tmp: Path(tmp).write_text(
-                                  json_text(summary.to_json()), encoding="utf-8"), ".json")])
+                                  json_text(summary.to_json()), encoding="utf-8"), ".json"), *parquet])
     except OSError as exc:
         raise OutputError(f"cannot write the results to {out}: {why_unwritable(out, exc)}; nothing was written "
                           "(an earlier run's files there are as they were)") from None

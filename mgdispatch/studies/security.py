@@ -36,6 +36,7 @@ from ..sim import LoadProfile, SimResult, extrema, simulate
 from ..sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
                              storage_schedule)
 from ..stages import Stages
+from . import security_traces
 from .metrics import storage_cost, trajectory_cost
 from .paper import CASE_MODES, CASE_NAMES
 from .paper_cases import CaseResult, run_case_studies
@@ -81,6 +82,9 @@ class Outcome:
     cost_usd: float
     secure: bool
     lp: LPJudgement | None = None  # the LP's own values (strategy "secure")
+    #: the LP's own trajectory of the scenario (strategy "secure"): gen x t over the horizon, the base
+    #: case's rows before the event (merged_gen); what studies.security_traces sets beside the simulation
+    lp_gen: pd.DataFrame | None = field(default=None, repr=False)
 
     def to_json(self) -> dict[str, Any]:
         out = {"id": self.scenario, "nadir_hz": self.nadir_hz, "nadir_t_s": self.nadir_t_s,
@@ -106,6 +110,8 @@ class SecurityStudy:
     qss_margin_mhz: dict[str, float] = field(default_factory=dict)  # scenario -> the LP's band narrowed by
     rounds: int = 1  # LP solves, each followed by the simulation of every scenario
     remaining_violation: dict[str, float | None] = field(default_factory=dict)  # limit -> beyond it, simulated
+    #: every scenario's trajectories, the LP's beside the simulation's (studies.security_traces: table -> frame)
+    traces: dict[str, pd.DataFrame] = field(default_factory=dict, repr=False)
 
     @property
     def cost_of_security_usd(self) -> float:
@@ -327,7 +333,7 @@ def _secured(case: Case, lim: Limits, disp: Solution, first_event: float, net, m
         out.append(Outcome(BASE_ID if c is None else c.id, "secure", sim, j["nadir_hz"], j["nadir_t_s"],
                            j["rocof_hz_s"], j["qss_mhz"], shed_total,
                            trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + shed_cost,
-                           j["secure"], lp))
+                           j["secure"], lp, gen))
     return out
 
 
@@ -452,8 +458,10 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
         st.detail = f"security: {sum(o.secure for o in secured)} of {len(secured)} scenarios secure"
     timings = {**disp.report.timings_s, "simulate": simulate_s + st.seconds}
     names = [BASE_ID, *(c.id for c in cons)]
-    return SecurityStudy(lim, cons, disp, cases, outcomes, timings,
-                         nadir_margin_hz={names[p]: m for p, m in margins["nadir"].items()},
-                         rocof_margin_hz_s={names[p]: m for p, m in margins["rocof"].items()},
-                         qss_margin_mhz={names[p]: m for p, m in margins["qss"].items()},
-                         rounds=attempt + 1, remaining_violation=remaining_violation(lim, secured))
+    study = SecurityStudy(lim, cons, disp, cases, outcomes, timings,
+                          nadir_margin_hz={names[p]: m for p, m in margins["nadir"].items()},
+                          rocof_margin_hz_s={names[p]: m for p, m in margins["rocof"].items()},
+                          qss_margin_mhz={names[p]: m for p, m in margins["qss"].items()},
+                          rounds=attempt + 1, remaining_violation=remaining_violation(lim, secured))
+    study.traces = security_traces.traces(study, case)
+    return study
