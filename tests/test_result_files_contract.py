@@ -20,7 +20,7 @@ import pytest
 from contract_results import EXPECTED, comparable_rows, key_paths, run_mpc, run_sweep, strip_all
 from contract_workbooks import RUNS, workbook
 from mgdispatch.studies.run import run_cases
-from test_summary_contract import differences
+from test_summary_contract import differences, nadir_against_samples
 
 STORED = json.loads(EXPECTED.read_text())
 
@@ -41,8 +41,12 @@ def test_mpc_summary_json_is_the_file_it_was(tmp_path):
 
 
 def test_sweep_json_and_rows_are_what_they_were(tmp_path):
+    """The rows' nadirs are the exact ones since issue 27 (test_summary_contract.OUTPUT_DT's bounds
+    against the stored samples'); every other field as it was."""
     info, rows = run_sweep(tmp_path)
-    diff = same(strip_all(info), STORED["sweep"]) + same(rows, comparable_rows(STORED["sweep_rows"]))
+    stored = comparable_rows(STORED["sweep_rows"])
+    diff = [d for i, (a, b) in enumerate(zip(rows, stored)) for d in nadir_against_samples(a, b, f"row {i}")]
+    diff += same(strip_all(info), STORED["sweep"]) + same(rows, stored)
     assert not diff, "\n".join(diff[:40])
 
 

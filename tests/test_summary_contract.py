@@ -3,7 +3,8 @@
 of tests/contract_workbooks.py.RUNS is compared field by field with the file the pipeline before
 the redesign wrote (commit a7f7c9c; tests/data/expected/summary_contract.json, written by
 ``python tests/contract_workbooks.py DIR`` on that commit): the same key paths, the same types, the
-same strings and flags, numbers to 1e-6 relative (+1e-9 absolute).  The tolerance: both runs solve
+same strings and flags, numbers to 1e-6 relative (+1e-9 absolute); the cases' nadirs, exact since
+issue 27, within the bounds of OUTPUT_DT's comment.  The tolerance: both runs solve
 the same LP with the same solver (HiGHS, tiny2's), so the difference is the solver's run-to-run and
 machine-to-machine noise, measured at 3e-9 relative on the objective; 1e-6 is far above it and far
 below any change of a formulation (a changed row moves the objective by > 1e-4 here).  Timings,
@@ -25,6 +26,13 @@ REL, ABS = 1e-6, 1e-9
 #: a formulation change moves them by far more than 1e-3
 LOOSE = {"rocof_max_hz_s": 1e-3}
 STORED = json.loads(EXPECTED.read_text())
+#: The one change the contract allows (issue 27 item 4): a case's nadir is the exact one on the
+#: integrator's dense output (studies.metrics.frequency_metrics), where the stored file has the lowest
+#: of the stored samples, spaced OUTPUT_DT (sim.simulate's output_dt).  The true minimum lies within
+#: OUTPUT_DT of the lowest sample, so the exact nadir is at most rocof_max * OUTPUT_DT below the stored
+#: one (a Lipschitz bound, rocof_max the case's largest |df/dt|, in the same file) and never above it,
+#: and its instant within OUTPUT_DT of the stored instant.
+OUTPUT_DT = 0.01
 
 
 def differences(ours, theirs, path="", rel=REL) -> list[str]:
@@ -48,11 +56,41 @@ def differences(ours, theirs, path="", rel=REL) -> list[str]:
     return []
 
 
+def nadir_against_samples(mine: dict, stored: dict, where: str) -> list[str]:
+    """``nadir_hz`` and ``nadir_t_s`` of one record (numbers, or per-unit dicts), exact in ``mine``,
+    sampled in ``stored``, taken out of both and compared within OUTPUT_DT's bounds."""
+    if "nadir_hz" not in stored or "nadir_hz" not in mine:
+        return []
+    f, t, f_st, t_st = mine.pop("nadir_hz"), mine.pop("nadir_t_s"), stored.pop("nadir_hz"), stored.pop("nadir_t_s")
+    rocof = stored["rocof_max_hz_s"]
+    if not isinstance(f_st, dict):
+        f, t, f_st, t_st, rocof = ({None: v} for v in (f, t, f_st, t_st, rocof))
+    out = []
+    for g, was in f_st.items():
+        if was is None or was != was:  # a failed row: no nadir either way
+            if not (f[g] is None or f[g] != f[g]):
+                out.append(f"{where} {g}: nadir {f[g]!r} where the file had none")
+            continue
+        bound = rocof[g] * OUTPUT_DT + ABS
+        if not (-ABS <= was - f[g] <= bound) or abs(t[g] - t_st[g]) > OUTPUT_DT + ABS:
+            out.append(f"{where} {g}: nadir {f[g]!r} at {t[g]!r} s against the stored {was!r} at {t_st[g]!r} s "
+                       f"(at most {bound:.2e} Hz below, {OUTPUT_DT} s apart)")
+    return out
+
+
+def exact_nadir_differences(ours: dict, theirs: dict) -> list[str]:
+    """The cases' nadirs of a summary.json (nadir_against_samples), so that every other field is
+    compared as before."""
+    return [d for k, case in theirs.get("cases", {}).items()
+            for d in nadir_against_samples(ours.get("cases", {}).get(k, {}), case, f".cases.{k}")]
+
+
 @pytest.mark.parametrize("name,book,case", RUNS, ids=[r[0] for r in RUNS])
 def test_summary_json_is_the_file_it_was(name, book, case, tmp_path):
     run_cases(workbook(book, tmp_path), cases=case, out=tmp_path / name)
     ours = strip(json.loads((tmp_path / name / "summary.json").read_text()))
-    diff = differences(ours, STORED[name])
+    theirs = json.loads(json.dumps(STORED[name]))
+    diff = exact_nadir_differences(ours, theirs) + differences(ours, theirs)
     assert not diff, "\n".join(diff[:40])
 
 
@@ -65,3 +103,16 @@ def test_the_comparison_catches_a_change():
     changed["cases"]["0"]["variables"] = float(changed["cases"]["0"]["variables"])
     found = differences(changed, base)
     assert len(found) == 3 and not differences(base, base)
+
+
+def test_the_exact_nadir_bound_catches_a_nadir_above_the_samples_or_too_far_below():
+    """The nadir comparison is not vacuous: a nadir above the stored samples' lowest, one further below
+    than the Lipschitz bound allows and an instant moved by more than OUTPUT_DT are each found."""
+    base = STORED["all"]
+    g = next(iter(base["cases"]["0"]["nadir_hz"]))
+    bound = base["cases"]["0"]["rocof_max_hz_s"][g] * OUTPUT_DT
+    for field, change in (("nadir_hz", +1e-6), ("nadir_hz", -1.5 * bound), ("nadir_t_s", 2 * OUTPUT_DT)):
+        ours = json.loads(json.dumps(base))
+        ours["cases"]["0"][field][g] += change
+        assert len(exact_nadir_differences(ours, json.loads(json.dumps(base)))) == 1, (field, change)
+    assert not exact_nadir_differences(json.loads(json.dumps(base)), json.loads(json.dumps(base)))

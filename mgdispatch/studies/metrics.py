@@ -14,7 +14,7 @@ import pandas as pd
 from ..data.case import Case
 from ..data.profiles import event_times
 from ..opf.params import quadratic_cost_rate
-from ..sim import SimResult
+from ..sim import SimResult, extrema
 
 
 def trajectory_cost(case: Case, P_m_pu: np.ndarray) -> float:
@@ -55,7 +55,11 @@ def storage_metrics(case: Case, grid: SimResult) -> dict[str, dict[str, float]]:
 
 def frequency_metrics(case: Case, sim: SimResult) -> pd.DataFrame:
     """Per generator: nadir (Hz) and its time, largest |RoCoF| (Hz/s), deviation at T (mHz),
-    settling time (s after the first event) into +- settle_band (NaN if it never settles)."""
+    settling time (s after the first event) into +- settle_band (NaN if it never settles).
+
+    The nadir is the exact one, as the security study's: the lowest frequency of the integrator's
+    dense output (:func:`mgdispatch.sim.extrema.nadir`; from the stored samples when the simulation
+    kept no dense output), at or below the lowest stored sample."""
     f_nom = case.settings["f_nom"]
     band = case.settings["settle_band"] * 1e-3
     M = case.generators["M"].to_numpy()
@@ -64,10 +68,11 @@ def frequency_metrics(case: Case, sim: SimResult) -> pd.DataFrame:
     rocof = f_nom * (sim.P_m - sim.P_e - D * sim.dw) / M
     events = event_times(case)
     t_event = events[0] if events else 0.0
+    lowest, when = extrema.nadir(sim)
+    at = {str(g): j for j, g in enumerate(sim.gen_ids)}
     rows = {}
     for j, g in enumerate(case.generators.index):
         f = sim.f_hz[:, j]
-        i = int(np.argmin(f))
         outside = np.abs(f - f_nom) > band
         if outside[-1]:
             settle = np.nan
@@ -75,7 +80,7 @@ def frequency_metrics(case: Case, sim: SimResult) -> pd.DataFrame:
             settle = float(sim.t[np.nonzero(outside)[0][-1]] - t_event)
         else:
             settle = 0.0
-        rows[g] = dict(nadir_hz=float(f[i]), nadir_t_s=float(sim.t[i]), rocof_max_hz_s=float(np.max(np.abs(rocof[:, j]))),
+        rows[g] = dict(nadir_hz=float(lowest[at[str(g)]]), nadir_t_s=float(when[at[str(g)]]), rocof_max_hz_s=float(np.max(np.abs(rocof[:, j]))),
                        df_T_mhz=float((f[-1] - f_nom) * 1e3), settling_s=settle)
     return pd.DataFrame.from_dict(rows, orient="index").rename_axis("gen")
 

@@ -83,7 +83,7 @@ def _simulate(case: Case, key: str, dispatch: Solution, schedule_from_lp: bool,
         sim = simulate(net, mach, load_profile(case), init, mode, setpoints=setpoints,
                        agc=agc_settings(case) if mode == "agc" else None, t_end=float(case.settings["T"]),
                        f_nom=float(case.settings["f_nom"]), output_times=grid_t, storage=bat,
-                       storage_setpoints=bat_setpoints)
+                       storage_setpoints=bat_setpoints, dense=True)  # the exact nadir (frequency_metrics)
         grid = sim.on_grid(grid_t)
         cost = trajectory_cost(case, grid.P_m) + storage_cost(case, grid)
         st.detail = f"Case {key}: ${cost:.4f}"
