@@ -200,15 +200,18 @@ def _peak_rss_mib(workbook, duration: float, out) -> float:
 
 
 def test_memory_is_flat_over_the_duration(tmp_path):
-    """30 minutes of simulated time against 5: peak resident memory within 10 % (the intervals are
-    written out as the run goes; only per-interval numbers stay).  tiny2 with the controller alone
-    (baselines = no), each run in a fresh process."""
+    """20 minutes of simulated time against 4 (480 intervals against 96): peak resident memory within
+    10 % (the intervals are written out as the run goes; only per-interval numbers stay).  tiny2 with
+    the controller alone (baselines = no), each run in a fresh process.  What it catches: the short
+    run peaks at about 245 MiB (measured), so anything kept per interval from 65 kB on (24.5 MiB over
+    the 384 extra intervals).  It ran 30 against 5 minutes (from 41 kB on) until the suite had to fit
+    CI's 30 minutes; the long run takes about 100 s here."""
     from mgdispatch.data.records import records_of, write_mpc
 
     book = write_mpc({"mpc": {"baselines": "no"}}, tmp_path / "tiny2_mpc.xlsx",
                      with_case=records_of(read_case(DATA / "tiny2.xlsx")))
-    short = _peak_rss_mib(book, 300.0, tmp_path / "short")
-    long = _peak_rss_mib(book, 1800.0, tmp_path / "long")
+    short = _peak_rss_mib(book, 240.0, tmp_path / "short")
+    long = _peak_rss_mib(book, 1200.0, tmp_path / "long")
     assert long <= 1.10 * short, (short, long)
 
 

@@ -550,7 +550,7 @@ def test_droop_and_virtual_inertia_match_andes_reeca1e():
     (seen 3.4e-3, ~8 ms after the step: M_b's jump in dw' lagged by ~4 ms) and 2e-4 pu after 1.5 s
     (seen 7e-5)."""
     pytest.importorskip("andes")
-    K_b, M_b, tau_b, Pb0, t_end = 10.0, 4.0, 0.1, 0.2, 5.0
+    K_b, M_b, tau_b, Pb0, t_end = 10.0, 4.0, 0.1, 0.2, 3.0
     st = SimStorage(["B"], [1], [5.0], [5.0], [1e5], [0.0], [1.0], [0.5], [1.0], [1.0], [tau_b],
                     [K_b], [M_b])
     idle = SimStorage(["B"], [1], [5.0], [5.0], [1e5], [0.0], [1.0], [0.5], [1.0], [1.0],
