@@ -169,7 +169,10 @@ def _cmd_run(args) -> int:
     _print_savings(summary)
     _print_security(summary)
     if args.out:
-        print(f"wrote {Path(args.out) / 'summary.json'}")
+        from .studies.security_traces import PARQUET
+
+        traces = ", " + ", ".join(PARQUET.values()) if summary.security is not None else ""
+        print(f"wrote {Path(args.out) / 'summary.json'} (and results.xlsx{traces})")
     return EXIT_OK
 
 
@@ -232,7 +235,10 @@ def _cmd_report(args) -> int:
     _print_savings(rep.summary)
     _print_security(rep.summary)
     figs = ", figures/" if (rep.out / "figures").is_dir() else ""
-    print(f"wrote {rep.out / 'report.html'} (and report.md, summary.json, results.xlsx{figs})")
+    from .studies.security_traces import PARQUET
+
+    traces = ", " + ", ".join(PARQUET.values()) if rep.summary.security is not None else ""
+    print(f"wrote {rep.out / 'report.html'} (and report.md, summary.json, results.xlsx{traces}{figs})")
     return EXIT_OK
 
 
