@@ -259,12 +259,17 @@ def write_run(summary: RunSummary, out: Path, extra: dict[str, pd.DataFrame] | N
     parquet = [(out / security_traces.PARQUET[name], lambda tmp, df=df: df.to_parquet(tmp, engine="pyarrow", index=False),
                 ".parquet") for name, df in traces.items()]
     try:  # all or none: a full disk leaves the earlier results as they were, and no empty folder
-        return atomic_writes([(out / "results.xlsx", results, ".xlsx"),
-                              (out / "summary.json", lambda tmp: Path(tmp).write_text(
-                                  json_text(summary.to_json()), encoding="utf-8"), ".json"), *parquet])
+        written = atomic_writes([(out / "results.xlsx", results, ".xlsx"),
+                                 (out / "summary.json", lambda tmp: Path(tmp).write_text(
+                                     json_text(summary.to_json()), encoding="utf-8"), ".json"), *parquet])
     except OSError as exc:
         raise OutputError(f"cannot write the results to {out}: {why_unwritable(out, exc)}; nothing was written "
                           "(an earlier run's files there are as they were)") from None
+    for name in security_traces.PARQUET.values():  # an earlier security run's: not this summary's
+        stale = out / name
+        if stale not in written and stale.is_file() and not stale.is_symlink():
+            stale.unlink()
+    return written
 
 
 def trajectory_sheets(results: dict[str, CaseResult]) -> dict[str, pd.DataFrame]:
