@@ -154,6 +154,13 @@ def _print_savings(summary) -> None:
         print(f"savings of Case 0 against Case 1: {summary.savings_pct:.2f} %{ref}")
 
 
+def _traces_written(summary) -> str:
+    """", security_traces.parquet, security_system.parquet" after a security run (studies.run.write_run)."""
+    from .studies.security_traces import PARQUET
+
+    return ", " + ", ".join(PARQUET.values()) if summary.security is not None else ""
+
+
 def _cmd_run(args) -> int:
     from .studies.run import run_cases
 
@@ -169,10 +176,7 @@ def _cmd_run(args) -> int:
     _print_savings(summary)
     _print_security(summary)
     if args.out:
-        from .studies.security_traces import PARQUET
-
-        traces = ", " + ", ".join(PARQUET.values()) if summary.security is not None else ""
-        print(f"wrote {Path(args.out) / 'summary.json'} (and results.xlsx{traces})")
+        print(f"wrote {Path(args.out) / 'summary.json'} (and results.xlsx{_traces_written(summary)})")
     return EXIT_OK
 
 
@@ -235,10 +239,7 @@ def _cmd_report(args) -> int:
     _print_savings(rep.summary)
     _print_security(rep.summary)
     figs = ", figures/" if (rep.out / "figures").is_dir() else ""
-    from .studies.security_traces import PARQUET
-
-    traces = ", " + ", ".join(PARQUET.values()) if rep.summary.security is not None else ""
-    print(f"wrote {rep.out / 'report.html'} (and report.md, summary.json, results.xlsx{traces}{figs})")
+    print(f"wrote {rep.out / 'report.html'} (and report.md, summary.json, results.xlsx{_traces_written(rep.summary)}{figs})")
     return EXIT_OK
 
 

@@ -61,7 +61,7 @@ def traces(study, case) -> dict[str, pd.DataFrame]:
                 gens.append(pd.DataFrame({
                     "strategy": strategy, "scenario": o.scenario, "gen": str(gen), "t": t,
                     "f_Hz_sim": g.f_hz[:, j], "P_m_MW_sim": g.P_m[:, j] * S, "P_e_MW_sim": g.P_e[:, j] * S,
-                    "online_sim": g.online[:, j] if g.online.size else np.ones(n)}))
+                    "online_sim": g.online[:, j]}))
             c = events.get(o.scenario)
             shed_on = np.zeros(n, dtype=bool) if c is None else t >= c.t + float(s["ufls_delay"]) - 1e-9
             systems.append(pd.DataFrame({
