@@ -156,7 +156,7 @@ def _print_savings(summary) -> None:
 
 def _traces_written(summary) -> str:
     """", security_traces.parquet, security_system.parquet" after a security run (studies.run.write_run)."""
-    from .studies.security_traces import PARQUET
+    from .studies.security.traces import PARQUET
 
     return ", " + ", ".join(PARQUET.values()) if summary.security is not None else ""
 
@@ -206,7 +206,7 @@ def _print_security(summary) -> None:
 
 def _cmd_calibrate(args) -> int:
     from .data.validate import read_case
-    from .studies.calibrate import calibrate, write_settings
+    from .studies.paper.calibrate import calibrate, write_settings
 
     if not args.in_place and not args.output:
         print("error: give -o OUT.xlsx, or --in-place to update WORKBOOK itself", file=sys.stderr)
@@ -244,8 +244,8 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from .studies.sweep import check_study
-    from .studies.sweep_run import Progress, check_folder, run_sweep
+    from .studies.sweep.definition import check_study
+    from .studies.sweep.run import Progress, check_folder, run_sweep
 
     if args.workers is not None and args.workers < 0:
         print("error: --workers must be 0 (in-process) or more", file=sys.stderr)
@@ -292,7 +292,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_mpc(args) -> int:
-    from .studies.mpc_output import folder_lock
+    from .studies.mpc.output import folder_lock
 
     stem = Path(args.workbook).stem
     out = Path(args.out) if args.out else Path("reports") / (stem if stem.endswith("_mpc") else stem + "_mpc")
@@ -302,7 +302,7 @@ def _cmd_mpc(args) -> int:
 
 def _mpc_locked(args, out: Path, lock) -> int:
     from .report.mpc_report import write_mpc_report
-    from .studies.mpc_run import run_mpc, say_progress
+    from .studies.mpc.run import run_mpc, say_progress
 
     try:
         run = run_mpc(args.workbook, out, profile=args.profile, window=args.window, duration=args.duration,

@@ -71,7 +71,7 @@ def comparable_rows(records: list[dict]) -> list[dict]:
 def run_sweep(folder: Path) -> tuple[dict, list[dict]]:
     """sweep.json, and the rows (by scenario and study, in the dataset's column order, without the
     columns that differ from run to run: sweep_rows.RUN_COLUMNS)."""
-    from mgdispatch.studies.sweep_rows import RUN_COLUMNS, read_rows
+    from mgdispatch.studies.sweep.rows import RUN_COLUMNS, read_rows
 
     out = folder / "sweep"
     code = main(["sweep", str(sweep_study(folder)), "--out", str(out), "--workers", "0", "--no-report", "-q"])

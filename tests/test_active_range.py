@@ -73,7 +73,7 @@ def test_the_simulated_condenser_makes_no_power_and_swings(records):
     """Case 0 simulated (the nonlinear simulator, independent of the LP): the condenser's P_m stays 0
     (no set-point, no droop: tau dP_m/dt = -P_m from 0; 1e-9 pu) while its P^e moves after the step
     (its rotor's kinetic energy: > 1e-3 pu), and its frequency falls with the system's."""
-    from mgdispatch.studies.paper_cases import case0
+    from mgdispatch.studies.paper.cases import case0
 
     res = case0(with_condenser(records))
     sim = res.sim

@@ -116,19 +116,38 @@ def test_the_checker_sees_imports_and_cycles():
     assert cycle is not None and cycle[0] == cycle[-1] and {"mgdispatch.data.validate", "mgdispatch.data.xlsx"} <= set(cycle)
 
 
-def test_docs_architecture_lists_every_module():
-    """docs/architecture.md's tree has one line per module, in its folder, and no module that is gone."""
-    text = (ROOT / "docs" / "architecture.md").read_text()
+def tree_modules(text: str) -> set[str]:
+    """The module paths (relative to mgdispatch/) that docs/architecture.md's tree lists: a folder line
+    ends in "/", its entries are indented two spaces more, at any depth."""
     tree = text.split("## The tree, one line per module", 1)[1].split("```")[1]
-    listed, folder = set(), ""
+    listed, folders = set(), []  # folders: (indent, name) of the open folders
     for line in tree.splitlines():
+        if not line.strip() or line.strip() == "mgdispatch/":
+            continue
+        indent = len(line) - len(line.lstrip(" "))
         name = line.strip().split(" ", 1)[0]
-        if line.startswith("  ") and name.endswith("/"):
-            folder = name if line.startswith("  ") and not line.startswith("    ") else folder
+        while folders and folders[-1][0] >= indent:
+            folders.pop()
+        prefix = "".join(f for _, f in folders)
+        if name.endswith("/"):
+            folders.append((indent, name))
         elif name.endswith(".py"):
-            listed.add((folder if line.startswith("    ") else "") + name)
+            listed.add(prefix + name)
+    return listed
+
+
+def test_docs_architecture_lists_every_module():
+    """docs/architecture.md's tree has one line per module, in its folder, and no module that is gone
+    (a subpackage's __init__.py is not listed: its folder's line says what it holds)."""
+    listed = tree_modules((ROOT / "docs" / "architecture.md").read_text())
     actual = {str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py") if p.name != "__init__.py" or p.parent == PACKAGE}
     assert listed == actual, (listed ^ actual)
+
+
+def test_the_tree_reader_sees_nested_folders():
+    text = "## The tree, one line per module\n\n```\nmgdispatch/\n  cli.py  x\n  studies/  y\n    run.py  z\n" \
+           "    sweep/  w\n      rows.py  v\n    metrics.py  u\n  report/\n    write.py  t\n```\n"
+    assert tree_modules(text) == {"cli.py", "studies/run.py", "studies/sweep/rows.py", "studies/metrics.py", "report/write.py"}
 
 
 def private_uses(path: Path) -> list[str]:

@@ -8,7 +8,7 @@ import openpyxl
 import pytest
 
 from conftest import ROOT, SHIP, TINY
-from mgdispatch.studies.calibrate import calibrate, write_settings
+from mgdispatch.studies.paper.calibrate import calibrate, write_settings
 from mgdispatch.cli import main
 from mgdispatch.data.validate import read_case
 
@@ -58,8 +58,8 @@ def test_kappa_sweep_trades_cost_for_frequency():
     """docs/validation.md's kappa sweep on tiny2 (two points): a larger penalty on |dw| (Eq. (21a))
     buys a shallower nadir and a smaller final deviation at a higher fuel cost, and each row is
     the Case 0 study run with that kappa (the same numbers as case0 on a copy with kappa set)."""
-    from mgdispatch.studies.kappa_sweep import kappa_sweep
-    from mgdispatch.studies.paper_cases import case0
+    from mgdispatch.studies.paper.kappa_sweep import kappa_sweep
+    from mgdispatch.studies.paper.cases import case0
 
     tiny = read_case(TINY)
     lo, hi = kappa_sweep(tiny, (5.0, 1000.0))

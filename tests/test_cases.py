@@ -8,7 +8,7 @@ import pytest
 
 from conftest import ROOT, SHIP, TINY
 from mgdispatch.data.validate import read_case
-from mgdispatch.studies import paper
+from mgdispatch.studies.paper import names as paper
 from mgdispatch.studies.run import run_cases
 
 EXPECTED = ROOT / "tests" / "data" / "expected" / "shipboard18.json"

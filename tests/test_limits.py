@@ -73,7 +73,7 @@ def test_lp_size_estimate_matches_the_built_instance(src, settings):
 
 def test_sim_points_estimate_bounds_the_simulated_instants():
     """The three simulations of tiny2 keep no more instants than estimated (their own count)."""
-    from mgdispatch.studies.paper_cases import run_case_studies
+    from mgdispatch.studies.paper.cases import run_case_studies
 
     case = read_case(TINY)
     results = run_case_studies(case)
@@ -229,7 +229,7 @@ def _jacobian_fastest(case) -> float:
 
     import numpy as np
 
-    from mgdispatch.studies.paper_cases import case0
+    from mgdispatch.studies.paper.cases import case0
 
     sim = importlib.import_module("mgdispatch.sim.simulate")
     got = {}

@@ -1,4 +1,4 @@
-"""Receding-horizon operation (mgdispatch.studies.mpc): the loop against the paper's Case 0, the
+"""Receding-horizon operation (mgdispatch.studies.mpc.loop): the loop against the paper's Case 0, the
 forecast models, an interrupted run, flat memory."""
 from __future__ import annotations
 
@@ -15,10 +15,10 @@ import pytest
 
 from mgdispatch.data.profiles import profile_from_events
 from mgdispatch.data.validate import read_case
-from mgdispatch.studies.forecast import Forecast
-from mgdispatch.studies.mpc import MpcRun, MpcSettings, solve_stats
-from mgdispatch.studies.mpc_output import MpcWriter, prepare, read_intervals, read_trajectories
-from mgdispatch.studies.paper_cases import case0
+from mgdispatch.studies.mpc.forecast import Forecast
+from mgdispatch.studies.mpc.loop import MpcRun, MpcSettings, solve_stats
+from mgdispatch.studies.mpc.output import MpcWriter, prepare, read_intervals, read_trajectories
+from mgdispatch.studies.paper.cases import case0
 
 from conftest import DATA, ROOT
 
@@ -218,7 +218,7 @@ def test_memory_is_flat_over_the_duration(tmp_path):
 def test_a_run_too_long_or_a_window_too_big_is_refused_before_anything_runs(tiny, tmp_path):
     from mgdispatch.errors import WorkbookError
     from mgdispatch.limits import Limits
-    from mgdispatch.studies.mpc import check_run_size
+    from mgdispatch.studies.mpc.loop import check_run_size
 
     truth = profile_from_events(tiny)
     with pytest.raises(WorkbookError, match="mpc_intervals"):
@@ -350,7 +350,7 @@ def test_command_line_window_and_duration_are_whole_intervals(tiny):
     message (issue 32: they were an OverflowError traceback and "cannot convert float NaN")."""
     from types import SimpleNamespace
 
-    from mgdispatch.studies.mpc_run import settings_of
+    from mgdispatch.studies.mpc.run import settings_of
 
     book = SimpleNamespace(settings={"window": 7.5, "duration": None, "forecast": "perfect", "forecast_sigma": 0.0,
                                      "forecast_bias": 0.0, "forecast_delay": 0.0, "forecast_seed": 0,

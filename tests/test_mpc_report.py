@@ -14,9 +14,9 @@ import pytest
 
 from mgdispatch.report import mpc_report as mr
 from mgdispatch.report.write import ReportError
-from mgdispatch.studies.mpc import STRATEGIES, solve_stats
-from mgdispatch.studies.mpc_summary import MpcSummary
-from mgdispatch.studies.mpc_output import MpcWriter, read_intervals
+from mgdispatch.studies.mpc.loop import STRATEGIES, solve_stats
+from mgdispatch.studies.mpc.summary import MpcSummary
+from mgdispatch.studies.mpc.output import MpcWriter, read_intervals
 from test_report import CSP, PNG_MAGIC, find_browser, html_tables, md_tables, probe_in_browser, shown
 
 DT_D, DT_S, PER, N = 0.05, 2.5, 50, 40  # 40 intervals of 50 fast steps: 100 s
@@ -243,7 +243,7 @@ def test_the_run_table_and_intro(full):
     assert items["note"] == ["a note with | pipes and <tags>"]
     intro = re.search(r"<h1>.*?</h1>\n<p>(.*?)</p>", page, flags=re.S).group(1)
     assert "ship &lt;img src=x onerror=alert(2)&gt;.xlsx" in intro and "100 s of 100 s simulated" in intro
-    assert "Interrupted" not in page and 'id="stopped"' not in page
+    assert "Interrupted" not in page and 'id="banner"' not in page
 
 
 def test_an_interrupted_run_says_where_it_stopped(interrupted):

@@ -31,7 +31,7 @@ from mgdispatch.data.records import case_from_records, records_of, write_case, w
 from mgdispatch.data.validate import read_case
 from mgdispatch.data.xlsx_write import build_workbook, save_workbook
 from mgdispatch.report.write import make_report
-from mgdispatch.studies.calibrate import write_settings
+from mgdispatch.studies.paper.calibrate import write_settings
 
 # ----------------------------------------------------------------------------- hostile text
 

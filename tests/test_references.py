@@ -23,7 +23,7 @@ from mgdispatch.data.validate import read_case
 from mgdispatch.report import figures
 from mgdispatch.report.render import md_text
 from mgdispatch.report.write import make_report
-from mgdispatch.studies.calibrate import Calibrated, calibrate
+from mgdispatch.studies.paper.calibrate import Calibrated, calibrate
 from mgdispatch.studies.run import REFERENCE_QUANTITIES, run_cases
 from mgdispatch.data.schema import SHEETS
 from mgdispatch.errors import WorkbookError
@@ -88,7 +88,7 @@ def test_the_calibrated_provenance_names_the_references_source():
 
 
 def test_calibrate_refuses_the_shipboard_case_without_references_before_simulating(monkeypatch):
-    from mgdispatch.studies import calibrate as cal
+    from mgdispatch.studies.paper import calibrate as cal
 
     case = read_case(SHIP)
     case.tables["references"] = case.references.iloc[:0]

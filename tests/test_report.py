@@ -499,7 +499,7 @@ def _raise(exc):
 
 
 @pytest.mark.parametrize("module, where, exc", [(figures, "fig_setpoints", RuntimeError("injected plot failure")),
-                                                (report, "render_html", KeyboardInterrupt()),
+                                                (report, "write_page", KeyboardInterrupt()),
                                                 (report, "input_sheets", OSError(28, "No space left on device"))])
 def test_a_failure_mid_report_keeps_the_previous_report(previous, monkeypatch, module, where, exc):
     target, before = previous

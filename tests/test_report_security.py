@@ -22,7 +22,7 @@ from mgdispatch.data.validate import read_case
 from mgdispatch.opf.security import BASE_ID
 from mgdispatch.report import figures
 from mgdispatch.report import write as report
-from mgdispatch.studies.security_traces import PARQUET
+from mgdispatch.studies.security.traces import PARQUET
 from test_output_escaping import md_unescape
 from test_report import PNG_MAGIC, find_browser, headless, html_tables, md_tables, shown
 

@@ -1,4 +1,4 @@
-"""Frequency security (mgdispatch.opf.security, mgdispatch.studies.security): contingency scenarios
+"""Frequency security (mgdispatch.opf.security, mgdispatch.studies.security.study): contingency scenarios
 in the LP, checked against closed forms, against Case 0, and in the simulation.
 
 The single-machine case is tiny2 without unit "3" (unit "2" at bus 1 feeds the load at bus 2 over
@@ -25,7 +25,7 @@ from mgdispatch.errors import WorkbookError
 from mgdispatch.opf import security as sec
 from mgdispatch.opf.params import to_pyomo_data
 from mgdispatch.opf.solve import solve_opf
-from mgdispatch.studies.security import TOLERANCE, run_security_study
+from mgdispatch.studies.security.study import TOLERANCE, run_security_study
 
 from conftest import ROOT
 
@@ -389,12 +389,12 @@ def test_with_one_unit_out_security_binds_and_costs(tmp_path, capsys):
 
 
 def test_the_security_loop_cuts_each_limit_the_simulation_breaks_by_the_gap_it_sees():
-    """shortfalls (studies.security): where the simulation breaks a limit beyond its tolerance and the LP
+    """shortfalls (studies.security.study): where the simulation breaks a limit beyond its tolerance and the LP
     held it (its value the better), the cut is the gap LP - simulation; nowhere else.  remaining_violation:
     the largest excess per limit, 0 where held, None where not enforced."""
     from types import SimpleNamespace
 
-    from mgdispatch.studies import security as study
+    from mgdispatch.studies.security import study
 
     lim = SimpleNamespace(f_min=59.5, rocof_max=0.5, qss_band_mhz=50.0)
 
@@ -416,10 +416,10 @@ def test_the_security_loop_cuts_each_limit_the_simulation_breaks_by_the_gap_it_s
 
 
 def test_a_later_cut_replaces_an_earlier_one_where_the_gap_grew():
-    """tightened (studies.security): round 1 saw the LP 30 mHz above the simulation: f_min + 32 mHz.
+    """tightened (studies.security.study): round 1 saw the LP 30 mHz above the simulation: f_min + 32 mHz.
     Round 2, with that cut, saw 42 mHz: the cut is 44 mHz, not 32 + 44 (the round-2 gap is measured
     against the LP that already had the first cut); a smaller gap never loosens a cut."""
-    from mgdispatch.studies import security as study
+    from mgdispatch.studies.security import study
 
     first = study.tightened({"nadir": {}, "rocof": {}, "qss": {}}, {"nadir": {2: 0.030}, "rocof": {}, "qss": {}})
     assert first["nadir"] == {2: pytest.approx(0.032)}

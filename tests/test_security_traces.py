@@ -1,4 +1,4 @@
-"""mgdispatch.studies.security_traces and its files in a run folder (the trajectories themselves are
+"""mgdispatch.studies.security.traces and its files in a run folder (the trajectories themselves are
 checked against the study in tests/test_report_security.py, on the shipboard security report)."""
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import pandas as pd
 
 from conftest import TINY
 from mgdispatch.studies.run import run_cases
-from mgdispatch.studies.security_traces import PARQUET, SHEET_ROWS, sheets
+from mgdispatch.studies.security.traces import PARQUET, SHEET_ROWS, sheets
 
 
 def test_a_run_without_the_study_removes_an_earlier_runs_traces(tmp_path):

@@ -193,7 +193,7 @@ def test_shipboard_primary_matches_andes():
     all active loads x1.4 at t = 2.5 s) against the same system in ANDES at a 5 ms step:
     every generator's frequency within 5 mHz over the whole horizon (the issue's tolerance);
     seen: 0.27-0.51 mHz, P_m within 1.6e-4 pu (docs/validation_andes.md)."""
-    from mgdispatch.studies.paper_cases import case2
+    from mgdispatch.studies.paper.cases import case2
 
     case, opf, T, f_nom, net, mach, loads, init = shipboard_inputs()
     assert (net.n_bus, mach.n_gen) == (18, 4)

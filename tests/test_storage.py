@@ -23,7 +23,7 @@ from mgdispatch.opf.backends import solve
 from mgdispatch.opf.model import ModelOptions, build_model
 from mgdispatch.opf.params import to_pyomo_data
 from mgdispatch.opf.solve import solve_opf
-from mgdispatch.studies.paper_cases import run_case_studies
+from mgdispatch.studies.paper.cases import run_case_studies
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ROOT / "data_xlsx" / "tiny2.xlsx"
@@ -199,7 +199,7 @@ def test_the_battery_serves_the_contingencies_of_the_security_study():
     are the base's rows (B2), (B3)), and its droop and inertia lift the scenario's nadir in the LP
     and in the simulation of the secured dispatch."""
     from mgdispatch.opf import security as sec
-    from mgdispatch.studies.security import run_security_study
+    from mgdispatch.studies.security.study import run_security_study
 
     r = records_of(read_case(TINY))
     r["generators"] = [g for g in r["generators"] if g["gen"] == "2"]

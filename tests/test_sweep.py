@@ -24,9 +24,9 @@ from mgdispatch.data.records import write_study
 from mgdispatch.data.study import read_study
 from mgdispatch.errors import EXIT_SCENARIOS_FAILED, WorkbookError
 from mgdispatch.studies.run import run_cases
-from mgdispatch.studies.sweep import define_sweep, draw, parse_values
-from mgdispatch.studies.sweep_rows import RUN_COLUMNS, read_rows
-from mgdispatch.studies.sweep_run import check_folder, run_sweep
+from mgdispatch.studies.sweep.definition import define_sweep, draw, parse_values
+from mgdispatch.studies.sweep.rows import RUN_COLUMNS, read_rows
+from mgdispatch.studies.sweep.run import check_folder, run_sweep
 from mgdispatch.errors import OutputError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -491,7 +491,7 @@ def test_a_renamed_axis_keeps_its_rows_and_the_new_name(tmp_path):
 
 
 def test_one_sweep_per_folder(tmp_path):
-    from mgdispatch.studies.sweep_run import _lock
+    from mgdispatch.studies.sweep.run import _lock
 
     with _lock(tmp_path / "out"):
         with pytest.raises(OutputError, match=r"another sweep \(.*:\d+\) is writing to"):

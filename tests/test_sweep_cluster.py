@@ -22,7 +22,7 @@ pytest.importorskip("distributed")
 from distributed import Client  # noqa: E402
 from test_sweep import STEP, definition, study  # noqa: E402
 
-from mgdispatch.studies.sweep_rows import read_rows  # noqa: E402
+from mgdispatch.studies.sweep.rows import read_rows  # noqa: E402
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -212,8 +212,8 @@ class LostThenFound:
 
 def test_a_result_lost_before_it_was_fetched_is_waited_for_not_dropped(monkeypatch):
     from mgdispatch.errors import OutputError
-    from mgdispatch.studies import sweep_run
-    from mgdispatch.studies.sweep_run import Progress, _Watch
+    from mgdispatch.studies.sweep import run as sweep_run
+    from mgdispatch.studies.sweep.run import Progress, _Watch
 
     monkeypatch.setattr(sweep_run, "WATCH_S", 0.0)  # look at the cluster on every wait (no timing here)
     rows = [{"scenario_id": "a"}]

@@ -20,7 +20,7 @@ import pytest
 from conftest import TINY
 from mgdispatch import __version__
 from mgdispatch.report import sweep_report as sr
-from mgdispatch.studies.sweep import METRICS, SweepInfo  # METRICS: the rows' value columns, as the sweep writes them
+from mgdispatch.studies.sweep.definition import METRICS, SweepInfo  # METRICS: the rows' value columns, as the sweep writes them
 from test_report import CSP, PNG_MAGIC, find_browser, html_tables, probe_in_browser
 
 NAN = float("nan")
@@ -381,7 +381,7 @@ def test_write_writes_the_page_and_pngs_and_removes_only_its_own_stale_figures(s
     sr.write_sweep_report(rows, info, folder)
     assert sorted(p.name for p in figs.iterdir()) == ["mine.png", "sweep_axis_0.png", "sweep_load_step.png",
                                                       "sweep_notes.txt"]
-    assert sorted(p.name for p in folder.iterdir()) == ["figures", "report.html"]  # no temporaries left
+    assert sorted(p.name for p in folder.iterdir()) == ["figures", "report.html", "report.md"]  # no temporaries left
 
 
 # ----------------------------------------------------------------------------- a real sweep
@@ -391,8 +391,8 @@ def test_the_report_of_a_real_sweep_shows_its_axis_and_counts(tmp_path):
     """The contract end to end: the rows and info a real (tiny) sweep writes are what the report reads."""
     from mgdispatch.data.records import write_study
     from mgdispatch.data.study import read_study
-    from mgdispatch.studies.sweep import define_sweep
-    from mgdispatch.studies.sweep_run import run_sweep
+    from mgdispatch.studies.sweep.definition import define_sweep
+    from mgdispatch.studies.sweep.run import run_sweep
 
     shutil.copy(TINY, tmp_path / "tiny2.xlsx")
     path = write_study({"study": {"case_workbook": "tiny2.xlsx", "studies": "0,2"},

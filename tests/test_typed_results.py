@@ -12,11 +12,11 @@ import pytest
 
 from contract_results import EXPECTED
 from mgdispatch.studies.case_summary import CaseSummary, LPCaseSummary, OPFSummary
-from mgdispatch.studies.mpc_summary import MpcRunSettings, MpcSummary, RealTime, SolveStats, StrategySummary
+from mgdispatch.studies.mpc.summary import MpcRunSettings, MpcSummary, RealTime, SolveStats, StrategySummary
 from mgdispatch.studies.run import Comparison, RunSummary, run_cases
-from mgdispatch.studies.security import LPJudgement
-from mgdispatch.studies.sweep import KEY_COLUMNS, METRICS, ROW_COLUMNS, SweepInfo
-from mgdispatch.studies.sweep_rows import SweepRow, empty_row
+from mgdispatch.studies.security.study import LPJudgement
+from mgdispatch.studies.sweep.definition import KEY_COLUMNS, METRICS, ROW_COLUMNS, SweepInfo
+from mgdispatch.studies.sweep.rows import SweepRow, empty_row
 
 STORED = json.loads(EXPECTED.read_text())
 

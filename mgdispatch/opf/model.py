@@ -74,7 +74,7 @@ class ModelOptions:
     #: rating limits the prime mover (P_m, Eqs. (23)-(24)), while the electrical output right after an
     #: event is what the rotor's inertia gives, above the rating for a moment if need be
     electrical_limits: bool = True
-    #: Eq. (M1), from a measured state only (receding-horizon operation, mgdispatch.studies.mpc): P_m may
+    #: Eq. (M1), from a measured state only (receding-horizon operation, mgdispatch.studies.mpc.loop): P_m may
     #: leave [P_min, P_max] at a price, and the set-points stay inside it.  The plant's governors have no
     #: output limits, so a unit at P_min whose frequency rises answers below P_min (and one at P_max
     #: above it); from such a state Eqs. (21d), (23)-(24) have no solution

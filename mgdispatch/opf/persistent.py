@@ -72,7 +72,7 @@ class Dispatcher:
     the defaults (presolve is off so that Clarabel accepts data updates); ``engine="highs"`` re-solves
     with HiGHS's dual simplex from the previous basis instead (ENGINES).  ``electrical_limits=False``
     drops Eq. (17) on P^e and ``prime_mover_band=True`` adds Eq. (M1) (a measured state only): what a
-    controller re-solving from a plant off its equilibrium needs (mgdispatch.studies.mpc;
+    controller re-solving from a plant off its equilibrium needs (mgdispatch.studies.mpc.loop;
     docs/decisions.md).  ``keep_penalty``: with a blank loss_penalty, each solve's repairs start from
     the penalty the previous solve ended with instead of the default (a sequence of similar solves then
     repairs once, not every time).

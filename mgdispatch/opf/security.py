@@ -137,7 +137,7 @@ def limits_of(case: Case) -> Limits:
 
 def base_event_time(case: Case) -> float:
     """When the base scenario's own event is: the first of the events sheet (0 without events); its
-    limits hold, and it is judged, from there on (add_frequency_limits, studies.security, the report)."""
+    limits hold, and it is judged, from there on (add_frequency_limits, studies.security.study, the report)."""
     return (event_times(case) or [0.0])[0]
 
 
@@ -321,7 +321,7 @@ def add_frequency_limits(top, blocks: list, cons: list[Contingency], limits: Lim
     attempt).  ``nadir_margin`` raises (F1)'s f_min of single positions by that many Hz, ``rocof_margin``
     lowers (F2)'s rocof_max by that many Hz/s and ``qss_margin`` narrows (F3)'s band by that many mHz
     (never below 0): the study's cuts where the simulation finds the LP's trajectory optimistic
-    (studies.security)."""
+    (studies.security.study)."""
     base = top.base
     dt = float(base.dt_D.value)
     positions = list(range(len(blocks) + 1))

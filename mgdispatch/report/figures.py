@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..data.case import Case
-from ..studies.paper import CASE_NAMES
+from ..studies.paper.names import CASE_NAMES
 from ..studies.run import RunSummary
 
 CASE_LETTER = {"0": "a", "1": "b", "2": "c"}
@@ -161,7 +161,7 @@ def fig_comparison(summary: RunSummary, case: Case | None = None):
     return fig
 
 
-#: Legend label and line style of each strategy of the security study (studies.security.STRATEGIES):
+#: Legend label and line style of each strategy of the security study (studies.security.study.STRATEGIES):
 #: the secured dispatch wide and underneath, Case 0 (often on top of it) dashed.
 SECURITY_STYLE = {"secure": ("secured: dynamics-aware OPF with security limits", dict(color="black", lw=2.2, zorder=2)),
                   "0": (f"Case 0: {CASE_NAMES['0']}", dict(color="tab:green", lw=1.3, ls="--", zorder=4)),

@@ -1,8 +1,8 @@
 """The report of an ``mgdispatch mpc`` run folder (docs/mpc.md, "Report"): report.html (one
 self-contained page, the markup of the main report), report.md and figures/mpc_*.png.
 
-It reads the folder only (:mod:`mgdispatch.studies.mpc_output`): summary.json with its ``mpc``
-block (:meth:`mgdispatch.studies.mpc.MpcRun.summary`), the intervals' rows and the trajectories.
+It reads the folder only (:mod:`mgdispatch.studies.mpc.output`): summary.json with its ``mpc``
+block (:meth:`mgdispatch.studies.mpc.loop.MpcRun.summary`), the intervals' rows and the trajectories.
 Shown, in order:
 
 Run
@@ -27,7 +27,6 @@ Generator and battery ids come from the user's workbook: the renderers escape th
 """
 from __future__ import annotations
 
-import html
 import json
 import math
 from pathlib import Path
@@ -36,14 +35,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .. import __version__
-from .._fs import write_text
-from ..studies.mpc import STRATEGIES
-from ..studies.mpc_output import read_intervals, read_trajectories
-from ..studies.mpc_summary import MpcSummary, SolveStats
+from ..studies.mpc.loop import STRATEGIES
+from ..studies.mpc.output import read_intervals, read_trajectories
+from ..studies.mpc.summary import MpcSummary, SolveStats
 from ..studies.run import RunSummary
 from .figures import new_figure, short_title, plain_text, figure_png
-from .render import FIGURES_DIR, is_number, html_page, html_sections, md_table, md_text, write_figures
+from .render import Figure, Page, Section, is_number, page_html, page_markdown, write_page
 from .tables import Col, Table
 from .write import ReportError
 
@@ -698,66 +695,46 @@ def build_figures(out: Path, summary: RunSummary, intervals: pd.DataFrame,
 # ----------------------------------------------------------------------------- rendering
 
 
-def _sections(summary: RunSummary, intervals: pd.DataFrame, figs, ids=None) -> list[tuple[str, list[Table], list]]:
+def _sections(summary: RunSummary, intervals: pd.DataFrame, figs, ids=None) -> tuple[Section, ...]:
     mpc = summary.mpc
-    by = {}
-    for name, head, cap, fig in figs:
-        by.setdefault(head, []).append((name, cap, fig))
+    by: dict[str, list[Figure]] = {}
+    for name, head, cap, _ in figs:
+        by.setdefault(head, []).append(Figure(name, cap, name.removesuffix(".png")))
     whole = [whole_run_table(mpc)] + [t for t in [savings_table(mpc)] if t is not None]
     failed = failed_table(intervals, mpc)
-    out = [("Run", [run_table(summary, intervals, ids)], []), ("Results", whole, []),
-           ("Frequency", [], by.get("Frequency", [])), ("Set-points and loads", [], by.get("Set-points and loads", [])),
-           ("Batteries", [], by.get("Batteries", [])),
-           (SOLVE_HEAD, [solve_table(mpc), real_time_table(mpc)], by.get(SOLVE_HEAD, [])),
-           ("Failed solves", [failed] if failed is not None else [], [])]
-    return [s for s in out if s[1] or s[2]]
+    heads = ("Frequency", "Set-points and loads", "Batteries")
+    return (Section("Run", (run_table(summary, intervals, ids),)), Section("Results", tuple(whole)),
+            *(Section(h, (), tuple(by.get(h, ()))) for h in heads),
+            Section(SOLVE_HEAD, (solve_table(mpc), real_time_table(mpc)), tuple(by.get(SOLVE_HEAD, ()))),
+            Section("Failed solves", (failed,) if failed is not None else ()))
 
 
 def _title(summary: RunSummary, case_title: str | None) -> str:
     return f"mgdispatch MPC report: {case_title or Path(str(_or(summary.workbook, ''))).name}"
 
 
-def render_markdown(title: str, intro: str, banner: str | None, sections) -> str:
-    out = [f"# {md_text(title)}", ""]
-    if banner:
-        out += [f"**{md_text(banner)}**", ""]
-    out += [md_text(intro), ""]
-    for head, tables, figs in sections:
-        out += [f"## {md_text(head)}", ""]
-        for t in tables:
-            out += md_table(t)
-        for name, cap, _ in figs:
-            out += [f"![{md_text(cap)}]({FIGURES_DIR}/{name})", "", f"*{md_text(cap)}*", ""]
-    return "\n".join(out)
-
-
-def render_page(title: str, intro: str, banner: str | None, sections, pngs: dict[str, bytes]) -> str:
-    esc = html.escape
-    parts = [f'<p class="note" id="stopped"><strong>{esc(banner)}</strong></p>'] if banner else []
-    parts += html_sections(sections, pngs)
-    footer = (f'<p class="note">Made by mgdispatch {esc(__version__)} (<code>mgdispatch mpc</code>). Files beside '
-              f"this one: report.md, summary.json, intervals/, trajectories/{', figures/' if pngs else ''}.</p>")
-    return html_page(title, intro, parts, footer)
+def build_page(out: Path, case_title: str | None = None, points: int = MAX_POINTS) -> tuple[Page, dict[str, bytes]]:
+    """The report :class:`~.render.Page` of run folder ``out`` and its PNGs, writing nothing."""
+    out = Path(out)
+    summary = read_summary(out)
+    intervals = read_intervals(out)
+    figs, ids = build_figures(out, summary, intervals, points)
+    pngs = {name: figure_png(fig) for name, _, _, fig in figs}
+    beside = ("report.md", "summary.json", "intervals/", "trajectories/") + (("figures/",) if pngs else ())
+    page = Page(_title(summary, case_title), intro_text(summary), _sections(summary, intervals, figs, ids),
+                "mgdispatch mpc", beside, banner=stopped_text(summary.mpc))
+    return page, pngs
 
 
 def build_mpc_report(out: Path, case_title: str | None = None,
                      points: int = MAX_POINTS) -> tuple[str, str, dict[str, bytes]]:
     """(report.html text, report.md text, {png file name: bytes}) of run folder ``out``, writing nothing."""
-    out = Path(out)
-    summary = read_summary(out)
-    intervals = read_intervals(out)
-    figs, ids = build_figures(out, summary, intervals, points)
-    sections = _sections(summary, intervals, figs, ids)
-    pngs = {name: figure_png(fig) for name, _, _, fig in figs}
-    title, intro, banner = _title(summary, case_title), intro_text(summary), stopped_text(summary.mpc)
-    return (render_page(title, intro, banner, sections, pngs), render_markdown(title, intro, banner, sections), pngs)
+    page, pngs = build_page(out, case_title, points)
+    return page_html(page, pngs), page_markdown(page), pngs
 
 
 def write_mpc_report(out: Path, case_title: str | None = None) -> Path:
     """Write out/report.html, out/report.md and out/figures/mpc_*.png (each atomically; mpc_*.png files of an
     earlier report that this one has not are removed); return the report.html path."""
-    out = Path(out)
-    page, md, pngs = build_mpc_report(out, case_title)
-    write_figures(out, pngs, PREFIX)
-    write_text(out / "report.md", md)
-    return write_text(out / "report.html", page)
+    page, pngs = build_page(out, case_title)
+    return write_page(Path(out), page, pngs, PREFIX)[-1]

@@ -1,12 +1,13 @@
-"""The report's renderers: one Markdown file and one self-contained HTML file from the same tables.
+"""The one shape of every report: a :class:`Page` of :class:`Section` s (a heading, its tables, its
+figures), rendered as one Markdown file and one self-contained HTML file by :func:`page_markdown`
+and :func:`page_html`, and written by :func:`write_page`.  The run's report (:mod:`.write`), the
+sweep report (:mod:`.sweep_report`) and the mpc report (:mod:`.mpc_report`) each build a Page;
+nothing else renders.
 
-:data:`SECTIONS` orders the report: each section lists its tables (by key) and its figures (by
-file-name prefix).  Every string from a workbook is escaped for the format it lands in: HTML by
+:data:`SECTIONS` orders the run's report: each section lists its tables (by key) and its figures
+(by file-name prefix).  Every string from a workbook is escaped for the format it lands in: HTML by
 :func:`html.escape`, Markdown by :func:`md_text` (the text renders as itself: no tags, links,
 emphasis or table breaks).
-
-The HTML markup (:data:`CSP`, :func:`html_page`, :func:`html_table`, :func:`html_cell`,
-:func:`html_figure`) is shared with the sweep report (:mod:`mgdispatch.report.sweep_report`).
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import base64
 import html
 import math
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -21,7 +23,7 @@ import numpy as np
 
 from .. import __version__
 from ..data.case import Case
-from ..studies.paper import CASE_NAMES
+from ..studies.paper.names import CASE_NAMES
 from ..studies.run import OPF_KEY
 from .figures import caption
 from .tables import Col, Table
@@ -60,13 +62,12 @@ def _figs_of(prefixes, names):
     return [n for p in prefixes for n in names if n.split("_", 1)[0] == p]
 
 
-def _sections(tables, figure_names):
-    """The sections with something to show: (heading, its tables, its figure names). A run of some
-    cases only (the standard OPF alone: no frequency, no figures) leaves the others out."""
-    for head, tkeys, fkeys in SECTIONS:
-        ts, fs = [tables[k] for k in tkeys if k in tables], _figs_of(fkeys, figure_names)
-        if ts or fs:
-            yield head, ts, fs
+def run_sections(tables: dict[str, Table], figure_names: list[str]) -> list["Section"]:
+    """The run's report in :data:`SECTIONS` order: each section's tables and figures (a run of some
+    cases only, the standard OPF alone: no frequency, no figures, leaves the others out)."""
+    return [Section(head, tuple(tables[k] for k in tkeys if k in tables),
+                    tuple(Figure(n, caption(n), n.split("_", 1)[0]) for n in _figs_of(fkeys, figure_names)))
+            for head, tkeys, fkeys in SECTIONS]
 
 
 #: Markdown's entity-escaped characters (HTML's three, and the line breaks: workbook text never
@@ -148,20 +149,6 @@ def md_table(t: Table) -> list[str]:
     return out + [""] + ([md_text(t.note), ""] if t.note else [])
 
 
-def render_markdown(title: str, intro: str, tables: dict[str, Table], figure_names: list[str]) -> str:
-    """report.md: every text (title, intro, headings, table headers and cells, notes, captions) goes
-    through :func:`md_text`; numbers and missing-value marks are written as formatted."""
-    md = md_text
-    out = [f"# {md(title)}", "", md(intro), ""]
-    for head, ts, fs in _sections(tables, figure_names):
-        out += [f"## {md(head)}", ""]
-        for t in ts:
-            out += md_table(t)
-        for n in fs:
-            out += [f"![{md(caption(n))}]({FIGURES_DIR}/{n})", "", f"*{md(caption(n))}*", ""]
-    return "\n".join(out)
-
-
 CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;margin:2rem auto;
 max-width:72rem;padding:0 1rem;color:#1b1b1b;line-height:1.45}
@@ -214,17 +201,6 @@ def html_figure(name: str, png: bytes, caption: str) -> str:
             f'alt="{esc(caption)}"><figcaption>{esc(caption)}</figcaption></figure>')
 
 
-def html_sections(sections, pngs: dict[str, bytes]) -> list[str]:
-    """Sections ``(heading, tables, figures)`` as HTML parts for :func:`html_page`: the heading, each
-    table, each figure (a figure is ``(file name, caption, ...)``, its PNG in ``pngs``)."""
-    parts = []
-    for head, tables, figs in sections:
-        parts.append(f"<h2>{html.escape(head)}</h2>")
-        parts += [html_table(t) for t in tables]
-        parts += [html_figure(f[0].removesuffix(".png"), pngs[f[0]], f[1]) for f in figs]
-    return parts
-
-
 def html_page(title: str, intro: str, body_parts: list[str], footer: str) -> str:
     """One HTML file with everything inside: CSS inline, no scripts, :data:`CSP`.  ``title`` and
     ``intro`` are plain text (escaped here); ``body_parts`` and ``footer`` are HTML, already escaped."""
@@ -237,24 +213,87 @@ def html_page(title: str, intro: str, body_parts: list[str], footer: str) -> str
     return "\n".join(parts)
 
 
-def render_html(title: str, intro: str, tables: dict[str, Table], figures: dict[str, bytes]) -> str:
-    """One HTML file with everything inside: CSS inline, PNG figures as data: URIs, no scripts.
-    The Content-Security-Policy forbids any fetch but data: images, so it renders offline."""
+def tag_cell(col: Col, v: Any) -> str:
+    """The run's report's ``<td>``: the "ours is" column (calibrated or predicted) as a coloured tag."""
+    if col.label == "ours is" and not (is_number(v) and col.fmt):
+        text = html.escape(col.text(v))
+        kind = "calibrated" if text.startswith("calibrated") else "predicted"
+        return f'<td><span class="tag {kind}">{text}</span></td>'
+    return html_cell(col, v)
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A figure of a page: its PNG's file name under figures/, its caption (plain text, escaped where
+    it is written) and the HTML id of its ``<figure>``."""
+    file: str
+    caption: str
+    anchor: str
+
+
+@dataclass(frozen=True)
+class Section:
+    """A heading with its tables and figures; a section with neither is not shown."""
+    heading: str
+    tables: tuple[Table, ...] = ()
+    figures: tuple[Figure, ...] = ()
+
+
+@dataclass(frozen=True)
+class Page:
+    """One report: title, intro and banner (plain text), its sections, the command that made it and
+    the files beside report.html (named in its footer).  ``cell`` writes each HTML ``<td>``."""
+    title: str
+    intro: str
+    sections: tuple[Section, ...]
+    command: str
+    beside: tuple[str, ...]
+    banner: str | None = None
+    cell: Callable[[Col, Any], str] = html_cell
+
+    @property
+    def shown(self) -> list[Section]:
+        return [s for s in self.sections if s.tables or s.figures]
+
+
+def page_markdown(page: Page) -> str:
+    """report.md: every text (title, banner, intro, headings, table headers and cells, notes, captions)
+    goes through :func:`md_text`; numbers and missing-value marks are written as formatted."""
+    md = md_text
+    out = [f"# {md(page.title)}", ""]
+    if page.banner:
+        out += [f"**{md(page.banner)}**", ""]
+    out += [md(page.intro), ""]
+    for sec in page.shown:
+        out += [f"## {md(sec.heading)}", ""]
+        for t in sec.tables:
+            out += md_table(t)
+        for f in sec.figures:
+            out += [f"![{md(f.caption)}]({FIGURES_DIR}/{f.file})", "", f"*{md(f.caption)}*", ""]
+    return "\n".join(out)
+
+
+def page_html(page: Page, pngs: dict[str, bytes]) -> str:
+    """report.html: one file with everything inside (CSS inline, the PNG figures of ``pngs`` as data:
+    URIs, no scripts, :data:`CSP`: no fetch but data: images, so it renders offline)."""
     esc = html.escape
+    parts = [f'<p class="note" id="banner"><strong>{esc(page.banner)}</strong></p>'] if page.banner else []
+    for sec in page.shown:
+        parts.append(f"<h2>{esc(sec.heading)}</h2>")
+        parts += [html_table(t, page.cell) for t in sec.tables]
+        parts += [html_figure(f.anchor, pngs[f.file], f.caption) for f in sec.figures]
+    footer = (f'<p class="note">Made by mgdispatch {esc(__version__)} (<code>{esc(page.command)}</code>). '
+              f"Files beside this one: {esc(', '.join(page.beside))}.</p>")
+    return html_page(page.title, page.intro, parts, footer)
 
-    def cell(col: Col, v: Any) -> str:
-        if col.label == "ours is" and not (is_number(v) and col.fmt):
-            text = esc(col.text(v))
-            kind = "calibrated" if text.startswith("calibrated") else "predicted"
-            return f'<td><span class="tag {kind}">{text}</span></td>'
-        return html_cell(col, v)
 
-    parts = []
-    for head, ts, fs in _sections(tables, list(figures)):
-        parts.append(f"<h2>{esc(head)}</h2>")
-        parts += [html_table(t, cell) for t in ts]
-        parts += [html_figure(n.split("_", 1)[0], figures[n], caption(n)) for n in fs]
-    beside = "report.md, summary.json, results.xlsx" + (", figures/" if figures else "")
-    footer = (f'<p class="note">Made by mgdispatch {esc(__version__)} (<code>mgdispatch report</code>). '
-              f"Files beside this one: {beside}.</p>")
-    return html_page(title, intro, parts, footer)
+def write_page(folder: Path, page: Page, pngs: dict[str, bytes], prefix: str) -> list[Path]:
+    """``folder/report.md``, ``folder/report.html`` and ``folder/figures/<name>`` of ``pngs``, each
+    atomically (figures named ``prefix*.png`` of an earlier page that this one has not are removed);
+    return the files written, report.html last."""
+    from .._fs import write_text
+
+    folder = Path(folder)
+    write_figures(folder, pngs, prefix)
+    md = write_text(folder / "report.md", page_markdown(page))
+    return [folder / FIGURES_DIR / n for n in pngs] + [md, write_text(folder / "report.html", page_html(page, pngs))]

@@ -33,7 +33,6 @@ for HTML (:func:`html.escape`) and for figures (``figures.plain_text``), and nev
 """
 from __future__ import annotations
 
-import html
 import math
 from pathlib import Path
 from typing import Any
@@ -41,13 +40,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .. import __version__
-from .._fs import write_text
-from ..studies.paper import CASE_NAMES
-from ..studies.sweep import AxisInfo, SweepInfo
-from ..studies.sweep_rows import STATUSES
+from ..studies.paper.names import CASE_NAMES
+from ..studies.sweep.definition import AxisInfo, SweepInfo
+from ..studies.sweep.rows import STATUSES
 from .figures import new_figure, plain_text, figure_png
-from .render import FIGURES_DIR, is_number, html_page, html_sections, write_figures
+from .render import Figure, Page, Section, is_number, page_html, write_page
 from .tables import Col, Table
 
 STUDY_LABELS = {**{k: f"Case {k}: {name}" for k, name in CASE_NAMES.items()}, "security": "security-constrained dispatch"}
@@ -524,24 +521,14 @@ def failed_table(rows: pd.DataFrame, info: SweepInfo) -> Table:
 # ----------------------------------------------------------------------------- the page
 
 
-def render_page(title: str, intro: str, sections, pngs: dict[str, bytes]) -> str:
-    """One HTML file with everything inside (CSS inline, figures as data: URIs, no scripts), in the
-    markup of :func:`mgdispatch.report.render.render_html`; ``sections``: (heading, tables, [(file, caption)])."""
-    esc = html.escape
-    parts = html_sections(sections, pngs)
-    beside = f" Files beside this one: {FIGURES_DIR}/ (the figures as PNG)." if pngs else ""
-    footer = f'<p class="note">Made by mgdispatch {esc(__version__)} (sweep report).{esc(beside)}</p>'
-    return html_page(title, intro, parts, footer)
-
-
 def _intro(rows: pd.DataFrame, info: SweepInfo, studies: list[str]) -> str:
     return (f"Sweep {info.name} of the case workbook {info.workbook}: "
             f"{'?' if info.scenarios is None else info.scenarios} scenarios, {len(info.axes)} axes; studies "
             f"{'; '.join(study_label(s) for s in studies)}. {len(rows)} result rows, {len(_ok(rows))} ok.")
 
 
-def build_sweep_report(rows: pd.DataFrame, info: SweepInfo) -> tuple[str, dict[str, bytes], list[Table]]:
-    """(html text, {png file name: bytes}, tables) without writing anything (used by write and by tests)."""
+def build_page(rows: pd.DataFrame, info: SweepInfo) -> tuple[Page, dict[str, bytes]]:
+    """The report :class:`~.render.Page` of a sweep's rows and its PNGs, writing nothing."""
     studies = _studies(rows, info)
     mc_tables, mc_figs = montecarlo_section(rows, info, studies)
     step_tables, step_figs = load_step_section(rows, info, studies)
@@ -552,17 +539,22 @@ def build_sweep_report(rows: pd.DataFrame, info: SweepInfo) -> tuple[str, dict[s
                 ("Monte Carlo", mc_tables, mc_figs),
                 ("Largest load step", step_tables, step_figs),
                 ("Failed scenarios", [failed_table(rows, info)] if len(bad) else [], [])]
-    sections = [s for s in sections if s[1] or s[2]]
     pngs = {name: figure_png(fig) for _, _, figs in sections for name, _, fig in figs}
-    shown = [(head, tables, [(name, cap) for name, cap, _ in figs]) for head, tables, figs in sections]
-    title = f"mgdispatch sweep report: {info.name}"
-    page = render_page(title, _intro(rows, info, studies), shown, pngs)
-    return page, pngs, [t for _, tables, _ in sections for t in tables]
+    page = Page(f"mgdispatch sweep report: {info.name}", _intro(rows, info, studies),
+                tuple(Section(head, tuple(tables), tuple(Figure(n, cap, n.removesuffix(".png")) for n, cap, _ in figs))
+                      for head, tables, figs in sections),
+                "mgdispatch sweep", ("report.md", "sweep.json", "rows/") + (("figures/",) if pngs else ()))
+    return page, pngs
+
+
+def build_sweep_report(rows: pd.DataFrame, info: SweepInfo) -> tuple[str, dict[str, bytes], list[Table]]:
+    """(html text, {png file name: bytes}, tables) without writing anything (used by write and by tests)."""
+    page, pngs = build_page(rows, info)
+    return page_html(page, pngs), pngs, [t for sec in page.shown for t in sec.tables]
 
 
 def write_sweep_report(rows: pd.DataFrame, info: SweepInfo, folder: Path) -> Path:
-    """Write folder/report.html and folder/figures/<name>.png; return the report.html path."""
-    folder = Path(folder)
-    page, pngs, _ = build_sweep_report(rows, info)
-    write_figures(folder, pngs, PREFIX)
-    return write_text(folder / "report.html", page)
+    """Write folder/report.html, folder/report.md and folder/figures/<name>.png (each atomically; sweep_*.png
+    files of an earlier report that this one has not are removed); return the report.html path."""
+    page, pngs = build_page(rows, info)
+    return write_page(Path(folder), page, pngs, PREFIX)[-1]

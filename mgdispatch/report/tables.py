@@ -26,11 +26,11 @@ from ..data.profiles import slow_of_fast, slow_times
 from ..studies.metrics import throughput_cost, trajectory_cost
 from ..studies.run import OPF_KEY, RunSummary
 from ..opf.security import base_event_time
-from ..studies.security import BASE_ID, BINDS_HZ, STRATEGIES, TOLERANCE
+from ..studies.security.study import BASE_ID, BINDS_HZ, STRATEGIES, TOLERANCE
 from ..versions import DEPENDENCIES, version
 
 #: A calibrated case further than this (relative) from its reference cost is flagged "off target"
-#: (mgdispatch.studies.calibrate fits Case 2 within 0.1 % and Case 1 within 0.5 %).
+#: (mgdispatch.studies.paper.calibrate fits Case 2 within 0.1 % and Case 1 within 0.5 %).
 OFF_TARGET = 0.005
 #: How a published value is shown: as the workbook holds it (up to 10 significant digits).
 REFERENCE_FMT = ".10g"
@@ -329,7 +329,7 @@ def scenario_heads(case: Case, study) -> list[list[Any]]:
 
 def security_limits_table(summary: RunSummary) -> Table:
     """The limits of the system sheet the security study enforces, with the tolerance of the verdict
-    (studies.security.TOLERANCE) beside each enforced one; a blank limit is "not enforced"."""
+    (studies.security.study.TOLERANCE) beside each enforced one; a blank limit is "not enforced"."""
     lim = summary.security.limits
     rows = [["nadir: lowest frequency of a machine online, from the event on", "f_min", lim.f_min, "Hz",
              TOLERANCE["nadir_hz"] if lim.f_min is not None else None],

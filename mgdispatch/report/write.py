@@ -10,7 +10,7 @@ frequency-security study) and writes, into ``reports/<workbook stem>/`` by defau
     summary.json   exactly the contract of ``mgdispatch run`` (see mgdispatch/studies/run.py)
     results.xlsx   report_* tables, input_* (the workbook echoed), res_* (Case 0 LP), sim_case<k>,
                    with ``cases="security"`` sec_traces and sec_system (every scenario's trajectories,
-                   the LP's beside the simulation's: mgdispatch.studies.security_traces)
+                   the LP's beside the simulation's: mgdispatch.studies.security.traces)
     security_traces.parquet, security_system.parquet
                    the same two tables (``cases="security"`` only)
     figures/       fig2a-c (frequency per case), fig3 (Case 0 P_m and P_r), fig4 (comparison),
@@ -39,9 +39,9 @@ from ..data.validate import read_case
 from ..errors import OutputError
 from ..stages import Progress, Stages
 from ..studies.run import RunSummary, run_cases, write_run
-from ..studies.security_traces import PARQUET
+from ..studies.security.traces import PARQUET
 from .figures import build_figures, figure_png
-from .render import FIGURES_DIR, intro_text, render_html, render_markdown
+from .render import Page, intro_text, run_sections, tag_cell, write_page
 from .tables import Table, build_tables, input_sheets
 
 #: The entries a report folder holds; an existing folder with anything else is never replaced.
@@ -95,21 +95,16 @@ def write_files(folder: Path, case: Case, workbook: Path, summary: RunSummary, p
     and the files written.  summary.json's ``timings_s["write"]`` is the results.xlsx time, as
     in ``mgdispatch run``."""
     files = []
-    if pngs:  # none for a steady run: no empty figures/ folder either
-        (folder / FIGURES_DIR).mkdir()
-    for name, png in pngs.items():
-        (folder / FIGURES_DIR / name).write_bytes(png)
-        files.append(folder / FIGURES_DIR / name)
     tables = build_tables(case, workbook, summary, options, timings)
     extra = {f"report_{k}": t.frame() for k, t in tables.items()}
     extra.update(input_sheets(case))
     files += write_run(summary, folder, extra=extra)
-    title = f"mgdispatch report: {workbook.stem}"
     sec = summary.security
     intro = intro_text(case, workbook, list(summary.cases), None if sec is None else len(sec.contingencies))
-    (folder / "report.md").write_text(render_markdown(title, intro, tables, list(pngs)), encoding="utf-8")
-    (folder / "report.html").write_text(render_html(title, intro, tables, pngs), encoding="utf-8")
-    files += [folder / n for n in ("report.md", "report.html")]
+    beside = ("report.md", "summary.json", "results.xlsx") + (("figures/",) if pngs else ())
+    page = Page(f"mgdispatch report: {workbook.stem}", intro, tuple(run_sections(tables, list(pngs))),
+                "mgdispatch report", beside, cell=tag_cell)
+    files += write_page(folder, page, pngs, prefix="")  # none for a steady run: no empty figures/ folder either
     ordinary_permissions(files)
     return tables, files
 

@@ -135,7 +135,7 @@ def initial_state(case: Case, results, net: SimNetwork | None = None, mach: SimM
     ``storage`` table, the batteries' t0 injections ``P_b`` enter the t0 power flow
     (``initialize(..., P_inj0=...)``); results without one (or without the attribute) give the
     power flow without storage, as before.  ``loads0 = (P0, Q0)``: the bus loads at t0 [pu, the
-    network's bus order] instead of the workbook's (a load profile's, :mod:`mgdispatch.studies.mpc`)."""
+    network's bus order] instead of the workbook's (a load profile's, :mod:`mgdispatch.studies.mpc.loop`)."""
     net = net or network(case)
     mach = mach or machines(case)
     gen0 = results.gen.xs(0.0, level="t")

@@ -11,7 +11,7 @@ times (the schema of :mod:`mgdispatch.stages`).  With ``simulate=False`` only Ca
 solved and ``cost_usd`` is its LP cost.  ``cases="opf"`` solves the standard OPF alone (the
 steady snapshot at t0, no dynamics, no simulation): ``cases.opf`` holds ``cost_usd_per_h`` (Table
 II's cost rate of the dispatch), ``P_g_MW``, ``Q_g_MVAr`` per generator and ``losses_MW``.
-``cases="security"`` runs Cases 0, 1, 2 and the security study (mgdispatch.studies.security):
+``cases="security"`` runs Cases 0, 1, 2 and the security study (mgdispatch.studies.security.study):
 ``security`` holds the limits, the contingencies, ``scenarios`` (the base case and every contingency
 under the security-constrained dispatch: ``id``, ``nadir_hz``, ``nadir_t_s``, ``rocof_hz_s``,
 ``qss_mhz``, ``shed_mw``, ``secure``, ``cost_usd``, all from the simulation, and ``lp`` with the LP's
@@ -39,12 +39,12 @@ from ..errors import Issue, OutputError, WorkbookError
 from ..opf.problem import Solution
 from ..opf.solve import solve_opf
 from ..stages import Stages
-from . import security_traces
+from .security import traces as security_traces
 from .case_summary import AnyCaseSummary, LPCaseSummary, LPFields, OPFSummary
 from .metrics import LPVersusSimulation, lp_vs_simulation
-from .mpc_summary import MpcSummary
-from .paper import CASE_KEYS
-from .paper_cases import CaseResult, run_case_studies
+from .mpc.summary import MpcSummary
+from .paper.names import CASE_KEYS
+from .paper.cases import CaseResult, run_case_studies
 
 
 @dataclass
@@ -63,8 +63,8 @@ class RunSummary:
     lp: Solution | None = field(default=None, repr=False)  # Case 0's LP (or the first case's OPF)
     version: str | None = __version__
     references: dict[str, Comparison] = field(default_factory=dict)  # quantity -> compare_references' entry
-    security: Any = field(default=None, repr=False)  # studies.security.SecurityStudy (--case security)
-    mpc: MpcSummary | None = None  # an mpc run's (mgdispatch.studies.mpc_run)
+    security: Any = field(default=None, repr=False)  # studies.security.study.SecurityStudy (--case security)
+    mpc: MpcSummary | None = None  # an mpc run's (mgdispatch.studies.mpc.run)
 
     @classmethod
     def of_mpc_file(cls, data: dict[str, Any]) -> "RunSummary":
@@ -99,7 +99,7 @@ class RunSummary:
 
 #: ``--case opf``: the standard OPF alone.
 OPF_KEY = "opf"
-#: ``--case security``: Cases 0, 1, 2 and the security study (studies.security).
+#: ``--case security``: Cases 0, 1, 2 and the security study (studies.security.study).
 SECURITY_KEY = "security"
 
 
@@ -207,7 +207,7 @@ def run_cases(workbook: str | os.PathLike, cases: str = "0", out: str | os.PathL
         studied = [k for k in keys if k != SECURITY_KEY]
         results = run_case_studies(case, studied, solver=solver, method=method, tee=tee, stages=stages)
         if SECURITY_KEY in keys:
-            from .security import run_security_study
+            from .security.study import run_security_study
             summary.security = run_security_study(case, solver=solver, method=method, tee=tee, stages=stages,
                                                   cases=results)
         summary.results = results

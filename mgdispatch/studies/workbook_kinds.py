@@ -18,8 +18,8 @@ from ..data.validate import read_case
 from ..data.xlsx import sheet_names
 from ..errors import Issue, WorkbookError
 from ..limits import Limits
-from .mpc_run import check_mpc
-from .sweep import check_study
+from .mpc.run import check_mpc
+from .sweep.definition import check_study
 
 #: What a kind's check gives: the case, the warnings, the kind's block of ``info``.
 KindCheck = Callable[[str, Limits], tuple[Case, list[Issue], dict[str, Any]]]

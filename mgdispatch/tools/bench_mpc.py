@@ -20,8 +20,8 @@ def run(workbook, duration: float | None = None, report=None) -> dict[str, Any]:
     """One run of the loop (no report): the summary's numbers and the solve-time distribution."""
     import numpy as np
 
-    from ..studies.mpc_output import read_intervals
-    from ..studies.mpc_run import run_mpc
+    from ..studies.mpc.output import read_intervals
+    from ..studies.mpc.run import run_mpc
     from .bench import peak_mib, environment
 
     if report:

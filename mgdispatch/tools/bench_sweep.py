@@ -21,9 +21,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..studies.sweep import check_study
-from ..studies.sweep_rows import run_scenario
-from ..studies.sweep_run import Progress, run_sweep
+from ..studies.sweep.definition import check_study
+from ..studies.sweep.rows import run_scenario
+from ..studies.sweep.run import Progress, run_sweep
 
 BEGIN = "<!-- sweep bench: begin (mgdispatch bench --suite sweep --write-doc docs/performance.md) -->"
 END = "<!-- sweep bench: end -->"

@@ -28,7 +28,7 @@ import logging
 import numpy as np
 import pandas as pd
 
-from ..data.profiles import fast_times
+from ...data.profiles import fast_times
 
 log = logging.getLogger(__name__)
 

@@ -37,12 +37,12 @@ from typing import Any, Callable, TextIO
 
 import pandas as pd
 
-from .. import __version__
-from .._fs import FolderLock, unwritable_reason, write_json
-from ..data.case import Case
-from ..errors import OutputError
-from .sweep import KEY_COLUMNS, ROW_COLUMNS, SweepDefinition, SweepInfo
-from .sweep_rows import BAD_DIR, ROWS_DIR, STATUSES, compact, empty_row, read_rows, run_scenario, write_part
+from ... import __version__
+from ..._fs import FolderLock, unwritable_reason, write_json
+from ...data.case import Case
+from ...errors import OutputError
+from .definition import KEY_COLUMNS, ROW_COLUMNS, SweepDefinition, SweepInfo
+from .rows import BAD_DIR, ROWS_DIR, STATUSES, compact, empty_row, read_rows, run_scenario, write_part
 
 log = logging.getLogger(__name__)
 
@@ -51,8 +51,8 @@ SWEEP_ENTRIES = frozenset({ROWS_DIR, BAD_DIR, "sweep.json", "report.html", "figu
 #: One solver and BLAS thread per worker process: the cores are shared by processes, not by threads.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 LOCK = ".sweep.lock"
-#: Imported by every local worker process at its start (studies.sweep_worker: Ctrl-C is the parent's).
-WORKER_SETUP = "mgdispatch.studies.sweep_worker"
+#: Imported by every local worker process at its start (studies.sweep.worker: Ctrl-C is the parent's).
+WORKER_SETUP = "mgdispatch.studies.sweep.worker"
 #: Rows are written at least this often (seconds) and at most this many at a time.
 FLUSH_S, FLUSH_ROWS = 2.0, 500
 #: How long (seconds) a Dask sweep waits for a worker when its cluster has none (--worker-wait): long

@@ -16,7 +16,7 @@ what it had integrated).  Both start from the standard OPF's steady state at t0,
 batteries are idle there (set-point 0, droop and inertia only), as in Cases 1 and 2.
 
 What each strategy's interval gives (cost, energy, frequency extremes, time outside the band,
-RoCoF, solve time) goes to :class:`mgdispatch.studies.mpc_output.MpcWriter` interval by interval,
+RoCoF, solve time) goes to :class:`mgdispatch.studies.mpc.output.MpcWriter` interval by interval,
 so memory stays flat over the run and an interrupted run leaves its results readable.
 """
 from __future__ import annotations
@@ -30,20 +30,20 @@ from typing import Any, Callable
 import numpy as np
 import pandas as pd
 
-from ..data.case import Case
-from ..data.load_model import Profile
-from ..data.profiles import fast_times
-from .. import interrupts
-from ..data.size import Counts, check_size, lp_size_issue
-from ..errors import Issue, SolveError, WorkbookError
-from ..limits import Limits, how_to_raise
-from ..opf.params import MeasuredState
-from ..opf.persistent import Dispatcher
-from ..sim.from_case import agc_settings, initial_state, machines, network, storage
-from ..sim.plant import Plant
+from ...data.case import Case
+from ...data.load_model import Profile
+from ...data.profiles import fast_times
+from ... import interrupts
+from ...data.size import Counts, check_size, lp_size_issue
+from ...errors import Issue, SolveError, WorkbookError
+from ...limits import Limits, how_to_raise
+from ...opf.params import MeasuredState
+from ...opf.persistent import Dispatcher
+from ...sim.from_case import agc_settings, initial_state, machines, network, storage
+from ...sim.plant import Plant
 from .forecast import Forecast
-from .metrics import throughput_cost, trajectory_cost
-from .mpc_summary import MpcRunSettings, MpcSummary, RealTime, SolveStats, StrategySummary
+from ..metrics import throughput_cost, trajectory_cost
+from .summary import MpcRunSettings, MpcSummary, RealTime, SolveStats, StrategySummary
 
 log = logging.getLogger(__name__)
 

@@ -36,11 +36,11 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .. import __version__
-from .._fs import atomic_write, move_aside
-from ..data.case import Case
-from ..stages import Stages
-from .sweep import KEY_COLUMNS, METRICS, ROW_COLUMNS, STUDIES, Axis, apply
+from ... import __version__
+from ..._fs import atomic_write, move_aside
+from ...data.case import Case
+from ...stages import Stages
+from .definition import KEY_COLUMNS, METRICS, ROW_COLUMNS, STUDIES, Axis, apply
 
 log = logging.getLogger(__name__)
 
@@ -130,8 +130,8 @@ def run_scenario(case: Case, axes: dict[str, Axis], scenario_id: str, values: di
                  studies: list[str]) -> list[SweepRow]:
     """The rows of one scenario: one per study of ``studies`` (module docstring), each solved with
     the case's own solver (system.solver: part of the scenario's id)."""
-    from .paper_cases import case0, case1, case2
-    from ..opf.solve import solve_opf
+    from ..paper.cases import case0, case1, case2
+    from ...opf.solve import solve_opf
 
     try:
         work = apply(case, axes, values)
@@ -173,7 +173,7 @@ def _security_row(work: Case, scenario_id: str, values: dict[str, float], result
     contingency (simulated): the lowest nadir, the largest RoCoF over the system's rocof_window
     (``rocof_windowed_hz_s``: the study's own measure, not the instantaneous ``rocof_max_hz_s`` of the
     cases), the largest load shed, all secure."""
-    from .security import run_security_study
+    from ..security.study import run_security_study
 
     row = empty_row(scenario_id, "security", values)
     t0 = time.perf_counter()

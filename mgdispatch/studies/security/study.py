@@ -27,19 +27,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..data.case import Case
-from ..data.profiles import fast_times
-from ..opf.problem import Solution
-from ..opf.security import (BASE_ID, Contingency, Limits, base_event_time, limits_of,
+from ...data.case import Case
+from ...data.profiles import fast_times
+from ...opf.problem import Solution
+from ...opf.security import (BASE_ID, Contingency, Limits, base_event_time, limits_of,
                             reactive_share, solve_security)
-from ..sim import LoadProfile, SimResult, extrema, simulate
-from ..sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
+from ...sim import LoadProfile, SimResult, extrema, simulate
+from ...sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
                              storage_schedule)
-from ..stages import Stages
-from . import security_traces
-from .metrics import storage_cost, trajectory_cost
-from .paper import CASE_MODES, CASE_NAMES
-from .paper_cases import CaseResult, run_case_studies
+from ...stages import Stages
+from . import traces as security_traces
+from ..metrics import storage_cost, trajectory_cost
+from ..paper.names import CASE_MODES, CASE_NAMES
+from ..paper.cases import CaseResult, run_case_studies
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +83,7 @@ class Outcome:
     secure: bool
     lp: LPJudgement | None = None  # the LP's own values (strategy "secure")
     #: the LP's own trajectory of the scenario (strategy "secure"): gen x t over the horizon, the base
-    #: case's rows before the event (merged_gen); what studies.security_traces sets beside the simulation
+    #: case's rows before the event (merged_gen); what studies.security.traces sets beside the simulation
     lp_gen: pd.DataFrame | None = field(default=None, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -110,7 +110,7 @@ class SecurityStudy:
     qss_margin_mhz: dict[str, float] = field(default_factory=dict)  # scenario -> the LP's band narrowed by
     rounds: int = 1  # LP solves, each followed by the simulation of every scenario
     remaining_violation: dict[str, float | None] = field(default_factory=dict)  # limit -> beyond it, simulated
-    #: every scenario's trajectories, the LP's beside the simulation's (studies.security_traces: table -> frame)
+    #: every scenario's trajectories, the LP's beside the simulation's (studies.security.traces: table -> frame)
     traces: dict[str, pd.DataFrame] = field(default_factory=dict, repr=False)
 
     @property

@@ -21,11 +21,11 @@ from pathlib import Path
 
 from scipy.optimize import brentq
 
-from ..data.case import Case, Reference
-from ..data.xlsx_write import as_text, write_xlsx
-from ..errors import Issue, MgdispatchError, WorkbookError
-from ..opf.solve import solve_opf
-from .paper_cases import case1, case2
+from ...data.case import Case, Reference
+from ...data.xlsx_write import as_text, write_xlsx
+from ...errors import Issue, MgdispatchError, WorkbookError
+from ...opf.solve import solve_opf
+from .cases import case1, case2
 
 log = logging.getLogger(__name__)
 

@@ -26,15 +26,15 @@ from typing import Any
 
 import numpy as np
 
-from ..data.case import Case
-from ..data.parse import convert, did_you_mean
-from ..data.schema import SHEETS, SWEEP
-from ..data.size import Counts, check_size, lp_size_issue
-from ..data.solver_options import check_solver_settings
-from ..data.study import StudyBook, read_study
-from ..data.validate import is_given, check_case
-from ..errors import Issue, WorkbookError
-from ..limits import Limits, how_to_raise
+from ...data.case import Case
+from ...data.parse import convert, did_you_mean
+from ...data.schema import SHEETS, SWEEP
+from ...data.size import Counts, check_size, lp_size_issue
+from ...data.solver_options import check_solver_settings
+from ...data.study import StudyBook, read_study
+from ...data.validate import is_given, check_case
+from ...errors import Issue, WorkbookError
+from ...limits import Limits, how_to_raise
 
 #: The studies a scenario can run (``study`` sheet, ``studies``).
 STUDIES = ("0", "1", "2", "security")

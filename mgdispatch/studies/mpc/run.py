@@ -1,5 +1,5 @@
 """``mgdispatch mpc WB --out DIR``: read the workbook's receding-horizon settings and profile, run the
-loop (mgdispatch.studies.mpc) into a run folder (mgdispatch.studies.mpc_output), and write the
+loop (mgdispatch.studies.mpc.loop) into a run folder (mgdispatch.studies.mpc.output), and write the
 summary and the report; an interruption (Ctrl-C, SIGTERM) writes what was done and says where the
 run stopped."""
 from __future__ import annotations
@@ -10,14 +10,14 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from .. import __version__
-from ..data.case import Case
-from ..data.mpc_input import MpcBook, read_mpc
-from ..limits import Limits
+from ... import __version__
+from ...data.case import Case
+from ...data.mpc_input import MpcBook, read_mpc
+from ...limits import Limits
 from .forecast import Forecast
-from .mpc import MpcRun, MpcSettings
-from .mpc_output import MpcWriter, folder_lock, prepare
-from .run import RunSummary
+from .loop import MpcRun, MpcSettings
+from .output import MpcWriter, folder_lock, prepare
+from ..run import RunSummary
 
 
 def settings_of(book, case, window: float | None = None, duration: float | None = None) -> MpcSettings:

@@ -1,13 +1,13 @@
 """The sweep of the frequency-deviation penalty kappa behind the choice kappa = 20 (docs/validation.md).
 
-``python -m mgdispatch.studies.kappa_sweep [WORKBOOK] [KAPPA ...]`` prints one row per kappa.
+``python -m mgdispatch.studies.paper.kappa_sweep [WORKBOOK] [KAPPA ...]`` prints one row per kappa.
 """
 from __future__ import annotations
 
 import sys
 
-from ..data.case import Case
-from .paper_cases import case0
+from ...data.case import Case
+from .cases import case0
 
 #: The values of docs/validation.md's table.
 KAPPAS = (5.0, 10.0, 20.0, 50.0, 100.0, 1000.0)
@@ -33,7 +33,7 @@ def kappa_sweep(case: Case, kappas=KAPPAS) -> list[dict]:
 
 
 def main(argv: list[str]) -> int:  # pragma: no cover - a documented script around kappa_sweep
-    from ..data.validate import read_case
+    from ...data.validate import read_case
 
     workbook = argv[0] if argv else "data_xlsx/shipboard18.xlsx"
     kappas = tuple(float(k) for k in argv[1:]) or KAPPAS

@@ -20,17 +20,17 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
-from ..data.case import Case
-from ..data.profiles import fast_times
-from ..opf.problem import Solution
-from ..opf.solve import solve_opf
-from ..sim import SetpointSchedule, SimResult, simulate
-from ..sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
+from ...data.case import Case
+from ...data.profiles import fast_times
+from ...opf.problem import Solution
+from ...opf.solve import solve_opf
+from ...sim import SetpointSchedule, SimResult, simulate
+from ...sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
                              storage_schedule)
-from ..stages import Stages
-from .case_summary import CaseSummary, FrequencyMetrics, LPFields
-from .metrics import frequency_metrics, storage_cost, storage_metrics, trajectory_cost
-from .paper import CASE_KEYS, CASE_MODES, CASE_NAMES
+from ...stages import Stages
+from ..case_summary import CaseSummary, FrequencyMetrics, LPFields
+from ..metrics import frequency_metrics, storage_cost, storage_metrics, trajectory_cost
+from .names import CASE_KEYS, CASE_MODES, CASE_NAMES
 
 log = logging.getLogger(__name__)
 

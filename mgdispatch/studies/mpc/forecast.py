@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..data.case import Case
-from ..data.load_model import Profile, loads_per_bus
+from ...data.case import Case
+from ...data.load_model import Profile, loads_per_bus
 
 #: The forecast models (``mpc`` setting ``forecast``).
 FORECASTS = ("perfect", "persistence", "noise", "profile")

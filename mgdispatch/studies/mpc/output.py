@@ -22,8 +22,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from .._fs import FolderLock, atomic_write, unwritable_reason, write_json
-from ..errors import OutputError
+from ..._fs import FolderLock, atomic_write, unwritable_reason, write_json
+from ...errors import OutputError
 
 INTERVALS, TRAJECTORIES = "intervals", "trajectories"
 #: The run's marker, written (atomically) before anything else: it makes a killed run's folder, which
@@ -50,7 +50,7 @@ def folder_lock(out: Path) -> FolderLock:
 def _temporary(p: Path, names) -> bool:
     """``p`` is the hidden temporary of one of ``names`` (file names or patterns) that a killed write
     left (mgdispatch._fs.atomic_write: ``.<name>.tmp-<pid>-...``), a plain file."""
-    from .._fs import TMP_TAG
+    from ..._fs import TMP_TAG
 
     if not (p.name.startswith(".") and TMP_TAG in p.name and p.is_file() and not p.is_symlink()):
         return False
@@ -104,7 +104,7 @@ def prepare(out: Path, lock: FolderLock | None = None, marker: dict | None = Non
     if lock is None:
         with folder_lock(out) as own:
             return prepare(out, own, marker)
-    from .._fs import remove_stale
+    from ..._fs import remove_stale
 
     out = Path(out)
     why = unwritable_reason(out)

@@ -1,6 +1,6 @@
 """The typed ``mpc`` block of an mpc run's summary.json (docs/mpc.md, "Results"): the run's status
 and counts, its settings, per strategy its totals and solve times, the real-time figures.
-:class:`MpcSummary` is what :meth:`mgdispatch.studies.mpc.MpcRun.summary` returns and what the CLI
+:class:`MpcSummary` is what :meth:`mgdispatch.studies.mpc.loop.MpcRun.summary` returns and what the CLI
 and the report read; ``to_json()`` writes the block, key for key in its order, and
 :meth:`MpcSummary.from_json` reads one back from a run folder's file, leniently (a block an earlier
 mgdispatch, a killed run or a hand edit left: a field it lacks is None, its own fields are kept as
