@@ -180,3 +180,34 @@ def test_no_module_uses_another_modules_private_helpers(tmp_path):
     planted = tmp_path / "planted.py"
     planted.write_text("from .figures import _x\nfrom . import figures\nfigures._y()\n")
     assert [u.split(" ", 1)[1] for u in private_uses(planted)] == ["imports _x from figures", "uses figures._y"]
+
+
+def mirror_problems(tests: Path) -> list[str]:
+    """The test files under ``tests`` whose folder and name do not say the module they test: a file in
+    a folder (but contracts/, the files' contracts across the package) sits in the folder of the package
+    it tests and is named ``test_<module>[_<topic>].py``, the module's folder name allowed before it
+    (tests/studies/sweep/test_sweep_run.py tests studies/sweep/run.py)."""
+    bad = []
+    for path in sorted(tests.rglob("test_*.py")):
+        rel = path.relative_to(tests)
+        if len(rel.parts) == 1 or rel.parts[0] == "contracts":
+            continue
+        folder = PACKAGE.joinpath(*rel.parts[:-1])
+        modules = {p.stem for p in folder.glob("*.py") if p.name != "__init__.py"} if folder.is_dir() else set()
+
+        def says(name):
+            return any(name == m or name.startswith(m + "_") for m in modules)
+        name = path.stem.removeprefix("test_")
+        if not (says(name) or says(name.removeprefix(folder.name + "_"))):
+            bad.append(f"tests/{rel.as_posix()}: names no module of mgdispatch/{'/'.join(rel.parts[:-1])}/")
+    return bad
+
+
+def test_tests_mirror_the_package(tmp_path):
+    """Issue 25 item 4: tests mirror the package folders.  Not vacuous: planted files are found."""
+    assert mirror_problems(ROOT / "tests") == []
+    for rel in ("opf/test_model_ok.py", "opf/test_nothing.py", "nowhere/test_x.py", "studies/sweep/test_sweep_rows.py"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text("")
+    assert mirror_problems(tmp_path) == ["tests/nowhere/test_x.py: names no module of mgdispatch/nowhere/",
+                                         "tests/opf/test_nothing.py: names no module of mgdispatch/opf/"]

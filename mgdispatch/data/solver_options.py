@@ -11,7 +11,7 @@ arrive through a value either.  :data:`FILE_OPTIONS` lists the options known to 
 that the refusal can say why; any other name outside the allow-list is refused as well (with a
 did-you-mean for a misspelling).
 
-The backend names are those of ``mgdispatch.opf.backends.BACKENDS`` (tests/test_solver_options.py
+The backend names are those of ``mgdispatch.opf.backends.BACKENDS`` (tests/data/test_solver_options.py
 holds the two together, and checks every option mgdispatch generates itself against this table).
 """
 from __future__ import annotations
@@ -94,7 +94,7 @@ def action(meaning: str) -> Opt:
 MAX_THREADS = 256
 
 #: The LP methods each backend offers (``system.solver_method``); mgdispatch.opf.backends.BACKENDS maps
-#: them to native options (tests/test_solver_options.py holds the two together).
+#: them to native options (tests/data/test_solver_options.py holds the two together).
 METHODS: dict[str, tuple[str, ...]] = {
     "highs": ("auto", "ipm", "simplex", "pdlp"), "glpk": ("auto", "simplex"), "cbc": ("auto", "ipm", "simplex"),
     "cplex": ("auto", "ipm", "simplex"), "gurobi": ("auto", "ipm", "simplex", "pdlp"),

@@ -7,7 +7,7 @@ network solvers, the set-point law with the AGC integrator, the batteries) betwe
 :meth:`Plant.advance`: one interval with its set-points and the true loads, then :meth:`Plant.state`
 for the next decision.  It is the same integration (``simulate.RunState``), so a run stepped in
 intervals with a schedule's rows is :func:`simulate` with that schedule, sample for sample
-(tests/test_plant.py).
+(tests/sim/test_plant.py).
 
 Each :meth:`advance` returns the interval's :class:`~mgdispatch.sim.simulate.SimResult` only: the
 caller keeps or writes what it needs, so memory does not grow with the simulated time.

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import libreoffice_copy, needs_soffice
+from conftest import ROOT, libreoffice_copy, needs_soffice
 
 from mgdispatch.cli import main
 from mgdispatch.data.records import write_study
@@ -29,7 +29,6 @@ from mgdispatch.studies.sweep.rows import RUN_COLUMNS, read_rows
 from mgdispatch.studies.sweep.run import check_folder, run_sweep
 from mgdispatch.errors import OutputError
 
-ROOT = Path(__file__).resolve().parent.parent
 TINY = ROOT / "data_xlsx" / "tiny2.xlsx"
 SHIP_STUDY = ROOT / "data_xlsx" / "shipboard18_sweep.xlsx"
 STEP = {"axis": "step", "sheet": "events", "key": "*", "column": "scale_P"}

@@ -12,12 +12,12 @@ generator trips as ``Toggle`` on the GENCLS (see :func:`build_andes_system`).
 :func:`build_andes_system` is meant to be reused (e.g. for the 18-bus workbook).
 """
 import logging
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from mgdispatch.sim import LoadProfile, initialize, simulate
+from conftest import ROOT
 
 andes = pytest.importorskip("andes")
 
@@ -179,7 +179,7 @@ def shipboard_inputs():
     from mgdispatch.opf.solve import solve_opf
     from mgdispatch.data.validate import read_case
 
-    case = read_case(Path(__file__).resolve().parent.parent / "data_xlsx" / "shipboard18.xlsx")
+    case = read_case(ROOT / "data_xlsx" / "shipboard18.xlsx")
     T, f_nom = float(case.settings["T"]), float(case.settings["f_nom"])
     opf = solve_opf(case, dynamics=False)
     net, mach = simdata.network(case), simdata.machines(case)

@@ -11,7 +11,7 @@ from mgdispatch.data.validate import read_case
 from mgdispatch.studies.paper import names as paper
 from mgdispatch.studies.run import run_cases
 
-EXPECTED = ROOT / "tests" / "data" / "expected" / "shipboard18.json"
+EXPECTED = ROOT / "tests" / "expected" / "shipboard18.json"
 
 
 @pytest.fixture(scope="module")

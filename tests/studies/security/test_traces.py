@@ -1,5 +1,5 @@
 """mgdispatch.studies.security.traces and its files in a run folder (the trajectories themselves are
-checked against the study in tests/test_report_security.py, on the shipboard security report)."""
+checked against the study in tests/report/test_tables_security.py, on the shipboard security report)."""
 from __future__ import annotations
 
 import pandas as pd

@@ -28,7 +28,7 @@ def test_the_suite_runs_both_studies_of_a_case(tmp_path):
         assert r["constraints"] > 0 and r["variables"] > 0 and r["build_s"] > 0 and r["solve_s"] > 0
         assert r["loss_gap_MW"] >= 0
     # the standard OPF's cost against MATPOWER's published AC OPF optimum of case9, 5296.69 $/h, within
-    # 1 % (tests/test_matpower_opf.py: measured -0.007 %)
+    # 1 % (tests/opf/test_solve_matpower.py: measured -0.007 %)
     assert row["standard"]["cost_usd_per_h"] == pytest.approx(5296.69, rel=0.01)
     assert row["case0"]["constraints"] > row["standard"]["constraints"]
     assert row["case0"]["objective"] > row["standard"]["objective"]

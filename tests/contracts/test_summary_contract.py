@@ -1,8 +1,8 @@
 """summary.json is a contract (docs/cli.md, mgdispatch.studies.run): the redesign of the LP pipeline
 (issue 25: one problem, one solve loop, one typed Solution) must leave the file as it was.  Each run
-of tests/contract_workbooks.py.RUNS is compared field by field with the file the pipeline before
-the redesign wrote (commit a7f7c9c; tests/data/expected/summary_contract.json, written by
-``python tests/contract_workbooks.py DIR`` on that commit): the same key paths, the same types, the
+of tests/contracts/contract_workbooks.py.RUNS is compared field by field with the file the pipeline before
+the redesign wrote (commit a7f7c9c; tests/expected/summary_contract.json, written by
+``python tests/contracts/contract_workbooks.py DIR`` on that commit): the same key paths, the same types, the
 same strings and flags, numbers to 1e-6 relative (+1e-9 absolute); the cases' nadirs, exact since
 issue 27, within the bounds of OUTPUT_DT's comment.  The tolerance: both runs solve
 the same LP with the same solver (HiGHS, tiny2's), so the difference is the solver's run-to-run and

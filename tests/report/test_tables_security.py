@@ -24,7 +24,7 @@ from mgdispatch.report import figures
 from mgdispatch.report import write as report
 from mgdispatch.studies.security.traces import PARQUET
 from test_output_escaping import md_unescape
-from test_report import PNG_MAGIC, find_browser, headless, html_tables, md_tables, shown
+from test_write import PNG_MAGIC, find_browser, headless, html_tables, md_tables, shown
 
 FIGURE = "fig5_frequency_per_contingency.png"
 SECURITY_TABLES = ["security_limits", "security", "security_baselines", "security_cost", "security_lp"]

@@ -1,6 +1,6 @@
 """Batteries in the LP (Eqs. (B1)-(B6)), against closed forms and the simulation; the storage sheet.
 
-The simulator's battery model has its own closed-form and ANDES checks (tests/test_sim_storage.py).
+The simulator's battery model has its own closed-form and ANDES checks (tests/sim/test_storage.py).
 Here: the LP without batteries is today's LP bit for bit; a battery without power is Case 0; on a
 single bus with the set-points held the LP's trajectory is the backward-Euler recursion of the
 linear system (an independent numpy computation) and its steady state the closed form
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pyomo.environ as pyo
 import pytest
-from conftest import libreoffice_copy, needs_soffice
+from conftest import ROOT, libreoffice_copy, needs_soffice
 
 from mgdispatch.data.records import case_from_records, records_of
 from mgdispatch.data.validate import read_case
@@ -25,7 +25,6 @@ from mgdispatch.opf.params import to_pyomo_data
 from mgdispatch.opf.solve import solve_opf
 from mgdispatch.studies.paper.cases import run_case_studies
 
-ROOT = Path(__file__).resolve().parent.parent
 TINY = ROOT / "data_xlsx" / "tiny2.xlsx"
 SHIP = ROOT / "data_xlsx" / "shipboard18.xlsx"
 SHIP_BESS = ROOT / "data_xlsx" / "shipboard18_bess.xlsx"
@@ -194,7 +193,7 @@ def test_bad_storage_rows_are_errors_at_their_cells(tmp_path):
 
 
 def test_the_battery_serves_the_contingencies_of_the_security_study():
-    """tiny2's unit 2 alone with a +40 % step as a contingency at 2.5 s (as tests/test_security.py):
+    """tiny2's unit 2 alone with a +40 % step as a contingency at 2.5 s (as tests/opf/test_security.py):
     the scenario's battery continues from the base's state (K1: its P_b and SoC across the event step
     are the base's rows (B2), (B3)), and its droop and inertia lift the scenario's nadir in the LP
     and in the simulation of the secured dispatch."""

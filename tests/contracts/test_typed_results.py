@@ -1,6 +1,6 @@
 """The typed results (issue 25 item 2): a run's cases, the security study's, mpc's and a sweep's
 summaries are dataclasses whose fields the readers use, and whose ``to_json()`` is the file
-(tests/test_summary_contract.py and tests/test_result_files_contract.py compare the files with the
+(tests/contracts/test_summary_contract.py and tests/contracts/test_result_files_contract.py compare the files with the
 stored ones; here: the fields are the file's values, and the lenient readers of files from disk)."""
 from __future__ import annotations
 

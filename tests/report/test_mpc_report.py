@@ -17,7 +17,7 @@ from mgdispatch.report.write import ReportError
 from mgdispatch.studies.mpc.loop import STRATEGIES, solve_stats
 from mgdispatch.studies.mpc.summary import MpcSummary
 from mgdispatch.studies.mpc.output import MpcWriter, read_intervals
-from test_report import CSP, PNG_MAGIC, find_browser, html_tables, md_tables, probe_in_browser, shown
+from test_write import CSP, PNG_MAGIC, find_browser, html_tables, md_tables, probe_in_browser, shown
 
 DT_D, DT_S, PER, N = 0.05, 2.5, 50, 40  # 40 intervals of 50 fast steps: 100 s
 GENS = ['G<1>&"x"', "G2 $\\frac$ [a]"]  # markup, a mathtext command, brackets inside the column name

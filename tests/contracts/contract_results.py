@@ -1,8 +1,8 @@
-"""The runs of the result-file contract test (tests/test_result_files_contract.py): the files that
+"""The runs of the result-file contract test (tests/contracts/test_result_files_contract.py): the files that
 ``mgdispatch mpc`` (summary.json with its ``mpc`` block) and ``mgdispatch sweep`` (sweep.json) write,
-and the key order of ``mgdispatch run``'s summary.json (tests/contract_workbooks.py's runs; that
+and the key order of ``mgdispatch run``'s summary.json (tests/contracts/contract_workbooks.py's runs; that
 stored file is sorted, so it cannot say the order).  Run by hand to write the stored expectation:
-``python tests/contract_results.py DIR`` (never from a test)."""
+``python tests/contracts/contract_results.py DIR`` (never from a test)."""
 from __future__ import annotations
 
 import json
@@ -16,10 +16,10 @@ import pandas as pd
 from mgdispatch.cli import main
 from mgdispatch.data.records import write_study
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 MPC_BOOK = ROOT / "data_xlsx" / "shipboard18_mpc.xlsx"
 TINY = ROOT / "data_xlsx" / "tiny2.xlsx"
-EXPECTED = ROOT / "tests" / "data" / "expected" / "result_files_contract.json"
+EXPECTED = ROOT / "tests" / "expected" / "result_files_contract.json"
 #: ``mgdispatch mpc`` on the bundled example, 10 s simulated (four set-point intervals of 2.5 s)
 MPC_ARGS = ("--duration", "10", "--no-report")
 #: what changes from run to run or machine to machine in these files, beyond contract_workbooks.VOLATILE:
@@ -87,8 +87,8 @@ def write_expected(folder: Path) -> None:  # pragma: no cover (run by hand, neve
     from mgdispatch.studies.run import run_cases
 
     out = {"_about": "summary.json of `mgdispatch mpc` and sweep.json of `mgdispatch sweep` on the runs of "
-                     "tests/contract_results.py, and the key order of `mgdispatch run`'s summary.json on the runs "
-                     "of tests/contract_workbooks.py, written by the code before the typed results (issue 25 item "
+                     "tests/contracts/contract_results.py, and the key order of `mgdispatch run`'s summary.json on the runs "
+                     "of tests/contracts/contract_workbooks.py, written by the code before the typed results (issue 25 item "
                      "2, from commit 895612d), volatile values blanked, keys in the files' order. Never "
                      "regenerate from a test run.",
            "mpc": strip_all(run_mpc(folder)), "run_key_order": {}}

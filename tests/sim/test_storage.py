@@ -11,7 +11,6 @@ derived in the docstrings, an independent quadrature of the delivered power, or 
 """
 import logging
 import warnings
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -24,13 +23,14 @@ from mgdispatch.sim import (AGCSettings, LoadProfile, SimMachines, SimNetwork, S
                             StorageSchedule, initialize, simulate)
 from mgdispatch.sim import from_case as simdata
 from mgdispatch.sim.simulate import _SERIES
-from test_sim_trips import three_machines  # the meshed 3-bus case (G1 slack at A), a load at every bus
+from test_simulate_trips import three_machines  # the meshed 3-bus case (G1 slack at A), a load at every bus
+from conftest import ROOT
 
 F_NOM = 60.0
-TINY = Path(__file__).resolve().parent.parent / "data_xlsx" / "tiny2.xlsx"
+TINY = ROOT / "data_xlsx" / "tiny2.xlsx"
 
 # ---------------------------------------------------------------------------------------------
-# the single machine on a copper plate (as tests/test_sim_trips.py) with one battery at its bus
+# the single machine on a copper plate (as tests/sim/test_simulate_trips.py) with one battery at its bus
 # ---------------------------------------------------------------------------------------------
 M, D, TAU, INV_R, X_G = 8.0, 2.0, 0.5, 20.0, 0.25   # system base
 P0, Q0, DP, T_STEP = 0.6, 0.2, 0.15, 1.0           # load, its step at T_STEP [pu, s]

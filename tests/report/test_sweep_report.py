@@ -21,7 +21,7 @@ from conftest import TINY
 from mgdispatch import __version__
 from mgdispatch.report import sweep_report as sr
 from mgdispatch.studies.sweep.definition import METRICS, SweepInfo  # METRICS: the rows' value columns, as the sweep writes them
-from test_report import CSP, PNG_MAGIC, find_browser, html_tables, probe_in_browser
+from test_write import CSP, PNG_MAGIC, find_browser, html_tables, probe_in_browser
 
 NAN = float("nan")
 STEPS = [round(1.1 + 0.05 * i, 2) for i in range(15)]  # 1.1, 1.15, ..., 1.8 (rounded: 1.5 is exactly 1.5)

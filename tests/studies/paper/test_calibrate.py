@@ -12,7 +12,7 @@ from mgdispatch.studies.paper.calibrate import calibrate, write_settings
 from mgdispatch.cli import main
 from mgdispatch.data.validate import read_case
 
-EXPECTED = json.loads((ROOT / "tests" / "data" / "expected" / "shipboard18.json").read_text())
+EXPECTED = json.loads((ROOT / "tests" / "expected" / "shipboard18.json").read_text())
 
 
 def test_calibration_is_reproducible_from_uncalibrated_values():

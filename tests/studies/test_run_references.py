@@ -3,8 +3,8 @@
 Nothing in the package knows a published number: a comparison (a column, a row, a bar, a sentence,
 an entry of summary.json, a calibration target) appears only for the quantities a workbook names,
 labelled with the workbook's own ``source`` text, escaped like every other workbook text.  The
-shipboard workbook's references (the paper's) are checked in tests/test_cases.py and
-tests/test_report.py; here the 2-bus data_xlsx/tiny2.xlsx (~3 s a report), which names none.
+shipboard workbook's references (the paper's) are checked in tests/studies/paper/test_cases.py and
+tests/report/test_write.py; here the 2-bus data_xlsx/tiny2.xlsx (~3 s a report), which names none.
 """
 from __future__ import annotations
 
@@ -80,8 +80,8 @@ def test_calibrate_without_the_target_rows_is_refused(refs, missing, tmp_path, c
 
 
 def test_the_calibrated_provenance_names_the_references_source():
-    """The text `mgdispatch calibrate` writes is the shipboard workbook's (tests/data/expected)."""
-    expected = json.loads((ROOT / "tests" / "data" / "expected" / "shipboard18.json").read_text())["calibrated"]
+    """The text `mgdispatch calibrate` writes is the shipboard workbook's (tests/expected)."""
+    expected = json.loads((ROOT / "tests" / "expected" / "shipboard18.json").read_text())["calibrated"]
     for setting, target in (("load_scale", 1.249), ("agc_K_I", 1.435)):
         c = Calibrated(setting, 1.0, target, target, 5, "paper Sec. IV-B")
         assert c.source.startswith(expected[setting]["provenance"]), c.source

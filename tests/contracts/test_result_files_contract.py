@@ -2,15 +2,15 @@
 docs/sweep.md): the typed results (issue 25 item 2: dataclasses behind summary.json, sweep.json and
 the sweep's rows) must leave them as they were.  Each is compared field by field, and key by key in
 the file's order, with the file the code before the typed results wrote
-(tests/data/expected/result_files_contract.json, written by ``python tests/contract_results.py DIR``
+(tests/expected/result_files_contract.json, written by ``python tests/contracts/contract_results.py DIR``
 on commit 895612d): the same key paths in the same order, the same types, strings and flags,
 numbers to 1e-6 relative (+1e-9 absolute).  The tolerance: the same LPs with the same solvers
 (Clarabel for mpc's re-solves, HiGHS for tiny2's), so the difference is the solvers' run-to-run
-noise (tests/test_summary_contract.py measured 3e-9 relative on the objective); 1e-6 is far below
+noise (tests/contracts/test_summary_contract.py measured 3e-9 relative on the objective); 1e-6 is far below
 any change of a formulation or of an accounting.  Wall times, versions, paths, the case fingerprint
 and solve-time statistics are compared by key only (contract_results.VOLATILE).  The key order of
 ``mgdispatch run``'s summary.json is checked here too (its stored values, sorted, are
-tests/test_summary_contract.py's)."""
+tests/contracts/test_summary_contract.py's)."""
 from __future__ import annotations
 
 import json

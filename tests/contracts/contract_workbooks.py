@@ -1,4 +1,4 @@
-"""The workbooks of the summary.json contract test (tests/test_summary_contract.py): tiny2 as
+"""The workbooks of the summary.json contract test (tests/contracts/test_summary_contract.py): tiny2 as
 bundled, and tiny2 with two contingencies (a load step and the trip of unit "2") so that the
 security study's fields are there too.  Also run by hand to write the stored expectation (see
 that test's docstring)."""
@@ -12,9 +12,9 @@ from mgdispatch.data.records import records_of
 from mgdispatch.data.validate import read_case
 from mgdispatch.data.xlsx_write import build_workbook
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "data_xlsx" / "tiny2.xlsx"
-EXPECTED = ROOT / "tests" / "data" / "expected" / "summary_contract.json"
+EXPECTED = ROOT / "tests" / "expected" / "summary_contract.json"
 #: (name, workbook maker, --case) of every run the contract covers
 RUNS = (("all", "tiny2", "all"), ("opf", "tiny2", "opf"), ("security", "tiny2_contingencies", "security"))
 #: what changes from run to run or machine to machine, not the contract: compared by key, not value
@@ -50,7 +50,7 @@ def strip(value, key=None, volatile=VOLATILE):
 def write_expected(folder: Path) -> None:  # pragma: no cover (run by hand, never from a test)
     from mgdispatch.studies.run import run_cases
 
-    out = {"_about": "summary.json of `mgdispatch run --case C` on the workbooks of tests/contract_workbooks.py, "
+    out = {"_about": "summary.json of `mgdispatch run --case C` on the workbooks of tests/contracts/contract_workbooks.py, "
                      "written by the pipeline before the one-LP-pipeline redesign (commit a7f7c9c, issue 25), "
                      "volatile values (timings, versions, paths) blanked. Never regenerate from a test run."}
     for name, book, case in RUNS:

@@ -20,6 +20,7 @@ import pytest
 
 from mgdispatch.sim import LoadProfile, SimMachines, SimNetwork, ac_power_flow, initialize, \
     line_flows, simulate
+from conftest import ROOT
 
 
 def matpower_branch(net):
@@ -213,7 +214,7 @@ def test_new_arrays_are_validated():
 def test_equilibrium_holds_with_transformers_and_shunts():
     """The t0 power flow is an equilibrium of the simulation only if NetworkSolver sees the same
     (non-symmetric) Ybus with its shunts: 2 s with no event, nothing moves (1e-9, as in
-    tests/test_simulate.py's equilibrium test; network-solve residuals 1e-11)."""
+    tests/sim/test_simulate.py's equilibrium test; network-solve residuals 1e-11)."""
     net = meshed_with_transformers()
     mach = SimMachines(["G1", "G2"], [0, 1], [0.2, 0.25], [6.0, 4.0], [2.0, 1.5], [0.15, 0.10],
                        [25.0, 20.0], [0.0, 0.0], [3.0, 3.0])
@@ -231,12 +232,11 @@ def test_equilibrium_holds_with_transformers_and_shunts():
 # the workbook's columns reach the simulator
 # ---------------------------------------------------------------------------------------------
 def test_from_case_passes_tap_shift_and_shunts():
-    from pathlib import Path
 
     from mgdispatch.data.validate import read_case
     from mgdispatch.sim import from_case as simdata
 
-    case = read_case(Path(__file__).resolve().parent.parent / "data_xlsx" / "tiny2.xlsx")
+    case = read_case(ROOT / "data_xlsx" / "tiny2.xlsx")
     S_base = float(case.settings["S_base"])
     net0 = simdata.network(case)                                # defaults: tap 1, shift 0, no shunt
     assert np.array_equal(net0.tap, np.ones(len(case.lines)))
@@ -332,7 +332,7 @@ def test_matpower_case14():
 def test_matpower_case14_matches_andes():
     """The same case14.m through ANDES's own MATPOWER reader and power flow (ANDES is GPL-3:
     only called): bus voltages within 1e-6 pu and 1e-6 rad, the tolerance of
-    tests/test_simulate_andes.py (ANDES adds 1e-8 to every r and x; seen 5.5e-9 pu, 3.0e-8 rad)."""
+    tests/sim/test_simulate_andes.py (ANDES adds 1e-8 to every r and x; seen 5.5e-9 pu, 3.0e-8 rad)."""
     import logging
     andes = pytest.importorskip("andes")
     cf, mp_root = case14_frames()

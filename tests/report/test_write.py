@@ -37,7 +37,7 @@ from mgdispatch.studies.run import run_cases
 
 FIGURES = ["fig2a_frequency_case0.png", "fig2b_frequency_case1.png", "fig2c_frequency_case2.png",
            "fig3_case0_power_setpoints.png", "fig4_case_comparison.png"]
-_PUB = json.loads((ROOT / "tests" / "data" / "expected" / "shipboard18.json").read_text())["published"]
+_PUB = json.loads((ROOT / "tests" / "expected" / "shipboard18.json").read_text())["published"]
 PUBLISHED = {k: _PUB[f"case{k}_cost_usd"]["value"] for k in "012"}  # paper Sec. IV-B, operation costs in $
 PUBLISHED_SAVINGS = _PUB["savings_pct"]["value"]  # paper Sec. IV-B, % of Case 1's cost
 #: The shipboard workbook's references sheet names its source; the report heads the column with it.

@@ -20,7 +20,7 @@ import pytest
 pytest.importorskip("distributed")
 
 from distributed import Client  # noqa: E402
-from test_sweep import STEP, definition, study  # noqa: E402
+from test_sweep_run import STEP, definition, study  # noqa: E402
 
 from mgdispatch.studies.sweep.rows import read_rows  # noqa: E402
 
