@@ -1,5 +1,7 @@
 """``mgdispatch bench --suite security``: build and solve times of the security LP with 0, 1, 4 and 8
-contingencies on a workbook (default the bundled shipboard case), for docs/performance.md.
+contingencies on a workbook (default the bundled shipboard case), for docs/performance.md, on both fast
+grids (``fast_grid = network``, the paper's every-step network, and ``reduced``, Eq. (R1)), the
+workbook's other settings as they are.
 
 The contingencies are the workbook's own considered rows, cycled and spread in time when more are
 asked for than it has (a copy of a row at another fast step is a new scenario of the same size or
@@ -20,12 +22,16 @@ from ..opf import security
 BEGIN = "<!-- security bench: begin (mgdispatch bench --suite security --write-doc docs/performance.md) -->"
 END = "<!-- security bench: end -->"
 COUNTS = (0, 1, 4, 8)
+FAST_GRIDS = ("network", "reduced")
 
 
-def with_contingencies(case, n: int):
+def with_contingencies(case, n: int, fast_grid: str | None = None):
     """The case with exactly ``n`` considered contingencies: its own, cycled, each round of copies 0.5 s
-    earlier than the one before (kept inside the horizon), ids suffixed."""
+    earlier than the one before (kept inside the horizon), ids suffixed; ``fast_grid`` replaces the
+    workbook's."""
     r = records_of(case)
+    if fast_grid is not None:
+        r["system"] = {**r["system"], "fast_grid": fast_grid}
     own = [c for c in r.get("contingencies", []) if str(c.get("considered", "yes")).lower() == "yes"]
     if n and not own:
         raise ValueError("the workbook has no considered contingency to cycle")
@@ -41,34 +47,39 @@ def with_contingencies(case, n: int):
 
 
 def run(workbook, repeat: int = 1, report=None) -> dict[str, Any]:
-    """{count: {build_s, solve_s, variables, constraints, solver, soft_limits}} (medians over ``repeat``)."""
+    """{"rows": [{fast_grid, contingencies, build_s, solve_s, variables, constraints, solver, soft_limits,
+    iterations}]} (medians over ``repeat``), per fast grid and count."""
     base = read_case(workbook)
-    out: dict[str, Any] = {"workbook": str(workbook), "repeat": repeat, "counts": {}}
-    for n in COUNTS:
-        case = with_contingencies(base, n)
-        builds, solves, last = [], [], None
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            last = security.solve_security(case)
-            builds.append(last.report.timings_s["build"])
-            solves.append(last.report.timings_s["solve"])
-            if report:
-                report(f"{n} contingencies: build {builds[-1]:.2f} s, solve {solves[-1]:.2f} s "
-                       f"({time.perf_counter() - t0:.1f} s in all, {last.report.solver})")
-        out["counts"][n] = {"build_s": statistics.median(builds), "solve_s": statistics.median(solves),
-                            "variables": last.report.variables, "constraints": last.report.constraints,
-                            "soft_limits": last.report.soft_limits, "solver": last.report.solver,
-                            "iterations": last.report.solver_stats.get("iterations")}
+    out: dict[str, Any] = {"workbook": str(workbook), "repeat": repeat, "rows": []}
+    for grid in FAST_GRIDS:
+        for n in COUNTS:
+            case = with_contingencies(base, n, grid)
+            builds, solves, last = [], [], None
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                last = security.solve_security(case)
+                builds.append(last.report.timings_s["build"])
+                solves.append(last.report.timings_s["solve"])
+                if report:
+                    report(f"{grid}, {n} contingencies: build {builds[-1]:.2f} s, solve {solves[-1]:.2f} s "
+                           f"({time.perf_counter() - t0:.1f} s in all, {last.report.solver})")
+            out["rows"].append({"fast_grid": grid, "contingencies": n, "build_s": statistics.median(builds),
+                                "solve_s": statistics.median(solves), "variables": last.report.variables,
+                                "constraints": last.report.constraints, "soft_limits": last.report.soft_limits,
+                                "solver": last.report.solver, "objective": last.report.objective,
+                                "iterations": last.report.solver_stats.get("iterations")})
     return out
 
 
 def render_markdown(out: dict[str, Any]) -> str:
     """The table of docs/performance.md's security section (write_doc puts it between BEGIN and END)."""
     lines = ["", f"Workbook `{Path(out['workbook']).name}`, medians of {out['repeat']} run(s), this machine "
-             "(2 cores; the first attempt, hard limits, with the workbook's solver):", "",
-             "| contingencies | variables | constraints | build [s] | solve [s] | solver | limits |",
-             "|---|---|---|---|---|---|---|"]
-    for n, r in out["counts"].items():
-        lines.append(f"| {n} | {r['variables']} | {r['constraints']} | {r['build_s']:.2f} | {r['solve_s']:.2f} | "
-                     f"{r['solver']} | {'priced' if r['soft_limits'] else 'hard'} |")
+             "(2 cores; the first attempt, hard limits, with the workbook's solver), on each fast grid:", "",
+             "| fast grid | contingencies | variables | constraints | build [s] | solve [s] | objective | solver | limits |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in out["rows"]:
+        obj = "-" if r.get("objective") is None else f"{r['objective']:.6f}"
+        lines.append(f"| {r['fast_grid']} | {r['contingencies']} | {r['variables']} | {r['constraints']} | "
+                     f"{r['build_s']:.2f} | {r['solve_s']:.2f} | {obj} | {r['solver']} | "
+                     f"{'priced' if r['soft_limits'] else 'hard'} |")
     return "\n".join(lines) + "\n\n"

@@ -234,9 +234,13 @@ def test_the_security_bench_cycles_the_workbooks_contingencies_and_names_no_path
     cons = sec.contingencies(case)
     assert len(cons) == 8 and len({c.id for c in cons}) == 8
     assert [c.t for c in cons] == [5.0] * 6 + [4.5] * 2
-    text = bs.render_markdown({"workbook": str(SHIP), "repeat": 1, "counts": {0: dict(
-        variables=1, constraints=2, build_s=0.1, solve_s=0.2, solver="clarabel", soft_limits=False)}})
+    assert read_case(SHIP).settings["fast_grid"] == "network"
+    assert bs.with_contingencies(read_case(SHIP), 1, "reduced").settings["fast_grid"] == "reduced"
+    text = bs.render_markdown({"workbook": str(SHIP), "repeat": 1, "rows": [dict(
+        fast_grid="reduced", contingencies=0, variables=1, constraints=2, build_s=0.1, solve_s=0.2, objective=1.5,
+        solver="clarabel", soft_limits=False)]})
     assert "`shipboard18.xlsx`" in text and str(ROOT) not in text
+    assert "| reduced | 0 | 1 | 2 | 0.10 | 0.20 | 1.500000 | clarabel | hard |" in text
 
 
 def test_base_is_no_contingency_id():
