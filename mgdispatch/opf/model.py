@@ -145,7 +145,8 @@ def add_params(m, o: ModelOptions):
     m.kappa = pyo.Param(within=pyo.NonNegativeReals, mutable=mut, doc="penalty factor of (21a) [$/(pu s)]")
     m.band_price = pyo.Param(within=pyo.NonNegativeReals, default=0.0,
                              doc="Eq. (M1) price of P_m outside its range [$/h per pu] (params.band_price)")
-    m.loss_penalty = pyo.Param(within=pyo.NonNegativeReals, default=0.0, mutable=mut,
+    # always mutable: the cold solve loop's penalty repair sets it in the built LP (opf.problem.ColdEngine)
+    m.loss_penalty = pyo.Param(within=pyo.NonNegativeReals, default=0.0, mutable=True,
                                doc="weight on modelled losses that keeps the loss relaxation exact [$/(pu s)]")
     m.ref_gen = pyo.Param(within=m.G, doc="generator of the reference angle (21f)")
     # buses

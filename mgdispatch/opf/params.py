@@ -187,12 +187,14 @@ def voltage_loss_domain(case: Case, at_least: dict[str, float] | None = None) ->
 
 def default_loss_penalty(case: Case) -> float:
     """The loss_penalty of a blank cell, in $/(pu s): the case's lowest marginal generation cost,
-    min over G of dC_g/dP at P_g_min = b + 2 a P_g_min [$/MWh] (at least 1 $/MWh), converted with
-    S_base / 3600.  Losses then cost at most twice their economic value in the objective, enough to
-    keep the loss relaxation exact where generation pays for them; the solve wrapper checks exactness
-    at the solution and raises the penalty where the LP still uses losses as a dump load
-    (docs/decisions.md)."""
+    min over the units with an active range (P_g_max > P_g_min: a synchronous condenser has no
+    marginal cost to speak of) of dC_g/dP at P_g_min = b + 2 a P_g_min [$/MWh] (at least 1 $/MWh),
+    converted with S_base / 3600.  Losses then cost at most twice their economic value in the
+    objective, enough to keep the loss relaxation exact where generation pays for them; the solve
+    wrapper checks exactness at the solution and raises the penalty where the LP still uses losses as
+    a dump load (docs/decisions.md)."""
     G = case.generators
+    G = G[G["P_g_max"] > G["P_g_min"]]  # validate: at least one unit has a range
     marginal = (G["b"] + 2.0 * G["a"] * G["P_g_min"]).min()
     return max(float(marginal), 1.0) * float(case.settings["S_base"]) / 3600.0
 

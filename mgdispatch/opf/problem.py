@@ -312,21 +312,40 @@ class Run:
 
 
 class ColdEngine:
-    """A new build for every solve, solved by :func:`mgdispatch.opf.backends.solve`."""
+    """A new build for every solve, solved by :func:`mgdispatch.opf.backends.solve`; but a repair that
+    changes the loss_penalty alone (the same problem, attempt and loss domains) sets it in the LP
+    built last instead (the Param ``loss_penalty`` is mutable in every model), which is then compiled
+    and solved again: the same LP as a new build, without building it."""
 
     def __init__(self, time_limit: float | None = None):
         self.time_limit = time_limit
         self.rebuilds: list[str] = []
+        self._last: tuple[Problem, Attempt, LossSettings, Any] | None = None
 
     def start(self, problem: Problem) -> LossSettings:
+        self._last = None
         return problem.loss
+
+    def _built(self, problem: Problem, loss: LossSettings, attempt: Attempt):
+        """The model built last, when ``loss`` differs from its settings in the penalty only, else None."""
+        if self._last is None or problem.extension is not None:
+            return None
+        p, a, built_loss, model = self._last
+        return model if (p is problem and a == attempt and built_loss.same_domains(loss)) else None
 
     def run(self, problem: Problem, loss: LossSettings, attempt: Attempt, stages: Stages, tee: bool,
             raise_on_failure: bool, why: str = "") -> Run:
         what = problem.what
         with stages("build", what) as st:
-            model = problem.for_attempt(attempt).build(loss, soft=attempt.soft)
-            st.detail = f"{what}: {model.nvariables()} variables, {model.nconstraints()} constraints"
+            model = self._built(problem, loss, attempt)
+            self._last = None  # released before a new build: two large LPs at once double the peak memory
+            if model is not None:
+                model.loss_penalty.set_value(loss.penalty_of(problem.case))
+                st.detail = f"{what}: loss_penalty {float(model.loss_penalty.value):g} $/(pu s) set in the built LP"
+            else:
+                model = problem.for_attempt(attempt).build(loss, soft=attempt.soft)
+                st.detail = f"{what}: {model.nvariables()} variables, {model.nconstraints()} constraints"
+            self._last = (problem, attempt, loss, model)
         build_s = st.seconds
         stats: dict[str, Any] = {}
         with stages("solve", f"{what} with {attempt.solver} ({attempt.method})"

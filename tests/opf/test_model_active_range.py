@@ -128,3 +128,17 @@ def test_an_lp_the_interior_point_does_not_finish_says_what_to_change(records, t
     assert "what to change" in msg and "generators!D4" in msg and "P_g_max = P_g_min" in msg
     assert "generators!K4" in msg and "inv_R = 0" in msg
     assert 'max_iter=1000' in msg and "--solver" not in msg
+
+
+def test_a_condenser_does_not_set_the_default_loss_penalty(records):
+    """A blank loss_penalty is the lowest marginal cost b + 2 a P_g_min of the units with a range
+    (params.default_loss_penalty): a condenser's b = 0 is no marginal cost, so adding one leaves the
+    penalty at tiny2's own (before, its 0 $/MWh set the 1 $/MWh floor: PGLib's case14 then needed a
+    third penalty repair)."""
+    from mgdispatch.opf.params import default_loss_penalty
+
+    case = read_case(TINY)
+    G = case.generators
+    own = float((G["b"] + 2.0 * G["a"] * G["P_g_min"]).min()) * float(case.settings["S_base"]) / 3600.0
+    assert own > 1.0 * float(case.settings["S_base"]) / 3600.0  # tiny2's units cost more than the floor
+    assert default_loss_penalty(with_condenser(records)) == pytest.approx(own, rel=1e-12)
