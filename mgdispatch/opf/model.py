@@ -986,13 +986,15 @@ def add_objective(m):
         n_g = len(m.G)
         cost = sum(m.cost_rate[g, k] for g in m.G for k in m.TD) * m.dt_D / 3600.0
         penalty = m.kappa / n_g * m.dt_D * sum(m.dw_pos[g, k] + m.dw_neg[g, k] for g in m.G for k in m.TD)
-        if len(m.TR):  # the reduced fast grid: a network step's losses stand for the steps anchored on it
-            losses = m.loss_penalty * m.dt_D * sum(m.net_weight[k] * m.P_loss[e, k] for e in m.E for k in m.TN)
-        else:
-            losses = m.loss_penalty * m.dt_D * sum(m.P_loss[e, k] for e in m.E for k in m.TN)
-        total = cost + penalty + losses + (m.band_cost if len(m.G_band) else 0.0)  # Eq. (M1), measured state only
+        total = cost + penalty + m.loss_term + (m.band_cost if len(m.G_band) else 0.0)  # Eq. (M1), measured state only
         return total + m.storage_cost + m.storage_tie_break if len(m.B) else total  # Eq. (B6) (none without batteries)
 
+    def loss_term(m):
+        if len(m.TR):  # the reduced fast grid: a network step's losses stand for the steps anchored on it
+            return m.loss_penalty * m.dt_D * sum(m.net_weight[k] * m.P_loss[e, k] for e in m.E for k in m.TN)
+        return m.loss_penalty * m.dt_D * sum(m.P_loss[e, k] for e in m.E for k in m.TN)
+
+    m.loss_term = pyo.Expression(rule=loss_term, doc="Eq. (21a) the loss weight: loss_penalty dt sum P_loss [$]")
     m.operation = pyo.Expression(rule=obj, doc="Eq. (21a) operation cost [$] plus frequency-deviation penalty "
                                                "(and the loss weight)")
     m.objective = pyo.Objective(rule=lambda m: m.operation + m.shed_cost if len(m.L_shed) else m.operation,

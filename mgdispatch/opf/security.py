@@ -18,8 +18,9 @@ generator, and with the load shedding of Eq. (S1).  Its first step continues the
   violation variable per scenario and limit, priced at ``security_penalty``: an insecure plant gets a
   dispatch, its shedding and a verdict, not "infeasible";
 * the objective (21a) of the base, plus per scenario its shed energy at the value of lost load and
-  SCENARIO_WEIGHT times its own (21a) (a tie-breaker: it makes the corrective set-points and the
-  scenario's loss relaxation well defined and moves the base optimum by less than that weight).
+  SCENARIO_WEIGHT times its own (21a) (a tie-breaker: it makes the corrective set-points well defined
+  and moves the base optimum by less than that weight), its loss term at SCENARIO_LOSS_WEIGHT (what
+  keeps the scenario's loss relaxation exact).
 
 With K empty and no limit given the LP is the base instance alone: Case 0's LP, the same optimum.
 """
@@ -60,6 +61,13 @@ CLARABEL_MAX_ITER = 1000
 
 #: Weight of each scenario's own objective (21a) in the security LP's objective (module docstring).
 SCENARIO_WEIGHT = 1e-4
+#: Weight of each scenario's loss term (loss_penalty dt sum P_loss, of its (21a)) instead: at
+#: SCENARIO_WEIGHT the interior point leaves the scenarios' loss relaxation inexact, 8-12 kW above the
+#: loss of the angles on the ship's worst line, a phantom load that moved the pulse's LP RoCoF by 18 %;
+#: at 1e-2 the gap is below 0.04 kW and the secured dispatch stays (simulated nadirs within 0.3 mHz),
+#: at 1 it moves (the base nadir by 8 mHz: the scenarios' wide loss domains then price their flows).
+#: Measured on the bundled list, docs/decisions.md ("The scenarios' loss relaxation").
+SCENARIO_LOSS_WEIGHT = 1e-2
 
 #: A scenario's loss domain holds this many times the largest DC flow of any dispatch (_scenario_domains):
 #: room for the losses and the reactive flows the DC model leaves out.
@@ -425,7 +433,8 @@ class Scenarios:
         add_frequency_limits(top, blocks, cons, limits, case, soft, dict(self.nadir_margin or {}),
                              dict(self.rocof_margin or {}), dict(self.qss_margin or {}))
         top.objective = pyo.Objective(
-            expr=top.base.operation + sum(b.shed_cost + SCENARIO_WEIGHT * b.operation for b in blocks)
+            expr=top.base.operation + sum(b.shed_cost + SCENARIO_WEIGHT * b.operation
+                                          + (SCENARIO_LOSS_WEIGHT - SCENARIO_WEIGHT) * b.loss_term for b in blocks)
             + (violation_cost(top, limits) if soft else 0.0), sense=pyo.minimize,
             doc="Eq. (21a) of the base, the scenarios' shed energy and tie-breaker, the limits' violations")
         return top
