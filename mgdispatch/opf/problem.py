@@ -387,19 +387,19 @@ def what_to_change(problem: Problem, status) -> list[str]:
     width = G["P_g_max"] - G["P_g_min"]
     narrow = [g for g, w in width.items() if 0 < w < NARROW_RANGE_PU * S_base]
     if narrow:
-        cells = ", ".join(_at(case, "generators", g, "P_g_max") for g in narrow[:5])
+        cells = ", ".join(cell_of(case, "generators", g, "P_g_max") for g in narrow[:5])
         out.append(f"generator(s) {', '.join(map(str, narrow[:5]))}{' ...' if len(narrow) > 5 else ''} have an "
                    f"active range of only {float(width[narrow].min()):g} MW ({cells}): a unit without active power "
                    "(a synchronous condenser) is P_g_max = P_g_min with inv_R = 0, no placeholder range")
     top = float(G["inv_R"].max()) if len(G) else 0.0
     weak = [g for g, v in G["inv_R"].items() if 0 < v < WEAK_DROOP_SHARE * top]
     if weak:
-        cells = ", ".join(_at(case, "generators", g, "inv_R") for g in weak[:5])
+        cells = ", ".join(cell_of(case, "generators", g, "inv_R") for g in weak[:5])
         out.append(f"inv_R of generator(s) {', '.join(map(str, weak[:5]))}{' ...' if len(weak) > 5 else ''} is below "
                    f"{WEAK_DROOP_SHARE:g} of the largest ({cells}): a unit without governor has inv_R = 0")
     if problem.options.dynamics and problem.options.fast_grid == "network" and len(case.buses) > 10:
         out.append(f"system.fast_grid = network repeats the {len(case.buses)}-bus network at every fast step: set "
-                   f"{_at(case, 'system', 'fast_grid', 'value')} to reduced (docs/model.md, the reduced fast grid)")
+                   f"{cell_of(case, 'system', 'fast_grid', 'value')} to reduced (docs/model.md, the reduced fast grid)")
     solver = str(getattr(status, "solver", "") or "")
     found = re.search(r"(\d+) iterations", str(getattr(status, "message", "") or ""))
     if solver == "clarabel" and found:
@@ -412,7 +412,7 @@ def what_to_change(problem: Problem, status) -> list[str]:
     return out
 
 
-def _at(case: Case, sheet: str, key: str, column: str) -> str:
+def cell_of(case: Case, sheet: str, key: str, column: str) -> str:
     """``sheet!CELL`` of a value, or ``sheet.column`` (``sheet.column of key``) for a case built in code."""
     cell = case.locator.cell(sheet, key, column)
     if cell and cell[0].isalpha() and cell[-1].isdigit():

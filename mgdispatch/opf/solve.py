@@ -9,12 +9,13 @@ from __future__ import annotations
 from typing import Any
 
 from ..data.case import Case
+from ..errors import SolveError
 from ..stages import Stages
 from .backends import BACKENDS, check_native, preferred_formulation
 from .model import ModelOptions
 from .params import MeasuredState
-from .problem import (Attempt, LossSettings, Problem, RepairPolicy, Solution, loss_gap_tolerance_MW, solve,
-                      workbook_options)
+from .problem import (Attempt, LossSettings, Problem, RepairPolicy, Solution, cell_of, infeasible,
+                      loss_gap_tolerance_MW, solve, workbook_options)
 
 __all__ = ["build_instance", "loss_gap_tolerance_MW", "opf_problem", "solve_opf", "workbook_options"]
 
@@ -61,4 +62,44 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     :func:`opf_problem` of the arguments, solved cold.  ``stages`` (see :mod:`mgdispatch.stages`) times
     and announces the build, solve and extract stages, whose sums are the report's ``timings_s``."""
     problem = opf_problem(case, dynamics, solver, method, discretization, formulation, native, measured)
-    return solve(problem, stages=stages, tee=tee, keep_instance=keep_instance)
+    try:
+        return solve(problem, stages=stages, tee=tee, keep_instance=keep_instance)
+    except SolveError as exc:
+        verdict = infeasible_load_step(case, solver, exc) if dynamics and infeasible(exc) else None
+        if verdict is None:
+            raise
+        raise SolveError(verdict, exc.status) from None
+
+
+def infeasible_load_step(case: Case, solver: str | None, exc: SolveError) -> str | None:
+    """Why Case 0 is infeasible when the reason is a load after an event that no dispatch can carry:
+    the standard OPF (the same network, units and limits, no dynamics) at the loads just after each
+    event time, the first infeasible one named by its events rows; None when every one is feasible
+    (the dynamics, then, are what cannot be met)."""
+    from ..data.profiles import event_times, profile_from_events
+    from ..data.records import case_from_records, records_of
+
+    T = float(case.settings["T"])
+    eps = 1e-9 * max(T, 1.0)
+    profile = profile_from_events(case)
+    for t in [t for t in event_times(case) if t < T]:
+        P, Q = profile.loads(case, [t + eps])
+        r = records_of(case)
+        r["system"] = {**r["system"], "load_scale": 1.0}
+        r["events"] = []
+        for load, p, q in zip(r["loads"], P[0], Q[0]):
+            load.update(P_d=float(p), Q_d=float(q))
+        try:
+            solve_opf(case_from_records(r, name=f"loads at t = {t:g} s"), dynamics=False, solver=solver)
+        except SolveError as std:
+            if not infeasible(std):
+                return None
+            rows = [str(e) for e, row in case.events.iterrows() if abs(float(row["t"]) - t) <= eps]
+            cells = ", ".join(cell_of(case, "events", e, "t") for e in rows[:5])
+            return (f"infeasible load step: the loads from the event at t = {t:g} s ({cells}; "
+                    f"{float(P[0].sum()):.6g} MW in all) are infeasible in the standard OPF itself (the same "
+                    "network, units and limits at one instant, no dynamics): no dispatch carries them, so Case 0 "
+                    "has no solution either; make the step smaller or the network and units able to carry it "
+                    f"(total P_g_max {float(case.generators['P_g_max'].sum()):.6g} MW; the standard OPF at those "
+                    f"loads ends '{getattr(std.status, 'termination', std.status)}')")
+    return None

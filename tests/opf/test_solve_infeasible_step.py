@@ -1,0 +1,33 @@
+"""Case 0 with a load step no dispatch can carry ends with that verdict (issue 26: "a clear
+'infeasible load step' verdict"), named at its events row, not a bare "infeasible" (opf.solve)."""
+from __future__ import annotations
+
+import pytest
+
+from conftest import TINY
+from mgdispatch.data.records import case_from_records, records_of
+from mgdispatch.data.validate import read_case
+from mgdispatch.errors import SolveError
+from mgdispatch.opf.solve import solve_opf
+
+
+def stepped(scale: float):
+    """tiny2 (two 20 MW units, one 10 MW load) with its step at 2.5 s set to ``scale`` x the load."""
+    r = records_of(read_case(TINY))
+    r["events"] = [{**r["events"][0], "scale_P": scale}]
+    return case_from_records(r, name=f"tiny2 x{scale:g}")
+
+
+def test_a_step_beyond_the_units_is_an_infeasible_load_step_at_its_cell():
+    """x4.5: 45 MW of load against 40 MW of units (P_g_max 20 + 20): the standard OPF at the loads
+    after the event is infeasible, and the error says so at events!B2 (the row's t), with the totals."""
+    with pytest.raises(SolveError) as exc:
+        solve_opf(stepped(4.5), solver="highs")
+    text = str(exc.value)
+    assert text.startswith("infeasible load step: the loads from the event at t = 2.5 s (events!B2; 45 MW")
+    assert "total P_g_max 40 MW" in text
+
+
+def test_a_step_the_units_carry_is_solved_as_before():
+    """x1.4, tiny2's own step (14 MW against 40 MW): optimal, no verdict."""
+    assert solve_opf(stepped(1.4), solver="highs").report.status == "optimal"
