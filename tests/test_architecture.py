@@ -188,8 +188,12 @@ def mirror_problems(tests: Path) -> list[str]:
     it tests and is named ``test_<module>[_<topic>].py``, the module's folder name allowed before it
     (tests/studies/sweep/test_sweep_run.py tests studies/sweep/run.py)."""
     bad = []
+    seen: dict[str, Path] = {}
     for path in sorted(tests.rglob("test_*.py")):
         rel = path.relative_to(tests)
+        if path.name in seen:  # no __init__.py in tests/: pytest imports each file by its name alone
+            bad.append(f"tests/{rel.as_posix()}: the same name as tests/{seen[path.name].as_posix()}")
+        seen.setdefault(path.name, rel)
         if len(rel.parts) == 1 or rel.parts[0] == "contracts":
             continue
         folder = PACKAGE.joinpath(*rel.parts[:-1])
@@ -206,8 +210,10 @@ def mirror_problems(tests: Path) -> list[str]:
 def test_tests_mirror_the_package(tmp_path):
     """Issue 25 item 4: tests mirror the package folders.  Not vacuous: planted files are found."""
     assert mirror_problems(ROOT / "tests") == []
-    for rel in ("opf/test_model_ok.py", "opf/test_nothing.py", "nowhere/test_x.py", "studies/sweep/test_sweep_rows.py"):
+    for rel in ("opf/test_model_ok.py", "opf/test_nothing.py", "nowhere/test_x.py", "studies/sweep/test_sweep_rows.py",
+                "studies/mpc/test_run.py", "studies/sweep/test_run.py"):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / rel).write_text("")
     assert mirror_problems(tmp_path) == ["tests/nowhere/test_x.py: names no module of mgdispatch/nowhere/",
-                                         "tests/opf/test_nothing.py: names no module of mgdispatch/opf/"]
+                                         "tests/opf/test_nothing.py: names no module of mgdispatch/opf/",
+                                         "tests/studies/sweep/test_run.py: the same name as tests/studies/mpc/test_run.py"]

@@ -464,6 +464,7 @@ def solve(problem: Problem, engine=None, stages: Stages | None = None, tee: bool
             log.info(notes[-1])
         done = 0
         while True:
+            run = None  # the last LP released before the next build (a domain repair builds anew)
             try:
                 run = engine.run(problem, loss, attempt, stages, tee, raise_on_failure=last,
                                  why=repairs[-1] if repairs else "")
@@ -643,12 +644,10 @@ def _max_abs(res: Results, column: str) -> dict:
 
 
 def _penalty_of(model, problem: Problem, loss: LossSettings) -> float:
-    """The loss_penalty the solution was solved with (a warm engine's Param may carry the caller's)."""
+    """The loss_penalty the solution was solved with: its model's Param (mutable in every model; a warm
+    engine's may carry the caller's, a cold repair sets it in place)."""
     base = model if problem.extension is None else problem.extension.base(model)
-    param = getattr(base, "loss_penalty", None)
-    if param is not None and getattr(param, "mutable", False):
-        return float(param.value)
-    return loss.penalty_of(problem.case)
+    return float(base.loss_penalty.value)
 
 
 def _add(total: dict[str, float], part: dict[str, float]) -> None:

@@ -65,41 +65,58 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     try:
         return solve(problem, stages=stages, tee=tee, keep_instance=keep_instance)
     except SolveError as exc:
-        verdict = infeasible_load_step(case, solver, exc) if dynamics and infeasible(exc) else None
-        if verdict is None:
+        if not (dynamics and measured is None and infeasible(exc)):
             raise
-        raise SolveError(verdict, exc.status) from None
+        err = exc.with_traceback(None)  # its frames held the failed LP: released before the checks solve
+    verdict = infeasible_load_step(case, solver, method, native)
+    if verdict is None:
+        raise err
+    raise SolveError(verdict, err.status) from None
 
 
-def infeasible_load_step(case: Case, solver: str | None, exc: SolveError) -> str | None:
-    """Why Case 0 is infeasible when the reason is a load after an event that no dispatch can carry:
-    the standard OPF (the same network, units and limits, no dynamics) at the loads just after each
-    event time, the first infeasible one named by its events rows; None when every one is feasible
-    (the dynamics, then, are what cannot be met)."""
+def infeasible_load_step(case: Case, solver: str | None = None, method: str | None = None,
+                         native: dict[str, Any] | None = None) -> str | None:
+    """Why Case 0 is infeasible when the reason is a load that no dispatch can carry: the standard OPF
+    (the same network, units and limits at one instant, no dynamics) at t0's loads and at the loads just
+    after each event time; the first infeasible one is named, an event by its events rows.  None when
+    every one is feasible (the dynamics, then, are what cannot be met), when the case has batteries
+    (the standard OPF leaves them out, so it proves nothing) or when a check itself fails otherwise."""
     from ..data.profiles import event_times, profile_from_events
     from ..data.records import case_from_records, records_of
+    from ..errors import MgdispatchError
 
+    if len(case.storage):
+        return None
     T = float(case.settings["T"])
     eps = 1e-9 * max(T, 1.0)
     profile = profile_from_events(case)
-    for t in [t for t in event_times(case) if t < T]:
-        P, Q = profile.loads(case, [t + eps])
+    for t in [0.0] + [t for t in event_times(case) if 0.0 < t < T]:
+        P, Q = profile.loads(case, [t + eps if t > 0 else 0.0])
         r = records_of(case)
         r["system"] = {**r["system"], "load_scale": 1.0}
         r["events"] = []
         for load, p, q in zip(r["loads"], P[0], Q[0]):
             load.update(P_d=float(p), Q_d=float(q))
         try:
-            solve_opf(case_from_records(r, name=f"loads at t = {t:g} s"), dynamics=False, solver=solver)
+            solve_opf(case_from_records(r, name=f"loads at t = {t:g} s"), dynamics=False, solver=solver,
+                      method=method, native=native)
         except SolveError as std:
             if not infeasible(std):
                 return None
+            load, units = float(P[0].sum()), float(case.generators["P_g_max"].sum())
+            short = (f"{load:.6g} MW of load against {units:.6g} MW of P_g_max" if load > units else
+                     f"{load:.6g} MW of load, within the units' {units:.6g} MW of P_g_max: the network's limits")
+            if t == 0.0:
+                return (f"infeasible load: the loads at t0 are infeasible in the standard OPF itself (the same "
+                        f"network, units and limits, no dynamics; {short}): no dispatch carries them, before any "
+                        f"event (the standard OPF at those loads ends '{getattr(std.status, 'termination', std.status)}')")
             rows = [str(e) for e, row in case.events.iterrows() if abs(float(row["t"]) - t) <= eps]
             cells = ", ".join(cell_of(case, "events", e, "t") for e in rows[:5])
-            return (f"infeasible load step: the loads from the event at t = {t:g} s ({cells}; "
-                    f"{float(P[0].sum()):.6g} MW in all) are infeasible in the standard OPF itself (the same "
-                    "network, units and limits at one instant, no dynamics): no dispatch carries them, so Case 0 "
-                    "has no solution either; make the step smaller or the network and units able to carry it "
-                    f"(total P_g_max {float(case.generators['P_g_max'].sum()):.6g} MW; the standard OPF at those "
-                    f"loads ends '{getattr(std.status, 'termination', std.status)}')")
+            return (f"infeasible load step: the loads from the event at t = {t:g} s ({cells}) are infeasible in the "
+                    f"standard OPF itself (the same network, units and limits at one instant, no dynamics; {short}): "
+                    "no dispatch carries them, so Case 0 has no solution either; make the step smaller or the network "
+                    "and units able to carry it (the standard OPF at those loads ends "
+                    f"'{getattr(std.status, 'termination', std.status)}')")
+        except MgdispatchError:
+            return None
     return None

@@ -268,8 +268,9 @@ def page_markdown(page: Page) -> str:
         out += [f"## {md(sec.heading)}", ""]
         for t in sec.tables:
             out += md_table(t)
-        for f in sec.figures:
-            out += [f"![{md(f.caption)}]({FIGURES_DIR}/{f.file})", "", f"*{md(f.caption)}*", ""]
+        for f in sec.figures:  # the alt text's own brackets too: a lone "]" would end it
+            alt = md(f.caption).replace("[", "&#91;").replace("]", "&#93;")
+            out += [f"![{alt}]({FIGURES_DIR}/{f.file})", "", f"*{md(f.caption)}*", ""]
     return "\n".join(out)
 
 

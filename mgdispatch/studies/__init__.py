@@ -1,3 +1,4 @@
-"""The studies: the paper's case studies (``paper_cases``) and their measures (``metrics``), the
-published numbers (``paper``), the calibration against them (``calibrate``), the kappa sweep
-(``kappa_sweep``), and the run contract of ``mgdispatch run`` (``run``)."""
+"""What is run on a case: one subpackage per study (``paper``: the paper's Cases 0, 1, 2, their
+calibration and the kappa sweep; ``security``; ``sweep``; ``mpc``) and what they share: the measures
+of a simulated case (``metrics``), a case's typed summary (``case_summary``), the run contract of
+``mgdispatch run`` (``run``) and the check of each kind of workbook (``workbook_kinds``)."""

@@ -24,10 +24,21 @@ def test_a_step_beyond_the_units_is_an_infeasible_load_step_at_its_cell():
     with pytest.raises(SolveError) as exc:
         solve_opf(stepped(4.5), solver="highs")
     text = str(exc.value)
-    assert text.startswith("infeasible load step: the loads from the event at t = 2.5 s (events!B2; 45 MW")
-    assert "total P_g_max 40 MW" in text
+    assert text.startswith("infeasible load step: the loads from the event at t = 2.5 s (events!B2) are infeasible")
+    assert "45 MW of load against 40 MW of P_g_max" in text
 
 
 def test_a_step_the_units_carry_is_solved_as_before():
     """x1.4, tiny2's own step (14 MW against 40 MW): optimal, no verdict."""
     assert solve_opf(stepped(1.4), solver="highs").report.status == "optimal"
+
+
+def test_a_load_the_units_cannot_carry_before_any_event_is_named_so():
+    """load_scale 4.2: 42 MW against 40 MW from t0 on; the verdict is the load at t0, not the step
+    (a review found it blamed on the step)."""
+    r = records_of(read_case(TINY))
+    r["system"] = {**r["system"], "load_scale": 4.2}
+    with pytest.raises(SolveError) as exc:
+        solve_opf(case_from_records(r, name="tiny2 x4.2"), solver="highs")
+    assert str(exc.value).startswith("infeasible load: the loads at t0 are infeasible in the standard OPF itself")
+    assert "42 MW of load against 40 MW of P_g_max" in str(exc.value)

@@ -47,7 +47,7 @@ from .rows import BAD_DIR, ROWS_DIR, STATUSES, compact, empty_row, read_rows, ru
 log = logging.getLogger(__name__)
 
 #: What a sweep folder holds; a folder with anything else is not written into.
-SWEEP_ENTRIES = frozenset({ROWS_DIR, BAD_DIR, "sweep.json", "report.html", "figures", ".sweep.lock"})
+SWEEP_ENTRIES = frozenset({ROWS_DIR, BAD_DIR, "sweep.json", "report.html", "report.md", "figures", ".sweep.lock"})
 #: One solver and BLAS thread per worker process: the cores are shared by processes, not by threads.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 LOCK = ".sweep.lock"
@@ -152,7 +152,7 @@ def check_folder(out: Path) -> None:
         if foreign or (names and "sweep.json" not in names):
             shown = ", ".join((foreign or names)[:5])
             raise OutputError(f"{out} is not a sweep folder (it holds {shown}); choose another --out (a sweep writes "
-                              "only rows/, sweep.json, report.html and figures/, into a new or empty folder or "
+                              "only rows/, sweep.json, report.html, report.md and figures/, into a new or empty folder or "
                               "one a sweep made)")
     why = unwritable_reason(out)
     if why:

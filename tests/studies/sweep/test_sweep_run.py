@@ -193,6 +193,18 @@ def test_a_report_folder_is_not_a_sweep_folder(tmp_path):
         check_folder(tmp_path / "mine")
 
 
+def test_a_sweep_folder_with_its_report_is_a_sweep_folder(tmp_path):
+    """What a sweep and its report write (rows/, sweep.json, report.html, report.md, figures/) can be run
+    into again (the resume of docs/sweep.md); a review found report.md refused once the sweep report
+    wrote one."""
+    out = tmp_path / "out"
+    (out / "rows").mkdir(parents=True)
+    (out / "figures").mkdir()
+    for name in ("sweep.json", "report.html", "report.md"):
+        (out / name).write_text("{}")
+    check_folder(out)
+
+
 # ----------------------------------------------------------------------------- running
 
 
