@@ -104,7 +104,7 @@ def infeasible_load_step(case: Case, solver: str | None = None, method: str | No
             if not infeasible(std):
                 return None
             load, units = float(P[0].sum()), float(case.generators["P_g_max"].sum())
-            short = (f"{load:.6g} MW of load against {units:.6g} MW of P_g_max" if load > units else
+            short = (f"{load:.6g} MW of load above the generation limits, {units:.6g} MW of P_g_max" if load > units else
                      f"{load:.6g} MW of load, within the units' {units:.6g} MW of P_g_max: the network's limits")
             if t == 0.0:
                 return (f"infeasible load: the loads at t0 are infeasible in the standard OPF itself (the same "

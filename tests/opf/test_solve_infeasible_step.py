@@ -25,7 +25,7 @@ def test_a_step_beyond_the_units_is_an_infeasible_load_step_at_its_cell():
         solve_opf(stepped(4.5), solver="highs")
     text = str(exc.value)
     assert text.startswith("infeasible load step: the loads from the event at t = 2.5 s (events!B2) are infeasible")
-    assert "45 MW of load against 40 MW of P_g_max" in text
+    assert "45 MW of load above the generation limits, 40 MW of P_g_max" in text
 
 
 def test_a_step_the_units_carry_is_solved_as_before():
@@ -41,4 +41,4 @@ def test_a_load_the_units_cannot_carry_before_any_event_is_named_so():
     with pytest.raises(SolveError) as exc:
         solve_opf(case_from_records(r, name="tiny2 x4.2"), solver="highs")
     assert str(exc.value).startswith("infeasible load: the loads at t0 are infeasible in the standard OPF itself")
-    assert "42 MW of load against 40 MW of P_g_max" in str(exc.value)
+    assert "42 MW of load above the generation limits, 40 MW of P_g_max" in str(exc.value)
