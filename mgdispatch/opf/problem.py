@@ -500,7 +500,7 @@ def solve(problem: Problem, engine=None, stages: Stages | None = None, tee: bool
         run = None  # released before the next attempt's build: two large LPs at once double the peak memory
     for k, v in spent.items():
         stages.timings_s[stages.prefix + k] = v
-    penalty = _penalty_of(run.model, problem, loss)
+    penalty = _penalty_of(run.model, problem)
     checks = (loss_warnings(case, policy, res.summary, penalty) + res.summary.storage_warnings) if policy.checks else []
     for w in checks:
         log.warning(w)
@@ -643,7 +643,7 @@ def _max_abs(res: Results, column: str) -> dict:
     return res.line[column].abs().groupby(level="line", sort=False).max().to_dict()
 
 
-def _penalty_of(model, problem: Problem, loss: LossSettings) -> float:
+def _penalty_of(model, problem: Problem) -> float:
     """The loss_penalty the solution was solved with: its model's Param (mutable in every model; a warm
     engine's may carry the caller's, a cold repair sets it in place)."""
     base = model if problem.extension is None else problem.extension.base(model)

@@ -89,34 +89,35 @@ def infeasible_load_step(case: Case, solver: str | None = None, method: str | No
         return None
     T = float(case.settings["T"])
     eps = 1e-9 * max(T, 1.0)
-    profile = profile_from_events(case)
-    for t in [0.0] + [t for t in event_times(case) if 0.0 < t < T]:
-        P, Q = profile.loads(case, [t + eps if t > 0 else 0.0])
-        r = records_of(case)
-        r["system"] = {**r["system"], "load_scale": 1.0}
-        r["events"] = []
-        for load, p, q in zip(r["loads"], P[0], Q[0]):
-            load.update(P_d=float(p), Q_d=float(q))
+    times = [0.0] + [t for t in event_times(case) if 0.0 < t < T]
+    P, Q = profile_from_events(case).loads(case, [t + eps if t > 0 else 0.0 for t in times])
+    base = records_of(case)
+    base["system"] = {**base["system"], "load_scale": 1.0}
+    base["events"] = []
+    units = float(case.generators["P_g_max"].sum())
+    for k, t in enumerate(times):
+        r = {**base, "loads": [{**load, "P_d": float(p), "Q_d": float(q)} for load, p, q in zip(base["loads"], P[k], Q[k])]}
         try:
             solve_opf(case_from_records(r, name=f"loads at t = {t:g} s"), dynamics=False, solver=solver,
                       method=method, native=native)
         except SolveError as std:
             if not infeasible(std):
                 return None
-            load, units = float(P[0].sum()), float(case.generators["P_g_max"].sum())
+            load = float(P[k].sum())
             short = (f"{load:.6g} MW of load above the generation limits, {units:.6g} MW of P_g_max" if load > units else
                      f"{load:.6g} MW of load, within the units' {units:.6g} MW of P_g_max: the network's limits")
+            ends = f"the standard OPF at those loads ends '{getattr(std.status, 'termination', std.status)}'"
             if t == 0.0:
                 return (f"infeasible load: the loads at t0 are infeasible in the standard OPF itself (the same "
                         f"network, units and limits, no dynamics; {short}): no dispatch carries them, before any "
-                        f"event (the standard OPF at those loads ends '{getattr(std.status, 'termination', std.status)}')")
+                        f"event ({ends})")
             rows = [str(e) for e, row in case.events.iterrows() if abs(float(row["t"]) - t) <= eps]
             cells = ", ".join(cell_of(case, "events", e, "t") for e in rows[:5])
             return (f"infeasible load step: the loads from the event at t = {t:g} s ({cells}) are infeasible in the "
                     f"standard OPF itself (the same network, units and limits at one instant, no dynamics; {short}): "
                     "no dispatch carries them, so Case 0 has no solution either; make the step smaller or the network "
-                    "and units able to carry it (the standard OPF at those loads ends "
-                    f"'{getattr(std.status, 'termination', std.status)}')")
+                    f"and units able to carry it ({ends})")
         except MgdispatchError:
             return None
+    return None
     return None

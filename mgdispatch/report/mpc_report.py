@@ -699,7 +699,7 @@ def _sections(summary: RunSummary, intervals: pd.DataFrame, figs, ids=None) -> t
     mpc = summary.mpc
     by: dict[str, list[Figure]] = {}
     for name, head, cap, _ in figs:
-        by.setdefault(head, []).append(Figure(name, cap, name.removesuffix(".png")))
+        by.setdefault(head, []).append(Figure(name, cap))
     whole = [whole_run_table(mpc)] + [t for t in [savings_table(mpc)] if t is not None]
     failed = failed_table(intervals, mpc)
     heads = ("Frequency", "Set-points and loads", "Batteries")
@@ -720,9 +720,9 @@ def build_page(out: Path, case_title: str | None = None, points: int = MAX_POINT
     intervals = read_intervals(out)
     figs, ids = build_figures(out, summary, intervals, points)
     pngs = {name: figure_png(fig) for name, _, _, fig in figs}
-    beside = ("report.md", "summary.json", "intervals/", "trajectories/") + (("figures/",) if pngs else ())
     page = Page(_title(summary, case_title), intro_text(summary), _sections(summary, intervals, figs, ids),
-                "mgdispatch mpc", beside, banner=stopped_text(summary.mpc))
+                "mgdispatch mpc", ("report.md", "summary.json", "intervals/", "trajectories/"),
+                banner=stopped_text(summary.mpc))
     return page, pngs
 
 

@@ -225,10 +225,14 @@ def tag_cell(col: Col, v: Any) -> str:
 @dataclass(frozen=True)
 class Figure:
     """A figure of a page: its PNG's file name under figures/, its caption (plain text, escaped where
-    it is written) and the HTML id of its ``<figure>``."""
+    it is written) and the HTML id of its ``<figure>`` (default: the file name without ``.png``)."""
     file: str
     caption: str
-    anchor: str
+    anchor: str | None = None
+
+    @property
+    def html_id(self) -> str:
+        return self.anchor if self.anchor is not None else self.file.removesuffix(".png")
 
 
 @dataclass(frozen=True)
@@ -242,7 +246,8 @@ class Section:
 @dataclass(frozen=True)
 class Page:
     """One report: title, intro and banner (plain text), its sections, the command that made it and
-    the files beside report.html (named in its footer).  ``cell`` writes each HTML ``<td>``."""
+    the files beside report.html (named in its footer, figures/ added there when the page has any).
+    ``cell`` writes each HTML ``<td>``."""
     title: str
     intro: str
     sections: tuple[Section, ...]
@@ -282,9 +287,10 @@ def page_html(page: Page, pngs: dict[str, bytes]) -> str:
     for sec in page.shown:
         parts.append(f"<h2>{esc(sec.heading)}</h2>")
         parts += [html_table(t, page.cell) for t in sec.tables]
-        parts += [html_figure(f.anchor, pngs[f.file], f.caption) for f in sec.figures]
+        parts += [html_figure(f.html_id, pngs[f.file], f.caption) for f in sec.figures]
+    beside = page.beside + ((f"{FIGURES_DIR}/",) if pngs else ())
     footer = (f'<p class="note">Made by mgdispatch {esc(__version__)} (<code>{esc(page.command)}</code>). '
-              f"Files beside this one: {esc(', '.join(page.beside))}.</p>")
+              f"Files beside this one: {esc(', '.join(beside))}.</p>")
     return html_page(page.title, page.intro, parts, footer)
 
 

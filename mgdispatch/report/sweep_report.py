@@ -541,9 +541,9 @@ def build_page(rows: pd.DataFrame, info: SweepInfo) -> tuple[Page, dict[str, byt
                 ("Failed scenarios", [failed_table(rows, info)] if len(bad) else [], [])]
     pngs = {name: figure_png(fig) for _, _, figs in sections for name, _, fig in figs}
     page = Page(f"mgdispatch sweep report: {info.name}", _intro(rows, info, studies),
-                tuple(Section(head, tuple(tables), tuple(Figure(n, cap, n.removesuffix(".png")) for n, cap, _ in figs))
+                tuple(Section(head, tuple(tables), tuple(Figure(n, cap) for n, cap, _ in figs))
                       for head, tables, figs in sections),
-                "mgdispatch sweep", ("report.md", "sweep.json", "rows/") + (("figures/",) if pngs else ()))
+                "mgdispatch sweep", ("report.md", "sweep.json", "rows/"))
     return page, pngs
 
 

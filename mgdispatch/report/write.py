@@ -101,9 +101,8 @@ def write_files(folder: Path, case: Case, workbook: Path, summary: RunSummary, p
     files += write_run(summary, folder, extra=extra)
     sec = summary.security
     intro = intro_text(case, workbook, list(summary.cases), None if sec is None else len(sec.contingencies))
-    beside = ("report.md", "summary.json", "results.xlsx") + (("figures/",) if pngs else ())
     page = Page(f"mgdispatch report: {workbook.stem}", intro, tuple(run_sections(tables, list(pngs))),
-                "mgdispatch report", beside, cell=tag_cell)
+                "mgdispatch report", ("report.md", "summary.json", "results.xlsx"), cell=tag_cell)
     files += write_page(folder, page, pngs, prefix="")  # none for a steady run: no empty figures/ folder either
     ordinary_permissions(files)
     return tables, files

@@ -34,4 +34,5 @@ def test_empty_sections_are_left_out_and_text_is_escaped_in_both():
     md, html = page_markdown(page("c")), page_html(page("c"), {"f.png": PNG})
     assert "## Shown" in md and "Empty" not in md and "<h2>Empty</h2>" not in html
     assert "Title &lt;b&gt;" in html and "<b>" not in html and "Intro &amp; more" in html
-    assert "(<code>mgdispatch sweep</code>). Files beside this one: report.md, rows/." in html
+    assert "(<code>mgdispatch sweep</code>). Files beside this one: report.md, rows/, figures/." in html
+    assert "Files beside this one: report.md, rows/.</p>" in page_html(Page("T", "I", (), "x", ("report.md", "rows/")), {})
