@@ -50,7 +50,9 @@ SECURITY_DEFAULTS_PROVENANCE = [
         ("qss_band", "blank, not enforced (the paper sets no quasi-steady band)"),
         ("qss_time", "blank, not enforced (the paper sets no quasi-steady band)"),
         ("ufls_delay", "0.1 s, a settings default, not a published value"),
-        ("security_penalty", "10,000 $/Hz, a settings default, not a published value"))]
+        ("security_penalty", "10,000 $/Hz, a settings default, not a published value"),
+        ("security_lp", "fine, the settings default: the exact step at dt_D / 2 on the reduced fast grid for the "
+                        "security LP alone (docs/decisions.md); Cases 0-2 keep the paper's grid"))]
 
 
 def tiny2_records() -> dict:

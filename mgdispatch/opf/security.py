@@ -143,6 +143,26 @@ def limits_of(case: Case) -> Limits:
                   float(s["security_penalty"]), float(s["ufls_delay"]))
 
 
+#: What ``security_lp = fine`` changes against Case 0's settings (security_case): the exact step of the
+#: fast dynamics on the reduced fast grid, at 1 / FINE_STEP_DIVISOR of dt_D.  Halving keeps every instant
+#: that lies on Case 0's grid (events, rocof_window, ufls_delay, dt_S) on the security LP's.  Measured on
+#: the bundled ship (docs/decisions.md): LP nadir minus simulated -0.3..+4.3 mHz, RoCoF -4.3..+1.1 %, 0.2x
+#: the rows of the paper's grid at dt_D.
+FINE_STEP_DIVISOR = 2
+FINE_SETTINGS = {"discretization": "exact", "fast_grid": "reduced"}
+
+
+def security_case(case: Case) -> Case:
+    """The case the security LP is built on and its scenarios are judged on (system.security_lp):
+    ``fine`` = the case with dt_D / FINE_STEP_DIVISOR and FINE_SETTINGS; ``case0`` = the case itself.
+    Cases 0-2 (and the baselines they give the study) keep the workbook's settings."""
+    if str(case.settings.get("security_lp", "fine")) != "fine":
+        return case
+    out = case.copy()
+    out.settings.update(FINE_SETTINGS, dt_D=float(case.settings["dt_D"]) / FINE_STEP_DIVISOR)
+    return out
+
+
 def base_event_time(case: Case) -> float:
     """When the base scenario's own event is: the first of the events sheet (0 without events); its
     limits hold, and it is judged, from there on (add_frequency_limits, studies.security.study, the report)."""

@@ -265,7 +265,8 @@ def synth_records(buses: int, gens: int, horizon: float = 7.5, dt_S: float = DT_
         ("agc_beta", "blank = sum(D + 1/R)"), ("agc_T_sample", "0, continuous integrator"),
         ("f_min", "blank: no nadir limit (no contingencies)"), ("rocof_max", "blank: no RoCoF limit"),
         ("rocof_window", "default 0.5 s"), ("qss_band", "blank: no quasi-steady band"), ("qss_time", "blank"),
-        ("ufls_delay", "default 0.1 s"), ("security_penalty", "default 10000 $/Hz"))]
+        ("ufls_delay", "default 0.1 s"), ("security_penalty", "default 10000 $/Hz"),
+        ("security_lp", "default fine: the exact step at dt_D / 2 on the reduced grid for the security LP alone"))]
     prov += [dict(sheet="events", key="step", column="*",
                   source=f"{SYNTH}: paper Sec. IV-B event, every active load +40 % at t = 2.5 s"),
              dict(sheet="agc", key="*", column="*", source=f"{SYNTH}: swing-bus AGC on unit 1, as the shipboard case")]

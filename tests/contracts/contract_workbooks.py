@@ -24,6 +24,9 @@ VOLATILE = {"timings_s", "workbook", "mgdispatch", "solver_version", "iterations
 def tiny2_contingencies(folder: Path) -> Path:
     r = records_of(read_case(TINY))
     base = dict(scale_P=1.0, considered="yes")
+    # the security LP on Case 0's grid, as the stored file's pipeline had it (security_lp = fine, the
+    # default since issue 27 item 1, is checked against the simulation in tests/opf/test_security.py)
+    r["system"]["security_lp"] = "case0"
     r["contingencies"] = [dict(base, contingency="step", kind="load_step", element="*", t=2.5, scale_P=1.2,
                                scale_Q=1.0),
                           dict(base, contingency="trip2", kind="gen_trip", element="2", t=2.5)]

@@ -95,7 +95,9 @@ def test_single_machine_nadir_closed_form_lp_converges_first_order(step_records)
 
 def test_single_machine_simulated_nadir_is_the_closed_form(step_records):
     """The simulation of the same scenario (exact extrema on the dense output) against the closed form:
-    within 1e-6 Hz and 1e-5 s (the integrator's rtol 1e-8 on a 0.3 Hz dip)."""
+    within 1e-6 Hz and 1e-5 s (the integrator's rtol 1e-8 on a 0.3 Hz dip).  And the security LP of the
+    default settings (security_lp = fine: the exact step at dt_D / 2 = 0.025 s, read at its steps and
+    middles): its nadir within issue 27's 1 mHz of the closed form (measured +0.077 mHz)."""
     gen = step_records["generators"][0]
     dP = (STEP - 1.0) * step_records["loads"][0]["P_d"] / step_records["system"]["S_base"]
     exact, t_star = closed_form(gen, dP, 60.0)
@@ -104,6 +106,8 @@ def test_single_machine_simulated_nadir_is_the_closed_form(step_records):
     o = study.outcomes["secure"][1]
     assert o.nadir_hz == pytest.approx(exact, abs=1e-6)
     assert o.nadir_t_s - 2.5 == pytest.approx(t_star, abs=1e-5)
+    assert study.summary().lp_grid["dt_D_s"] == 0.025 and study.summary().lp_grid["discretization"] == "exact"
+    assert abs(o.lp.nadir_hz - exact) <= 1e-3
 
 
 def test_f_min_just_above_the_nadir_moves_the_dispatch_and_holds_in_simulation(step_records):
@@ -157,16 +161,23 @@ def trip_records(P_max_left: float, shed_max: float, f_min=None):
     return r
 
 
-def test_a_trip_the_unit_left_cannot_cover_gets_shedding_and_a_verdict(tmp_path, capsys):
+@pytest.mark.parametrize("security_lp", ["case0", "fine"])
+def test_a_trip_the_unit_left_cannot_cover_gets_shedding_and_a_verdict(tmp_path, capsys, security_lp):
     """Unit "3" alone can give 12 MW, the load after the step is 14 MW.  Without shedding the frequency
     settles where the damping covers the rest, D dw = P_m - P_e: 0.2 pu / D = 20 -> dw = -0.01 pu, 0.6 Hz
     low, below f_min = 59.5 Hz.  To hold 59.5 Hz in the steady state the load must fall to
     P_m + D x 0.5/60 = 1.2 + 0.1667 pu, so at least 0.2 - 0.1667 = 0.0333 pu = 0.333 MW is shed (S1);
     the command ends 0 and says so; in the simulation the shedding lifts the nadir above that of Case
-    0's set-points (no shedding).  The LP's backward-Euler trajectory is optimistic right after the trip
-    (docs/validation.md): the first simulation falls below 59.5 Hz, so the study raises that scenario's
-    f_min in the LP by the gap seen and solves again, and the simulation then meets f_min."""
-    path = write_case(case_from_records(trip_records(12.0, 0.5, f_min=59.5), name="insecure"), tmp_path / "ins.xlsx")
+    0's set-points (no shedding).
+
+    security_lp = case0 (tiny2's backward Euler at 0.05 s): the LP's trajectory is optimistic right after
+    the trip (docs/validation.md): the first simulation falls below 59.5 Hz, so the study raises that
+    scenario's f_min in the LP by the gap seen and solves again, and the simulation then meets f_min.
+    security_lp = fine (the default): the LP's nadir is within issue 27's 5 mHz of the simulated one, so
+    no tightening is needed."""
+    r = trip_records(12.0, 0.5, f_min=59.5)
+    r["system"]["security_lp"] = security_lp
+    path = write_case(case_from_records(r, name="insecure"), tmp_path / "ins.xlsx")
     code = main(["run", str(path), "--case", "security", "--out", str(tmp_path / "out")])
     out = capsys.readouterr().out
     assert code == 0
@@ -179,8 +190,15 @@ def test_a_trip_the_unit_left_cannot_cover_gets_shedding_and_a_verdict(tmp_path,
     assert trip["shed_mw"] == pytest.approx(shed, abs=1e-3)
     assert set(trip) >= {"id", "nadir_hz", "rocof_hz_s", "shed_mw", "secure", "cost_usd"}
     assert trip["nadir_hz"] >= 59.5 - TOLERANCE["nadir_hz"] and trip["secure"]
-    assert block["nadir_margin_hz"]["trip_2"] > 0 and "base" not in block["nadir_margin_hz"]
-    assert trip["lp"]["nadir_hz"] >= 59.5 + block["nadir_margin_hz"]["trip_2"] - 1e-6
+    assert block["lp_grid"]["setting"] == security_lp
+    if security_lp == "case0":
+        assert block["nadir_margin_hz"]["trip_2"] > 0 and "base" not in block["nadir_margin_hz"]
+        assert trip["lp"]["nadir_hz"] >= 59.5 + block["nadir_margin_hz"]["trip_2"] - 1e-6
+    else:
+        assert block["nadir_margin_hz"] == {} and block["rounds"] == 1
+        assert block["lp_grid"] == {"setting": "fine", "dt_D_s": 0.025, "discretization": "exact",
+                                    "fast_grid": "reduced"}
+        assert abs(trip["lp"]["nadir_hz"] - trip["nadir_hz"]) <= 0.005  # issue 27 item 1's bar
     unshed = next(s for s in block["baselines"]["0"] if s["id"] == "trip_2")
     assert trip["nadir_hz"] > unshed["nadir_hz"] + 0.01
 
@@ -235,9 +253,11 @@ def test_the_security_bench_cycles_the_workbooks_contingencies_and_names_no_path
     assert len(cons) == 8 and len({c.id for c in cons}) == 8
     assert [c.t for c in cons] == [5.0] * 6 + [4.5] * 2
     assert read_case(SHIP).settings["fast_grid"] == "network"
-    assert bs.with_contingencies(read_case(SHIP), 1, "reduced").settings["fast_grid"] == "reduced"
+    assert bs.with_contingencies(read_case(SHIP), 1, bs.LP_GRIDS["reduced"]).settings["fast_grid"] == "reduced"
+    fine = sec.security_case(bs.with_contingencies(read_case(SHIP), 1, bs.LP_GRIDS["fine"])).settings
+    assert (fine["dt_D"], fine["discretization"], fine["fast_grid"]) == (0.025, "exact", "reduced")
     text = bs.render_markdown({"workbook": str(SHIP), "repeat": 1, "rows": [dict(
-        fast_grid="reduced", contingencies=0, variables=1, constraints=2, build_s=0.1, solve_s=0.2, objective=1.5,
+        lp_grid="reduced", contingencies=0, variables=1, constraints=2, build_s=0.1, solve_s=0.2, objective=1.5,
         solver="clarabel", soft_limits=False)]})
     assert "`shipboard18.xlsx`" in text and str(ROOT) not in text
     assert "| reduced | 0 | 1 | 2 | 0.10 | 0.20 | 1.500000 | clarabel | hard |" in text

@@ -19,7 +19,7 @@ import pytest
 from conftest import SHIP, TINY
 from mgdispatch.data.profiles import fast_times
 from mgdispatch.data.validate import read_case
-from mgdispatch.opf.security import BASE_ID
+from mgdispatch.opf.security import BASE_ID, security_case
 from mgdispatch.report import figures
 from mgdispatch.report import write as report
 from mgdispatch.studies.security.traces import PARQUET
@@ -294,20 +294,23 @@ def test_a_number_that_rounds_to_zero_is_printed_without_a_sign(value, spec, tex
 def test_every_scenario_trajectory_is_in_results_xlsx_and_parquet(sec):
     """sec_traces and sec_system (results.xlsx) and their Parquet files hold every strategy x scenario x
     machine x fast step: the simulation's columns are the study's simulations sampled on the fast grid,
-    the LP's columns (strategy secure) the security LP's own scenario trajectories; the workbook and the
-    Parquet files hold the same values (1e-12: both written from one frame)."""
+    the LP's columns (strategy secure) the security LP's own scenario trajectories, on its own grid (half of
+    dt_D with security_lp = fine, the baselines on Case 0's); the workbook and the Parquet files hold the
+    same values (1e-12: both written from one frame)."""
     import pandas as pd
 
     rep, data, *_ = sec
     study = rep.summary.security
     case = rep.case
-    n_t = len(fast_times(case))  # the LP's fast grid, t0 to T - dt^D
+    n_t = len(fast_times(case))  # Case 0's fast grid, t0 to T - dt^D: the baselines'
+    n_lp = len(fast_times(security_case(case)))  # the security LP's: the secured dispatch's
+    assert n_lp == 2 * n_t  # security_lp = fine: dt_D / 2
     gens = list(case.generators.index)
     scen = [BASE_ID] + [c["id"] for c in data["security"]["contingencies"]]
     xl = pd.read_excel(rep.out / "results.xlsx", sheet_name=["sec_traces", "sec_system"])
     pq = {k: pd.read_parquet(rep.out / f) for k, f in PARQUET.items()}
     tr, sy = pq["sec_traces"], pq["sec_system"]
-    assert len(tr) == 4 * len(scen) * len(gens) * n_t and len(sy) == 4 * len(scen) * n_t
+    assert len(tr) == (3 * n_t + n_lp) * len(scen) * len(gens) and len(sy) == (3 * n_t + n_lp) * len(scen)
     for name, df in pq.items():
         sheet = xl[name]
         assert list(sheet.columns) == list(df.columns)
@@ -329,8 +332,9 @@ def test_every_scenario_trajectory_is_in_results_xlsx_and_parquet(sec):
                 float(case.events["t"].min())
             sampled = rows[rows["t"] >= t_event - 1e-9]["f_Hz_sim"].min()
             assert o.nadir_hz - 1e-9 <= sampled, (strategy, o.scenario, sampled, o.nadir_hz)
-            if strategy == "secure":  # the LP's own nadir is the minimum of its column from the event on
-                lp = rows[rows["t"] >= t_event - 1e-9]["f_Hz_lp"].min()
+            if strategy == "secure":  # the LP's own nadir is the minimum of its columns from the event on
+                after = rows[rows["t"] >= t_event - 1e-9]  # (the exact step: its steps' middles too, X2)
+                lp = min(after["f_Hz_lp"].min(), after["f_mid_Hz_lp"].min())
                 assert lp == pytest.approx(o.lp.nadir_hz, abs=1e-9)
                 lp_table = o.lp_gen.reset_index()
                 assert rows["f_Hz_lp"].notna().sum() == len(lp_table)

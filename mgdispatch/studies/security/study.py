@@ -4,7 +4,8 @@ the nonlinear simulation (docs/model.md, "Frequency security").
 
 Strategies (:data:`STRATEGIES`):
 
-* ``secure``: the security-constrained LP (:func:`mgdispatch.opf.security.solve_security`); its
+* ``secure``: the security-constrained LP (:func:`mgdispatch.opf.security.solve_security`), built on
+  the security LP's own grid (:func:`mgdispatch.opf.security.security_case`, system.security_lp); its
   base set-points, each scenario's corrective set-points and its load shedding (a preferential trip
   of the sheddable loads, ufls_delay after the event) drive the simulation;
 * ``0``: Case 0's set-points (the dynamics-aware OPF without the limits), no shedding;
@@ -16,7 +17,7 @@ Every scenario is judged by the simulation: its nadir (exact, on the integrator'
 t + qss_time on, against the limits of the system sheet, each with the tolerance
 :data:`TOLERANCE` (the verdict's margin; docs/validation.md for how close the LP comes).  The cost of a scenario
 is Table II's cost of its simulated P_m plus its shed energy at the value of lost load.  The cost of
-security is the secured base case's cost minus Case 0's.
+security is the secured base case's cost minus Case 0's, both simulated and counted on Case 0's fast grid.
 """
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ from ...data.case import Case
 from ...data.profiles import fast_times
 from ...opf.problem import Solution
 from ...opf.security import (BASE_ID, Contingency, Limits, base_event_time, limits_of,
-                            reactive_share, solve_security)
+                            reactive_share, security_case, solve_security)
 from ...sim import LoadProfile, SimResult, extrema, simulate
 from ...sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
                              storage_schedule)
@@ -49,8 +50,9 @@ STRATEGIES = {"secure": "dynamics-aware OPF with security limits", "0": CASE_NAM
 
 #: A limit counts as met in the simulation within these (Hz for the nadir, mHz for the quasi-steady
 #: band, Hz/s for RoCoF): the margin of the simulated verdict for the integrator's and the network
-#: solve's tolerances and the exact-extremum search.  Not the LP's accuracy: its backward-Euler
-#: trajectory is up to 80 mHz optimistic right after an unannounced event (docs/validation.md).
+#: solve's tolerances and the exact-extremum search.  Not the LP's accuracy: on the default security_lp =
+#: fine its nadirs come within 5 mHz of the simulation on the bundled ship, on the paper's backward-Euler
+#: grid (security_lp = case0) up to 80 mHz optimistic right after an unannounced event (docs/validation.md).
 TOLERANCE = {"nadir_hz": 0.005, "qss_mhz": 5.0, "rocof_hz_s": 0.02}
 #: How close [Hz] the LP's nadir sits to its limit when the limit binds (SecuritySummary.binding): the
 #: solvers' feasibility tolerance on the (F1) rows is 1e-7 pu of frequency (6e-6 Hz); 0.1 mHz is above it
@@ -112,6 +114,8 @@ class SecurityStudy:
     remaining_violation: dict[str, float | None] = field(default_factory=dict)  # limit -> beyond it, simulated
     #: every scenario's trajectories, the LP's beside the simulation's (studies.security.traces: table -> frame)
     traces: dict[str, pd.DataFrame] = field(default_factory=dict, repr=False)
+    #: the case the security LP was built on and its scenarios judged on (opf.security.security_case)
+    lp_case: Case | None = field(default=None, repr=False)
 
     @property
     def cost_of_security_usd(self) -> float:
@@ -125,7 +129,8 @@ class SecurityStudy:
                                self.cost_of_security_usd, dict(self.nadir_margin_hz), r.objective, r.status, r.solver,
                                r.variables, r.constraints, r.soft_limits, r.solver_stats.get("iterations"),
                                dict(self.timings_s), list(r.warnings), dict(self.rocof_margin_hz_s),
-                               dict(self.qss_margin_mhz), self.rounds, dict(self.remaining_violation))
+                               dict(self.qss_margin_mhz), self.rounds, dict(self.remaining_violation),
+                               lp_grid(self.lp_case) if self.lp_case is not None else {})
 
 
 @dataclass(frozen=True)
@@ -156,6 +161,8 @@ class SecuritySummary:
     qss_margin_mhz: dict[str, float] = field(default_factory=dict)
     rounds: int = 1
     remaining_violation: dict[str, float | None] = field(default_factory=dict)
+    #: the security LP's fast grid: dt_D_s, discretization, fast_grid (system.security_lp)
+    lp_grid: dict[str, Any] = field(default_factory=dict)
 
     def binding(self) -> list[str]:
         """The scenarios whose nadir limit binds the secured dispatch: the LP's nadir at f_min (plus the
@@ -186,7 +193,15 @@ class SecuritySummary:
             "iterations": self.iterations, "timings_s": dict(self.timings_s), "warnings": list(self.warnings),
             "rocof_margin_hz_s": dict(self.rocof_margin_hz_s), "qss_margin_mhz": dict(self.qss_margin_mhz),
             "rounds": self.rounds, "remaining_violation": dict(self.remaining_violation),
+            "lp_grid": dict(self.lp_grid),
         }
+
+
+def lp_grid(lp_case: Case) -> dict[str, Any]:
+    """The security LP's fast grid (summary.json ``security.lp_grid``)."""
+    s = lp_case.settings
+    return {"setting": str(s.get("security_lp", "fine")), "dt_D_s": float(s["dt_D"]),
+            "discretization": str(s["discretization"]), "fast_grid": str(s["fast_grid"])}
 
 
 def scenario_profile(case: Case, c: Contingency | None, shed_mw: dict[str, float] | None = None) -> LoadProfile:
@@ -310,10 +325,13 @@ def _simulate(case, net, mach, bat, mode, init, loads, setpoints, c: Contingency
                     storage=bat, storage_setpoints=bat_setpoints)
 
 
-def _secured(case: Case, lim: Limits, disp: Solution, first_event: float, net, mach, bats) -> list[Outcome]:
+def _secured(case: Case, lp_case: Case, lim: Limits, disp: Solution, first_event: float, net, mach,
+             bats) -> list[Outcome]:
     """The base case and every scenario of a solved security LP, replayed in the simulation (``bats``:
-    the batteries, sim.from_case.storage, or None)."""
-    init = initial_state(case, disp.results, net, mach)
+    the batteries, sim.from_case.storage, or None).  ``lp_case`` is the case the LP was built on
+    (opf.security.security_case): its fast grid is the simulation's output grid and the LP's judgement's;
+    the cost is counted on ``case``'s grid, as the baselines' (a subset of the LP's instants)."""
+    init = initial_state(lp_case, disp.results, net, mach)
     base, sc = disp.results.gen, disp.extension
     out = []
     for p, c in enumerate([None, *sc.contingencies]):
@@ -325,11 +343,11 @@ def _secured(case: Case, lim: Limits, disp: Solution, first_event: float, net, m
         table = disp.results.storage if c is None else merged_gen(disp.results.storage,
                                                                   sc.scenarios[p - 1].storage, c.t)
         trip = (c.t, c.tripped) if c is not None and c.tripped is not None else None
-        sim = _simulate(case, net, mach, bats, "dynopf", init, scenario_profile(case, c, shed),
-                        lp_schedule(case, gen, init, trip), c, storage_schedule(case, table) if bats else None)
+        sim = _simulate(lp_case, net, mach, bats, "dynopf", init, scenario_profile(lp_case, c, shed),
+                        lp_schedule(lp_case, gen, init, trip), c, storage_schedule(lp_case, table) if bats else None)
         grid = sim.on_grid(fast_times(case))
-        j = _judge(case, lim, sim, t_event)
-        lp = _lp_judgement(case, lim, gen, t_event, sc.violations[p], shed_total, shed_cost)
+        j = _judge(lp_case, lim, sim, t_event)
+        lp = _lp_judgement(lp_case, lim, gen, t_event, sc.violations[p], shed_total, shed_cost)
         out.append(Outcome(BASE_ID if c is None else c.id, "secure", sim, j["nadir_hz"], j["nadir_t_s"],
                            j["rocof_hz_s"], j["qss_mhz"], shed_total,
                            trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + shed_cost,
@@ -399,6 +417,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     stages = stages if stages is not None else Stages()
     cases = cases or run_case_studies(case, solver=solver, method=method, tee=tee, stages=stages)
     lim = limits_of(case)
+    lp_case = security_case(case)
     c0 = cases["0"].dispatch.report
     first_event = base_event_time(case)
     net, mach = network(case), machines(case)
@@ -408,11 +427,11 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     simulate_s = 0.0
     kept = None  # the last round with hard limits: (dispatch, outcomes, cuts, shortfalls, round)
     for attempt in range(1 + MAX_TIGHTENINGS):
-        disp = solve_security(case, solver=solver, method=method, tee=tee, stages=sub,
+        disp = solve_security(lp_case, solver=solver, method=method, tee=tee, stages=sub,
                               loss_penalty=c0.loss_penalty, nadir_margin=margins["nadir"],
                               rocof_margin=margins["rocof"], qss_margin=margins["qss"])
         with sub("simulate", f"security: {len(disp.extension.contingencies) + 1} scenarios, the secured dispatch") as st:
-            secured = _secured(case, lim, disp, first_event, net, mach, bats)
+            secured = _secured(case, lp_case, lim, disp, first_event, net, mach, bats)
         simulate_s += st.seconds
         gaps = shortfalls(lim, secured)
         short = {p for g in gaps.values() for p in g}
@@ -462,6 +481,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
                           nadir_margin_hz={names[p]: m for p, m in margins["nadir"].items()},
                           rocof_margin_hz_s={names[p]: m for p, m in margins["rocof"].items()},
                           qss_margin_mhz={names[p]: m for p, m in margins["qss"].items()},
-                          rounds=attempt + 1, remaining_violation=remaining_violation(lim, secured))
+                          rounds=attempt + 1, remaining_violation=remaining_violation(lim, secured),
+                          lp_case=lp_case)
     study.traces = security_traces.traces(study, case)
     return study

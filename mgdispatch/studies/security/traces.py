@@ -2,7 +2,8 @@
 (``run`` and ``report`` with ``--case security``: the ``sec_traces`` and ``sec_system`` sheets of
 results.xlsx and the files ``security_traces.parquet``, ``security_system.parquet``).
 
-``sec_traces``, one row per (strategy, scenario, generator, fast step t of the LP's grid):
+``sec_traces``, one row per (strategy, scenario, generator, fast step t): the secured dispatch's on the
+security LP's grid (system.security_lp; half of dt_D by default), the baselines' on Case 0's;
 
 * ``f_Hz_sim``, ``P_m_MW_sim``, ``P_e_MW_sim``, ``online_sim``: the nonlinear simulation sampled at t
   (at an event instant the value just after it, :meth:`mgdispatch.sim.SimResult.on_grid`); a tripped
@@ -49,11 +50,12 @@ def traces(study, case) -> dict[str, pd.DataFrame]:
     """``{"sec_traces": ..., "sec_system": ...}`` of a SecurityStudy (module docstring)."""
     s = case.settings
     S, f_nom = float(s["S_base"]), float(s["f_nom"])
-    times = fast_times(case)
-    t = _t(times)
     events = {c.id: c for c in study.contingencies}
     gens, systems = [], []
     for strategy, outcomes in study.outcomes.items():
+        # the secured dispatch on its LP's grid (security_lp), the baselines on Case 0's
+        times = fast_times(study.lp_case if strategy == "secure" and study.lp_case is not None else case)
+        t = _t(times)
         for o in outcomes:
             g = o.sim.on_grid(times)
             n = len(t)
