@@ -172,12 +172,20 @@ def _cmd_run(args) -> int:
             continue
         extra = f", LP cost ${c.cost_lp_usd:.4f}, objective {c.lp.objective:.4f}" if c.lp is not None else ""
         nadir = f", nadir {c.metrics.lowest_nadir_hz:.3f} Hz" if c.metrics is not None else ""
-        print(f"case {key}: cost ${c.cost_usd:.4f}{_versus(summary, f'case{key}_cost_usd', '$')}{extra}{nadir}")
+        print(f"case {key}: cost ${c.cost_usd:.4f}{_versus(summary, f'case{key}_cost_usd', '$')}{extra}{nadir}"
+              f"{_ufls_text(getattr(c, 'ufls', None))}")
     _print_savings(summary)
     _print_security(summary)
     if args.out:
         print(f"wrote {Path(args.out) / 'summary.json'} (and results.xlsx{_traces_written(summary)})")
     return EXIT_OK
+
+
+def _ufls_text(operations) -> str:
+    """", UFLS UF1 at 5.165 s (2.831 MW)" for the relay stages that operated in a simulation ("" for none)."""
+    if not operations:
+        return ""
+    return ", UFLS " + ", ".join(f"{o['stage']} at {o['t_s']:.3f} s ({o['P_MW']:.3f} MW)" for o in operations)
 
 
 def _print_security(summary) -> None:
@@ -190,8 +198,8 @@ def _print_security(summary) -> None:
     for o in sec.scenarios:
         shed = f", shed {o.shed_mw:.3f} MW" if o.shed_mw > 0 else ""
         verdict = "secure" if o.secure else "NOT secure"
-        print(f"security {o.scenario}: nadir {o.nadir_hz:.3f} Hz, RoCoF {o.rocof_hz_s:.3f} Hz/s{shed}, "
-              f"cost ${o.cost_usd:.4f}: {verdict}")
+        print(f"security {o.scenario}: nadir {o.nadir_hz:.3f} Hz, RoCoF {o.rocof_hz_s:.3f} Hz/s{shed}"
+              f"{_ufls_text(o.ufls)}, cost ${o.cost_usd:.4f}: {verdict}")
     print(f"cost of security: ${number(sec.cost_of_security_usd, '.4f')}")
     left = {k: v for k, v in sec.remaining_violation.items() if v is not None and v > sec.tolerance[k]}
     print(f"security loop: {sec.rounds} round(s) of solve and simulate; "
@@ -202,6 +210,10 @@ def _print_security(summary) -> None:
         print(f"nadir limit f_min = {sec.limits.f_min:g} Hz binds in: " + (", ".join(binds) if binds else "no scenario"))
         bad = sec.insecure_under("0")
         print("Case 0's dispatch in simulation: " + ("NOT secure under " + ", ".join(bad) if bad else "secure under every scenario"))
+    for key, outs in sec.baselines.items():
+        relayed = [f"{o.scenario}{_ufls_text(o.ufls)}" for o in outs if o.ufls]
+        if relayed:
+            print(f"under-frequency relays operate under Case {key}'s dispatch: " + "; ".join(relayed))
 
 
 def _cmd_calibrate(args) -> int:

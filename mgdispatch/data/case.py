@@ -101,6 +101,13 @@ class Case:
         return self.tables["contingencies"] if "contingencies" in self.tables else empty_table("contingencies")
 
     @property
+    def ufls(self) -> pd.DataFrame:
+        """The under-frequency load-shedding stages in service (the ``ufls`` sheet's rows with
+        in_service = yes, indexed by ``stage``); empty, with the schema's columns, when there are none."""
+        df = self.tables["ufls"] if "ufls" in self.tables else empty_table("ufls")
+        return df[df["in_service"] == "yes"] if len(df) else df
+
+    @property
     def storage(self) -> pd.DataFrame:
         """The batteries of the plant: the ``storage`` sheet's rows in service that can charge or
         discharge (P_dis_max or P_ch_max > 0: a converter whose output is clipped to 0 does nothing),

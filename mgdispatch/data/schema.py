@@ -294,6 +294,27 @@ CONTINGENCIES = Sheet(
     required=False,
 )
 
+UFLS = Sheet(
+    "ufls",
+    "table",
+    "Under-frequency load-shedding relays as stages, as a ship's or a utility's load-shedding system has them: a "
+    "stage operates when the frequency of the centre of inertia of the machines online has stayed below its "
+    "threshold for its delay, and disconnects a fraction of the loads it names.  Read by the simulation of every "
+    "case and scenario (the plant's protection); the LP does not state it (docs/decisions.md).  No sheet or no "
+    "rows: no relays.",
+    (
+        Column("stage", "str", "-", "Stage identifier (key)."),
+        Column("f_threshold", "float", "Hz", "Pickup threshold: the stage picks up below it and resets above it; < f_nom.", gt=0),
+        Column("delay", "float", "s", "Definite-time delay: how long the frequency must stay below f_threshold before the stage operates.", ge=0),
+        Column("loads", "str", "-", 'The loads the stage disconnects: load_ids of sheet `loads` separated by ";", or "*" (every load).'),
+        Column("fraction", "float", "-", "Share of each named load's P and Q (as scheduled at the instant the stage operates) that it disconnects; a load's shares over all stages must not exceed 1.", default=1.0, gt=0, le=1),
+        Column("in_service", "str", "-", 'The switch per row: only "yes" stages act.', default="yes", choices=YES_NO),
+        _notes,
+    ),
+    key="stage",
+    required=False,
+)
+
 #: The rules for a battery's state of charge at the end of the horizon (``storage`` column ``SoC_T_rule``).
 SOC_T_RULES = ("at_least_initial", "equal_initial", "free")
 
@@ -384,7 +405,7 @@ PROVENANCE = Sheet(
 
 #: Sheets in workbook order.
 SHEETS: dict[str, Sheet] = {s.name: s for s in (SYSTEM, BUSES, LINES, LOADS, GENERATORS, STORAGE, EVENTS,
-                                                CONTINGENCIES, AGC, REFERENCES, PROVENANCE)}
+                                                CONTINGENCIES, UFLS, AGC, REFERENCES, PROVENANCE)}
 
 #: The sheets a sweep may change a value of (``sweep`` column ``sheet``): the system settings and the
 #: table sheets that describe the plant.

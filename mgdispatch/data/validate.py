@@ -550,6 +550,67 @@ def check_assumed(case: Case) -> list[Issue]:
     return out
 
 
+#: What a ``ufls`` row's ``loads`` cell names every load with.
+EVERY_LOAD = "*"
+
+
+def ufls_loads(cell) -> list[str]:
+    """The load ids a ``ufls`` row's ``loads`` cell names (";"-separated, blanks dropped; "*" = every load
+    is returned as ["*"])."""
+    return [p.strip() for p in str(cell if cell is not None else "").split(";") if p.strip()]
+
+
+def check_ufls(case: Case) -> list[Issue]:
+    """Every stage's threshold below f_nom, its loads known (or "*"), and no load's shares over the
+    stages in service above 1 (every row is checked, in service or not, but the sum)."""
+    df = case.tables.get("ufls")
+    if df is None or not len(df):
+        return []
+    f_nom = case.settings.get("f_nom")
+    known = {str(k) for k in case.loads.index}
+    out, shares = [], {}
+
+    def issue(key, col, msg):
+        out.append(Issue("ufls", case.locator.cell("ufls", key, col), msg))
+
+    for key, row in df.iterrows():
+        f = row.get("f_threshold")
+        if is_given(f) and is_given(f_nom) and not float(f) < float(f_nom):
+            issue(key, "f_threshold", f"stage {key!r}: f_threshold {float(f):g} Hz must be below f_nom = {float(f_nom):g} Hz")
+        names = ufls_loads(row.get("loads"))
+        if not names:
+            issue(key, "loads", f'stage {key!r}: name the loads it disconnects (load_ids separated by ";", or "*")')
+            continue
+        unknown = [n for n in names if n != EVERY_LOAD and n not in known]
+        if unknown:
+            issue(key, "loads", f"stage {key!r}: unknown load(s) {', '.join(map(repr, unknown))} (not in sheet loads)")
+            continue
+        if row.get("in_service") == "yes" and is_given(row.get("fraction")):
+            for n in (sorted(known) if EVERY_LOAD in names else set(names)):
+                shares[n] = shares.get(n, 0.0) + float(row["fraction"])
+    loads = case.loads
+    unpriced = sorted(n for n in shares if n in loads.index and not is_given(loads.at[n, "voll"]))
+    if unpriced:
+        out.append(Issue("ufls", case.locator.cell("ufls", None, "loads"),
+                         "the stages in service may shed load(s) " + ", ".join(map(repr, unpriced[:10]))
+                         + (" and more" if len(unpriced) > 10 else "") + " whose value of lost load (loads.voll) "
+                         "is blank: their shed energy is not priced in the cases' costs", "warning"))
+    f_min = case.settings.get("f_min")
+    live = df[df["in_service"] == "yes"]["f_threshold"].dropna() if "in_service" in df else df["f_threshold"].dropna()
+    if is_given(f_min) and len(live) and float(f_min) < float(live.max()):
+        out.append(Issue("system", case.locator.cell("system", "f_min", "value"),
+                         f"f_min = {float(f_min):g} Hz is below the ufls stages' highest threshold "
+                         f"{float(live.max()):g} Hz: the security LP holds f_min and does not state the relays, "
+                         "so a secured dispatch may let a stage operate in simulation (docs/decisions.md)", "warning"))
+    over = {n: v for n, v in shares.items() if v > 1 + 1e-9}
+    if over:
+        out.append(Issue("ufls", case.locator.cell("ufls", None, "fraction"),
+                         "the stages in service disconnect more than the whole of load(s) "
+                         + ", ".join(f"{n!r} ({v:g})" for n, v in sorted(over.items()))
+                         + ": a load's fractions over all stages must not exceed 1"))
+    return out
+
+
 CHECKS: tuple[Callable[[Case], list[Issue]], ...] = (
     check_generators,
     check_foreign_keys,
@@ -562,6 +623,7 @@ CHECKS: tuple[Callable[[Case], list[Issue]], ...] = (
     check_contingencies,
     check_security_settings,
     check_load_shedding,
+    check_ufls,
     check_storage,
     check_agc,
     check_provenance,

@@ -7,11 +7,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..data.case import Case
-from ..data.profiles import change_times, contingency_loads
+from ..data.profiles import change_times, contingency_loads, profile_from_events, tol
 from .control import AGCSettings, SetpointSchedule
 from .machines import InitialState, SimMachines, initialize
 from .network import LoadProfile, SimNetwork
 from .storage import SimStorage, StorageSchedule
+from .ufls import UFLSStage
 
 
 def network(case: Case) -> SimNetwork:
@@ -55,6 +56,37 @@ def load_profile(case: Case, contingency=None, also=()) -> LoadProfile:
     P, Q = contingency_loads(case, contingency, times)
     P, Q = P.to_numpy() / S_base, Q.to_numpy() / S_base
     return LoadProfile(P0=P[0], Q0=Q[0], events=[(float(times[i]), P[i], Q[i]) for i in range(1, len(times))])
+
+
+def ufls_stages(case: Case, contingency=None) -> list[UFLSStage]:
+    """The ``ufls`` sheet's stages in service as the simulator's relays, in the scenario of
+    ``contingency`` (a row of the contingencies sheet, None: the base case): each removes, when it
+    operates at t, its fraction of the named loads' P and Q as the scenario schedules them at t
+    (load_scale included), per bus in pu."""
+    from ..data.validate import EVERY_LOAD, ufls_loads
+
+    U = case.ufls
+    if not len(U):
+        return []
+    model = profile_from_events(case, contingency)
+    S_base = float(case.settings["S_base"])
+    ids = [str(k) for k in case.loads.index]
+    pos = {b: i for i, b in enumerate(case.buses.index)}
+    bus = np.array([pos[b] for b in case.loads["bus"]], dtype=int)
+    n_bus, eps = len(pos), tol(case)
+    out = []
+    for sid, row in U.iterrows():
+        names = ufls_loads(row["loads"])
+        mask = np.array([EVERY_LOAD in names or i in names for i in ids])
+        share = float(row["fraction"]) * mask / S_base
+
+        def shed(t, share=share):
+            P, Q = model.loads(case, np.array([t]), eps)
+            return (np.bincount(bus, weights=share * P[0], minlength=n_bus),
+                    np.bincount(bus, weights=share * Q[0], minlength=n_bus))
+        out.append(UFLSStage(str(sid), float(row["f_threshold"]), float(row["delay"]), shed,
+                             tuple(i for i, m in zip(ids, mask) if m)))
+    return out
 
 
 def agc_settings(case: Case) -> AGCSettings:

@@ -92,6 +92,7 @@ from .control import AGCSettings, SetpointLaw, SetpointSchedule
 from .machines import InitialState, SimMachines, gen_index
 from .network import LoadProfile, NetworkSolver, SimNetwork
 from .storage import SimStorage, StorageSchedule
+from .ufls import Operation, Relays, UFLSStage
 
 logger = logging.getLogger(__name__)
 
@@ -154,6 +155,8 @@ class SimResult:
     P_b: np.ndarray | None = None
     P_b_r: np.ndarray | None = None
     SoC: np.ndarray | None = None
+    #: the under-frequency load-shedding stages that operated (:mod:`mgdispatch.sim.ufls`), in order
+    ufls: list[Operation] = field(default_factory=list)
 
     def __post_init__(self):
         if self.online is None:           # a result built without trips: every machine online
@@ -189,7 +192,7 @@ class SimResult:
         return SimResult(t=q, gen_ids=self.gen_ids, bus_ids=self.bus_ids, mode=self.mode,
                          f_nom=self.f_nom, restart_times=self.restart_times,
                          rhs_evals=self.rhs_evals, net_iterations=self.net_iterations,
-                         wall_time=self.wall_time, storage_ids=list(self.storage_ids), **out)
+                         wall_time=self.wall_time, storage_ids=list(self.storage_ids), ufls=list(self.ufls), **out)
 
 
 
@@ -463,7 +466,7 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
              max_step: float = 0.01, method: str = "RK45", output_dt: float = 0.01, *,
              f_nom: float = 60.0, output_times=None, net_tol: float = 1e-11, trips=None,
              dense: bool = False, storage: SimStorage | None = None,
-             storage_setpoints: StorageSchedule | None = None) -> SimResult:
+             storage_setpoints: StorageSchedule | None = None, ufls: list[UFLSStage] | None = None) -> SimResult:
     """Time-domain simulation of Eqs. (18)-(20) on the nonlinear network of Eqs. (1)-(2).
 
     ``mode``: ``"dynopf"`` (P_r from ``setpoints``, piecewise constant), ``"primary"`` (P_r
@@ -486,6 +489,10 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
     ``SoC(0) = SoC_0``; the initial state must hold those t0 injections
     (``initialize(..., P_inj0=...)``) to start at an equilibrium.  ``storage=None`` is the run
     without storage, bit for bit.
+    ``ufls``: under-frequency load-shedding stages (:mod:`mgdispatch.sim.ufls`): each operates when the
+    centre-of-inertia frequency has stayed below its threshold for its delay, and the run restarts
+    there with its loads removed (``SimResult.ufls`` lists what operated); ``None`` or ``[]`` is the
+    run without relays, bit for bit.
     Raises :class:`SimulationError` if the network solve fails (voltage collapse) or the
     integrator fails."""
     wall0 = time.perf_counter()
@@ -500,11 +507,37 @@ def simulate(net: SimNetwork, machines: SimMachines, loads: LoadProfile, init: I
                        ([] if storage_setpoints is None else storage_setpoints.times[1:]))
     edges = [0.0] + bps + [float(t_end)]
     grid = _output_grid(t_end, output_dt, output_times)
-    pieces = [run.segment(a, b, *loads.at(a), grid) for a, b in zip(edges[:-1], edges[1:])]
+    if not ufls:
+        pieces = [run.segment(a, b, *loads.at(a), grid) for a, b in zip(edges[:-1], edges[1:])]
+    else:
+        pieces, bps = _with_relays(run, Relays(list(ufls), f_nom, net.n_bus), loads, edges, grid)
     res = run.result(pieces, restart_times=np.array(bps), wall0=wall0)
     logger.info("simulate(%s): %d segments, %d rhs evaluations, %.3f s", mode, len(edges) - 1,
                 run.counter[0], res.wall_time)
     return res
+
+
+def _with_relays(run: "RunState", relays: Relays, loads: LoadProfile, edges: list[float], grid):
+    """The segments of a run with relay stages: each scheduled segment is integrated with the armed
+    stages' event functions, cut where a stage operates (the run restarts there with its loads
+    removed).  Returns the pieces and the restart instants (the scheduled ones and the operations')."""
+    pieces, restarts_at = [], []
+    a, k, t_end = edges[0], 1, edges[-1]
+    while a < t_end - TIME_TOL:
+        b = edges[k]
+        P, Q = loads.at(a)
+        piece = run.segment(a, b, P - relays.shed_P, Q - relays.shed_Q, grid, relays)
+        pieces.append(piece)
+        end = float(piece["t"][-1])
+        if end < b - TIME_TOL:  # a stage operated inside the segment
+            restarts_at.append(end)
+        elif k < len(edges) - 1:
+            k += 1
+            if b < t_end - TIME_TOL:
+                restarts_at.append(b)
+        a = end
+    run.ufls = list(relays.operations)
+    return pieces, restarts_at
 
 
 class RunState:
@@ -537,10 +570,13 @@ class RunState:
         self.counter = [0]
         self.on = np.ones(ng, dtype=bool)
         self.net = net
+        self.ufls: list[Operation] = []
 
-    def segment(self, a, b, P, Q, grid):
+    def segment(self, a, b, P, Q, grid, relays: Relays | None = None):
         """Integrate ``[a, b]`` (no restart inside) with the bus loads ``P``, ``Q`` [pu]; the output
-        instants are ``a``, those of ``grid`` inside and ``b``.  Returns the piece's rows."""
+        instants are ``a``, those of ``grid`` inside and ``b``.  Returns the piece's rows.  With
+        ``relays`` the piece ends where a stage operates (the stage operated; the caller restarts
+        there), or at b."""
         ng = self.machines.n_gen
         self.solver.set_load(P, Q)
         self.out_solver.set_load(P, Q)
@@ -552,19 +588,33 @@ class RunState:
         self.law.begin_segment(a, self.y[ng:2 * ng])
         if self.bat is not None:
             self.bat.begin_segment(a)
-        inner = grid[(grid > a + TIME_TOL) & (grid < b - TIME_TOL)]
-        t_eval = np.concatenate([[a], inner, [b]])
         rhs = _make_rhs(self.solver, self.machines, self.law, self.E_mag, self.omega_s, self.counter, self.on,
                         self.valve, self.bat)
-        sol = solve_ivp(rhs, (a, b), self.y, t_eval=t_eval, **self.kw)
-        if sol.status != 0:
-            raise SimulationError(f"integration failed on [{a}, {b}] s: {sol.message}")
+        t_eval, sol = self._integrate(rhs, a, b, grid, relays)
+        if relays is not None and relays.armed():
+            t_op, which, picked = relays.first_operation(a, b, self.y, self.machines.M, self.on, ng, sol.t_events)
+            if t_op is not None and t_op < b - TIME_TOL:  # integrate again, up to the operation
+                t_eval, sol = self._integrate(rhs, a, t_op, grid, None)
+            relays.keep(picked)
+            if t_op is not None:
+                relays.operate(which, min(t_op, b))
         self.y = sol.y[:, -1].copy()
         piece = {"t": t_eval, "Y": sol.y, "online": np.tile(self.on.astype(float), (t_eval.size, 1)),
                  "dense": (float(a), float(b), sol.sol) if self.dense else None}
         piece.update(_record(self.out_solver, self.machines, self.law, self.E_mag, sol.y, self.on, self.bat))
         logger.debug("segment [%g, %g] s: %d rhs evaluations", a, b, sol.nfev)
         return piece
+
+    def _integrate(self, rhs, a, b, grid, relays):
+        """solve_ivp over [a, b] from the current state, sampled at a, the grid inside and b; with
+        ``relays`` also the armed stages' crossings (``sol.t_events``)."""
+        inner = grid[(grid > a + TIME_TOL) & (grid < b - TIME_TOL)]
+        t_eval = np.concatenate([[a], inner, [b]])
+        events = relays.events(self.machines.M, self.on, self.machines.n_gen) if relays is not None else None
+        sol = solve_ivp(rhs, (a, b), self.y, t_eval=t_eval, events=events or None, **self.kw)
+        if sol.status != 0:
+            raise SimulationError(f"integration failed on [{a}, {b}] s: {sol.message}")
+        return t_eval, sol
 
     def result(self, pieces, restart_times, wall0) -> SimResult:
         """The :class:`SimResult` of consecutive pieces of :meth:`segment`."""
@@ -588,4 +638,4 @@ class RunState:
             bus_ids=list(self.net.bus_ids), mode=self.mode, f_nom=self.f_nom, restart_times=restart_times,
             rhs_evals=self.counter[0], net_iterations=self.solver.iterations,
             wall_time=time.perf_counter() - wall0, online=online,
-            dense=[p["dense"] for p in pieces if p["dense"] is not None], **extra)
+            dense=[p["dense"] for p in pieces if p["dense"] is not None], ufls=list(self.ufls), **extra)

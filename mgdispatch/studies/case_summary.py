@@ -98,6 +98,10 @@ class CaseSummary:
     cost_lp_usd: float | None = None  # Case 0
     lp: LPFields | None = None  # Case 0
     opf_status: str | None = None  # Cases 1 and 2
+    #: the under-frequency load-shedding stages that operated (metrics.ufls_operations; None: no stage in
+    #: service) and the shed energy's cost inside cost_usd
+    ufls: list[dict[str, Any]] | None = None
+    ufls_cost_usd: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "mode": self.mode, "cost_usd": self.cost_usd,
@@ -105,6 +109,9 @@ class CaseSummary:
         if self.storage is not None:
             out["storage"] = self.storage
             out["storage_cost_usd"] = self.storage_cost_usd
+        if self.ufls is not None:
+            out["ufls"] = self.ufls
+            out["ufls_cost_usd"] = self.ufls_cost_usd
         if self.lp is not None:
             out.update(cost_lp_usd=self.cost_lp_usd, **self.lp.model_json())
         else:

@@ -40,6 +40,38 @@ def throughput_cost(case: Case, P_b_pu: np.ndarray, ids: list[str]) -> float:
     return float((np.abs(P_b_pu) * price).sum() * S_base * dt / 3600.0)
 
 
+def ufls_operations(case: Case, sim: SimResult) -> list[dict[str, Any]] | None:
+    """The under-frequency load-shedding stages that operated in a simulation (summary.json, the CLI):
+    stage, instant [s], the load it removed [MW, MVAr]; None when the case has no stage in service."""
+    if not len(case.ufls):
+        return None
+    S = float(case.settings["S_base"])
+    return [{"stage": o.stage, "t_s": o.t, "P_MW": o.P * S, "Q_MVAr": o.Q * S} for o in sim.ufls]
+
+
+def ufls_cost(case: Case, sim: SimResult, contingency=None) -> float:
+    """The energy the operated stages shed, to the end of the horizon, at each load's value of lost load
+    [$] (a load without voll is not priced: validation warns); ``contingency`` the scenario's row of
+    the contingencies sheet (None: the base case), whose schedule gives the loads at each operation."""
+    if not sim.ufls:
+        return 0.0
+    from ..data.profiles import profile_from_events, tol
+    from ..data.validate import EVERY_LOAD, ufls_loads
+
+    model = profile_from_events(case, contingency)
+    T, ids = float(case.settings["T"]), [str(k) for k in case.loads.index]
+    voll = case.loads["voll"].to_numpy(dtype=float)
+    total = 0.0
+    for op in sim.ufls:
+        row = case.ufls.loc[op.stage]
+        names = ufls_loads(row["loads"])
+        named = np.array([EVERY_LOAD in names or i in names for i in ids])
+        P, _ = model.loads(case, np.array([op.t]), tol(case))
+        priced = named & np.isfinite(voll)
+        total += float(row["fraction"]) * float(np.sum(P[0, priced] * voll[priced])) * max(0.0, T - op.t) / 3600.0
+    return total
+
+
 def storage_metrics(case: Case, grid: SimResult) -> dict[str, dict[str, float]]:
     """Per battery of a simulation on the fast grid: the largest discharge and charge [MW], the net
     energy given [MWh], the lowest and the final state of charge, and its throughput cost [$]."""

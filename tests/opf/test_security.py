@@ -451,3 +451,36 @@ def test_a_later_cut_replaces_an_earlier_one_where_the_gap_grew():
     assert second["nadir"] == {2: pytest.approx(0.044), 3: pytest.approx(0.012)}
     assert second["rocof"] == {1: pytest.approx(0.058)} and first["nadir"] == {2: pytest.approx(0.032)}
     assert study.tightened(second, {"nadir": {2: 0.001}, "rocof": {}, "qss": {}})["nadir"][2] == pytest.approx(0.044)
+
+
+def test_a_ufls_stage_operates_under_the_dispatch_that_needs_it(tmp_path, capsys):
+    """The trip that unit "3" alone cannot cover (trip_records: the frequency settles about 0.6 Hz low
+    without shedding, below 59.5 Hz) with one relay stage at 59.6 Hz after 0.2 s, shedding half of D1
+    (voll 10,000 $/MWh).  Under Case 0's set-points (no preferential trip) the stage operates in the
+    simulation of trip_2: the simulated centre-of-inertia frequency (the sec_system trace on the fast
+    grid) is below 59.6 Hz over the 0.2 s before it (the instant itself is the relay's event,
+    tests/sim/test_ufls.py checks it against a closed form), it sheds half of D1's 14 MW and its cost holds that energy at
+    voll to the end of the horizon; the base case and the paper's cases (no trip) leave it armed."""
+    r = trip_records(12.0, 0.5, f_min=59.5)
+    r["ufls"] = [dict(stage="UF1", f_threshold=59.6, delay=0.2, loads="D1", fraction=0.5)]
+    path = write_case(case_from_records(r, name="relays"), tmp_path / "uf.xlsx")
+    assert main(["run", str(path), "--case", "security", "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    data = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert all(c["ufls"] == [] and c["ufls_cost_usd"] == 0.0 for c in data["cases"].values())
+    block = data["security"]
+    zero = {s["id"]: s for s in block["baselines"]["0"]}
+    assert zero["base"]["ufls"] == []
+    (op,) = zero["trip_2"]["ufls"]
+    assert op["stage"] == "UF1" and op["P_MW"] == pytest.approx(0.5 * 14.0, rel=1e-9)  # D1 after the step: 14 MW
+    assert 5.0 + 0.2 <= op["t_s"] < 7.5
+    import pandas as pd
+    sy = pd.read_parquet(tmp_path / "out" / "security_system.parquet")
+    f = sy[(sy["strategy"] == "0") & (sy["scenario"] == "trip_2")].set_index("t")["f_coi_Hz_sim"]
+    window = f[(f.index > op["t_s"] - 0.2 + 1e-6) & (f.index < op["t_s"] - 1e-6)]
+    assert len(window) >= 3 and (window < 59.6).all()  # below the threshold for the delay before it operates
+    assert f[f.index < op["t_s"] - 0.2 - 1e-6].iloc[-1] >= 59.6  # above it before the pickup
+    study_out = next(line for line in out.splitlines() if line.startswith("under-frequency relays operate under Case 0"))
+    assert "trip_2, UFLS UF1 at" in study_out and "(7.000 MW)" in study_out
+    # the voll cost of the shed energy: 7 MW x 10,000 $/MWh x (7.5 s - t) / 3600 s/h, inside the cost
+    assert zero["trip_2"]["cost_usd"] > 7.0 * 10000.0 * (7.5 - op["t_s"]) / 3600.0

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from typing import Any
 
 import pandas as pd
 
@@ -26,10 +27,11 @@ from ...opf.problem import Solution
 from ...opf.solve import solve_opf
 from ...sim import SetpointSchedule, SimResult, simulate
 from ...sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
-                             storage_schedule)
+                             storage_schedule, ufls_stages)
 from ...stages import Stages
 from ..case_summary import CaseSummary, FrequencyMetrics, LPFields
-from ..metrics import frequency_metrics, storage_cost, storage_metrics, trajectory_cost
+from ..metrics import (frequency_metrics, storage_cost, storage_metrics, trajectory_cost, ufls_cost,
+                       ufls_operations)
 from .names import CASE_KEYS, CASE_MODES, CASE_NAMES
 
 log = logging.getLogger(__name__)
@@ -48,6 +50,8 @@ class CaseResult:
     setpoints: SetpointSchedule | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
     storage: dict[str, dict[str, float]] = field(default_factory=dict)  # battery -> metrics.storage_metrics
+    ufls: list[dict[str, Any]] | None = None  # metrics.ufls_operations
+    ufls_cost_usd: float | None = None  # inside cost_usd
 
     @property
     def name(self) -> str:
@@ -66,7 +70,8 @@ class CaseResult:
                            self.timings_s, storage=self.storage if batteries else None,
                            storage_cost_usd=self.storage_cost_usd if batteries else None,
                            cost_lp_usd=self.dispatch.summary.cost_usd if lp is not None else None, lp=lp,
-                           opf_status=None if lp is not None else self.dispatch.report.status)
+                           opf_status=None if lp is not None else self.dispatch.report.status,
+                           ufls=self.ufls, ufls_cost_usd=self.ufls_cost_usd)
 
 
 def _simulate(case: Case, key: str, dispatch: Solution, schedule_from_lp: bool,
@@ -83,13 +88,15 @@ def _simulate(case: Case, key: str, dispatch: Solution, schedule_from_lp: bool,
         sim = simulate(net, mach, load_profile(case), init, mode, setpoints=setpoints,
                        agc=agc_settings(case) if mode == "agc" else None, t_end=float(case.settings["T"]),
                        f_nom=float(case.settings["f_nom"]), output_times=grid_t, storage=bat,
-                       storage_setpoints=bat_setpoints, dense=True)  # the exact nadir (frequency_metrics)
+                       storage_setpoints=bat_setpoints, dense=True,  # the exact nadir (frequency_metrics)
+                       ufls=ufls_stages(case))
         grid = sim.on_grid(grid_t)
-        cost = trajectory_cost(case, grid.P_m) + storage_cost(case, grid)
+        cost = trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + ufls_cost(case, sim)
         st.detail = f"Case {key}: ${cost:.4f}"
     timings = {**(dispatch.report.timings_s if schedule_from_lp else {}), "simulate": st.seconds}
+    ops = ufls_operations(case, sim)
     return CaseResult(key, sim, grid, cost, frequency_metrics(case, sim), dispatch, setpoints, timings,
-                      storage_metrics(case, grid))
+                      storage_metrics(case, grid), ops, None if ops is None else ufls_cost(case, sim))
 
 
 def case0(case: Case, dispatch: Solution | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:

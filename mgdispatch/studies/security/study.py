@@ -35,10 +35,10 @@ from ...opf.security import (BASE_ID, Contingency, Limits, base_event_time, limi
                             reactive_share, security_case, solve_security)
 from ...sim import LoadProfile, SimResult, extrema, simulate
 from ...sim.from_case import (agc_settings, initial_state, load_profile, lp_schedule, machines, network, storage,
-                             storage_schedule)
+                             storage_schedule, ufls_stages)
 from ...stages import Stages
 from . import traces as security_traces
-from ..metrics import storage_cost, trajectory_cost
+from ..metrics import storage_cost, trajectory_cost, ufls_cost, ufls_operations
 from ..paper.names import CASE_MODES, CASE_NAMES
 from ..paper.cases import CaseResult, run_case_studies
 
@@ -87,11 +87,16 @@ class Outcome:
     #: the LP's own trajectory of the scenario (strategy "secure"): gen x t over the horizon, the base
     #: case's rows before the event (merged_gen); what studies.security.traces sets beside the simulation
     lp_gen: pd.DataFrame | None = field(default=None, repr=False)
+    #: the under-frequency load-shedding stages that operated in the simulation (metrics.ufls_operations;
+    #: None: the case has no stage in service); their shed energy is inside cost_usd
+    ufls: list[dict[str, Any]] | None = None
 
     def to_json(self) -> dict[str, Any]:
         out = {"id": self.scenario, "nadir_hz": self.nadir_hz, "nadir_t_s": self.nadir_t_s,
                "rocof_hz_s": self.rocof_hz_s, "qss_mhz": self.qss_mhz, "shed_mw": self.shed_mw,
                "secure": self.secure, "cost_usd": self.cost_usd}
+        if self.ufls is not None:
+            out["ufls"] = self.ufls
         if self.lp is not None:
             out["lp"] = self.lp.to_json()
         return out
@@ -322,7 +327,7 @@ def _simulate(case, net, mach, bat, mode, init, loads, setpoints, c: Contingency
     return simulate(net, mach, loads, init, mode, setpoints=setpoints,
                     agc=agc_settings(case) if mode == "agc" else None, t_end=float(s["T"]),
                     f_nom=float(s["f_nom"]), output_times=fast_times(case), trips=trips, dense=True,
-                    storage=bat, storage_setpoints=bat_setpoints)
+                    storage=bat, storage_setpoints=bat_setpoints, ufls=ufls_stages(case, None if c is None else c.row))
 
 
 def _secured(case: Case, lp_case: Case, lim: Limits, disp: Solution, first_event: float, net, mach,
@@ -350,8 +355,9 @@ def _secured(case: Case, lp_case: Case, lim: Limits, disp: Solution, first_event
         lp = _lp_judgement(lp_case, lim, gen, t_event, sc.violations[p], shed_total, shed_cost)
         out.append(Outcome(BASE_ID if c is None else c.id, "secure", sim, j["nadir_hz"], j["nadir_t_s"],
                            j["rocof_hz_s"], j["qss_mhz"], shed_total,
-                           trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + shed_cost,
-                           j["secure"], lp, gen))
+                           trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + shed_cost
+                           + ufls_cost(case, sim, None if c is None else c.row),
+                           j["secure"], lp, gen, ufls_operations(case, sim)))
     return out
 
 
@@ -472,8 +478,9 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
                 j = _judge(case, lim, sim, t_event)
                 outcomes[key].append(Outcome(BASE_ID if c is None else c.id, key, sim, j["nadir_hz"], j["nadir_t_s"],
                                              j["rocof_hz_s"], j["qss_mhz"], 0.0,
-                                             trajectory_cost(case, grid.P_m) + storage_cost(case, grid),
-                                             j["secure"]))
+                                             trajectory_cost(case, grid.P_m) + storage_cost(case, grid)
+                                             + ufls_cost(case, sim, None if c is None else c.row),
+                                             j["secure"], ufls=ufls_operations(case, sim)))
         st.detail = f"security: {sum(o.secure for o in secured)} of {len(secured)} scenarios secure"
     timings = {**disp.report.timings_s, "simulate": simulate_s + st.seconds}
     names = [BASE_ID, *(c.id for c in cons)]
