@@ -55,6 +55,16 @@ SECURITY_DEFAULTS_PROVENANCE = [
                         "security LP alone (docs/decisions.md); Cases 0-2 keep the paper's grid"))]
 
 
+#: Provenance of the plant-limit columns the paper's model has not (issue 27 item 2), left off in both
+#: workbooks: the paper's classical machine with a linear governor.
+PLANT_LIMITS_PROVENANCE = [
+    dict(sheet="generators", key="*", column=k, source=f"reconstructed: {rule}") for k, rule in (
+        ("deadband", "0, no governor deadband (the paper's linear governor, Eq. 20)"),
+        ("ramp_rate", "blank, no ramp limit (the paper's linear governor, Eq. 20)"),
+        ("avr_K", "blank, no AVR: the paper's classical machine with a constant EMF"),
+        ("avr_T", "blank, no AVR"), ("E_min", "blank, no AVR"), ("E_max", "blank, no AVR"))]
+
+
 def tiny2_records() -> dict:
     """Two buses, one lossless cable, two generators (Table I/II units 2 and 3), one load.
 
@@ -87,7 +97,7 @@ def tiny2_records() -> dict:
         prov.append(dict(sheet="system", key=k, column="value", source=illustrative))
     prov.append(dict(sheet="system", key="f_min", column="value",
                      source="reconstructed: blank, not enforced (the tiny case has no contingencies)"))
-    prov += SECURITY_DEFAULTS_PROVENANCE
+    prov += SECURITY_DEFAULTS_PROVENANCE + PLANT_LIMITS_PROVENANCE
     return {
         "system": dict(S_base=10.0, V_base=13.8, S=4, H=8, theta_bar=0.1, kappa=20.0, **SEC_IV_SETTINGS),
         "buses": [dict(bus="1", zone="A"), dict(bus="2", zone="B")],
@@ -196,7 +206,7 @@ def shipboard18_records() -> dict:
         if rec["sheet"] == "system" and rec["key"] in SEC_IV_SETTINGS:
             continue  # added below, once
         prov.append(rec)
-    prov += MODEL_PROVENANCE + SECURITY_DEFAULTS_PROVENANCE
+    prov += MODEL_PROVENANCE + SECURITY_DEFAULTS_PROVENANCE + PLANT_LIMITS_PROVENANCE
     prov.append(dict(sheet="events", key="step", column="*", source="paper Sec. IV"))
     for k in SEC_IV_SETTINGS:
         prov.append(dict(sheet="system", key=k, column="value", source="paper Sec. IV"))

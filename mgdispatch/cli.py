@@ -198,8 +198,9 @@ def _print_security(summary) -> None:
     for o in sec.scenarios:
         shed = f", shed {o.shed_mw:.3f} MW" if o.shed_mw > 0 else ""
         verdict = "secure" if o.secure else "NOT secure"
+        volts = "" if o.voltage_pu is None else f", V {o.voltage_pu[0]:.3f}-{o.voltage_pu[1]:.3f} pu"
         print(f"security {o.scenario}: nadir {o.nadir_hz:.3f} Hz, RoCoF {o.rocof_hz_s:.3f} Hz/s{shed}"
-              f"{_ufls_text(o.ufls)}, cost ${o.cost_usd:.4f}: {verdict}")
+              f"{_ufls_text(o.ufls)}{volts}, cost ${o.cost_usd:.4f}: {verdict}")
     print(f"cost of security: ${number(sec.cost_of_security_usd, '.4f')}")
     left = {k: v for k, v in sec.remaining_violation.items() if v is not None and v > sec.tolerance[k]}
     print(f"security loop: {sec.rounds} round(s) of solve and simulate; "

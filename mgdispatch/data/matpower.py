@@ -738,6 +738,11 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
                     f"{TAU_S:g} s"),
             ("inv_R", f"{100 * DROOP:g} % droop {dyn} ({saadat}): inv_R = {1 / DROOP:g} S_rated / S_base")):
         prov.append(dict(sheet="generators", key="*", column=col, source=f"{ASSUMED}: {rule}"))
+    for col, rule in (("deadband", "0, no governor deadband (a MATPOWER file has no dynamics)"),
+                      ("ramp_rate", "blank, no ramp limit (MATPOWER's RAMP_* columns are of the dispatch, not the governor)"),
+                      ("avr_K", "blank, no AVR: the classical constant EMF"), ("avr_T", "blank, no AVR"),
+                      ("E_min", "blank, no AVR"), ("E_max", "blank, no AVR")):
+        prov.append(dict(sheet="generators", key="*", column=col, source=f"{ASSUMED}: {rule}"))
     prov += [dict(sheet="generators", key=g, column=col, source=text) for g, col, text in prov_rows]
     references = []
     if reference is not None:

@@ -211,7 +211,8 @@ R_STABLE = 3.3
 
 
 def fastest_modes(case: Case) -> tuple[list[tuple[str, str, float, str, str]], float]:
-    """The fastest mode [1/s] each governor and the batteries give the simulation, estimated from
+    """The fastest mode [1/s] each governor, each AVR ((1 + K_A) / T_A, a bound: the bus voltage moves
+    by at most the EMF's change) and the batteries give the simulation, estimated from
     their loops (docs/untrusted_workbooks.md, "Stiffness"): rows ``(sheet, key, rate, column, stable
     range of that column)``, the column being the one that sets the rate, and the rate to compare.
 
@@ -245,6 +246,10 @@ def fastest_modes(case: Case) -> tuple[list[tuple[str, str, float, str, str]], f
                "inv_R": lambda L, m=m, tau=tau: f"inv_R <= {L * L * m * tau:.3g} (with tau = {tau:g} s, M = {m:g} s)",
                "D": lambda L, m=m: f"D <= {L * m:.3g} (with M = {m:g} s)"}[col]
         out.append(("generators", str(key), terms[col], col, rng))
+        k_a, t_a = num(row.get("avr_K")), num(row.get("avr_T"))
+        if k_a > 0 and t_a > 0:  # the AVR loop: T_A dE/dt = K_A (V_ref - |V|) - E, d|V|/dE <= 1 at the bus
+            out.append(("generators", str(key), (1 + k_a) / t_a, "avr_T",
+                        lambda L, k_a=k_a: f"avr_T >= {(1 + k_a) / L:.3g} s (with avr_K = {k_a:g})"))
     st = case.storage
     if len(st) and M_sys > 0:
         rows = {str(k): tuple(num(row[c]) for c in ("tau_b", "K_b", "M_b")) for k, row in st.iterrows()}

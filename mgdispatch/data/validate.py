@@ -165,6 +165,25 @@ def check_generators(case: Case) -> list[Issue]:
     return out
 
 
+def check_avr(case: Case) -> list[Issue]:
+    """A generator with an AVR (avr_K > 0) has its time constant avr_T, and its EMF limits in order."""
+    gens = case.tables["generators"]
+    out = []
+    for g, row in gens.iterrows():
+        K, T, lo, hi = row["avr_K"], row["avr_T"], row["E_min"], row["E_max"]
+        if is_given(K) and K > 0 and not is_given(T):
+            out.append(Issue("generators", case.locator.cell("generators", g, "avr_T"),
+                             f"generator {g!r} has an AVR (avr_K = {K:g}) but no avr_T: give its time constant [s]"))
+        if is_given(lo, hi) and lo > hi:
+            out.append(Issue("generators", case.locator.cell("generators", g, "E_min"),
+                             f"generator {g!r}: E_min = {lo:g} pu is above E_max = {hi:g} pu"))
+        if (is_given(lo) or is_given(hi) or is_given(T)) and not (is_given(K) and K > 0):
+            out.append(Issue("generators", case.locator.cell("generators", g, "avr_K"),
+                             f"generator {g!r} has AVR settings (avr_T, E_min or E_max) but no avr_K: they are "
+                             "ignored (the classical constant EMF)", "warning"))
+    return out
+
+
 def check_active_range(case: Case) -> list[Issue]:
     """A unit without active range (P_g_min = P_g_max: a synchronous condenser at 0) holds P_m at that
     value, so no governor can act on it: its inv_R is 0 (else Eq. (20) would need a set-point that
@@ -616,6 +635,7 @@ CHECKS: tuple[Callable[[Case], list[Issue]], ...] = (
     check_foreign_keys,
     check_limits,
     check_active_range,
+    check_avr,
     check_lines,
     check_connected,
     check_time_grid,

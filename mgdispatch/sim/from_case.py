@@ -42,6 +42,10 @@ def machines(case: Case) -> SimMachines:
         X_g=G["X_g"].to_numpy(float), M=G["M"].to_numpy(float), D=G["D"].to_numpy(float),
         tau=G["tau"].to_numpy(float), inv_R=G["inv_R"].to_numpy(float),
         P_min=G["P_g_min"].to_numpy(float) / S_base, P_max=G["P_g_max"].to_numpy(float) / S_base,
+        avr_K=G["avr_K"].to_numpy(float), avr_T=G["avr_T"].to_numpy(float), E_min=G["E_min"].to_numpy(float),
+        E_max=G["E_max"].to_numpy(float),
+        deadband=G["deadband"].to_numpy(float) / 1000.0 / float(case.settings["f_nom"]),
+        ramp=G["ramp_rate"].to_numpy(float) / S_base,
     )
 
 
@@ -58,34 +62,62 @@ def load_profile(case: Case, contingency=None, also=()) -> LoadProfile:
     return LoadProfile(P0=P[0], Q0=Q[0], events=[(float(times[i]), P[i], Q[i]) for i in range(1, len(times))])
 
 
-def ufls_stages(case: Case, contingency=None) -> list[UFLSStage]:
-    """The ``ufls`` sheet's stages in service as the simulator's relays, in the scenario of
-    ``contingency`` (a row of the contingencies sheet, None: the base case): each removes, when it
-    operates at t, its fraction of the named loads' P and Q as the scenario schedules them at t
-    (load_scale included), per bus in pu."""
+def ufls_named(case: Case, cell) -> np.ndarray:
+    """Per load (case.loads order): whether a ``ufls`` row's ``loads`` cell names it ("*" = every load)."""
     from ..data.validate import EVERY_LOAD, ufls_loads
+
+    names = set(ufls_loads(cell))
+    return np.array([EVERY_LOAD in names or str(i) in names for i in case.loads.index], dtype=bool)
+
+
+def scheduled_loads(case: Case, contingency=None, shed_mw: dict[str, float] | None = None,
+                    t_shed: float | None = None):
+    """``at(t) -> (P, Q)`` per load [MW, MVAr, case.loads order]: the scenario's schedule (the contingency's
+    row, None: the base case; load_scale included), less the LP's preferential trip ``shed_mw`` from
+    ``t_shed`` on (its Q at the load's Q_d / P_d), never below 0 MW: what an under-frequency relay stage
+    finds connected at t."""
+    model = profile_from_events(case, contingency)
+    eps = tol(case)
+    ids = [str(k) for k in case.loads.index]
+    P_d, Q_d = case.loads["P_d"].to_numpy(float), case.loads["Q_d"].to_numpy(float)
+    cut_P = np.array([float((shed_mw or {}).get(i, 0.0)) for i in ids])
+    cut_Q = cut_P * np.divide(Q_d, P_d, out=np.zeros_like(Q_d), where=P_d != 0)
+
+    def at(t: float) -> tuple[np.ndarray, np.ndarray]:
+        P, Q = model.loads(case, np.array([float(t)]), eps)
+        P, Q = P[0], Q[0]
+        if t_shed is not None and t >= t_shed - eps and cut_P.any():
+            left = np.maximum(P - cut_P, 0.0)
+            Q = Q - cut_Q * np.divide(P - left, cut_P, out=np.zeros_like(P), where=cut_P > 0)
+            P = left
+        return P, Q
+    return at
+
+
+def ufls_stages(case: Case, contingency=None, shed_mw: dict[str, float] | None = None,
+                t_shed: float | None = None) -> list[UFLSStage]:
+    """The ``ufls`` sheet's stages in service as the simulator's relays, in the scenario of
+    ``contingency`` (a row of the contingencies sheet, None: the base case) with the LP's preferential
+    trip ``shed_mw`` from ``t_shed`` (scheduled_loads): each removes, while operated, its fraction of
+    the named loads as connected at each instant, per bus in pu."""
+    from ..data.load_model import loads_per_bus
 
     U = case.ufls
     if not len(U):
         return []
-    model = profile_from_events(case, contingency)
+    at = scheduled_loads(case, contingency, shed_mw, t_shed)
     S_base = float(case.settings["S_base"])
-    ids = [str(k) for k in case.loads.index]
-    pos = {b: i for i, b in enumerate(case.buses.index)}
-    bus = np.array([pos[b] for b in case.loads["bus"]], dtype=int)
-    n_bus, eps = len(pos), tol(case)
     out = []
     for sid, row in U.iterrows():
-        names = ufls_loads(row["loads"])
-        mask = np.array([EVERY_LOAD in names or i in names for i in ids])
+        mask = ufls_named(case, row["loads"])
         share = float(row["fraction"]) * mask / S_base
 
         def shed(t, share=share):
-            P, Q = model.loads(case, np.array([t]), eps)
-            return (np.bincount(bus, weights=share * P[0], minlength=n_bus),
-                    np.bincount(bus, weights=share * Q[0], minlength=n_bus))
+            P, Q = at(t)
+            Pb, Qb = loads_per_bus(case, (share * P)[None, :], (share * Q)[None, :])
+            return Pb[0], Qb[0]
         out.append(UFLSStage(str(sid), float(row["f_threshold"]), float(row["delay"]), shed,
-                             tuple(i for i, m in zip(ids, mask) if m)))
+                             tuple(str(i) for i, m in zip(case.loads.index, mask) if m)))
     return out
 
 

@@ -29,6 +29,16 @@ class SimMachines:
     inv_R: np.ndarray
     P_min: np.ndarray
     P_max: np.ndarray
+    #: first-order AVRs (mgdispatch.sim.exciter): gain K_A (NaN or 0: no AVR, the constant EMF), time
+    #: constant T_A [s], EMF limits [pu]; None: no machine has one
+    avr_K: np.ndarray | None = None
+    avr_T: np.ndarray | None = None
+    E_min: np.ndarray | None = None
+    E_max: np.ndarray | None = None
+    #: the governor's speed deadband, half-width [pu of speed] (0: none), and the prime mover's ramp rate
+    #: [pu/s] (inf: none); None: none for every machine
+    deadband: np.ndarray | None = None
+    ramp: np.ndarray | None = None
 
     def __post_init__(self):
         self.gen_ids = list(self.gen_ids)
@@ -41,6 +51,22 @@ class SimMachines:
                 raise ValueError(f"SimMachines.{name} must be > 0")
         if np.any(self.P_min > self.P_max):
             raise ValueError("SimMachines: P_min > P_max")
+        for name, blank in (("avr_K", np.nan), ("avr_T", np.nan), ("E_min", -np.inf), ("E_max", np.inf),
+                            ("deadband", 0.0), ("ramp", np.inf)):
+            v = getattr(self, name)
+            setattr(self, name, np.full(ng, blank) if v is None else
+                    np.where(np.isnan(_vec(v, ng, name)), blank, _vec(v, ng, name)))
+        if np.any(self.has_avr & ~(self.avr_T > 0)):
+            raise ValueError("SimMachines: a machine with an AVR (avr_K > 0) needs avr_T > 0")
+        if np.any(self.E_min > self.E_max):
+            raise ValueError("SimMachines: E_min > E_max")
+        if np.any(self.deadband < 0) or np.any(~(self.ramp > 0)):
+            raise ValueError("SimMachines: deadband must be >= 0 and ramp > 0")
+
+    @property
+    def has_avr(self) -> np.ndarray:
+        """Per machine: it has an AVR (avr_K > 0)."""
+        return np.nan_to_num(self.avr_K, nan=0.0) > 0
 
     @property
     def n_gen(self) -> int:

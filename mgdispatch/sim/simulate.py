@@ -24,7 +24,10 @@ so ``P_m`` leaves the limit the moment (20)'s input turns back (ANDES's ``LagAnt
 functions, as the batteries' are: the state may pass a limit by ~rtol, and what drives (19) and is
 reported as ``P_m`` is the state clipped to the limits.  A unit whose t0 equilibrium lies outside its
 range (a dispatch at ``P_max`` plus the simulator's own losses on the slack unit) has that range
-widened to its t0 value, so the run starts in equilibrium as before.
+widened to its t0 value, so the run starts in equilibrium as before.  Optional per machine
+(``SimMachines.deadband``, ``ramp``): (20)'s speed input through a no-jump deadband, ``dw`` beyond
+``+-deadband`` (ANDES's TGOV1NDB), and its rate clipped to ``+-ramp``; an AVR moves the EMF
+(:mod:`mgdispatch.sim.exciter`), and under-frequency relay stages shed load (:mod:`mgdispatch.sim.ufls`).
 
 ``P_e,g = Re(E_g conj(I_g))`` with ``I_g = (E_g - V_bus(g)) / (j X_g)``; the bus voltages solve
 the network equations at every right-hand-side evaluation (Newton, warm-started).
@@ -91,6 +94,7 @@ from ._arrays import TIME_TOL, coi_weights, vec as _vec
 from .control import AGCSettings, SetpointLaw, SetpointSchedule
 from .machines import InitialState, SimMachines, gen_index
 from .network import LoadProfile, NetworkSolver, SimNetwork
+from .exciter import Exciters
 from .storage import SimStorage, StorageSchedule
 from .ufls import Operation, Relays, UFLSStage
 
@@ -100,7 +104,7 @@ MODES = ("dynopf", "primary", "agc")
 
 
 _SERIES = ("dw", "f_hz", "P_m", "P_e", "Q_e", "delta", "P_r", "V", "theta", "z", "dw_coi",
-           "online", "P_b", "P_b_r", "SoC")
+           "online", "P_b", "P_b_r", "SoC", "E")
 
 
 @dataclass
@@ -157,10 +161,15 @@ class SimResult:
     SoC: np.ndarray | None = None
     #: the under-frequency load-shedding stages that operated (:mod:`mgdispatch.sim.ufls`), in order
     ufls: list[Operation] = field(default_factory=list)
+    #: every machine's EMF magnitude [pu] (time x gen): constant but where an AVR moves it
+    #: (:mod:`mgdispatch.sim.exciter`); NaN in a result built without it
+    E: np.ndarray | None = None
 
     def __post_init__(self):
         if self.online is None:           # a result built without trips: every machine online
             self.online = np.ones(np.shape(self.dw))
+        if self.E is None:
+            self.E = np.full(np.shape(self.dw), np.nan)
         for name in ("P_b", "P_b_r", "SoC"):    # a result built without storage: n_t x 0
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros((np.size(self.t), len(self.storage_ids))))
@@ -355,15 +364,20 @@ class _Batteries:
         return P_inj
 
 
-def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on, valve, bat=None):
+def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on, valve, bat=None, exc=None):
     """Right-hand side of Eqs. (18)-(20) (+ AGC integrator, + the batteries' ``P_b`` and ``SoC``)
     on one segment, (20) with the valve limits ``valve = (P_lo, P_hi)`` of the module docstring; the machines with ``on`` false are tripped: their derivatives are 0 (states
     frozen).  The batteries' injections enter the network solve; their measured ``dw_coi`` and
     ``d(dw_coi)/dt`` weigh the machines online (``coi_weights``), the latter from the Eq. (19)
-    rates just computed."""
+    rates just computed.  ``exc``: the AVRs (:class:`mgdispatch.sim.exciter.Exciters`), whose EMFs
+    replace the constant ``E_mag`` of their machines."""
     ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
     M, D, tau, inv_R = machines.M, machines.D, machines.tau, machines.inv_R
     P_lo, P_hi = valve
+    band, ramp = machines.deadband, machines.ramp
+
+    def deadband(dw):  # no-jump deadband: 0 inside +-band, the excess outside (ANDES's DeadBand1)
+        return dw - np.clip(dw, -band, band)
     wM = coi_weights(M, on)
     off = np.flatnonzero(~on)
     frozen = np.concatenate([off, ng + off, 2 * ng + off])
@@ -372,7 +386,7 @@ def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on, valve, bat=Non
         counter[0] += 1
         delta, dw = y[:ng], y[ng:2 * ng]
         Pm = np.clip(y[2 * ng:3 * ng], P_lo, P_hi)
-        E = E_mag * np.exp(1j * delta)
+        E = (E_mag if exc is None else exc.magnitudes(y, E_mag)) * np.exp(1j * delta)
         if bat is not None:
             bat.inject(solver, y)
         V = solver.solve(E, t, wM @ delta)
@@ -384,30 +398,35 @@ def _make_rhs(solver, machines, law, E_mag, omega_s, counter, on, valve, bat=Non
             Pr = law.Pr
         out[:ng] = omega_s * dw                      # (18)
         out[ng:2 * ng] = (Pm - Pe - D * dw) / M      # (19)
-        rate = (Pr - Pm - inv_R * dw) / tau                 # (20)
+        rate = (Pr - Pm - inv_R * deadband(dw)) / tau        # (20), the speed through the governor's deadband
+        rate = np.clip(rate, -ramp, ramp)                   # the prime mover's ramp rate
         out[2 * ng:3 * ng] = np.where(((Pm >= P_hi) & (rate > 0)) | ((Pm <= P_lo) & (rate < 0)), 0.0, rate)
         if frozen.size:
             out[frozen] = 0.0
         if bat is not None:
             out[bat.iP], out[bat.iS], _ = bat.st.rates(
                 y[bat.iP], y[bat.iS], bat.P_b_r, wM @ dw, wM @ out[ng:2 * ng])
+        if exc is not None:
+            out[exc.iE] = exc.rates(y, V, on)
         return out
 
     return rhs
 
 
-def _record(solver, machines, law, E_mag, Y, on, bat=None):
+def _record(solver, machines, law, E_mag, Y, on, bat=None, exc=None):
     """Algebraic outputs for the states in columns of ``Y`` (one segment); a tripped machine
     (``on`` false) has P_e = Q_e = P_r = 0.  With batteries also their delivered injection,
     set-point and state of charge."""
     ng, bus, yg = machines.n_gen, machines.bus_idx, solver.yg
     wM = coi_weights(machines.M, on)
     tripped = not on.all()
-    rows = {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z")}
+    rows = {k: [] for k in ("P_e", "Q_e", "P_r", "Vc", "z", "E")}
     if bat is not None:
         rows.update(P_b=[], P_b_r=[], SoC=[])
     for y in Y.T:
-        E = E_mag * np.exp(1j * y[:ng])
+        magnitude = E_mag if exc is None else exc.magnitudes(y, E_mag)
+        rows["E"].append(magnitude)
+        E = magnitude * np.exp(1j * y[:ng])
         if bat is not None:
             rows["P_b"].append(bat.inject(solver, y))
             rows["P_b_r"].append(bat.P_b_r)
@@ -525,8 +544,10 @@ def _with_relays(run: "RunState", relays: Relays, loads: LoadProfile, edges: lis
     a, k, t_end = edges[0], 1, edges[-1]
     while a < t_end - TIME_TOL:
         b = edges[k]
+        relays.operate_due(a, run.y, run.machines.M, _online_at(run.trips, a, run.machines.n_gen), run.machines.n_gen)
         P, Q = loads.at(a)
-        piece = run.segment(a, b, P - relays.shed_P, Q - relays.shed_Q, grid, relays)
+        shed_P, shed_Q = relays.shed_at(a)  # the operated stages' loads as scheduled now
+        piece = run.segment(a, b, P - shed_P, Q - shed_Q, grid, relays)
         pieces.append(piece)
         end = float(piece["t"][-1])
         if end < b - TIME_TOL:  # a stage operated inside the segment
@@ -567,6 +588,10 @@ class RunState:
             self.y = np.concatenate([self.y] + self.bat.y0())
         self.storage = storage
         self.E_mag = init.E_mag
+        self.exc = None
+        if machines.has_avr.any():
+            self.exc = Exciters(machines, init, self.y.size)
+            self.y = np.concatenate([self.y] + self.exc.y0())
         self.counter = [0]
         self.on = np.ones(ng, dtype=bool)
         self.net = net
@@ -589,19 +614,20 @@ class RunState:
         if self.bat is not None:
             self.bat.begin_segment(a)
         rhs = _make_rhs(self.solver, self.machines, self.law, self.E_mag, self.omega_s, self.counter, self.on,
-                        self.valve, self.bat)
+                        self.valve, self.bat, self.exc)
         t_eval, sol = self._integrate(rhs, a, b, grid, relays)
         if relays is not None and relays.armed():
             t_op, which, picked = relays.first_operation(a, b, self.y, self.machines.M, self.on, ng, sol.t_events)
             if t_op is not None and t_op < b - TIME_TOL:  # integrate again, up to the operation
+                t_op = max(t_op, a + 1e3 * TIME_TOL)  # a crossing just after a (operate_due took those at a)
                 t_eval, sol = self._integrate(rhs, a, t_op, grid, None)
             relays.keep(picked)
             if t_op is not None:
                 relays.operate(which, min(t_op, b))
         self.y = sol.y[:, -1].copy()
         piece = {"t": t_eval, "Y": sol.y, "online": np.tile(self.on.astype(float), (t_eval.size, 1)),
-                 "dense": (float(a), float(b), sol.sol) if self.dense else None}
-        piece.update(_record(self.out_solver, self.machines, self.law, self.E_mag, sol.y, self.on, self.bat))
+                 "dense": (float(a), float(t_eval[-1]), sol.sol) if self.dense else None}
+        piece.update(_record(self.out_solver, self.machines, self.law, self.E_mag, sol.y, self.on, self.bat, self.exc))
         logger.debug("segment [%g, %g] s: %d rhs evaluations", a, b, sol.nfev)
         return piece
 
@@ -632,7 +658,7 @@ class RunState:
         return SimResult(
             t=np.concatenate([p["t"] for p in pieces]), dw=dw, f_hz=self.f_nom * (1.0 + dw), P_m=P_m,
             P_e=np.array(rec["P_e"]), Q_e=np.array(rec["Q_e"]), delta=Yall[:, :ng],
-            P_r=np.array(rec["P_r"]), V=np.abs(Vc), theta=np.unwrap(np.angle(Vc), axis=0),
+            P_r=np.array(rec["P_r"]), V=np.abs(Vc), theta=np.unwrap(np.angle(Vc), axis=0), E=np.array(rec["E"]),
             z=np.array(rec["z"]),
             dw_coi=dw_coi, gen_ids=list(machines.gen_ids),
             bus_ids=list(self.net.bus_ids), mode=self.mode, f_nom=self.f_nom, restart_times=restart_times,

@@ -5,9 +5,9 @@ measures the frequency of the centre of inertia of the machines online (on a shi
 island's buses the machines swing together within a few mHz: docs/decisions.md), picks up when that
 frequency falls below f_s, resets when it rises above f_s again, and operates when it has stayed
 below f_s for d_s without a break (a definite-time relay).  It operates at most once; from then on
-its loads are off the network: :attr:`UFLSStage.shed` gives, for the instant it operates, the bus
-loads it removes (the named loads as scheduled at that instant; later changes of those loads in the
-schedule are not followed).
+its loads are off the network: :attr:`UFLSStage.shed` gives the bus loads it removes at an instant
+(its fraction of the named loads as connected then), evaluated at every restart of the run, so the
+shed part follows the loads' schedule (every load change is a restart).
 
 The simulator (:func:`mgdispatch.sim.simulate`) integrates each segment with one event function per
 stage not yet operated (non-terminal: a pickup changes nothing in the plant), reads from the
@@ -28,7 +28,7 @@ from ._arrays import TIME_TOL, coi_weights
 @dataclass(frozen=True)
 class UFLSStage:
     """One relay stage: ``f_hz`` threshold, ``delay`` [s], ``shed(t) -> (P, Q)`` the bus loads [pu]
-    it removes when it operates at t (``load_ids``: what it names, for the results)."""
+    it keeps off the network at t once operated (``load_ids``: what it names, for the results)."""
 
     id: str
     f_hz: float
@@ -48,8 +48,8 @@ class Operation:
 
 
 class Relays:
-    """The stages of one run and their state (armed, picked up since when, operated), and the bus
-    loads [pu] the operated ones removed (``shed_P``, ``shed_Q``)."""
+    """The stages of one run and their state (armed, picked up since when, operated); :meth:`shed_at`
+    the bus loads [pu] the operated ones keep off the network."""
 
     def __init__(self, stages: list[UFLSStage], f_nom: float, n_bus: int):
         ids = [s.id for s in stages]
@@ -63,7 +63,7 @@ class Relays:
         self.stages, self.f_nom = list(stages), f_nom
         self.picked: list[float | None] = [None] * len(stages)
         self.done = [False] * len(stages)
-        self.shed_P, self.shed_Q = np.zeros(n_bus), np.zeros(n_bus)
+        self.n_bus = n_bus
         self.operations: list[Operation] = []
 
     def armed(self) -> list[int]:
@@ -118,6 +118,27 @@ class Relays:
             return max(picked + s.delay, a), picked
         return None, picked
 
+    def shed_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The bus loads [pu] the operated stages keep off the network at t."""
+        P, Q = np.zeros(self.n_bus), np.zeros(self.n_bus)
+        for i, d in enumerate(self.done):
+            if d:
+                p, q = self.stages[i].shed(t)
+                P, Q = P + p, Q + q
+        return P, Q
+
+    def operate_due(self, a: float, y: np.ndarray, M, on, ng: int) -> None:
+        """Operate the armed stages that are due at ``a`` itself, before a segment from ``a`` is integrated:
+        a stage without delay whose threshold the frequency is below at ``a`` (the centre of inertia
+        jumps where a trip changes its weights)."""
+        armed = self.armed()
+        if not armed:
+            return
+        t_op, which, picked = self.first_operation(a, a, y, M, on, ng, [[] for _ in armed])
+        self.keep(picked)
+        if t_op is not None:
+            self.operate(which, a)
+
     def keep(self, picked: list[float | None]) -> None:
         """Store the armed stages' pickups at the end of a piece."""
         for i, p in zip(self.armed(), picked):
@@ -128,8 +149,6 @@ class Relays:
         for i in which:
             s = self.stages[i]
             P, Q = s.shed(t)
-            self.shed_P = self.shed_P + P
-            self.shed_Q = self.shed_Q + Q
             self.done[i] = True
             self.picked[i] = None
             self.operations.append(Operation(s.id, float(t), float(np.sum(P)), float(np.sum(Q))))

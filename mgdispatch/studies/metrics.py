@@ -49,26 +49,29 @@ def ufls_operations(case: Case, sim: SimResult) -> list[dict[str, Any]] | None:
     return [{"stage": o.stage, "t_s": o.t, "P_MW": o.P * S, "Q_MVAr": o.Q * S} for o in sim.ufls]
 
 
-def ufls_cost(case: Case, sim: SimResult, contingency=None) -> float:
-    """The energy the operated stages shed, to the end of the horizon, at each load's value of lost load
-    [$] (a load without voll is not priced: validation warns); ``contingency`` the scenario's row of
-    the contingencies sheet (None: the base case), whose schedule gives the loads at each operation."""
+def ufls_cost(case: Case, sim: SimResult, contingency=None, shed_mw: dict[str, float] | None = None,
+              t_shed: float | None = None) -> float:
+    """The energy the operated stages keep off the network, from each operation to the end of the horizon,
+    at each load's value of lost load [$] (a load without voll is not priced: validation warns).  The
+    loads are the scenario's (``contingency``, its row of the contingencies sheet; None: the base case)
+    less the LP's preferential trip ``shed_mw`` from ``t_shed`` (sim.from_case.scheduled_loads),
+    integrated exactly over their piecewise-constant schedule."""
     if not sim.ufls:
         return 0.0
-    from ..data.profiles import profile_from_events, tol
-    from ..data.validate import EVERY_LOAD, ufls_loads
+    from ..data.profiles import change_times
+    from ..sim.from_case import scheduled_loads, ufls_named
 
-    model = profile_from_events(case, contingency)
-    T, ids = float(case.settings["T"]), [str(k) for k in case.loads.index]
-    voll = case.loads["voll"].to_numpy(dtype=float)
+    at = scheduled_loads(case, contingency, shed_mw, t_shed)
+    T = float(case.settings["T"])
+    voll = np.nan_to_num(case.loads["voll"].to_numpy(dtype=float), nan=0.0)
+    changes = set(change_times(case, contingency)) | ({t_shed} if t_shed is not None else set())
     total = 0.0
     for op in sim.ufls:
         row = case.ufls.loc[op.stage]
-        names = ufls_loads(row["loads"])
-        named = np.array([EVERY_LOAD in names or i in names for i in ids])
-        P, _ = model.loads(case, np.array([op.t]), tol(case))
-        priced = named & np.isfinite(voll)
-        total += float(row["fraction"]) * float(np.sum(P[0, priced] * voll[priced])) * max(0.0, T - op.t) / 3600.0
+        weight = float(row["fraction"]) * ufls_named(case, row["loads"]) * voll
+        edges = sorted({op.t, T, *(t for t in changes if op.t < t < T)})
+        for t0, t1 in zip(edges[:-1], edges[1:]):
+            total += float(weight @ at(t0)[0]) * (t1 - t0) / 3600.0
     return total
 
 

@@ -484,3 +484,26 @@ def test_a_ufls_stage_operates_under_the_dispatch_that_needs_it(tmp_path, capsys
     assert "trip_2, UFLS UF1 at" in study_out and "(7.000 MW)" in study_out
     # the voll cost of the shed energy: 7 MW x 10,000 $/MWh x (7.5 s - t) / 3600 s/h, inside the cost
     assert zero["trip_2"]["cost_usd"] > 7.0 * 10000.0 * (7.5 - op["t_s"]) / 3600.0
+
+
+def test_with_an_avr_the_scenarios_report_their_bus_voltage_range(tmp_path, capsys):
+    """tiny2's step contingency with AVRs on both units (K_A = 50, T_A = 0.5 s; illustrative): every
+    scenario and strategy reports the lowest and highest bus voltage from its event on (the simulation's
+    samples: within [min, max] of the trace of its buses), and the CLI prints it; without an AVR there is
+    no such key (tests/contracts keep the file as it was)."""
+    r = records_of(read_case(TINY))
+    r["contingencies"] = [contingency("step", "load_step", "*", 5.0, scale_P=1.2, scale_Q=1.0)]
+    for g in r["generators"]:
+        g.update(avr_K=50.0, avr_T=0.5)
+    path = write_case(case_from_records(r, name="avr"), tmp_path / "avr.xlsx")
+    assert main(["run", str(path), "--case", "security", "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    block = json.loads((tmp_path / "out" / "summary.json").read_text())["security"]
+    step = next(s for s in block["scenarios"] if s["id"] == "step")
+    assert 0.8 < step["v_min_pu"] <= step["v_max_pu"] < 1.2
+    assert all("v_min_pu" in s for strategy in block["baselines"].values() for s in strategy)
+    assert f"V {step['v_min_pu']:.3f}-{step['v_max_pu']:.3f} pu" in out
+    import pandas as pd
+    sy = pd.read_parquet(tmp_path / "out" / "security_system.parquet")
+    mine = sy[(sy["strategy"] == "secure") & (sy["scenario"] == "step") & (sy["t"] >= 5.0)]
+    assert step["v_min_pu"] <= mine["V_min_pu_sim"].min() + 1e-12 and step["v_max_pu"] >= mine["V_max_pu_sim"].max() - 1e-12

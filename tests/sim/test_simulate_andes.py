@@ -7,7 +7,8 @@ system base),
 PQ loads at constant power in the time domain (p2p = q2q = 1), load steps as Alter on
 Ppf/Qpf with method '*', a small fixed step; transformers as Line ``tap``/``phi`` (the same
 branch model as MATPOWER's and ours), bus shunts as ``Shunt`` (g, b on the system base),
-generator trips as ``Toggle`` on the GENCLS (see :func:`build_andes_system`).
+generator trips as ``Toggle`` on the GENCLS (see :func:`build_andes_system`), a first-order AVR as
+SEXS with TA = TB (GENCLS's EMF is the exciter's output vf).
 
 :func:`build_andes_system` is meant to be reused (e.g. for the 18-bus workbook).
 """
@@ -75,9 +76,16 @@ def build_andes_system(net, machines, loads, init, *, t_end=7.5, tstep=0.002, f_
                               M=machines.M[g], D=machines.D[g], ra=0.0, xd1=machines.X_g[g]))
         # the valve limits: LagAntiWindup on T1's output (ours: mgdispatch.sim.simulate's docstring), the
         # range widened to a t0 point outside it as ours is
-        ss.add("TGOV1N", dict(idx=f"TG_{gid}", syn=gid, Tn=S_BASE, R=1.0 / machines.inv_R[g],
-                              T1=machines.tau[g], T2=1.0, T3=1.0, Dt=0.0,
-                              VMAX=max(machines.P_max[g], init.P_m[g]), VMIN=min(machines.P_min[g], init.P_m[g])))
+        gov = dict(idx=f"TG_{gid}", syn=gid, Tn=S_BASE, R=1.0 / machines.inv_R[g], T1=machines.tau[g], T2=1.0,
+                   T3=1.0, Dt=0.0, VMAX=max(machines.P_max[g], init.P_m[g]), VMIN=min(machines.P_min[g], init.P_m[g]))
+        if machines.deadband[g] > 0:  # TGOV1NDB: TGOV1N behind a no-jump deadband on the speed deviation
+            ss.add("TGOV1NDB", dict(gov, dbL=-machines.deadband[g], dbU=machines.deadband[g]))
+        else:
+            ss.add("TGOV1N", gov)
+        if machines.has_avr[g]:  # SEXS with TA = TB (its lead-lag passes its input through): our first-order AVR
+            ss.add("SEXS", dict(idx=f"AVR_{gid}", syn=gid, TATB=1.0, TB=1.0, K=machines.avr_K[g],
+                                TE=machines.avr_T[g], EMIN=min(machines.E_min[g], init.E_mag[g]),
+                                EMAX=max(machines.E_max[g], init.E_mag[g])))
     for i, b in enumerate(bus):
         if loads.P0[i] == 0 and loads.Q0[i] == 0:
             continue
@@ -168,6 +176,60 @@ def test_a_governor_at_its_valve_limit_matches_andes():
     df = np.abs(res.f_hz - f_andes)
     print(f"valve limit: max |df| {1e3 * df.max():.3f} mHz, nadir {res.f_hz.min():.5f} Hz "
           f"(unlimited {free.f_hz.min():.5f} Hz)")
+    assert df.max() < 1e-3, f"max |f_mgdispatch - f_andes| = {1e3 * df.max():.3f} mHz"
+    assert np.max(np.abs(res.P_m - pm_andes)) < 1e-3
+
+
+def test_avrs_match_andes_sexs():
+    """Issue 27 item 2: both machines of the four-bus case with a first-order AVR (K_A = 50, T_A = 0.3 s
+    and 0.5 s; illustrative values, not a plant's), G2's EMF capped 0.02 pu above its t0 value so that
+    its field limit binds after the x1.4 step (P and Q): frequency within 1 mHz of ANDES (GENCLS + SEXS
+    with TA = TB, 1 ms step; the issue's tolerance; measured 0.31 mHz), EMFs and bus voltages within
+    1e-5 pu but in the 20 ms after the step, G2's EMF at its limit in both; the AVRs hold the voltage closer to its t0 value than the constant EMF."""
+    net, mach, loads, init = four_bus_two_machines()
+    mach.avr_K[:] = 50.0
+    mach.avr_T[:] = [0.3, 0.5]
+    mach.E_max[1] = init.E_mag[1] + 0.02
+    ss = build_andes_system(net, mach, loads, init, t_end=5.0, tstep=0.001)
+    assert ss.TDS.run(), "ANDES time-domain simulation failed"
+    t, f_andes, _ = andes_trajectories(ss, mach)
+    order = [ss.GENCLS.idx.v.index(g) for g in mach.gen_ids]
+    vf = ss.dae.ts.y[:, np.asarray(ss.GENCLS.vf.a)[order]]
+    v_andes = ss.dae.ts.y[:, np.asarray(ss.Bus.v.a)]
+    res = simulate(net, mach, loads, init, "primary", t_end=5.0, output_times=t).on_grid(t)
+    plain = simulate(net, four_bus_two_machines()[1], loads, init, "primary", t_end=5.0, output_times=t).on_grid(t)
+    assert res.E[:, 1].max() == pytest.approx(mach.E_max[1], abs=1e-12) and vf[:, 1].max() <= mach.E_max[1] + 1e-6
+    assert res.E[-1, 0] > init.E_mag[0] + 0.01  # G1's AVR raises its EMF after the step
+    df = np.abs(res.f_hz - f_andes)
+    print(f"AVR: max |df| {1e3 * df.max():.4f} mHz, |dE| {np.abs(res.E - vf).max():.2e} pu, "
+          f"|dV| {np.abs(res.V - v_andes).max():.2e} pu")
+    assert df.max() < 1e-3, f"max |f_mgdispatch - f_andes| = {1e3 * df.max():.3f} mHz"
+    # EMF and voltage: within 1e-5 pu away from the step (measured 1.3e-6 and 4.5e-7 pu); in the 20 ms
+    # after it up to 3e-4 pu, decaying (1.4e-5 pu after 10 ms): the fast AVR loop and ANDES's own
+    # placing of the Alter on its 1 ms grid (its stored value at 1.0 s is the one before the step)
+    far = (t < 1.0 - 1e-9) | (t > 1.0 + 0.02)
+    assert np.abs(res.E - vf)[far].max() < 1e-5 and np.abs(res.V - v_andes)[far].max() < 1e-5
+    V0 = np.abs(init.V)
+    assert np.abs(res.V[-1] - V0).max() < np.abs(plain.V[-1] - V0).max()
+
+
+def test_a_governor_deadband_matches_andes():
+    """Issue 27 item 2: both governors of the four-bus case behind a 50 mHz speed deadband (illustrative,
+    wide enough to matter on the x1.4 step's ~0.3 Hz dip): the frequency within 1 mHz of ANDES's
+    TGOV1NDB (dbL = -dbU, 1 ms step), P_m within 1e-3 pu, and the dip deeper than without the band."""
+    net, mach, loads, init = four_bus_two_machines()
+    mach.deadband[:] = 0.05 / 60.0
+    ss = build_andes_system(net, mach, loads, init, t_end=7.5, tstep=0.001)
+    assert ss.TDS.run(), "ANDES time-domain simulation failed"
+    t = np.asarray(ss.dae.ts.t)
+    order = [ss.GENCLS.idx.v.index(g) for g in mach.gen_ids]
+    f_andes = ss.GENCLS.fn.v[order] * ss.dae.ts.x[:, np.asarray(ss.GENCLS.omega.a)[order]]
+    pm_andes = ss.dae.ts.y[:, np.asarray(ss.TGOV1NDB.pout.a)[order]]
+    res = simulate(net, mach, loads, init, "primary", t_end=7.5, output_times=t).on_grid(t)
+    free = simulate(net, four_bus_two_machines()[1], loads, init, "primary", t_end=7.5, output_times=t).on_grid(t)
+    assert res.f_hz.min() < free.f_hz.min() - 0.01
+    df = np.abs(res.f_hz - f_andes)
+    print(f"deadband: max |df| {1e3 * df.max():.4f} mHz, nadir {res.f_hz.min():.5f} Hz (no band {free.f_hz.min():.5f})")
     assert df.max() < 1e-3, f"max |f_mgdispatch - f_andes| = {1e3 * df.max():.3f} mHz"
     assert np.max(np.abs(res.P_m - pm_andes)) < 1e-3
 

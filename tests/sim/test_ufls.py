@@ -97,3 +97,41 @@ def test_bad_stages_are_refused():
         run([stage(59.8, 0.1), stage(59.7, 0.1)])
     with pytest.raises(ValueError, match="delay"):
         run([stage(59.8, -1.0)])
+
+
+def test_a_stage_without_delay_due_at_a_trip_operates_there():
+    """Two machines; G2 trips at 1.3 s while the frequencies differ, so the centre-of-inertia frequency
+    jumps there (its weights change); a stage without delay whose threshold lies inside the jump is due at
+    the trip instant itself: it operates there (before the next segment is integrated), once."""
+    net = SimNetwork(["1", "2"], [0], [1], [0.01], [0.3], [0.0])
+    mach = SimMachines(["G1", "G2"], [0, 1], [0.25, 0.25], [8.0, 2.0], [2.0, 1.0], [0.5, 0.5], [20.0, 10.0],
+                       [0, 0], [5, 5])
+    P0, Q0 = np.array([0.3, 0.3]), np.array([0.1, 0.1])
+    init = initialize(net, mach, P0, Q0, [0.3, 0.3], [1.0, 1.0], "G1")
+    loads = LoadProfile(P0, Q0, [(1.0, P0 + np.array([0.0, 0.2]), Q0)])
+    trip = [(1.3, "G2")]
+    plain = simulate(net, mach, loads, init, "primary", t_end=3.0, trips=trip)
+    at = np.flatnonzero(np.abs(plain.t - 1.3) < 1e-9)
+    lo, hi = sorted(60 * (1 + plain.dw_coi[at]))
+    before = 60 * (1 + plain.dw_coi[plain.t < 1.3 - 1e-9])
+    assert hi - lo > 1e-4 and before.min() > 0.5 * (lo + hi)  # above the threshold before; the jump crosses it
+    s = UFLSStage("s", 0.5 * (lo + hi), 0.0, lambda t: (np.array([0.0, 0.05]), np.zeros(2)))
+    res = simulate(net, mach, loads, init, "primary", t_end=3.0, trips=trip, ufls=[s])
+    assert [(o.stage, o.t) for o in res.ufls] == [("s", pytest.approx(1.3, abs=1e-9))]
+
+
+def test_the_shed_part_follows_the_loads_schedule():
+    """The load steps to 0.75 pu at T1 and back to 0.6 pu at 4 s; a stage shedding half of it (its shed
+    evaluated at every restart) takes 0.375 pu off after it operates and 0.3 pu after the load falls:
+    P_e is the other half of the scheduled load, never a negative load."""
+    net = SimNetwork(["1"], [], [], [], [], [])
+    mach = SimMachines(["G"], [0], [0.25], [M], [D], [TAU], [INV_R], [0.0], [5.0])
+    init = initialize(net, mach, [P0], [0.2], [P0], [1.0], "G")
+    loads = LoadProfile([P0], [0.2], [(T1, [P0 + DP], [0.2]), (4.0, [P0], [0.2])])
+    half = UFLSStage("h", 59.7, 0.1, lambda t: (0.5 * np.array([P0 + DP if T1 <= t < 4.0 else P0]), np.zeros(1)))
+    res = simulate(net, mach, loads, init, "primary", t_end=6.0, ufls=[half])
+    (op,) = res.ufls
+    mid = (res.t > op.t + 1e-9) & (res.t < 4.0 - 1e-9)
+    late = res.t > 4.0 + 1e-9
+    np.testing.assert_allclose(res.P_e[mid, 0], 0.5 * (P0 + DP), atol=1e-9)
+    np.testing.assert_allclose(res.P_e[late, 0], 0.5 * P0, atol=1e-9)

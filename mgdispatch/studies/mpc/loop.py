@@ -176,6 +176,9 @@ class MpcRun:
         self.per = int(round(self.dt_S / self.dt_D))
         self.n_intervals = int(round(settings.duration / self.dt_S))
         check_run_size(case, settings, limits)
+        if len(case.ufls):  # sim.plant steps RunState.segment without relays (docs/simulation.md)
+            log.warning("mgdispatch mpc: the plant does not simulate the ufls sheet's %d relay stage(s); "
+                        "the cases and the security study do", len(case.ufls))
         self.wcase = window_case(case, settings.window, truth, settings.duration, settings.forecast)
         self.lp_times = fast_times(self.wcase)
         self.gens = list(case.generators.index)

@@ -91,12 +91,13 @@ def _simulate(case: Case, key: str, dispatch: Solution, schedule_from_lp: bool,
                        storage_setpoints=bat_setpoints, dense=True,  # the exact nadir (frequency_metrics)
                        ufls=ufls_stages(case))
         grid = sim.on_grid(grid_t)
-        cost = trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + ufls_cost(case, sim)
+        relays = ufls_cost(case, sim)
+        cost = trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + relays
         st.detail = f"Case {key}: ${cost:.4f}"
     timings = {**(dispatch.report.timings_s if schedule_from_lp else {}), "simulate": st.seconds}
     ops = ufls_operations(case, sim)
     return CaseResult(key, sim, grid, cost, frequency_metrics(case, sim), dispatch, setpoints, timings,
-                      storage_metrics(case, grid), ops, None if ops is None else ufls_cost(case, sim))
+                      storage_metrics(case, grid), ops, None if ops is None else relays)
 
 
 def case0(case: Case, dispatch: Solution | None = None, stages: Stages | None = None, **solve_kw) -> CaseResult:

@@ -90,6 +90,9 @@ class Outcome:
     #: the under-frequency load-shedding stages that operated in the simulation (metrics.ufls_operations;
     #: None: the case has no stage in service); their shed energy is inside cost_usd
     ufls: list[dict[str, Any]] | None = None
+    #: the lowest and highest bus voltage [pu] in the simulation from the event on, where the case has an
+    #: AVR (voltage_range; None without one)
+    voltage_pu: tuple[float, float] | None = None
 
     def to_json(self) -> dict[str, Any]:
         out = {"id": self.scenario, "nadir_hz": self.nadir_hz, "nadir_t_s": self.nadir_t_s,
@@ -97,6 +100,8 @@ class Outcome:
                "secure": self.secure, "cost_usd": self.cost_usd}
         if self.ufls is not None:
             out["ufls"] = self.ufls
+        if self.voltage_pu is not None:
+            out["v_min_pu"], out["v_max_pu"] = self.voltage_pu
         if self.lp is not None:
             out["lp"] = self.lp.to_json()
         return out
@@ -218,7 +223,7 @@ def scenario_profile(case: Case, c: Contingency | None, shed_mw: dict[str, float
     if not shed_mw or not any(v > 0 for v in shed_mw.values()):
         return load_profile(case, c.row)
     S_base = float(case.settings["S_base"])
-    t_shed = c.t + float(case.settings["ufls_delay"])
+    t_shed = _t_shed(case, c)
     prof = load_profile(case, c.row, also=[t_shed])
     times = np.array([0.0] + [t for t, _, _ in prof.events])
     P, Q = np.vstack([prof.P0] + [p for _, p, _ in prof.events]), np.vstack([prof.Q0] + [q for _, _, q in prof.events])
@@ -229,6 +234,16 @@ def scenario_profile(case: Case, c: Contingency | None, shed_mw: dict[str, float
         P[after, j] -= mw / S_base
         Q[after, j] -= reactive_share(case, load) * mw / S_base
     return LoadProfile(P0=P[0], Q0=Q[0], events=[(float(times[i]), P[i], Q[i]) for i in range(1, len(times))])
+
+
+def voltage_range(case: Case, sim: SimResult, t_event: float) -> tuple[float, float] | None:
+    """The lowest and highest bus voltage magnitude [pu] of a simulated scenario from its event on (its
+    stored samples), where some generator has an AVR (with constant EMFs the voltages only follow the
+    network; the traces hold them either way); None otherwise."""
+    if not machines(case).has_avr.any():
+        return None
+    V = sim.V[sim.t >= t_event - 1e-9]
+    return float(V.min()), float(V.max())
 
 
 def _judge(case: Case, lim: Limits, sim: SimResult, t_event: float) -> dict[str, Any]:
@@ -309,16 +324,21 @@ def merged_gen(base: pd.DataFrame, scen: pd.DataFrame, t_event: float) -> pd.Dat
     return pd.concat([before, scen]).sort_index()
 
 
+def _t_shed(case: Case, c: Contingency | None) -> float | None:
+    """When a scenario's preferential trip (the LP's shedding) acts: ufls_delay after its event."""
+    return None if c is None else c.t + float(case.settings["ufls_delay"])
+
+
 def _shed_cost(case: Case, c: Contingency, shed_mw: dict[str, float]) -> float:
     """The shed energy of a scenario at the loads' value of lost load [$]."""
     s = case.settings
-    t_shed = c.t + float(s["ufls_delay"])
+    t_shed = _t_shed(case, c)
     hours = max(0.0, float(s["T"]) - t_shed) / 3600.0
     return float(sum(float(case.loads.at[l, "voll"]) * mw * hours for l, mw in shed_mw.items() if mw > 0))
 
 
 def _simulate(case, net, mach, bat, mode, init, loads, setpoints, c: Contingency | None,
-              bat_setpoints=None) -> SimResult:
+              bat_setpoints=None, shed_mw: dict[str, float] | None = None) -> SimResult:
     """One scenario in the simulation, with its trip, on the fast grid and with the dense output the
     exact extrema need; the batteries ``bat`` follow ``bat_setpoints`` (from an LP's storage table),
     or are idle at set-point 0 without them (the standard OPF's cases)."""
@@ -327,7 +347,8 @@ def _simulate(case, net, mach, bat, mode, init, loads, setpoints, c: Contingency
     return simulate(net, mach, loads, init, mode, setpoints=setpoints,
                     agc=agc_settings(case) if mode == "agc" else None, t_end=float(s["T"]),
                     f_nom=float(s["f_nom"]), output_times=fast_times(case), trips=trips, dense=True,
-                    storage=bat, storage_setpoints=bat_setpoints, ufls=ufls_stages(case, None if c is None else c.row))
+                    storage=bat, storage_setpoints=bat_setpoints,
+                    ufls=ufls_stages(case, None if c is None else c.row, shed_mw, _t_shed(case, c)))
 
 
 def _secured(case: Case, lp_case: Case, lim: Limits, disp: Solution, first_event: float, net, mach,
@@ -349,15 +370,16 @@ def _secured(case: Case, lp_case: Case, lim: Limits, disp: Solution, first_event
                                                                   sc.scenarios[p - 1].storage, c.t)
         trip = (c.t, c.tripped) if c is not None and c.tripped is not None else None
         sim = _simulate(lp_case, net, mach, bats, "dynopf", init, scenario_profile(lp_case, c, shed),
-                        lp_schedule(lp_case, gen, init, trip), c, storage_schedule(lp_case, table) if bats else None)
+                        lp_schedule(lp_case, gen, init, trip), c, storage_schedule(lp_case, table) if bats else None,
+                        shed)
         grid = sim.on_grid(fast_times(case))
         j = _judge(lp_case, lim, sim, t_event)
         lp = _lp_judgement(lp_case, lim, gen, t_event, sc.violations[p], shed_total, shed_cost)
         out.append(Outcome(BASE_ID if c is None else c.id, "secure", sim, j["nadir_hz"], j["nadir_t_s"],
                            j["rocof_hz_s"], j["qss_mhz"], shed_total,
                            trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + shed_cost
-                           + ufls_cost(case, sim, None if c is None else c.row),
-                           j["secure"], lp, gen, ufls_operations(case, sim)))
+                           + ufls_cost(case, sim, None if c is None else c.row, shed, _t_shed(case, c)),
+                           j["secure"], lp, gen, ufls_operations(case, sim), voltage_range(case, sim, t_event)))
     return out
 
 
@@ -480,7 +502,8 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
                                              j["rocof_hz_s"], j["qss_mhz"], 0.0,
                                              trajectory_cost(case, grid.P_m) + storage_cost(case, grid)
                                              + ufls_cost(case, sim, None if c is None else c.row),
-                                             j["secure"], ufls=ufls_operations(case, sim)))
+                                             j["secure"], ufls=ufls_operations(case, sim),
+                                             voltage_pu=voltage_range(case, sim, t_event)))
         st.detail = f"security: {sum(o.secure for o in secured)} of {len(secured)} scenarios secure"
     timings = {**disp.report.timings_s, "simulate": simulate_s + st.seconds}
     names = [BASE_ID, *(c.id for c in cons)]
