@@ -367,6 +367,14 @@ def _violations_note(study) -> str:
             else "The LP meets every limit in every scenario (no priced violation).")
 
 
+def _relays_text(operations) -> str | None:
+    """The relay stages that operated in a simulation, with when and how much (workbook ids: the renderers
+    escape them); "none" where the case has stages and none operated, None where it has none."""
+    if operations is None:
+        return None
+    return "; ".join(f"{o['stage']} at {o['t_s']:.3f} s: {o['P_MW']:.4f} MW" for o in operations) or "none"
+
+
 def security_table(case: Case, summary: RunSummary) -> Table:
     """The secured dispatch per scenario (base first): the LP's nadir, RoCoF and quasi-steady deviation
     (the last only when enforced) beside the simulation's, the load shed, the simulated cost and the
@@ -378,8 +386,10 @@ def security_table(case: Case, summary: RunSummary) -> Table:
             Col("RoCoF, LP [Hz/s]", ".3f"), Col("RoCoF, simulation [Hz/s]", ".3f")]
     if qss:
         cols += [Col("quasi-steady deviation, LP [mHz]", ".2f"), Col("quasi-steady deviation, simulation [mHz]", ".2f")]
-    cols += [Col("shed [MW]", ".4f"), Col("shed per load [MW]"), Col("cost, simulation [$]", ".6f"),
-             Col("secure (simulation)"), Col("nadir limit binds (LP)")]
+    relays = bool(len(case.ufls))
+    cols += [Col("shed [MW]", ".4f"), Col("shed per load [MW]")]
+    cols += [Col("under-frequency relays (simulation)")] if relays else []
+    cols += [Col("cost, simulation [$]", ".6f"), Col("secure (simulation)"), Col("nadir limit binds (LP)")]
     sheds = [{}] + list(study.dispatch.extension.shed_MW)
     binds = set(study.summary().binding())
     rows = []
@@ -388,12 +398,14 @@ def security_table(case: Case, summary: RunSummary) -> Table:
         row = head + [lp.nadir_hz if lp else None, o.nadir_hz, lp.rocof_hz_s if lp else None, o.rocof_hz_s]
         if qss:
             row += [lp.qss_mhz if lp else None, o.qss_mhz]
-        rows.append(row + [o.shed_mw, _shed_text(shed), o.cost_usd, yes_no(o.secure), yes_no(o.scenario in binds)])
+        rows.append(row + [o.shed_mw, _shed_text(shed)] + ([_relays_text(o.ufls)] if relays else [])
+                    + [o.cost_usd, yes_no(o.secure), yes_no(o.scenario in binds)])
     note = ("Base set-points of the security-constrained LP (and each scenario's corrective ones, where the "
             "contingency has a detection_delay), replayed in the nonlinear simulation with the LP's load shedding. "
             "LP: its own linearized trajectory on the fast grid; simulation: exact extrema of the integrator's "
             "dense output, over the machines online, from the event on (the base case: from its first event). "
-            "Cost: Table II's cost of the simulated P_m plus the shed energy at the value of lost load. "
+            "Cost: Table II's cost of the simulated P_m plus the shed energy (the LP's preferential trip and, where "
+            "the workbook has ufls stages, what its relays shed in the simulation) at the value of lost load. "
             "The nadir limit binds where the LP's nadir sits at f_min (plus the scenario's margin) within "
             f"{1e3 * BINDS_HZ:g} mHz: those scenarios set the cost of security. "
             f"The security loop took {study.rounds} round(s) of solve and simulate (docs/decisions.md). "
@@ -413,18 +425,21 @@ def security_baselines_table(case: Case, summary: RunSummary) -> Table:
         cols += [Col(f"Case {k} nadir [Hz]", ".4f"), Col(f"Case {k} RoCoF [Hz/s]", ".3f")]
         cols += [Col(f"Case {k} quasi-steady deviation [mHz]", ".2f")] if qss else []
         cols += [Col(f"Case {k} secure")]
+        cols += [Col(f"Case {k} under-frequency relays")] if len(case.ufls) else []
     rows = []
     for p, head in enumerate(scenario_heads(case, study)):
         row = [head[0]]
         for k in keys:
             o = study.outcomes[k][p]
             row += [o.nadir_hz, o.rocof_hz_s] + ([o.qss_mhz] if qss else []) + [yes_no(o.secure)]
+            row += [_relays_text(o.ufls)] if len(case.ufls) else []
         rows.append(row)
     n = len(rows)
     labels = {"secure": "secured dispatch", **{k: f"Case {k}" for k in keys}}
     counts = "; ".join(f"{label} {sum(o.secure for o in study.outcomes[k])} of {n}" for k, label in labels.items())
     note = ("Without security limits: " + "; ".join(f"Case {k} = {STRATEGIES[k]}" for k in keys)
-            + ", each scenario simulated with the case's own set-points and control, no load shedding, judged "
+            + ", each scenario simulated with the case's own set-points and control, no preferential trip (the "
+              "workbook's under-frequency relay stages, where it has them, act as the plant's), judged "
               f"against the same limits. Secure scenarios: {counts}.")
     return Table("security_baselines", "The same scenarios without security limits (Cases 0, 1, 2; simulation)",
                  cols, rows, note=note)

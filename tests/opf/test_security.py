@@ -484,6 +484,16 @@ def test_a_ufls_stage_operates_under_the_dispatch_that_needs_it(tmp_path, capsys
     assert "trip_2, UFLS UF1 at" in study_out and "(7.000 MW)" in study_out
     # the voll cost of the shed energy: 7 MW x 10,000 $/MWh x (7.5 s - t) / 3600 s/h, inside the cost
     assert zero["trip_2"]["cost_usd"] > 7.0 * 10000.0 * (7.5 - op["t_s"]) / 3600.0
+    # the report's security tables say it too (the column only where the workbook has stages)
+    from mgdispatch.report.tables import security_baselines_table, security_table
+    from mgdispatch.studies.run import run_cases
+    summary = run_cases(path, cases="security")
+    case = read_case(path)
+    base = security_baselines_table(case, summary)
+    col = [c.label for c in base.columns].index("Case 0 under-frequency relays")
+    texts = {row[0]: row[col] for row in base.rows}
+    assert texts["base"] == "none" and texts["trip_2"].startswith("UF1 at ") and texts["trip_2"].endswith(": 7.0000 MW")
+    assert "under-frequency relays (simulation)" in [c.label for c in security_table(case, summary).columns]
 
 
 def test_with_an_avr_the_scenarios_report_their_bus_voltage_range(tmp_path, capsys):
