@@ -615,7 +615,7 @@ def check_ufls(case: Case) -> list[Issue]:
                          + (" and more" if len(unpriced) > 10 else "") + " whose value of lost load (loads.voll) "
                          "is blank: their shed energy is not priced in the cases' costs", "warning"))
     f_min = case.settings.get("f_min")
-    live = df[df["in_service"] == "yes"]["f_threshold"].dropna() if "in_service" in df else df["f_threshold"].dropna()
+    live = case.ufls["f_threshold"].dropna()
     if is_given(f_min) and len(live) and float(f_min) < float(live.max()):
         out.append(Issue("system", case.locator.cell("system", "f_min", "value"),
                          f"f_min = {float(f_min):g} Hz is below the ufls stages' highest threshold "

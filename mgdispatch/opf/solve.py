@@ -120,4 +120,3 @@ def infeasible_load_step(case: Case, solver: str | None = None, method: str | No
         except MgdispatchError:
             return None
     return None
-    return None

@@ -54,8 +54,8 @@ class SimMachines:
         for name, blank in (("avr_K", np.nan), ("avr_T", np.nan), ("E_min", -np.inf), ("E_max", np.inf),
                             ("deadband", 0.0), ("ramp", np.inf)):
             v = getattr(self, name)
-            setattr(self, name, np.full(ng, blank) if v is None else
-                    np.where(np.isnan(_vec(v, ng, name)), blank, _vec(v, ng, name)))
+            v = np.full(ng, blank) if v is None else _vec(v, ng, name)
+            setattr(self, name, np.where(np.isnan(v), blank, v))
         if np.any(self.has_avr & ~(self.avr_T > 0)):
             raise ValueError("SimMachines: a machine with an AVR (avr_K > 0) needs avr_T > 0")
         if np.any(self.E_min > self.E_max):

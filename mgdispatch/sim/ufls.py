@@ -88,13 +88,10 @@ class Relays:
         pickup as it stands at that instant (or at b)."""
         w = coi_weights(M, on)
         dw_coi = float(w @ y_a[ng:2 * ng])
-        found: dict[int, float] = {}
-        for i, crossings in zip(self.armed(), t_events):
-            t_op = self._walk(i, a, b, dw_coi, crossings)[0]
-            if t_op is not None:
-                found[i] = t_op
+        walks = [(i, self._walk(i, a, b, dw_coi, c)) for i, c in zip(self.armed(), t_events)]
+        found = {i: t_op for i, (t_op, _) in walks if t_op is not None}
         if not found:
-            return None, [], [self._walk(i, a, b, dw_coi, c)[1] for i, c in zip(self.armed(), t_events)]
+            return None, [], [picked for _, (_, picked) in walks]
         t_first = min(found.values())
         now = [i for i, t in found.items() if t <= t_first + TIME_TOL]
         picked = [self._walk(i, a, t_first, dw_coi, [c for c in cr if c <= t_first + TIME_TOL])[1]

@@ -236,11 +236,11 @@ def scenario_profile(case: Case, c: Contingency | None, shed_mw: dict[str, float
     return LoadProfile(P0=P[0], Q0=Q[0], events=[(float(times[i]), P[i], Q[i]) for i in range(1, len(times))])
 
 
-def voltage_range(case: Case, sim: SimResult, t_event: float) -> tuple[float, float] | None:
+def voltage_range(mach, sim: SimResult, t_event: float) -> tuple[float, float] | None:
     """The lowest and highest bus voltage magnitude [pu] of a simulated scenario from its event on (its
-    stored samples), where some generator has an AVR (with constant EMFs the voltages only follow the
-    network; the traces hold them either way); None otherwise."""
-    if not machines(case).has_avr.any():
+    stored samples), where some machine of ``mach`` (the study's SimMachines) has an AVR (with constant
+    EMFs the voltages only follow the network; the traces hold them either way); None otherwise."""
+    if not mach.has_avr.any():
         return None
     V = sim.V[sim.t >= t_event - 1e-9]
     return float(V.min()), float(V.max())
@@ -379,7 +379,7 @@ def _secured(case: Case, lp_case: Case, lim: Limits, disp: Solution, first_event
                            j["rocof_hz_s"], j["qss_mhz"], shed_total,
                            trajectory_cost(case, grid.P_m) + storage_cost(case, grid) + shed_cost
                            + ufls_cost(case, sim, None if c is None else c.row, shed, _t_shed(case, c)),
-                           j["secure"], lp, gen, ufls_operations(case, sim), voltage_range(case, sim, t_event)))
+                           j["secure"], lp, gen, ufls_operations(case, sim), voltage_range(mach, sim, t_event)))
     return out
 
 
@@ -503,7 +503,7 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
                                              trajectory_cost(case, grid.P_m) + storage_cost(case, grid)
                                              + ufls_cost(case, sim, None if c is None else c.row),
                                              j["secure"], ufls=ufls_operations(case, sim),
-                                             voltage_pu=voltage_range(case, sim, t_event)))
+                                             voltage_pu=voltage_range(mach, sim, t_event)))
         st.detail = f"security: {sum(o.secure for o in secured)} of {len(secured)} scenarios secure"
     timings = {**disp.report.timings_s, "simulate": simulate_s + st.seconds}
     names = [BASE_ID, *(c.id for c in cons)]
