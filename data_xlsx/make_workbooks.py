@@ -19,7 +19,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
-from mgdispatch.data.records import case_from_records, write_case, write_mpc, write_study  # noqa: E402
+from mgdispatch.data.records import case_from_records, write_case, write_commitment, write_mpc, write_study  # noqa: E402
 
 #: Table I of the paper (M [s], D, tau [s], 1/R), per-unit on the system base.
 TABLE_I = {
@@ -397,6 +397,87 @@ def shipboard18_mpc_records() -> tuple[dict, dict]:
     return records, mpc
 
 
+#: The ship's day of shipboard18_day.xlsx (docs/commitment.md): (mode, hours, load_scale, contingencies of the
+#: mode besides the trips), in time order from midnight.  Reconstructed, not a published or measured profile.
+DAY_MODES = [("harbour", 6, 0.55, ""), ("manoeuvring", 2, 0.8, "step_20"), ("transit", 6, 1.0, ""),
+             ("pulsed-load exercise", 2, 1.0, "pulse_D13"), ("transit", 4, 1.0, ""), ("manoeuvring", 1, 0.8, "step_20"),
+             ("harbour", 3, 0.55, "")]
+#: When the day's contingencies strike in each period's horizon [s] (T = 5 s: 4.5 s after it hold the nadir).
+DAY_EVENT_T = 0.5
+#: The generating sets' commitment data (units sheet) and the rules their other values follow.
+DAY_UNITS = {g: dict(startup_cost=25.0, startup_time=0.0, min_up=2.0, min_down=1.0,
+                     initial_status="on" if g in ("2", "3") else "off", initial_hours=8.0) for g in TABLE_I}
+#: generators.c (the no-load cost, $/h) = DAY_NO_LOAD x the set's Table II cost at P_g_max; P_g_min =
+#: DAY_MIN_LOAD x P_g_max (minimum stable load).  Rules of thumb, not the ship's data.
+DAY_NO_LOAD, DAY_MIN_LOAD = 0.2, 0.15
+
+
+def shipboard18_day_records() -> tuple[dict, dict]:
+    """The unit-commitment example (issue 28, docs/commitment.md): shipboard18.xlsx as it is on disk with
+    a steady load per period (no events), no-load costs and minimum stable loads by DAY_NO_LOAD and
+    DAY_MIN_LOAD, its contingencies at DAY_EVENT_T in a 5 s horizon (a 20 % step for manoeuvring in place
+    of the 80 % one), the security LP on Case 0's grid with the exact step on the reduced fast grid, and
+    the day of DAY_MODES.  Returns the case's records and the commitment records."""
+    from mgdispatch.data.records import records_of
+    from mgdispatch.data.validate import read_case
+
+    records = records_of(read_case(HERE / "shipboard18.xlsx"))
+    records["events"] = []
+    records["references"] = []
+    prov = [r for r in records["provenance"] if r["sheet"] not in ("events", "references", "contingencies")]
+    system = records["system"]
+    rules = {"T": (5.0, "a 5 s horizon: the contingencies strike at 0.5 s and the nadir is within 2 s of them"),
+             "security_lp": ("case0", "the security LP on Case 0's own grid, which is the exact step on the reduced "
+                                      "fast grid here: a line-up is judged in about 5 s (docs/commitment.md)"),
+             "discretization": ("exact", "the exact step (docs/decisions.md), so the LP's nadir is within a few mHz "
+                                         "of the simulated one"),
+             "fast_grid": ("reduced", "the reduced fast grid (docs/decisions.md)")}
+    for k, (v, why) in rules.items():
+        system[k] = v
+        prov = [r for r in prov if not (r["sheet"] == "system" and r["key"] == k)]
+        prov.append(dict(sheet="system", key=k, column="value", source=f"reconstructed: {why}"))
+    for g in records["generators"]:
+        full = g["a"] * g["P_g_max"] ** 2 + g["b"] * g["P_g_max"]
+        g["c"] = round(DAY_NO_LOAD * full, 2)
+        g["P_g_min"] = round(DAY_MIN_LOAD * g["P_g_max"], 3)
+    prov = [r for r in prov if not (r["sheet"] == "generators" and r["column"] in ("c", "P_g_min"))]
+    prov += [dict(sheet="generators", key="*", column="c",
+                  source=f"reconstructed: no-load cost = {DAY_NO_LOAD:g} x the set's Table II cost at P_g_max "
+                         "(a rule of thumb for diesel and gas sets, not the ship's data)"),
+             dict(sheet="generators", key="*", column="P_g_min",
+                  source=f"reconstructed: minimum stable load = {DAY_MIN_LOAD:g} x P_g_max (a rule of thumb, not the "
+                         "ship's data)")]
+    cons = [dict(contingency=f"trip_{g}", kind="gen_trip", element=g, t=DAY_EVENT_T) for g in TABLE_I]
+    cons += [dict(contingency="step_20", kind="load_step", element="*", t=DAY_EVENT_T, scale_P=1.2, scale_Q=1.2,
+                  notes="a bow thruster started while manoeuvring: every load +20 %"),
+             dict(contingency="pulse_D13", kind="load_pulse", element="D13", t=DAY_EVENT_T, scale_P=2.0,
+                  duration=0.25, period=1.0, notes="the pulsed load of the exercise")]
+    records["contingencies"] = cons
+    prov.append(dict(sheet="contingencies", key="*", column="*",
+                     source=f"reconstructed: the trip of every set, a 20 % step and a pulse train of D13 at "
+                            f"{DAY_EVENT_T:g} s (not published)"))
+    periods = []
+    hour = 0
+    for mode, hours, scale, cons_ in DAY_MODES:
+        for _ in range(hours):
+            periods.append(dict(period=f"h{hour:02d}", duration_h=1.0, load_scale=scale, mode=mode,
+                                contingencies=cons_))
+            hour += 1
+    prov += [dict(sheet="periods", key="*", column="*",
+                  source="reconstructed: an illustrative ship's day (harbour, manoeuvring, transit, a pulsed-load "
+                         "exercise), hourly, not measured data"),
+             dict(sheet="units", key="*", column="*",
+                  source="reconstructed: assumed commitment data ($25 a start, 2 h minimum up, 1 h minimum down, "
+                         "the two MTGs running for 8 h before midnight), not the ship's data")]
+    records["provenance"] = prov
+    commit = {"commitment": {"method": "auto", "enumerate_max_units": 8, "trips": "every_running"},
+              "periods": periods, "units": [dict(gen=g, **u) for g, u in DAY_UNITS.items()]}
+    return records, commit
+
+
+#: Case workbooks with the sheets of a unit commitment (commitment, periods, units).
+COMMIT_BOOKS = {"shipboard18_day": shipboard18_day_records}
+
 #: Study workbooks (sheets study and sweep only), each naming its case workbook.
 STUDIES = {"shipboard18_sweep": shipboard18_sweep_records}
 #: Case workbooks with the sheets of a receding-horizon run (mpc, profile).
@@ -408,7 +489,7 @@ def main() -> None:
     ap.add_argument("--force", action="store_true",
                     help="overwrite existing workbooks (keeping their calibrated settings)")
     ap.add_argument("which", nargs="*", default=["tiny2", "shipboard18", "shipboard18_bess", "shipboard18_maintenance",
-                                                 *STUDIES, *MPC_BOOKS])
+                                                 *STUDIES, *MPC_BOOKS, *COMMIT_BOOKS])
     args = ap.parse_args()
     for name in args.which:
         if name in STUDIES:
@@ -422,6 +503,15 @@ def main() -> None:
             out = write_mpc(mpc, HERE / f"{name}.xlsx", overwrite=args.force, with_case=records)
             book, _ = read_mpc(out)
             print(f"wrote {out} ({len(book.truth.rows)} profile rows, {len(book.issues)} warning(s))")
+            continue
+        if name in COMMIT_BOOKS:
+            from mgdispatch.data.commit_input import read_commitment
+
+            records, commit = COMMIT_BOOKS[name]()
+            case_from_records(records, name=name)
+            out = write_commitment(commit, HERE / f"{name}.xlsx", overwrite=args.force, with_case=records)
+            book, _ = read_commitment(out)
+            print(f"wrote {out} ({len(book.periods)} periods, {len(book.issues)} warning(s))")
             continue
         records = {"tiny2": tiny2_records, "shipboard18": shipboard18_records,
                    "shipboard18_bess": shipboard18_bess_records,

@@ -22,6 +22,7 @@ from .limits import ENV, Limits
 BUNDLED = Path(__file__).resolve().parent.parent / "data_xlsx" / "shipboard18.xlsx"
 BUNDLED_STUDY = BUNDLED.with_name("shipboard18_sweep.xlsx")
 BUNDLED_MPC = BUNDLED.with_name("shipboard18_mpc.xlsx")
+BUNDLED_DAY = BUNDLED.with_name("shipboard18_day.xlsx")
 
 EPILOG = """exit codes: 0 ok, 1 bad input, 2 solver failure, 3 missing backend, 4 a sweep with failed or invalid scenarios"""
 
@@ -69,12 +70,13 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_template(args) -> int:
-    from .data.records import write_mpc_template, write_study_template, write_template
+    from .data.records import write_commit_template, write_mpc_template, write_study_template, write_template
 
-    if args.study and args.mpc:
-        print("error: --study and --mpc exclude each other", file=sys.stderr)
+    if args.study + args.mpc + args.commit > 1:
+        print("error: --study, --mpc and --commit exclude each other", file=sys.stderr)
         return EXIT_BAD_INPUT
-    write = write_study_template if args.study else write_mpc_template if args.mpc else write_template
+    write = (write_study_template if args.study else write_mpc_template if args.mpc
+             else write_commit_template if args.commit else write_template)
     try:
         path = write(args.out, overwrite=args.force)
     except FileExistsError as exc:
@@ -346,6 +348,27 @@ def _mpc_locked(args, out: Path, lock) -> int:
     return EXIT_OK
 
 
+def _cmd_commit(args) -> int:
+    from .report.commit_report import write_commit_report
+    from .studies.commit.run import SCHEDULES, run_commitment
+
+    say = None if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
+    c = run_commitment(args.workbook, method=args.method, solver=args.solver, progress=say)
+    for key, title in SCHEDULES.items():
+        p = c.plans.get(key)
+        print(f"{title:40s} " + ("no schedule holds" if p is None else
+                                 f"${p.total_usd:,.2f} ({p.starts} start(s), start-ups ${p.startup_usd:,.2f})"))
+    sec = c.cost_of_security_usd
+    for k, label in (("vs_unsecured", "against the unsecured commitment"), ("vs_all_on", "against every unit on")):
+        if sec[k] is not None:
+            print(f"cost of security {label}: ${sec[k]:+,.2f}")
+    print(f"{len(c.judgements)} line-up judgements ({c.cache_hits} cache hits), method {c.method}, "
+          f"{c.timings_s['total']:.1f} s")
+    if not args.no_report:
+        print(f"wrote {write_commit_report(c, args.workbook, args.out)}")
+    return EXIT_OK
+
+
 def _mpc_stopped(out: Path) -> str:
     import json
 
@@ -529,6 +552,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                          "mgdispatch sweep)")
     sp.add_argument("--mpc", action="store_true", help="a case workbook with the sheets of a receding-horizon run "
                                                        "too (mpc and profile, for mgdispatch mpc)")
+    sp.add_argument("--commit", action="store_true", help="a case workbook with the sheets of a unit commitment "
+                                                          "too (commitment, periods and units, for mgdispatch commit)")
 
     sp = add("import", _cmd_import, "write a MATPOWER case file (.m) as a workbook (dynamics by documented rules; "
                                     "docs/matpower_import.md)",
@@ -589,6 +614,19 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", help="run folder (default: reports/<workbook stem>, _mpc appended unless it ends so); "
                                   "an earlier run there is replaced, a folder holding other files is refused")
     sp.add_argument("--no-report", action="store_true", help="the datasets and summary.json only")
+
+    sp = add("commit", _cmd_commit,
+             "choose which generating sets run in each period of an operating day, at least cost, such that the "
+             "trip of any running set keeps the simulated frequency within the limits (docs/commitment.md)",
+             "mgdispatch commit data_xlsx/shipboard18_day.xlsx --out reports/shipboard18_day_commit")
+    sp.add_argument("workbook", nargs="?", default=str(BUNDLED_DAY),
+                    help="workbook (.xlsx; its periods, units and commitment sheets); default: the bundled ship's day")
+    sp.add_argument("--method", choices=("auto", "enumerate", "milp"), help="line-up search (default: the "
+                                                                           "commitment sheet's)")
+    sp.add_argument("--solver", help="LP solver of the judgements (default: the workbook's system.solver)")
+    sp.add_argument("--out", help="report folder (default: reports/<workbook stem>_commit); a previous one there is "
+                                  "replaced atomically, a folder holding other files is refused")
+    sp.add_argument("--no-report", action="store_true", help="print the schedules only")
 
     sp = add("sweep", _cmd_sweep,
              "run a scenario study (the workbook's sweep sheet) on Dask and write a resumable Parquet dataset "

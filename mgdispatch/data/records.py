@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from .case import Case
-from .schema import MPC_SHEETS, SHEETS, STUDY_SHEETS
+from .schema import COMMIT_SHEETS, MPC_SHEETS, SHEETS, STUDY_SHEETS
 from .validate import read_case
 from .xlsx_write import build_workbook, cell_value, save_workbook
 
@@ -73,6 +73,13 @@ def write_mpc(records: dict[str, Any], path: str | os.PathLike, overwrite: bool 
     return _write_side({k: s for k, s in MPC_SHEETS.items() if k in records}, records, path, overwrite, with_case)
 
 
+def write_commitment(records: dict[str, Any], path: str | os.PathLike, overwrite: bool = False,
+                     with_case: dict[str, Any] | None = None) -> Path:
+    """The sheets of a unit commitment from records ``{"commitment": {name: value}, "periods": [row dicts],
+    "units": [row dicts]}`` (the sheets given), after the case's sheets if given, as :func:`write_mpc`."""
+    return _write_side({k: s for k, s in COMMIT_SHEETS.items() if k in records}, records, path, overwrite, with_case)
+
+
 def _write_side(side: dict, records: dict[str, Any], path, overwrite: bool, with_case: dict[str, Any] | None) -> Path:
     """Side sheets (a study's, a receding-horizon run's) from records, after the case's sheets if given."""
     sheets = {**SHEETS, **side} if with_case is not None else side
@@ -83,6 +90,12 @@ def write_mpc_template(path: str | os.PathLike, overwrite: bool = False) -> Path
     """An empty case workbook with the sheets of a receding-horizon run: every case sheet, ``mpc``
     (defaults) and ``profile`` (header), and ``_schema``."""
     return save_workbook(build_workbook({}, schema_sheet=True, sheets={**SHEETS, **MPC_SHEETS}), path, overwrite)
+
+
+def write_commit_template(path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """An empty case workbook with the sheets of a unit commitment: every case sheet, ``commitment``
+    (defaults), ``periods`` and ``units`` (headers), and ``_schema``."""
+    return save_workbook(build_workbook({}, schema_sheet=True, sheets={**SHEETS, **COMMIT_SHEETS}), path, overwrite)
 
 
 def write_study_template(path: str | os.PathLike, overwrite: bool = False) -> Path:

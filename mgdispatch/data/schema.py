@@ -559,8 +559,94 @@ PROFILE = Sheet(
 #: A case reader passes over them.
 MPC_SHEETS: dict[str, Sheet] = {s.name: s for s in (MPC, PROFILE)}
 
+#: How ``mgdispatch commit`` searches the line-ups (``commitment`` setting ``method``).
+COMMIT_METHODS = ("auto", "enumerate", "milp")
+#: Which trips a period considers (``commitment`` setting ``trips``).
+COMMIT_TRIPS = ("every_running", "listed")
+#: A unit's state before the first period (``units`` column ``initial_status``).
+ON_OFF = ("on", "off")
+
+COMMITMENT = Sheet(
+    "commitment",
+    "settings",
+    "Unit commitment over an operating day (`mgdispatch commit`, docs/commitment.md): how the line-ups are "
+    "searched and which trips every period must survive.  The periods sheet is the day; the units sheet the "
+    "commitment data of the generating sets.",
+    (
+        Column("method", "str", "-", "enumerate = every line-up of every period judged, then a dynamic programme "
+               "over the periods (exact; 2^|G| - 1 line-ups); milp = a MILP on HiGHS proposes line-ups, each "
+               "proposed one judged, cuts added until the proposal is judged secure and optimal (exact, judges "
+               "only what it proposes); auto = enumerate up to enumerate_max_units generators, else milp.",
+               default="auto", choices=COMMIT_METHODS),
+        Column("enumerate_max_units", "int", "-", "auto: enumerate with at most this many generators "
+               "(2^8 - 1 = 255 line-ups per load level), else milp.", default=8, ge=1, le=12),
+        Column("trips", "str", "-", "every_running = in every period the trip of every running unit (its "
+               "gen_trip row of the contingencies sheet, which every generator must then have) besides the "
+               "period's listed contingencies; listed = only the contingencies the period lists.",
+               default="every_running", choices=COMMIT_TRIPS),
+    ),
+    required=False,
+)
+
+PERIODS = Sheet(
+    "periods",
+    "table",
+    "The operating day, one row per period in time order: how long it lasts, its load level, the contingencies "
+    "of its operating mode and its limits.  Each period is operated at a steady load: its line-up is judged by "
+    "the security study of the case with that load (the security LP and the simulation of every trip and "
+    "listed contingency), its cost the secured dispatch's for the period's hours.",
+    (
+        Column("period", "str", "-", "Period identifier (key); the rows are the periods in time order."),
+        Column("duration_h", "float", "h", "Length of the period.", gt=0),
+        Column("load_scale", "float", "-", "Every load's P_d and Q_d in this period, as a multiple of its base "
+               "(times system.load_scale).", default=1.0, gt=0),
+        Column("mode", "str", "-", "Operating mode, for the engineer's orientation (harbour, transit...).",
+               default=""),
+        Column("contingencies", "str", "-", 'The contingencies of the period\'s mode besides the trips: ids of the '
+               'contingencies sheet separated by ";", "*" (every considered row that is not a gen_trip) or blank '
+               "(none).  A trip of a unit that is not running is no event and is left out.", default=""),
+        Column("f_min", "float", "Hz", "Nadir limit in this period; blank = system.f_min.", default=BLANK, gt=0),
+        Column("rocof_max", "float", "Hz/s", "RoCoF limit in this period; blank = system.rocof_max.",
+               default=BLANK, gt=0),
+        Column("must_run", "str", "-", 'Generators that run in this period whatever it costs, separated by ";".',
+               default=""),
+        Column("unavailable", "str", "-", 'Generators that cannot run in this period (maintenance, no fuel), '
+               'separated by ";".', default=""),
+        _notes,
+    ),
+    key="period",
+    min_rows=1,
+)
+
+UNITS = Sheet(
+    "units",
+    "table",
+    "The commitment data of the generating sets, one row per generator (a generator without a row takes the "
+    "defaults: free to start and stop at once).  Its minimum stable load is generators.P_g_min and its "
+    "no-load cost generators.c ($/h, paid in every hour it runs), as the dispatch already reads them.",
+    (
+        Column("gen", "str", "-", "Generator (key).", fk="generators"),
+        Column("startup_cost", "float", "$", "Cost of a start (wear, fuel to crank).", default=0.0, ge=0),
+        Column("startup_time", "float", "h", "Hours a set runs up, unloaded, before it carries load: it is "
+               "started that long before its first period and its no-load cost over them is added to the "
+               "start-up cost; at most the length of the period before (a start decided period by period).",
+               default=0.0, ge=0),
+        Column("min_up", "float", "h", "Minimum hours a set runs once started.", default=0.0, ge=0),
+        Column("min_down", "float", "h", "Minimum hours a set stays stopped once stopped.", default=0.0, ge=0),
+        Column("initial_status", "str", "-", "Running (on) or stopped (off) before the first period.",
+               default="on", choices=ON_OFF),
+        Column("initial_hours", "float", "h", "Hours in initial_status before the first period; blank = long "
+               "enough that min_up and min_down do not hold it.", default=BLANK, ge=0),
+        _notes,
+    ),
+    key="gen",
+)
+
+#: The sheets of a unit commitment (``mgdispatch commit``), in the case workbook beside its sheets.
+COMMIT_SHEETS: dict[str, Sheet] = {s.name: s for s in (COMMITMENT, PERIODS, UNITS)}
+
 #: Every sheet a case reader passes over without a word: read by the command that uses it.
-SIDE_SHEETS: dict[str, Sheet] = {**STUDY_SHEETS, **MPC_SHEETS}
+SIDE_SHEETS: dict[str, Sheet] = {**STUDY_SHEETS, **MPC_SHEETS, **COMMIT_SHEETS}
 
 
 @dataclass(frozen=True)
@@ -597,6 +683,11 @@ WORKBOOK_KINDS: tuple[WorkbookKind, ...] = (
                  "as `mgdispatch mpc` checks it before it runs: the case, the mpc settings against its time grid, "
                  "the truth profile (the profile sheet, the file profile_file names, or the events sheet), a "
                  "forecast's second profile, and the run's size"),
+    WorkbookKind("commitment", "commitment workbook", tuple(COMMIT_SHEETS), "a case's sheets and periods",
+                 "mgdispatch commit", "mgdispatch template --commit",
+                 "as `mgdispatch commit` checks it before it runs: the case, the commitment settings, the periods "
+                 "(their contingencies, must_run and unavailable names, a load some period's available units "
+                 "cannot carry) and the units by cell"),
 )
 
 #: The kinds by name.
@@ -737,6 +828,13 @@ def render_markdown() -> str:
             "position in the file, `ship.csv!C7`. A file of more than `profile_rows` rows or `profile_mib` MiB is",
             "refused before it is parsed (docs/untrusted_workbooks.md).", ""]
     for sheet in MPC_SHEETS.values():
+        out += _sheet_markdown(sheet, level="###")
+    out += ["## Unit commitment (`mgdispatch commit`)", "",
+            "The sheets below, in the case workbook beside its sheets, describe an operating day: the periods",
+            "with their load level and contingencies, the generating sets' commitment data, and how the line-ups",
+            "are searched (docs/commitment.md). `mgdispatch commit` checks them, every problem at its cell, before",
+            "anything is solved, and `mgdispatch validate` the same way.", ""]
+    for sheet in COMMIT_SHEETS.values():
         out += _sheet_markdown(sheet, level="###")
     return "\n".join(out)
 

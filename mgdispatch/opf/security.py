@@ -537,10 +537,11 @@ def security_problem(case: Case, solver: str | None = None, method: str | None =
                      formulation: str | None = None, loss_penalty: float | None = None,
                      theta_bar_at_least: dict | None = None, native: dict | None = None,
                      nadir_margin: dict[int, float] | None = None, rocof_margin: dict[int, float] | None = None,
-                     qss_margin: dict[int, float] | None = None) -> Problem:
+                     qss_margin: dict[int, float] | None = None, priced: bool = True) -> Problem:
     """The security-constrained LP of the case's considered contingencies and limits as a Problem:
     first the limits as hard rows with the case's solver; where that fails (limits no dispatch and no
-    shedding meets, or a stalled interior point) the limits priced (soft) with SOFT_SOLVER.
+    shedding meets, or a stalled interior point) the limits priced (soft) with SOFT_SOLVER, unless
+    ``priced`` is False (the unit commitment: a line-up whose limits cannot hold is not one to price).
     ``loss_penalty`` and ``theta_bar_at_least`` are those Case 0's solve settled on (the study passes
     them): no repair of its own."""
     from .problem import workbook_options
@@ -559,6 +560,7 @@ def security_problem(case: Case, solver: str | None = None, method: str | None =
                         after_failure="with the limits as hard rows {solver} ended '{termination}': solved again "
                                       f"with the limits priced at security_penalty ({SOFT_SOLVER}, interior point "
                                       "with crossover)"))
+    attempts = attempts if priced else attempts[:1]
     return Problem(case, ModelOptions(formulation=formulation or preferred_formulation(solver),
                                       fast_grid=s["fast_grid"], discretization=s["discretization"]),
                    extension=Scenarios(tuple(cons), nadir_margin, rocof_margin, qss_margin),
@@ -570,11 +572,11 @@ def solve_security(case: Case, solver: str | None = None, method: str | None = N
                    tee: bool = False, stages: Stages | None = None, loss_penalty: float | None = None,
                    theta_bar_at_least: dict | None = None, native: dict | None = None,
                    nadir_margin: dict[int, float] | None = None, rocof_margin: dict[int, float] | None = None,
-                   qss_margin: dict[int, float] | None = None) -> Solution:
+                   qss_margin: dict[int, float] | None = None, priced: bool = True) -> Solution:
     """Build, solve (SolveError unless optimal) and extract the :func:`security_problem`: its
     Solution's ``extension`` is the ScenarioResults, its ``results`` the base trajectory's."""
     problem = security_problem(case, solver, method, formulation, loss_penalty, theta_bar_at_least, native,
-                               nadir_margin, rocof_margin, qss_margin)
+                               nadir_margin, rocof_margin, qss_margin, priced)
     cons = list(problem.extension.contingencies)
     too_big = check_security_size(case, [c.k for c in cons])
     if too_big:

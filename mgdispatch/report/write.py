@@ -58,14 +58,15 @@ def default_out(workbook: str | os.PathLike) -> Path:
     return Path("reports") / Path(workbook).stem
 
 
-def check_target(target: Path, workbook: Path) -> None:
-    """Refuse targets the swap would damage: a file, a folder with foreign entries, the workbook's folder."""
+def check_target(target: Path, workbook: Path, entries: frozenset[str] = REPORT_ENTRIES) -> None:
+    """Refuse targets the swap would damage: a file, a folder with entries not of ``entries``, the
+    workbook's folder."""
     if target.is_symlink() or (target.exists() and not target.is_dir()):
         raise ReportError(f"{target} exists and is not a folder; choose another --out")
     if target.exists() and target.resolve() in workbook.resolve().parents:
         raise ReportError(f"{target} holds the input workbook {workbook}; choose another --out")
     if target.is_dir():
-        foreign = sorted(set(os.listdir(target)) - REPORT_ENTRIES)
+        foreign = sorted(set(os.listdir(target)) - entries)
         if foreign:
             shown = ", ".join(foreign[:5]) + (" ..." if len(foreign) > 5 else "")
             raise ReportError(f"{target} exists and holds files that are not part of a report ({shown}); "

@@ -54,8 +54,18 @@ def _mpc(path: str, limits: Limits) -> tuple[Case, list[Issue], dict[str, Any]]:
     return case, list(book.issues) + list(case.warnings), info
 
 
+def _commit(path: str, limits: Limits) -> tuple[Case, list[Issue], dict[str, Any]]:
+    from ..data.commit_input import read_commitment
+
+    book, case = read_commitment(path, limits=limits)  # mgdispatch commit
+    p = book.periods
+    info = {"periods": len(p), "hours": float(p["duration_h"].sum()), "load_scale": f"{p['load_scale'].min():g} to "
+            f"{p['load_scale'].max():g}", "method": book.settings["method"], "trips": book.settings["trips"]}
+    return case, list(book.issues) + list(case.warnings), info
+
+
 #: The check of each kind, by WorkbookKind.name: the function its command calls before it runs.
-CHECKS: dict[str, KindCheck] = {"case": _case, "study": _study, "mpc": _mpc}
+CHECKS: dict[str, KindCheck] = {"case": _case, "study": _study, "mpc": _mpc, "commitment": _commit}
 
 
 @dataclass

@@ -427,6 +427,75 @@ def remaining_violation(lim: Limits, secured: list[Outcome]) -> dict[str, float 
                 None if o.qss_mhz is None else o.qss_mhz - lim.qss_band_mhz for o in secured)}
 
 
+def simulated_plant(case: Case):
+    """The simulator's network, machines and batteries (None without) of ``case``."""
+    net = network(case)
+    return net, machines(case), storage(case, net)
+
+
+@dataclass
+class SecuredLoop:
+    """What the security loop (:func:`secured_loop`) settled on: the security LP's last kept solve, its
+    scenarios in simulation, the cuts (limit -> position -> margin), the rounds made minus one
+    (``attempt``), the positions the simulation still finds short, and the time spent simulating."""
+
+    dispatch: Solution
+    secured: list[Outcome]
+    margins: dict[str, dict[int, float]]
+    attempt: int
+    short: set[int]
+    simulate_s: float
+
+    @property
+    def secure(self) -> bool:
+        """Every scenario holds every limit in simulation, with the limits as the LP's hard rows."""
+        return not self.dispatch.report.soft_limits and all(o.secure for o in self.secured)
+
+
+def secured_loop(case: Case, lp_case: Case, lim: Limits, solver=None, method=None, tee: bool = False,
+                 stages: Stages | None = None, loss_penalty: float | None = None, plant=None,
+                 priced: bool = True) -> SecuredLoop:
+    """The security loop of :func:`run_security_study` on ``lp_case`` (security_case of ``case``): solve,
+    simulate every scenario under the secured dispatch, cut where the simulation breaks a limit the LP
+    held, solve again (at most MAX_TIGHTENINGS cuts).  Warnings go to the dispatch's report.  ``plant``:
+    the simulator's (network, machines, batteries) of ``case`` when the caller has built them; ``priced``:
+    solve_security's (False: SolveError where the limits cannot hold as hard rows)."""
+    stages = stages if stages is not None else Stages()
+    first_event = base_event_time(case)
+    net, mach, bats = plant if plant is not None else simulated_plant(case)
+    margins: dict[str, dict[int, float]] = {"nadir": {}, "rocof": {}, "qss": {}}
+    simulate_s = 0.0
+    kept = None  # the last round with hard limits: (dispatch, outcomes, cuts, shortfalls, round)
+    for attempt in range(1 + MAX_TIGHTENINGS):
+        disp = solve_security(lp_case, solver=solver, method=method, tee=tee, stages=stages,
+                              loss_penalty=loss_penalty, nadir_margin=margins["nadir"],
+                              rocof_margin=margins["rocof"], qss_margin=margins["qss"], priced=priced)
+        with stages("simulate", f"security: {len(disp.extension.contingencies) + 1} scenarios, the secured dispatch") as st:
+            secured = _secured(case, lp_case, lim, disp, first_event, net, mach, bats)
+        simulate_s += st.seconds
+        gaps = shortfalls(lim, secured)
+        short = {p for g in gaps.values() for p in g}
+        if disp.report.soft_limits and kept is not None:
+            # the cuts left no dispatch that meets the limits: the last round that met them as hard rows
+            # stands (its simulated shortfalls stay reported), not a priced dispatch of tightened limits
+            disp, secured, margins, gaps, attempt = kept
+            short = {p for g in gaps.values() for p in g}
+            disp.report.warnings.append("the LP with the tightened limits had to price them; the dispatch of the "
+                                        "round before, with the limits as hard rows, is kept")
+            break
+        if not short or disp.report.soft_limits or attempt == MAX_TIGHTENINGS:
+            break
+        kept = (disp, secured, {k: dict(v) for k, v in margins.items()}, gaps, attempt)
+        margins = tightened(margins, gaps)
+        log.info("security: the LP's limits tightened: %s", {k: {p: round(m, 4) for p, m in v.items()}
+                                                            for k, v in margins.items() if v})
+    if short:
+        disp.report.warnings.append("the simulation still breaks a limit the LP holds in "
+                                    + ", ".join(secured[p].scenario for p in sorted(short))
+                                    + f" after {attempt} tightening(s) of the LP's limits")
+    return SecuredLoop(disp, secured, margins, attempt, short, simulate_s)
+
+
 def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
                        stages: Stages | None = None, cases: dict[str, CaseResult] | None = None) -> SecurityStudy:
     """Cases 0, 1, 2 (or ``cases`` already run), the security-constrained LP, and every scenario under
@@ -448,42 +517,14 @@ def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
     lp_case = security_case(case)
     c0 = cases["0"].dispatch.report
     first_event = base_event_time(case)
-    net, mach = network(case), machines(case)
-    bats = storage(case, net)
+    net, mach, bats = simulated_plant(case)
     sub = stages.sub("security")
-    margins: dict[str, dict[int, float]] = {"nadir": {}, "rocof": {}, "qss": {}}
-    simulate_s = 0.0
-    kept = None  # the last round with hard limits: (dispatch, outcomes, cuts, shortfalls, round)
-    for attempt in range(1 + MAX_TIGHTENINGS):
-        disp = solve_security(lp_case, solver=solver, method=method, tee=tee, stages=sub,
-                              loss_penalty=c0.loss_penalty, nadir_margin=margins["nadir"],
-                              rocof_margin=margins["rocof"], qss_margin=margins["qss"])
-        with sub("simulate", f"security: {len(disp.extension.contingencies) + 1} scenarios, the secured dispatch") as st:
-            secured = _secured(case, lp_case, lim, disp, first_event, net, mach, bats)
-        simulate_s += st.seconds
-        gaps = shortfalls(lim, secured)
-        short = {p for g in gaps.values() for p in g}
-        if disp.report.soft_limits and kept is not None:
-            # the cuts left no dispatch that meets the limits: the last round that met them as hard rows
-            # stands (its simulated shortfalls stay reported), not a priced dispatch of tightened limits
-            disp, secured, margins, gaps, attempt = kept
-            short = {p for g in gaps.values() for p in g}
-            disp.report.warnings.append("the LP with the tightened limits had to price them; the dispatch of the "
-                                        "round before, with the limits as hard rows, is kept")
-            break
-        if not short or disp.report.soft_limits or attempt == MAX_TIGHTENINGS:
-            break
-        kept = (disp, secured, {k: dict(v) for k, v in margins.items()}, gaps, attempt)
-        margins = tightened(margins, gaps)
-        log.info("security: the LP's limits tightened: %s", {k: {p: round(m, 4) for p, m in v.items()}
-                                                            for k, v in margins.items() if v})
+    loop = secured_loop(case, lp_case, lim, solver=solver, method=method, tee=tee, stages=sub,
+                        loss_penalty=c0.loss_penalty, plant=(net, mach, bats))
+    disp, secured, margins, attempt, simulate_s = loop.dispatch, loop.secured, loop.margins, loop.attempt, loop.simulate_s
     if c0.repairs:  # its widened loss domains are not carried over (only its loss_penalty)
         disp.report.warnings.append("Case 0's LP needed loss repairs (" + "; ".join(c0.repairs) + "); the security "
                              "LP starts from the workbook's loss domains, so its base case may differ from Case 0's")
-    if short:
-        disp.report.warnings.append("the simulation still breaks a limit the LP holds in "
-                                    + ", ".join(secured[p].scenario for p in sorted(short))
-                                    + f" after {attempt} tightening(s) of the LP's limits")
     cons = disp.extension.contingencies
     outcomes: dict[str, list[Outcome]] = {"secure": secured, **{k: [] for k in ("0", "1", "2")}}
     with sub("simulate", f"security: {len(cons) + 1} scenarios under Cases 0, 1, 2") as st:

@@ -1,0 +1,1 @@
+"""Unit commitment over an operating day with frequency security (``mgdispatch commit``)."""

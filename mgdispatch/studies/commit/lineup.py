@@ -1,0 +1,215 @@
+"""A line-up (the generators that run) at a period's load level, as the case the security study judges,
+and its judgement (docs/commitment.md, "What a line-up costs").
+
+:func:`lineup_case` is the workbook's case with only the line-up's generators (their AGC participation
+renormalised, the reference machine the first running one where the workbook's is stopped), the period's
+load level and limits, and the period's contingencies: the trip of every running unit (``trips =
+every_running``) and the contingencies of its mode; a trip of a stopped unit is no event and is left out.
+
+:func:`judge` gives a line-up's verdict and cost:
+
+* ``secured``: the security loop of the security study (:func:`mgdispatch.studies.security.study.secured_loop`:
+  the security LP on its own grid, every scenario simulated, cuts where the simulation breaks a limit
+  the LP held) with the limits as hard rows.  Secure when every scenario holds every limit in
+  simulation; the cost is the secured base case's simulated cost (Table II on the simulated P_m, as the
+  security study counts it), per hour;
+* not ``secured`` (the unsecured commitment): Case 0 (the dynamics-aware OPF without limits) and its
+  simulated cost per hour; feasible when its LP solves.
+
+Before any LP, the necessary conditions of :func:`capacity_shortfall` (the running units' capacity
+covers the load, and after each trip what is left plus the sheddable load) reject a line-up at once:
+the LP would be infeasible there.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ...data.case import Case
+from ...data.commit_input import CommitBook, period_load_mw
+from ...errors import SolveError, WorkbookError
+from ...opf.security import limits_of, security_case, sheddable_loads
+
+#: A line-up: the running generators, in the generators sheet's order.
+Lineup = tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Level:
+    """What a period asks of a line-up (periods with equal levels share every judgement): its load
+    scale, its mode's contingencies besides the trips, its limits (None: the system sheet's)."""
+
+    load_scale: float
+    contingencies: tuple[str, ...]
+    f_min: float | None
+    rocof_max: float | None
+
+
+def level_of(row) -> Level:
+    """The Level of a row of CommitBook.periods."""
+    def opt(v):
+        return None if v is None or (isinstance(v, float) and np.isnan(v)) else float(v)
+    return Level(float(row["load_scale"]), tuple(row["contingencies"]), opt(row["f_min"]), opt(row["rocof_max"]))
+
+
+@dataclass(frozen=True)
+class Judgement:
+    """A line-up at a level: ``status`` is ``secure`` (secured: every scenario within the limits in
+    simulation; unsecured: Case 0 solved), ``insecure`` (no dispatch of the line-up holds the limits) or
+    ``infeasible`` (the line-up cannot carry the load, before or after a trip); the cost per hour of its
+    dispatch where secure; the binding scenario (lowest simulated nadir after an event) with its nadir
+    [Hz] and the load the secured dispatch sheds there [MW]; the security loop's rounds; why where not
+    secure; the wall time."""
+
+    lineup: Lineup
+    level: Level
+    secured: bool
+    status: str
+    cost_usd_h: float | None = None
+    binding: str | None = None
+    nadir_hz: float | None = None
+    shed_mw: float = 0.0
+    rounds: int = 0
+    why: str = ""
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "secure"
+
+    def to_json(self) -> dict[str, Any]:
+        return {"lineup": list(self.lineup), "load_scale": self.level.load_scale, "secured": self.secured,
+                "status": self.status, "cost_usd_h": self.cost_usd_h, "binding": self.binding,
+                "nadir_hz": self.nadir_hz, "shed_mw": self.shed_mw, "rounds": self.rounds, "why": self.why,
+                "seconds": self.seconds}
+
+
+def trips_of(book: CommitBook, case: Case, lineup: Lineup, level: Level) -> list[str]:
+    """The contingencies a line-up is judged on at a level: its running units' trips (every one with
+    trips = every_running; the listed ones otherwise) and the level's others, in sheet order."""
+    cons = case.contingencies
+    every = str(book.settings.get("trips")) == "every_running"
+    out = []
+    for cid, row in cons.iterrows():
+        if str(row["considered"]).strip().lower() != "yes":
+            continue
+        if row["kind"] == "gen_trip":
+            if str(row["element"]) in lineup and (every or cid in level.contingencies):
+                out.append(str(cid))
+        elif cid in level.contingencies:
+            out.append(str(cid))
+    return out
+
+
+def lineup_case(case: Case, book: CommitBook, lineup: Lineup, level: Level) -> Case:
+    """The case of a line-up at a level (module docstring)."""
+    out = case.copy()
+    off = [g for g in case.generators.index if g not in lineup]
+    out.tables["generators"] = case.generators.drop(index=off)
+    if "agc" in case.tables and len(case.agc):
+        agc = case.agc.drop(index=[g for g in off if g in case.agc.index])
+        total = float(agc["alpha"].sum()) if len(agc) else 0.0
+        agc["alpha"] = agc["alpha"] / total if total > 0 else 1.0 / max(len(agc), 1)
+        out.tables["agc"] = agc
+    keep = trips_of(book, case, lineup, level)
+    out.tables["contingencies"] = case.contingencies.loc[keep] if keep else case.contingencies.iloc[0:0]
+    out.tables["references"] = case.references.iloc[0:0]  # published costs are of the workbook's own line-up
+    s = out.settings
+    s["load_scale"] = float(s["load_scale"]) * level.load_scale
+    if level.f_min is not None:
+        s["f_min"] = level.f_min
+    if level.rocof_max is not None:
+        s["rocof_max"] = level.rocof_max
+    if s.get("ref_gen") and s["ref_gen"] not in lineup:
+        s["ref_gen"] = lineup[0]
+    return out
+
+
+def capacity_shortfall(case: Case, book: CommitBook, lineup: Lineup, level: Level, trips: bool = True) -> str | None:
+    """Why the line-up cannot carry the level's load (None: it may): the running units' P_g_max below the
+    load, or (``trips``) after a considered trip below the load less the sheddable load (loads.shed_max)."""
+    gens = case.generators
+    load = period_load_mw(case, level.load_scale)
+    cap = float(gens.loc[list(lineup), "P_g_max"].sum())
+    if cap < load:
+        return f"the running units give {cap:.4g} MW, the load is {load:.4g} MW"
+    if not trips:
+        return None
+    loads = case.loads
+    shed = sum(float(loads.at[l, "shed_max"]) * max(float(loads.at[l, "P_d"]), 0.0) for l in sheddable_loads(case))
+    shed *= float(case.settings["load_scale"]) * level.load_scale
+    cons = case.contingencies
+    for cid in trips_of(book, case, lineup, level):
+        g = str(cons.at[cid, "element"]) if cons.at[cid, "kind"] == "gen_trip" else None
+        if g is not None and cap - float(gens.at[g, "P_g_max"]) + shed < load:
+            return (f"after the trip of {g} the units left give {cap - float(gens.at[g, 'P_g_max']):.4g} MW and at most "
+                    f"{shed:.4g} MW may be shed, the load is {load:.4g} MW")
+    return None
+
+
+def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: bool = True,
+          solver: str | None = None) -> Judgement:
+    """A line-up's verdict and cost at a level (module docstring).  Nothing raises for a line-up that
+    cannot run: its status says why."""
+    from ..paper.cases import case0
+    from ..security.study import BASE_ID, secured_loop
+
+    t0 = time.perf_counter()
+
+    def done(status: str, **kw) -> Judgement:
+        return Judgement(lineup, level, secured, status, seconds=time.perf_counter() - t0, **kw)
+
+    short = capacity_shortfall(case, book, lineup, level, trips=secured)
+    if short:
+        return done("infeasible", why=short)
+    x = lineup_case(case, book, lineup, level)
+    hours = float(x.settings["T"]) / 3600.0
+    if not secured:
+        try:
+            c0 = case0(x, solver=solver)
+        except (SolveError, WorkbookError) as exc:
+            return done("infeasible", why=_minimum_load_excess(case, lineup, level) or _first_line(exc))
+        return done("secure", cost_usd_h=c0.cost_usd / hours, rounds=1)
+    try:
+        loop = secured_loop(x, security_case(x), limits_of(x), solver=solver, priced=False)
+    except SolveError as exc:
+        floor = _minimum_load_excess(case, lineup, level)
+        if floor:
+            return done("infeasible", why=floor)
+        return done("insecure", why=f"no dispatch of this line-up holds the limits as hard rows (the security LP "
+                                    f"ended {_termination(exc)})")
+    except WorkbookError as exc:
+        return done("infeasible", why=_first_line(exc))
+    events = [o for o in loop.secured if o.scenario != BASE_ID]
+    worst = min(events, key=lambda o: o.nadir_hz) if events else None
+    kw = dict(binding=worst.scenario if worst else None, nadir_hz=worst.nadir_hz if worst else None,
+              shed_mw=worst.shed_mw if worst else 0.0, rounds=loop.attempt + 1)
+    if not loop.secure:
+        bad = [o.scenario for o in loop.secured if not o.secure]
+        return done("insecure", why="the simulation breaks a limit in " + ", ".join(bad), **kw)
+    return done("secure", cost_usd_h=loop.secured[0].cost_usd / hours, **kw)
+
+
+def _minimum_load_excess(case: Case, lineup: Lineup, level: Level) -> str | None:
+    """Why an LP of the line-up had no solution where its units' minimum stable loads exceed the load."""
+    floor = float(case.generators.loc[list(lineup), "P_g_min"].sum())
+    load = period_load_mw(case, level.load_scale)
+    if floor > load:
+        return f"the running units' minimum stable loads (P_g_min) add up to {floor:.4g} MW, the load is {load:.4g} MW"
+    return None
+
+
+def _termination(exc: SolveError) -> str:
+    """The solver's termination in a SolveError's message ("ended with termination 'infeasible'")."""
+    import re
+
+    found = re.search(r"termination '([^']+)'", str(exc))
+    return f"'{found.group(1)}'" if found else "without a solution"
+
+
+def _first_line(exc: Exception) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0][:300] if text else type(exc).__name__
