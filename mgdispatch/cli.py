@@ -353,7 +353,8 @@ def _cmd_commit(args) -> int:
     from .studies.commit.run import SCHEDULES, run_commitment
 
     say = None if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
-    c = run_commitment(args.workbook, method=args.method, solver=args.solver, progress=say)
+    c = run_commitment(args.workbook, method=args.method, solver=args.solver, progress=say,
+                       workers=args.workers, scheduler=args.scheduler)
     for key, title in SCHEDULES.items():
         p = c.plans.get(key)
         print(f"{title:40s} " + ("no schedule holds" if p is None else
@@ -626,6 +627,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--solver", help="LP solver of the judgements (default: the workbook's system.solver)")
     sp.add_argument("--out", help="report folder (default: reports/<workbook stem>_commit); a previous one there is "
                                   "replaced atomically, a folder holding other files is refused")
+    sp.add_argument("--workers", type=int, metavar="N", help="judge the line-ups on a local Dask cluster of N worker "
+                                                             "processes (default: one per core; 0: in this process)")
+    sp.add_argument("--scheduler", metavar="ADDRESS", help="judge them on an existing Dask scheduler "
+                                                           "(tcp://host:8786), as mgdispatch sweep does")
     sp.add_argument("--no-report", action="store_true", help="print the schedules only")
 
     sp = add("sweep", _cmd_sweep,

@@ -21,7 +21,7 @@ import pandas as pd
 from ..errors import Issue, WorkbookError
 from ..limits import Limits
 from .case import Case, Locator
-from .parse import parse_sheet
+from .parse import parse_sheet, side_settings
 from .schema import COMMITMENT, PERIODS, UNITS
 from .validate import read_case
 from .xlsx import load_bytes, read_raw
@@ -56,8 +56,9 @@ def names_of(text: Any) -> tuple[str, ...]:
 
 
 def period_load_mw(case: Case, load_scale: float) -> float:
-    """The total active load [MW] of a period at ``load_scale`` (times system.load_scale)."""
-    return float(case.loads["P_d"].clip(lower=0).sum()) * float(case.settings["load_scale"]) * float(load_scale)
+    """The total active load [MW] of a period at ``load_scale`` (times system.load_scale), net of negative
+    loads (a PV plant entered as a load)."""
+    return float(case.loads["P_d"].sum()) * float(case.settings["load_scale"]) * float(load_scale)
 
 
 def read_commitment(path: str | os.PathLike, limits: Limits | None = None) -> tuple[CommitBook, Case]:
@@ -68,15 +69,13 @@ def read_commitment(path: str | os.PathLike, limits: Limits | None = None) -> tu
     data = load_bytes(path, limits)
     raw = read_raw(data, name=path, limits=limits)
     loc, issues = Locator(), []
-    settings = {c.name: c.default for c in COMMITMENT.columns}
-    if COMMITMENT.name in raw.sheets:
-        settings = parse_sheet(raw.sheets[COMMITMENT.name], COMMITMENT, loc, issues)
+    settings = side_settings(raw, COMMITMENT, loc, issues)
     periods = parse_sheet(raw.sheets[PERIODS.name], PERIODS, loc, issues) if PERIODS.name in raw.sheets else None
     units = parse_sheet(raw.sheets[UNITS.name], UNITS, loc, issues) if UNITS.name in raw.sheets else None
     if periods is None:
         issues.append(Issue(PERIODS.name, None, "missing sheet 'periods': a unit commitment needs the operating day, "
                                                 "one row per period (`mgdispatch template --commit` writes one)"))
-    elif not len(periods) and not any(i.sheet == PERIODS.name for i in issues):
+    elif not len(periods) and not any(i.sheet == PERIODS.name and i.severity == "error" for i in issues):
         issues.append(Issue(PERIODS.name, "2:2", "the periods sheet has no period: give one row per period of the day"))
     try:
         case = read_case(data, name=path, limits=limits)

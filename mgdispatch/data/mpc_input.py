@@ -23,7 +23,7 @@ from .case import Case, Locator
 from .load_model import Profile
 from .load_profile import SUFFIXES, profile_file, profile_sheet
 from .profiles import profile_from_events
-from .parse import parse_sheet
+from .parse import side_settings
 from .schema import MPC, PROFILE
 from .validate import is_multiple, is_on_grid, read_case
 from .xlsx import file_beside, load_bytes, read_raw
@@ -60,9 +60,7 @@ def read_mpc(path: str | os.PathLike, limits: Limits | None = None,
     data = load_bytes(path, limits)
     raw = read_raw(data, name=path, limits=limits)
     loc, issues = Locator(), []
-    settings = {c.name: c.default for c in MPC.columns}
-    if MPC.name in raw.sheets:
-        settings = parse_sheet(raw.sheets[MPC.name], MPC, loc, issues)
+    settings = side_settings(raw, MPC, loc, issues)
     try:
         case = read_case(data, name=path, limits=limits)
     except WorkbookError as exc:

@@ -262,6 +262,14 @@ def parse_sheet(raw: RawSheet, spec: Sheet, loc: Locator, issues: list[Issue]):
     return (_parse_settings if spec.kind == "settings" else _parse_table)(raw, spec, loc, issues)
 
 
+def side_settings(raw: RawWorkbook, spec: Sheet, loc: Locator, issues: list[Issue]) -> dict[str, Any]:
+    """A command's optional settings sheet (mpc, commitment) parsed by cell, or the schema's defaults
+    where the workbook has none."""
+    if spec.name not in raw.sheets:
+        return {c.name: c.default for c in spec.columns}
+    return _parse_settings(raw.sheets[spec.name], spec, loc, issues)
+
+
 def parse(raw: RawWorkbook) -> tuple[Case, list[Issue]]:
     """Typed parsing of every sheet; returns the Case (possibly partial) and all issues found."""
     issues: list[Issue] = list(raw.notes)

@@ -83,10 +83,13 @@ def judgements_table(c: Commitment) -> Table:
     rows = []
     for (L, lev, secured), j in sorted(c.judgements.items(), key=lambda kv: (not kv[0][2], kv[0][1].load_scale,
                                                                              kv[0][1].contingencies, kv[0][0])):
-        rows.append([_lineup_text(L), lev.load_scale, "; ".join(lev.contingencies), "yes" if secured else "no",
+        limits = "; ".join(f"{k} {v:g}" for k, v in (("f_min", lev.f_min), ("rocof_max", lev.rocof_max))
+                           if v is not None)
+        rows.append([_lineup_text(L), lev.load_scale, "; ".join(lev.contingencies), limits, "yes" if secured else "no",
                      j.status, j.cost_usd_h, j.binding, j.nadir_hz, j.rounds, j.seconds, j.why])
     return Table("judgements", "Every line-up judged",
-                 [Col("line-up"), Col("load scale", "g"), Col("contingencies"), Col("with security"), Col("status"),
+                 [Col("line-up"), Col("load scale", "g"), Col("contingencies"), Col("period limits"),
+                  Col("with security"), Col("status"),
                   Col("cost [$/h]", ",.2f"), Col("binding event"), Col("nadir [Hz]", ".4f"), Col("rounds", ".0f"),
                   Col("time [s]", ".1f"), Col("why")], rows,
                  f"{len(c.judgements)} judgements, {c.cache_hits} more answered from the cache (periods of equal "

@@ -48,6 +48,11 @@ class Level:
     rocof_max: float | None
 
 
+def unsecured_level(level: Level) -> Level:
+    """The level as the unsecured judge (Case 0) sees it: its load alone (no contingencies, no limits)."""
+    return Level(level.load_scale, (), None, None)
+
+
 def level_of(row) -> Level:
     """The Level of a row of CommitBook.periods."""
     def opt(v):
@@ -81,7 +86,9 @@ class Judgement:
         return self.status == "secure"
 
     def to_json(self) -> dict[str, Any]:
-        return {"lineup": list(self.lineup), "load_scale": self.level.load_scale, "secured": self.secured,
+        return {"lineup": list(self.lineup), "load_scale": self.level.load_scale,
+                "contingencies": list(self.level.contingencies), "f_min_hz": self.level.f_min,
+                "rocof_max_hz_s": self.level.rocof_max, "secured": self.secured,
                 "status": self.status, "cost_usd_h": self.cost_usd_h, "binding": self.binding,
                 "nadir_hz": self.nadir_hz, "shed_mw": self.shed_mw, "rounds": self.rounds, "why": self.why,
                 "seconds": self.seconds}

@@ -23,6 +23,7 @@ Each round the MILP's line-up of every period is judged where it is not yet (C4 
 every proposed line-up has been judged secure the proposal's cost is the MILP's objective, a lower
 bound of every schedule's cost (C1 bounds the line-ups not judged, C4 is exact for those judged):
 the proposal is optimal.  Rounds are finite: each judges at least one new (level, line-up).
+A generator with a falling cost (b < 0) runs to its P_g_max in (C1) (sum p >= load), and B_L counts it so.
 """
 from __future__ import annotations
 
@@ -46,8 +47,6 @@ TANGENTS = 12
 MIP_GAP = 1e-7
 #: (C1) is scaled down by this much, so a bound that equals a judged cost up to rounding stays below it.
 BOUND_SLACK = 1e-7
-#: At most this many rounds (each judges at least one new line-up; 2^|G| x levels bound them anyway).
-MAX_ROUNDS = 500
 
 
 def milp_schedule(case: Case, book: CommitBook, rules: Rules, levels: list[Level],
@@ -63,7 +62,8 @@ def milp_schedule(case: Case, book: CommitBook, rules: Rules, levels: list[Level
     known: dict[tuple[Lineup, Level], Judgement] = {}
     record = {"rounds": 0, "judged": 0, "bound_usd": None}
     milp = CommitMilp(case, book, rules, levels, durations, allowed, trips)
-    for rnd in range(1, MAX_ROUNDS + 1):
+    max_rounds = (2 ** len(rules.gens)) * len(set(levels))  # each round judges a new (line-up, level)
+    for rnd in range(1, max_rounds + 1):
         record["rounds"] = rnd
         proposal, bound = milp.solve()
         record["bound_usd"] = bound
@@ -76,12 +76,12 @@ def milp_schedule(case: Case, book: CommitBook, rules: Rules, levels: list[Level
         if not new:
             costs = [{L: known[(L, levels[t])].cost_usd_h * durations[t]} for t, L in enumerate(proposal)]
             return plan_of(rules, list(proposal), costs, "milp"), record
-        found = judge_many(new)
-        known.update(found)
-        for key, j in found.items():
-            milp.cut(key[0], key[1], j)
+        found = judge_many([(L, levels[t]) for t, L in enumerate(proposal)])  # the known ones from the cache
+        for key in new:
+            known[key] = found[key]
+            milp.cut(key[0], key[1], found[key])
         record["judged"] = len(known)
-    raise SolveError(f"the commitment MILP did not settle in {MAX_ROUNDS} rounds")
+    raise SolveError(f"the commitment MILP did not settle in {max_rounds} rounds")  # pragma: no cover - finite
 
 
 class CommitMilp:
@@ -151,7 +151,12 @@ class CommitMilp:
                 continue
             mismatch = sum(1 - m.u[g, t] for g in lineup) + sum(m.u[g, t] for g in self.gens if g not in lineup)
             if j.ok:  # (C4): the judged cost above the bound (C1) gives of the line-up
-                lift = max(0.0, j.cost_usd_h - (1 - BOUND_SLACK) * self.bound_usd_h(lineup, level))
+                bound = (1 - BOUND_SLACK) * self.bound_usd_h(lineup, level)
+                if j.cost_usd_h < bound - 1e-6 * abs(bound):
+                    log.warning("commit milp: line-up %s judged at $%.4f/h, below the bound (C1) of $%.4f/h: the "
+                                "MILP's optimum is not proved for it (a load event below the base load?)",
+                                "+".join(lineup), j.cost_usd_h, bound)
+                lift = max(0.0, j.cost_usd_h - bound)
                 m.cuts.add(m.theta[t] >= self.durations[t] * ((1 - BOUND_SLACK) * sum(m.fuel[g, t] for g in self.gens)
                                                               + lift * (1 - mismatch)))
             else:
@@ -172,9 +177,9 @@ class CommitMilp:
             edges = np.concatenate([[Pmin], 0.5 * (p0[1:] + p0[:-1]), [Pmax]])
             segments += [(2 * a * p0[k] + b, edges[k + 1] - edges[k]) for k in range(TANGENTS)]
         for slope, width in sorted(segments):
-            if need <= 0:
+            if need <= 0 and slope >= 0:
                 break
-            take = min(width, need)
+            take = width if slope < 0 else min(width, need)  # a falling cost runs to its end: sum p >= load only
             total += slope * take
             need -= take
         return total

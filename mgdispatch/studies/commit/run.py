@@ -27,10 +27,12 @@ from ...data.case import Case
 from ...data.commit_input import CommitBook, read_commitment
 from ...errors import Issue, WorkbookError
 from ...limits import Limits
-from .lineup import Judgement, Level, Lineup, judge, level_of
+from .lineup import Judgement, Level, Lineup, judge, level_of, unsecured_level
 from .milp import milp_schedule
 from .schedule import Plan, Rules, dp_schedule
 
+#: The most generators an enumeration takes (2^12 - 1 = 4,095 line-ups per load level).
+ENUMERATE_MAX = 12
 #: The schedules a commitment reports (module docstring).
 SCHEDULES = {"secured": "secured commitment", "unsecured": "commitment without frequency security",
              "all_on": "every available unit on"}
@@ -49,10 +51,11 @@ class Commitment:
     levels: list[Level]
     search: dict[str, Any] = field(default_factory=dict)
     timings_s: dict[str, float] = field(default_factory=dict)
-    cache_hits: int = 0
+    cache_hits: int = 0  # requests for a (line-up, level) judged before: periods of equal level, schedules sharing
 
     def judgement(self, t: int, lineup: Lineup, secured: bool = True) -> Judgement | None:
-        return self.judgements.get((lineup, self.levels[t], secured))
+        level = self.levels[t] if secured else unsecured_level(self.levels[t])
+        return self.judgements.get((lineup, level, secured))
 
     @property
     def cost_of_security_usd(self) -> dict[str, float | None]:
@@ -87,6 +90,7 @@ class Commitment:
                               for k, p in self.plans.items()},
                 "cost_of_security_usd": self.cost_of_security_usd, "periods": periods,
                 "judged": len(self.judgements), "cache_hits": self.cache_hits, "search": dict(self.search),
+                "judgements": [j.to_json() for j in self.judgements.values()],
                 "timings_s": dict(self.timings_s)}
 
 
@@ -105,8 +109,25 @@ def candidate_lineups(gens: list[str], must: set[str], off: set[str]) -> list[Li
 
 def run_commitment(workbook: str | Path, method: str | None = None, solver: str | None = None,
                    limits: Limits | None = None, progress: Callable[[str], None] | None = None,
-                   book_case: tuple[CommitBook, Case] | None = None) -> Commitment:
-    """The commitment of ``workbook`` (module docstring); ``method`` overrides the workbook's."""
+                   book_case: tuple[CommitBook, Case] | None = None, workers: int = 0,
+                   scheduler: str | None = None) -> Commitment:
+    """The commitment of ``workbook`` (module docstring); ``method`` overrides the workbook's.  The
+    judgements run in this process (``workers`` 0), or on Dask as the sweep's do: a LocalCluster of
+    ``workers`` processes (None: one per core) or the scheduler at ``scheduler``."""
+    if workers == 0 and not scheduler:
+        return _run(workbook, method, solver, limits, progress, book_case, None)
+    from ..sweep.run import dask_client
+
+    client, cluster = dask_client(workers, scheduler)
+    try:
+        return _run(workbook, method, solver, limits, progress, book_case, client)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _run(workbook, method, solver, limits, progress, book_case, client) -> Commitment:
     t0 = time.perf_counter()
     book, case = book_case or read_commitment(workbook, limits)
     say = progress or (lambda _text: None)
@@ -114,25 +135,50 @@ def run_commitment(workbook: str | Path, method: str | None = None, solver: str 
     gens = [str(g) for g in case.generators.index]
     if method == "auto":
         method = "enumerate" if len(gens) <= int(book.settings["enumerate_max_units"]) else "milp"
+    if method == "enumerate" and len(gens) > ENUMERATE_MAX:
+        raise WorkbookError([Issue("commitment", book.cell("commitment", "method", "value"),
+                                   f"method = enumerate with {len(gens)} generators would judge {2 ** len(gens) - 1} "
+                                   f"line-ups per load level; at most {ENUMERATE_MAX} generators are enumerated: "
+                                   "use milp (or auto)")], path=book.path)
     rules = Rules.of(case, book)
     levels = [level_of(row) for _, row in book.periods.iterrows()]
     allowed = [(set(row["must_run"]), set(row["unavailable"])) for _, row in book.periods.iterrows()]
     cache: dict[tuple[Lineup, Level, bool], Judgement] = {}
     hits = [0]
 
+    shared = None
+
+    def _judged(todo, secured: bool):
+        """The judgements of ``todo``, in this process or on the Dask client, as they come."""
+        nonlocal shared
+        if client is None or len(todo) < 2:
+            for L, lev in todo:
+                yield judge(case, book, L, lev, secured=secured, solver=solver)
+            return
+        from distributed import as_completed
+
+        if shared is None:  # sent once, not pickled into every task
+            shared = client.scatter([case, book], broadcast=True)
+        futures = [client.submit(judge, shared[0], shared[1], L, lev, secured, solver, pure=False) for L, lev in todo]
+        for fut in as_completed(futures):
+            yield fut.result()
+
     def judge_many(pairs: list[tuple[Lineup, Level]], secured: bool) -> dict[tuple[Lineup, Level], Judgement]:
         out = {}
-        todo = [(L, lev) for L, lev in pairs if (L, lev, secured) not in cache]
+        asked = pairs
+        if not secured:  # Case 0 reads neither the contingencies nor the limits: the load alone is the level
+            pairs = [(L, unsecured_level(lev)) for L, lev in pairs]
+        todo = list(dict.fromkeys((L, lev) for L, lev in pairs if (L, lev, secured) not in cache))
         hits[0] += len(pairs) - len(todo)
-        for i, (L, lev) in enumerate(todo, 1):
-            j = judge(case, book, L, lev, secured=secured, solver=solver)
+        for i, j in enumerate(_judged(todo, secured), 1):
+            L, lev = j.lineup, j.level
             cache[(L, lev, secured)] = j
             say(f"commit: judged {'+'.join(L)} at load x{lev.load_scale:g}"
                 + (f" and {', '.join(lev.contingencies)}" if lev.contingencies else "")
                 + f" ({'with' if secured else 'without'} security): {j.status}"
                 + (f", ${j.cost_usd_h:,.2f}/h" if j.ok else f" ({j.why})") + f" [{i}/{len(todo)}, {j.seconds:.1f} s]")
-        for L, lev in pairs:
-            out[(L, lev)] = cache[(L, lev, secured)]
+        for (L, lev), key in zip(asked, pairs):
+            out[(L, lev)] = cache[(*key, secured)]
         return out
 
     plans: dict[str, Plan | None] = {}
@@ -151,13 +197,14 @@ def run_commitment(workbook: str | Path, method: str | None = None, solver: str 
         if key == "secured" and plans[key] is None:
             raise WorkbookError(_no_schedule(book, levels, allowed, gens, cache), path=book.path)
     on = [tuple(g for g in gens if g not in off) for _, off in allowed]
-    found = judge_many(sorted(set(zip(on, levels)), key=lambda k: (k[1].load_scale, k[0])), True)
-    if all(found[(L, lev)].ok for L, lev in zip(on, levels)):
-        from .schedule import plan_of
-        plans["all_on"] = plan_of(rules, on, [{L: found[(L, lev)].cost_usd_h * h}
-                                              for L, lev, h in zip(on, levels, book.periods["duration_h"])], "all_on")
-    else:
-        plans["all_on"] = None
+    found = judge_many(list(zip(on, levels)), True)
+    hours = [float(h) for h in book.periods["duration_h"]]
+    costs = [{L: found[(L, lev)].cost_usd_h * h} for L, lev, h in zip(on, levels, hours) if found[(L, lev)].ok]
+    # every available unit on, if each period's line-up is secure and the rules allow the walk through them
+    plans["all_on"] = dp_schedule(rules, hours, costs) if len(costs) == len(on) else None
+    if plans["all_on"] is not None:
+        plans["all_on"].method = "all_on"
+    search["all_on"] = {"method": "all_on", "holds": plans["all_on"] is not None}
     return Commitment(book, case, method, plans, cache, levels, search, {"total": time.perf_counter() - t0},
                       hits[0])
 
@@ -166,8 +213,8 @@ def _enumerate(rules: Rules, book: CommitBook, levels: list[Level], allowed, gen
                judge_pairs: Callable) -> Plan | None:
     """Every line-up of every period judged (each distinct level once), then the exact programme."""
     cands = [candidate_lineups(gens, must, off) for must, off in allowed]
-    pairs = sorted({(L, lev) for Ls, lev in zip(cands, levels) for L in Ls}, key=lambda k: (k[1].load_scale, k[0]))
-    found = judge_pairs(pairs)
+    # every period's line-ups in turn: a period of a level judged before is answered by the cache
+    found = judge_pairs([(L, lev) for Ls, lev in zip(cands, levels) for L in Ls])
     durations = [float(h) for h in book.periods["duration_h"]]
     costs = [{L: found[(L, lev)].cost_usd_h * h for L in Ls if found[(L, lev)].ok}
              for Ls, lev, h in zip(cands, levels, durations)]
@@ -175,16 +222,20 @@ def _enumerate(rules: Rules, book: CommitBook, levels: list[Level], allowed, gen
 
 
 def _no_schedule(book: CommitBook, levels: list[Level], allowed, gens: list[str], cache) -> list[Issue]:
-    """Why no secured schedule holds: per period without a secure line-up, the period's cell and what the
-    largest line-up met; else the minimum up/down times."""
+    """Why no secured schedule holds: per period without a secure line-up among those judged that it allows
+    (all of them for the enumeration; those the MILP proposed), the period's cell and what the largest met;
+    else the minimum up/down times."""
     out = []
     for t, (p, _) in enumerate(book.periods.iterrows()):
-        judged = [j for (L, lev, sec), j in cache.items() if sec and lev == levels[t]]
-        if judged and not any(j.ok for j in judged):
-            big = max(judged, key=lambda j: len(j.lineup))
+        must, off = allowed[t]
+        judged = [j for (L, lev, sec), j in cache.items()
+                  if sec and lev == levels[t] and must <= set(L) and not off & set(L)]
+        if not any(j.ok for j in judged):
+            big = max(judged, key=lambda j: len(j.lineup)) if judged else None
             out.append(Issue("periods", book.cell("periods", p, "load_scale"),
-                             f"period {p}: no line-up is secure; the largest, {'+'.join(big.lineup)}, is "
-                             f"{big.status}: {big.why}"))
+                             f"period {p}: no line-up judged is secure" + (
+                                 f"; the largest, {'+'.join(big.lineup)}, is {big.status}: {big.why}" if big else
+                                 " (none passes the capacity conditions)")))
     if not out:
         out.append(Issue("units", None, "every period has a secure line-up, but the minimum up and down times "
                                         "(and the initial status) leave no schedule that moves between them"))

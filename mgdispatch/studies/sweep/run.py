@@ -263,13 +263,12 @@ class _Watch:
                               "finished are written): start workers and run the same command again")
 
 
-def _dask(tasks, defn: SweepDefinition, on_rows: Callable, workers: int | None, scheduler: str | None,
-          progress: Progress, worker_wait: float = WORKER_WAIT_S) -> tuple[str | None, int | None]:
-    """The tasks on Dask (module docstring); returns the dashboard link and the number of workers.
-    A task that raised (a worker died under it too often) is a failed row; a task the cluster lost
-    (the scheduler gone, the run cancelled) is not written, so a rerun computes it: OutputError."""
+def dask_client(workers: int | None, scheduler: str | None):
+    """A Dask client of an existing scheduler (``scheduler``) or of a LocalCluster of ``workers`` worker
+    processes (one thread each, the BLAS threads pinned, Ctrl-C left to the parent: WORKER_SETUP), and the
+    cluster (None for a scheduler's); the caller closes both.  OutputError where neither can be had."""
     try:
-        from distributed import Client, LocalCluster, as_completed
+        from distributed import Client, LocalCluster
     except ImportError as exc:  # pragma: no cover - a dependency of the package
         raise OutputError(f"Dask distributed is not installed ({exc}); pip install 'dask[distributed]'") from None
     for name in ("distributed", "tornado", "bokeh"):
@@ -277,21 +276,32 @@ def _dask(tasks, defn: SweepDefinition, on_rows: Callable, workers: int | None, 
     cluster = None
     try:
         if scheduler:
-            client = Client(scheduler, timeout="30s")
-        else:
-            saved = {k: os.environ.get(k) for k in THREAD_ENV}
-            os.environ.update({k: saved[k] or v for k, v in THREAD_ENV.items()})  # the worker processes inherit it
-            try:
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0" if _has_bokeh() else None, silence_logs=logging.ERROR,
-                                       preload=[WORKER_SETUP])
-            finally:
-                for k, v in saved.items():
-                    os.environ.pop(k, None) if v is None else os.environ.__setitem__(k, v)
-            client = Client(cluster)
+            return Client(scheduler, timeout="30s"), None
+        saved = {k: os.environ.get(k) for k in THREAD_ENV}
+        os.environ.update({k: saved[k] or v for k, v in THREAD_ENV.items()})  # the worker processes inherit it
+        try:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0" if _has_bokeh() else None, silence_logs=logging.ERROR,
+                                   preload=[WORKER_SETUP])
+        finally:
+            for k, v in saved.items():
+                os.environ.pop(k, None) if v is None else os.environ.__setitem__(k, v)
+        return Client(cluster), cluster
     except (OSError, ValueError, TypeError) as exc:
+        if cluster is not None:
+            cluster.close()
         where = f"the Dask scheduler {scheduler}" if scheduler else "a local Dask cluster"
         raise OutputError(f"cannot reach {where}: {exc}") from None
+
+
+def _dask(tasks, defn: SweepDefinition, on_rows: Callable, workers: int | None, scheduler: str | None,
+          progress: Progress, worker_wait: float = WORKER_WAIT_S) -> tuple[str | None, int | None]:
+    """The tasks on Dask (module docstring); returns the dashboard link and the number of workers.
+    A task that raised (a worker died under it too often) is a failed row; a task the cluster lost
+    (the scheduler gone, the run cancelled) is not written, so a rerun computes it: OutputError."""
+    client, cluster = dask_client(workers, scheduler)
+    from distributed import as_completed  # dask_client has made sure it is there
+
     futures, lost = {}, []
     try:
         link = client.dashboard_link if (scheduler or _has_bokeh()) else None

@@ -111,7 +111,7 @@ def test_a_period_no_line_up_secures_is_named(tmp_path):
     with pytest.raises(WorkbookError) as err:
         run_commitment(wb)
     assert err.value.issues[0].where == "periods!C2"
-    assert "no line-up is secure" in err.value.issues[0].message
+    assert "no line-up judged is secure" in err.value.issues[0].message
 
 
 def fleet_book(tmp_path, P_max: dict, periods, units=(), M=None, trips="listed", costs=None):
@@ -263,3 +263,31 @@ def test_commit_command_writes_its_folder_with_hostile_text_escaped(tmp_path, ca
     (tmp_path / "mine" / "notes.txt").write_text("the user's")
     assert main(["commit", str(wb), "--out", str(tmp_path / "mine"), "--quiet"]) != 0
     assert (tmp_path / "mine" / "notes.txt").read_text() == "the user's"
+
+
+def test_a_falling_cost_keeps_the_milp_exact(tmp_path):
+    """A unit whose linear cost b is negative runs to its P_g_max in the MILP's bound (C1); the lift of its
+    judged cost (C4) must count that, or the MILP keeps proposing it (review of issue 28).  $/h: X alone 19,
+    Y alone 10, both 19: the optimum is Y alone, $10, for both methods."""
+    book, case = fleet_book(tmp_path, {"X": 20.0, "Y": 20.0}, [dict(period="p0", duration_h=1.0)],
+                            costs={"X": (0.0, -1.0, 29.0), "Y": (0.0, 1.0, 0.0)})
+    per_h = {("X",): 19.0, ("Y",): 10.0, ("X", "Y"): 19.0}
+    dp, milp, _, _ = stub_search(book, case, lambda L, lev: per_h[L])
+    for plan in (dp, milp):
+        assert plan.lineups == [("Y",)] and plan.total_usd == pytest.approx(10.0, rel=1e-9)
+
+
+def test_every_unit_on_obeys_the_minimum_down_time(tmp_path, monkeypatch):
+    """X stopped at the start of the day with a 3 h minimum down time cannot be on in the first periods:
+    "every unit on" has no schedule then (it was costed as if X ran from the first hour)."""
+    import mgdispatch.studies.commit.run as run
+
+    per_h = {("X",): 10.0, ("Y",): 30.0, ("X", "Y"): 35.0}
+    monkeypatch.setattr(run, "judge", lambda case, book, L, lev, secured=True, solver=None:
+                        Judgement(L, lev, secured, "secure", per_h[L]))
+    periods = [dict(period=f"p{i}", duration_h=1.0) for i in range(3)]
+    units = [dict(gen="X", min_down=3.0, initial_status="off", initial_hours=0.0), dict(gen="Y", initial_status="on")]
+    book, case = fleet_book(tmp_path, {"X": 20.0, "Y": 20.0}, periods, units)
+    c = run.run_commitment("unused", method="enumerate", book_case=(book, case))
+    assert c.plans["secured"].lineups == [("Y",)] * 3
+    assert c.plans["all_on"] is None and c.cost_of_security_usd["vs_all_on"] is None
