@@ -166,6 +166,8 @@ def _traces_written(summary) -> str:
 def _cmd_run(args) -> int:
     from .studies.run import run_cases
 
+    if args.case == "commit":  # the commitment's own folder (summary.json, results.xlsx and its report)
+        return _commit(args.workbook, args.out, args.quiet, True, solver=args.solver)
     summary = run_cases(args.workbook, cases=args.case, out=args.out, solver=args.solver, method=args.method,
                         tee=args.verbose >= 2, simulate=not args.no_simulate)
     for key, c in summary.cases.items():
@@ -245,6 +247,8 @@ def _cmd_report(args) -> int:
     from .report.write import make_report
     from .stages import Progress
 
+    if args.case == "commit":
+        return _commit(args.workbook, args.out, args.quiet, True, solver=args.solver)
     rep = make_report(args.workbook, args.out, solver=args.solver, method=args.method, tee=args.verbose >= 1,
                       progress=Progress(sys.stderr, enabled=not args.quiet), cases=args.case)
     if "opf" in rep.summary.cases:
@@ -349,12 +353,19 @@ def _mpc_locked(args, out: Path, lock) -> int:
 
 
 def _cmd_commit(args) -> int:
+    return _commit(args.workbook, args.out, args.quiet, not args.no_report, method=args.method, solver=args.solver,
+                   workers=args.workers, scheduler=args.scheduler)
+
+
+def _commit(workbook, out, quiet: bool, report: bool, **kw) -> int:
+    """mgdispatch commit, and run/report --case commit (its defaults: the workbook's method, one Dask
+    worker per core): the schedules printed and, with ``report``, the commitment's folder written."""
     from .report.commit_report import write_commit_report
     from .studies.commit.run import SCHEDULES, run_commitment
 
-    say = None if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
-    c = run_commitment(args.workbook, method=args.method, solver=args.solver, progress=say,
-                       workers=args.workers, scheduler=args.scheduler)
+    say = None if quiet else (lambda text: print(text, file=sys.stderr, flush=True))
+    kw.setdefault("workers", None)
+    c = run_commitment(workbook, progress=say, **kw)
     for key, title in SCHEDULES.items():
         p = c.plans.get(key)
         print(f"{title:40s} " + ("no schedule holds" if p is None else
@@ -365,8 +376,8 @@ def _cmd_commit(args) -> int:
             print(f"cost of security {label}: ${sec[k]:+,.2f}")
     print(f"{len(c.judgements)} line-up judgements ({c.cache_hits} cache hits), method {c.method}, "
           f"{c.timings_s['total']:.1f} s")
-    if not args.no_report:
-        print(f"wrote {write_commit_report(c, args.workbook, args.out)}")
+    if report:
+        print(f"wrote {write_commit_report(c, workbook, out)}")
     return EXIT_OK
 
 
@@ -572,8 +583,10 @@ def build_parser() -> argparse.ArgumentParser:
              "mgdispatch run data_xlsx/shipboard18.xlsx --case 0 --out out/")
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
     sp.add_argument("--case", default="0", help="0 (dynamics-aware OPF), 1, 2, all, opf (the standard OPF "
-                                                "alone, no simulation), or security (Cases 0, 1, 2 and every "
-                                                "contingency of the workbook) (default: 0)")
+                                                "alone, no simulation), security (Cases 0, 1, 2 and every "
+                                                "contingency of the workbook), or commit (the unit commitment of "
+                                                "its periods sheet, as mgdispatch commit; --out its folder) "
+                                                "(default: 0)")
     sp.add_argument("--out", help="folder for summary.json and results.xlsx (created; existing files are replaced)")
     sp.add_argument("--solver", help="LP solver (default: the workbook's system.solver)")
     sp.add_argument("--method", choices=("auto", "ipm", "simplex", "pdlp"), help="LP method (default: the workbook's)")
@@ -594,8 +607,9 @@ def build_parser() -> argparse.ArgumentParser:
              "mgdispatch report data_xlsx/shipboard18.xlsx --out reports/shipboard18")
     sp.add_argument("workbook", nargs="?", default=str(BUNDLED), help="workbook (.xlsx); default: the bundled shipboard case")
     sp.add_argument("--case", default="all", help="as for run: 0, 1, 2, a comma list, all, opf (the standard OPF "
-                                                  "alone: its cost, dispatch and losses, no figures), or security "
-                                                  "(all, plus the contingencies) (default: all)")
+                                                  "alone: its cost, dispatch and losses, no figures), security "
+                                                  "(all, plus the contingencies), or commit (mgdispatch commit's "
+                                                  "report; default folder reports/<stem>_commit) (default: all)")
     sp.add_argument("--out", help="report folder (default: reports/<workbook stem>); a previous report there is "
                                   "replaced atomically, a folder holding other files is refused")
     sp.add_argument("--solver", help="LP solver (default: the workbook's system.solver)")

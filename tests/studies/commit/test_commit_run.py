@@ -291,3 +291,16 @@ def test_every_unit_on_obeys_the_minimum_down_time(tmp_path, monkeypatch):
     c = run.run_commitment("unused", method="enumerate", book_case=(book, case))
     assert c.plans["secured"].lineups == [("Y",)] * 3
     assert c.plans["all_on"] is None and c.cost_of_security_usd["vs_all_on"] is None
+
+
+def test_report_case_commit_is_the_commit_command(tmp_path, capsys):
+    """`mgdispatch report WB --case commit` writes the commitment's folder, as `mgdispatch commit` does."""
+    import json
+
+    from mgdispatch.cli import main
+
+    wb = hand_workbook(tmp_path, [dict(period="p1", duration_h=1.0)])
+    assert main(["report", str(wb), "--case", "commit", "--out", str(tmp_path / "rep"), "--quiet"]) == 0
+    assert "$270.00" in capsys.readouterr().out
+    summary = json.loads((tmp_path / "rep" / "summary.json").read_text())["commitment"]
+    assert summary["schedules"]["unsecured"]["total_usd"] == pytest.approx(250.0, rel=1e-6)
