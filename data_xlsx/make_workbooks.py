@@ -470,7 +470,8 @@ def shipboard18_day_records() -> tuple[dict, dict]:
                   source="reconstructed: assumed commitment data ($25 a start, 2 h minimum up, 1 h minimum down, "
                          "the two MTGs running for 8 h before midnight), not the ship's data")]
     records["provenance"] = prov
-    commit = {"commitment": {"method": "auto", "enumerate_max_units": 8, "trips": "every_running"},
+    commit = {"commitment": {"method": "auto", "enumerate_max_units": 8, "trips": "every_running",
+                             "battery_bridge_h": 0.25},
               "periods": periods, "units": [dict(gen=g, **u) for g, u in DAY_UNITS.items()]}
     return records, commit
 

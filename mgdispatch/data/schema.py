@@ -584,6 +584,11 @@ COMMITMENT = Sheet(
                "gen_trip row of the contingencies sheet, which every generator must then have) besides the "
                "period's listed contingencies; listed = only the contingencies the period lists.",
                default="every_running", choices=COMMIT_TRIPS),
+        Column("battery_bridge_h", "float", "h", "Storage as reserve: how long a battery must keep up what it "
+               "gives after a trip above its set-point (its droop share at the end of the judged horizon) until the "
+               "lost set's output is replaced (a standby set started and loaded); a line-up whose batteries hold "
+               "less energy above SoC_min than that takes is insecure.  0 = not checked (the horizon alone); 0.25 h "
+               "is a settings default, not a published value.", default=0.25, ge=0),
     ),
     required=False,
 )

@@ -86,11 +86,13 @@ def judgements_table(c: Commitment) -> Table:
         limits = "; ".join(f"{k} {v:g}" for k, v in (("f_min", lev.f_min), ("rocof_max", lev.rocof_max))
                            if v is not None)
         rows.append([_lineup_text(L), lev.load_scale, "; ".join(lev.contingencies), limits, "yes" if secured else "no",
-                     j.status, j.cost_usd_h, j.binding, j.nadir_hz, j.rounds, j.seconds, j.why])
+                     j.status, j.cost_usd_h, j.binding, j.nadir_hz, j.bridge_mwh if c.case.storage.shape[0] else None,
+                     j.rounds, j.seconds, j.why])
     return Table("judgements", "Every line-up judged",
                  [Col("line-up"), Col("load scale", "g"), Col("contingencies"), Col("period limits"),
                   Col("with security"), Col("status"),
-                  Col("cost [$/h]", ",.2f"), Col("binding event"), Col("nadir [Hz]", ".4f"), Col("rounds", ".0f"),
+                  Col("cost [$/h]", ",.2f"), Col("binding event"), Col("nadir [Hz]", ".4f"),
+                  Col("battery bridge [MWh]", ".3f"), Col("rounds", ".0f"),
                   Col("time [s]", ".1f"), Col("why")], rows,
                  f"{len(c.judgements)} judgements, {c.cache_hits} more answered from the cache (periods of equal "
                  "level, and the schedules sharing them).")

@@ -13,6 +13,8 @@ every_running``) and the contingencies of its mode; a trip of a stopped unit is 
   the LP held) with the limits as hard rows.  Secure when every scenario holds every limit in
   simulation; the cost is the secured base case's simulated cost (Table II on the simulated P_m, as the
   security study counts it), per hour;
+  Where the case has batteries, they must also hold the energy to keep up, for battery_bridge_h, what
+  they give after each trip above their set-points (:func:`bridge_energy`: storage as reserve);
 * not ``secured`` (the unsecured commitment): Case 0 (the dynamics-aware OPF without limits) and its
   simulated cost per hour; feasible when its LP solves.
 
@@ -80,6 +82,7 @@ class Judgement:
     rounds: int = 0
     why: str = ""
     seconds: float = 0.0
+    bridge_mwh: float = 0.0  # the energy a battery gives to bridge a trip (bridge_energy; 0 without)
 
     @property
     def ok(self) -> bool:
@@ -90,7 +93,8 @@ class Judgement:
                 "contingencies": list(self.level.contingencies), "f_min_hz": self.level.f_min,
                 "rocof_max_hz_s": self.level.rocof_max, "secured": self.secured,
                 "status": self.status, "cost_usd_h": self.cost_usd_h, "binding": self.binding,
-                "nadir_hz": self.nadir_hz, "shed_mw": self.shed_mw, "rounds": self.rounds, "why": self.why,
+                "nadir_hz": self.nadir_hz, "shed_mw": self.shed_mw, "bridge_mwh": self.bridge_mwh,
+                "rounds": self.rounds, "why": self.why,
                 "seconds": self.seconds}
 
 
@@ -197,7 +201,35 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
     if not loop.secure:
         bad = [o.scenario for o in loop.secured if not o.secure]
         return done("insecure", why="the simulation breaks a limit in " + ", ".join(bad), **kw)
-    return done("secure", cost_usd_h=loop.secured[0].cost_usd / hours, **kw)
+    need, short = bridge_energy(x, events, float(book.settings.get("battery_bridge_h") or 0.0))
+    if short:
+        return done("insecure", why=short, bridge_mwh=need, **kw)
+    return done("secure", cost_usd_h=loop.secured[0].cost_usd / hours, bridge_mwh=need, **kw)
+
+
+def bridge_energy(case: Case, events, bridge_h: float) -> tuple[float, str | None]:
+    """Storage as reserve: the largest energy [MWh] a battery must give to keep up, for ``bridge_h``
+    hours, what it delivers above its set-point at the end of a scenario's horizon (its share of a
+    lost set's output), over the scenarios ``events`` (Outcomes of the secured dispatch); and why the
+    line-up is insecure where a battery holds less above SoC_min at that instant (None: it holds
+    enough, or nothing is asked)."""
+    B = case.storage
+    if not len(B) or bridge_h <= 0:
+        return 0.0, None
+    S_base = float(case.settings["S_base"])
+    worst = 0.0
+    for o in events:
+        sim = o.sim
+        for k, b in enumerate(sim.storage_ids):
+            extra = max(0.0, float(sim.P_b[-1, k] - sim.P_b_r[-1, k])) * S_base  # MW
+            need = extra * bridge_h / float(B.at[b, "eta_dis"])
+            held = max(0.0, float(sim.SoC[-1, k]) - float(B.at[b, "SoC_min"])) * float(B.at[b, "E_max"])
+            worst = max(worst, need)
+            if need > held + 1e-9:
+                return worst, (f"after {o.scenario} battery {b} gives {extra:.3g} MW above its set-point: keeping it "
+                               f"up for battery_bridge_h = {bridge_h:g} h takes {need:.3g} MWh, it holds {held:.3g} "
+                               "MWh above SoC_min")
+    return worst, None
 
 
 def _minimum_load_excess(case: Case, lineup: Lineup, level: Level) -> str | None:

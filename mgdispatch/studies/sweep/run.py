@@ -281,7 +281,7 @@ def dask_client(workers: int | None, scheduler: str | None):
         os.environ.update({k: saved[k] or v for k, v in THREAD_ENV.items()})  # the worker processes inherit it
         try:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0" if _has_bokeh() else None, silence_logs=logging.ERROR,
+                                   dashboard_address=":0", silence_logs=logging.ERROR,  # a free port: never 8787 of another cluster
                                    preload=[WORKER_SETUP])
         finally:
             for k, v in saved.items():

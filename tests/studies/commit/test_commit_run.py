@@ -22,7 +22,7 @@ HAND_UNITS = {"A": dict(b=20.0, c=50.0, M=6.4, D=20.0, tau=0.1, inv_R=54.0),
 HAND_LOAD_MW = 10.0
 
 
-def hand_records(periods, units=(), commitment=None, f_min=None):
+def hand_records(periods, units=(), commitment=None, f_min=None, storage=()):
     """A single bus (a copper plate: no losses), two 20 MW units, one 10 MW load, each unit's trip at 0.5 s
     in a 5 s horizon."""
     gens = [dict(gen=g, bus="1", P_g_min=0.0, P_g_max=20.0, Q_g_min=-10.0, Q_g_max=10.0, X_g=0.25, a=0.0, **u)
@@ -32,13 +32,14 @@ def hand_records(periods, units=(), commitment=None, f_min=None):
             "buses": [dict(bus="1")], "lines": [],
             "loads": [dict(load_id="D1", bus="1", P_d=HAND_LOAD_MW, Q_d=2.0)],
             "generators": gens, "agc": [dict(gen="A", alpha=0.5), dict(gen="B", alpha=0.5)],
-            "contingencies": [dict(contingency=f"trip_{g}", kind="gen_trip", element=g, t=0.5) for g in HAND_UNITS]}
+            "contingencies": [dict(contingency=f"trip_{g}", kind="gen_trip", element=g, t=0.5) for g in HAND_UNITS],
+            "storage": list(storage)}
     side = {"periods": periods, "units": list(units), "commitment": commitment or {"method": "enumerate"}}
     return case, side
 
 
-def hand_workbook(tmp_path, periods, units=(), commitment=None, f_min=None, name="hand.xlsx"):
-    case, side = hand_records(periods, units, commitment, f_min)
+def hand_workbook(tmp_path, periods, units=(), commitment=None, f_min=None, name="hand.xlsx", storage=()):
+    case, side = hand_records(periods, units, commitment, f_min, storage)
     return write_commitment(side, tmp_path / name, with_case=case)
 
 
@@ -304,3 +305,28 @@ def test_report_case_commit_is_the_commit_command(tmp_path, capsys):
     assert "$270.00" in capsys.readouterr().out
     summary = json.loads((tmp_path / "rep" / "summary.json").read_text())["commitment"]
     assert summary["schedules"]["unsecured"]["total_usd"] == pytest.approx(250.0, rel=1e-6)
+
+
+#: A battery on the hand case's bus with a droop of K_b = 20 pu (its share of a lost output beside B's D +
+#: 1/R = 20 + 25 pu: 20 / 65 of it).
+HAND_BATTERY = dict(storage="BESS", bus="1", P_dis_max=5.0, P_ch_max=5.0, SoC_0=0.5, SoC_min=0.1, K_b=20.0,
+                    eta_dis=0.95)
+
+
+@pytest.mark.parametrize("E_max, secure", [(4.0, True), (2.0, False)])
+def test_a_battery_must_hold_the_energy_to_bridge_a_trip(tmp_path, E_max, secure):
+    """Storage as reserve: after the trip of A (10 MW, both units running), B and the battery share the
+    loss by D + 1/R = 45 pu against K_b = 20 pu, so the battery keeps up 10 x 20 / 65 = 3.077 MW above its
+    set-point in the quasi-steady state; for battery_bridge_h = 0.25 h at eta_dis = 0.95 that is 0.810 MWh
+    (closed form; 1e-4 relative: 4.5 s after the trip the quasi-steady state is reached to 1e-12 when written).  With E_max = 4 MWh it holds 1.6
+    MWh above SoC_min: secure; with 2 MWh, 0.8 MWh: not, and with the lone units' trips infeasible no
+    line-up is secure, so the period is named."""
+    wb = hand_workbook(tmp_path, [dict(period="p1", duration_h=1.0)], storage=[dict(HAND_BATTERY, E_max=E_max)])
+    if secure:
+        c = run_commitment(wb)
+        j = c.judgement(0, ("A", "B"))
+        assert j.ok and j.bridge_mwh == pytest.approx(10 * 20 / 65 * 0.25 / 0.95, rel=1e-4)
+    else:
+        with pytest.raises(WorkbookError) as err:
+            run_commitment(wb)
+        assert "battery BESS" in err.value.issues[0].message and "0.8" in err.value.issues[0].message
