@@ -174,6 +174,14 @@ def sheddable_loads(case: Case) -> list[str]:
     return [l for l, v in case.loads["shed_max"].items() if given(v) and float(v) > 0]
 
 
+def sheddable_mw(case: Case) -> float:
+    """The most load [MW] a scenario may shed at the base load: sum of shed_max x P_d over L_shed, times
+    system.load_scale."""
+    L = case.loads
+    return sum(float(L.at[l, "shed_max"]) * max(float(L.at[l, "P_d"]), 0.0)
+               for l in sheddable_loads(case)) * float(case.settings["load_scale"])
+
+
 def reactive_share(case: Case, load: str) -> float:
     """Q^d / P^d of a load: what its reactive load falls by per unit of active load shed (Eq. (S1),
     and the simulator's replay of it); 0 for a load with P^d = 0."""
@@ -514,9 +522,7 @@ def check_coverable(case: Case, cons: list[Contingency]) -> None:
     """A WorkbookError naming the contingency's cell where the machines left after a trip cannot carry
     the scenario's load even with every sheddable load shed (the LP would be infeasible: the nodal
     balances (14) hold whatever the frequency limits are)."""
-    S = case.loads
-    shed = sum(float(S.at[l, "shed_max"]) * max(float(S.at[l, "P_d"]), 0.0) for l in sheddable_loads(case))
-    shed *= float(case.settings["load_scale"])
+    shed = sheddable_mw(case)
     problems = []
     for c in cons:
         gens = case.generators.drop(index=[c.tripped]) if c.tripped else case.generators

@@ -80,13 +80,13 @@ def periods_table(c: Commitment) -> Table:
 
 
 def judgements_table(c: Commitment) -> Table:
-    rows = []
+    rows, batteries = [], bool(len(c.case.storage))
     for (L, lev, secured), j in sorted(c.judgements.items(), key=lambda kv: (not kv[0][2], kv[0][1].load_scale,
                                                                              kv[0][1].contingencies, kv[0][0])):
         limits = "; ".join(f"{k} {v:g}" for k, v in (("f_min", lev.f_min), ("rocof_max", lev.rocof_max))
                            if v is not None)
         rows.append([_lineup_text(L), lev.load_scale, "; ".join(lev.contingencies), limits, "yes" if secured else "no",
-                     j.status, j.cost_usd_h, j.binding, j.nadir_hz, j.bridge_mwh if c.case.storage.shape[0] else None,
+                     j.status, j.cost_usd_h, j.binding, j.nadir_hz, j.bridge_mwh if batteries else None,
                      j.rounds, j.seconds, j.why])
     return Table("judgements", "Every line-up judged",
                  [Col("line-up"), Col("load scale", "g"), Col("contingencies"), Col("period limits"),

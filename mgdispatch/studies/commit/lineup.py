@@ -33,7 +33,7 @@ import numpy as np
 from ...data.case import Case
 from ...data.commit_input import CommitBook, period_load_mw
 from ...errors import SolveError, WorkbookError
-from ...opf.security import limits_of, security_case, sheddable_loads
+from ...opf.security import contingencies, limits_of, security_case, sheddable_mw
 
 #: A line-up: the running generators, in the generators sheet's order.
 Lineup = tuple[str, ...]
@@ -101,18 +101,13 @@ class Judgement:
 def trips_of(book: CommitBook, case: Case, lineup: Lineup, level: Level) -> list[str]:
     """The contingencies a line-up is judged on at a level: its running units' trips (every one with
     trips = every_running; the listed ones otherwise) and the level's others, in sheet order."""
-    cons = case.contingencies
     every = str(book.settings.get("trips")) == "every_running"
-    out = []
-    for cid, row in cons.iterrows():
-        if str(row["considered"]).strip().lower() != "yes":
-            continue
-        if row["kind"] == "gen_trip":
-            if str(row["element"]) in lineup and (every or cid in level.contingencies):
-                out.append(str(cid))
-        elif cid in level.contingencies:
-            out.append(str(cid))
-    return out
+
+    def judged(c) -> bool:
+        if c.tripped is None:
+            return c.id in level.contingencies
+        return c.tripped in lineup and (every or c.id in level.contingencies)
+    return [c.id for c in contingencies(case) if judged(c)]
 
 
 def lineup_case(case: Case, book: CommitBook, lineup: Lineup, level: Level) -> Case:
@@ -149,9 +144,7 @@ def capacity_shortfall(case: Case, book: CommitBook, lineup: Lineup, level: Leve
         return f"the running units give {cap:.4g} MW, the load is {load:.4g} MW"
     if not trips:
         return None
-    loads = case.loads
-    shed = sum(float(loads.at[l, "shed_max"]) * max(float(loads.at[l, "P_d"]), 0.0) for l in sheddable_loads(case))
-    shed *= float(case.settings["load_scale"]) * level.load_scale
+    shed = sheddable_mw(case) * level.load_scale
     cons = case.contingencies
     for cid in trips_of(book, case, lineup, level):
         g = str(cons.at[cid, "element"]) if cons.at[cid, "kind"] == "gen_trip" else None

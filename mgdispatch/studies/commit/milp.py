@@ -35,7 +35,7 @@ import numpy as np
 from ...data.case import Case
 from ...data.commit_input import CommitBook, period_load_mw
 from ...errors import SolveError
-from ...opf.security import sheddable_loads
+from ...opf.security import sheddable_mw
 from .lineup import Judgement, Level, Lineup, trips_of
 from .schedule import HOURS_TOL, Plan, Rules, plan_of
 
@@ -104,8 +104,7 @@ class CommitMilp:
         m.cons = pe.ConstraintList()
         m.cuts = pe.ConstraintList()
         add = m.cons.add
-        shed_base = sum(float(case.loads.at[l, "shed_max"]) * max(float(case.loads.at[l, "P_d"]), 0.0)
-                        for l in sheddable_loads(case)) * float(case.settings["load_scale"])
+        shed_base = sheddable_mw(case)
         cons = case.contingencies
         for t in T:
             lev = levels[t]

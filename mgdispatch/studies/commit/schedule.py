@@ -15,7 +15,7 @@ allow is one path, and the cheapest is found by forward recursion over the perio
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from ...data.case import Case
 from ...data.commit_input import CommitBook
@@ -75,7 +75,6 @@ class Plan:
     startup_usd: float
     starts: int
     method: str = ""
-    notes: list[str] = field(default_factory=list)
 
     @property
     def total_usd(self) -> float:

@@ -437,13 +437,12 @@ def simulated_plant(case: Case):
 class SecuredLoop:
     """What the security loop (:func:`secured_loop`) settled on: the security LP's last kept solve, its
     scenarios in simulation, the cuts (limit -> position -> margin), the rounds made minus one
-    (``attempt``), the positions the simulation still finds short, and the time spent simulating."""
+    (``attempt``) and the time spent simulating."""
 
     dispatch: Solution
     secured: list[Outcome]
     margins: dict[str, dict[int, float]]
     attempt: int
-    short: set[int]
     simulate_s: float
 
     @property
@@ -493,7 +492,7 @@ def secured_loop(case: Case, lp_case: Case, lim: Limits, solver=None, method=Non
         disp.report.warnings.append("the simulation still breaks a limit the LP holds in "
                                     + ", ".join(secured[p].scenario for p in sorted(short))
                                     + f" after {attempt} tightening(s) of the LP's limits")
-    return SecuredLoop(disp, secured, margins, attempt, short, simulate_s)
+    return SecuredLoop(disp, secured, margins, attempt, simulate_s)
 
 
 def run_security_study(case: Case, solver=None, method=None, tee: bool = False,
