@@ -416,12 +416,13 @@ def _bench_suite(args, suite: str) -> int:
     """``--suite realtime`` (mgdispatch.tools.bench_realtime: --repeat = re-solves, at least 10),
     ``--suite security`` (mgdispatch.tools.bench_security), ``--suite sweep``
     (mgdispatch.tools.bench_sweep, on a study workbook), ``--suite mpc`` (mgdispatch.tools.bench_mpc, on
-    an mpc workbook) or ``--suite networks`` (mgdispatch.tools.bench_networks, on MATPOWER case files):
-    run it, print its table, write --json."""
+    an mpc workbook), ``--suite networks`` (mgdispatch.tools.bench_networks, on MATPOWER case files) or
+    ``--suite commit`` (mgdispatch.tools.bench_commit, synthetic fleets of 4, 8 and 12 units): run it, print
+    its table, write --json."""
     import json
 
     from ._fs import write_text
-    from .tools import bench_mpc, bench_networks, bench_realtime, bench_security, bench_sweep
+    from .tools import bench_commit, bench_mpc, bench_networks, bench_realtime, bench_security, bench_sweep
 
     if args.config or args.from_json:
         print(f"error: --suite {suite} takes no --config or --from-json", file=sys.stderr)
@@ -439,6 +440,12 @@ def _bench_suite(args, suite: str) -> int:
         except mod.NoCases as exc:
             print(f"error: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
+    elif suite == "commit":
+        mod = bench_commit
+        if args.workbook != str(BUNDLED):
+            print("error: --suite commit builds its own fleets (mgdispatch synth): it takes no workbook", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        out = mod.run(timeout=args.timeout or 1800.0, report=say)
     elif suite == "realtime":
         mod = bench_realtime
         out = mod.run(args.workbook, resolves=max(args.repeat, 10), timeout=args.timeout, report=say)
@@ -487,7 +494,7 @@ def _cmd_bench(args) -> int:
                   "case files and --solver)", file=sys.stderr)
             return EXIT_BAD_INPUT
         args.workbook = args.paths[0] if args.paths else str(BUNDLED)
-    if args.suite in ("realtime", "security", "sweep", "mpc", "networks"):  # the re-solve engine; the security LP; the sweeps; mpc
+    if args.suite in ("realtime", "security", "sweep", "mpc", "networks", "commit"):  # the re-solve engine; the security LP; the sweeps; mpc
         return _bench_suite(args, args.suite)
     if args.from_json:  # render saved runs again (no solving), merged into one table
         if args.config or args.suite != "targets" or args.workbook != str(BUNDLED):
@@ -699,7 +706,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "package)")
     sp.add_argument("--repeat", type=int, default=5, help="runs per configuration; medians are reported (default 5)")
     sp.add_argument("--suite", default="targets",
-                    choices=("quick", "targets", "methods", "realtime", "security", "sweep", "mpc", "networks"),
+                    choices=("quick", "targets", "methods", "realtime", "security", "sweep", "mpc", "networks", "commit"),
                     help="configurations to run (default: targets; see mgdispatch/tools/bench.py); realtime: the "
                          "persistent re-solve engine, mgdispatch/tools/bench_realtime.py (--repeat = re-solves, "
                          "at least 10); security: the security LP with 0, 1, 4 and 8 contingencies, "
@@ -707,7 +714,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "against a bare loop on a study workbook (default the bundled study), "
                          "mgdispatch/tools/bench_sweep.py; mpc: the receding-horizon loop on an mpc workbook (default "
                          "the bundled 10-minute example), mgdispatch/tools/bench_mpc.py; networks: the standard OPF "
-                         "and Case 0 (+10 %% load step) on imported MATPOWER cases, mgdispatch/tools/bench_networks.py")
+                         "and Case 0 (+10 %% load step) on imported MATPOWER cases, mgdispatch/tools/bench_networks.py; "
+                         "commit: mgdispatch commit by both methods on synthetic fleets of 4, 8 and 12 units, "
+                         "mgdispatch/tools/bench_commit.py (--timeout per run, default 1800 s)")
     sp.add_argument("--solver", help="--suite networks: solve with this backend instead of each imported workbook's")
     sp.add_argument("--config", action="append", metavar="SPEC",
                     help="instead of a suite: case:scope:formulation:solver:method[:key=value;...], e.g. "

@@ -182,6 +182,14 @@ def sheddable_mw(case: Case) -> float:
                for l in sheddable_loads(case)) * float(case.settings["load_scale"])
 
 
+def storage_dis_mw(case: Case) -> float:
+    """The most the batteries inject [MW] after an event: sum of P_dis_max over those holding energy above
+    SoC_min at t0 (one at SoC_min gives nothing)."""
+    B = case.storage
+    return float(sum(float(B.at[b, "P_dis_max"]) for b in B.index
+                     if float(B.at[b, "SoC_0"]) > float(B.at[b, "SoC_min"])))
+
+
 def reactive_share(case: Case, load: str) -> float:
     """Q^d / P^d of a load: what its reactive load falls by per unit of active load shed (Eq. (S1),
     and the simulator's replay of it); 0 for a load with P^d = 0."""
@@ -519,22 +527,24 @@ def _clean(v, tol: float = 1e-7) -> float:
 
 
 def check_coverable(case: Case, cons: list[Contingency]) -> None:
-    """A WorkbookError naming the contingency's cell where the machines left after a trip cannot carry
-    the scenario's load even with every sheddable load shed (the LP would be infeasible: the nodal
+    """A WorkbookError naming the contingency's cell where the machines left after a trip and the batteries
+    cannot carry the scenario's load even with every sheddable load shed (the LP would be infeasible: the nodal
     balances (14) hold whatever the frequency limits are)."""
-    shed = sheddable_mw(case)
+    shed, dis = sheddable_mw(case), storage_dis_mw(case)
+    batteries = f", the batteries give at most {dis:.4g} MW (storage.P_dis_max)" if dis else ""
     problems = []
     for c in cons:
         gens = case.generators.drop(index=[c.tripped]) if c.tripped else case.generators
         P, _ = contingency_loads(case, c.row, fast_times(case)[c.k:])
         peak = float(P.sum(axis=1).max())
         cap = float(gens["P_g_max"].sum())
-        if peak > cap + shed:
+        if peak > cap + shed + dis:
             what = f"after the trip of generator {c.tripped}" if c.tripped else "after the event"
             problems.append(Issue("contingencies", case.locator.cell("contingencies", c.id, "element"),
-                                  f"contingency {c.id}: {what} the generators left can give {cap:.4g} MW, the load "
-                                  f"reaches {peak:.4g} MW and at most {shed:.4g} MW may be shed (loads.shed_max): "
-                                  "no operation covers it; allow more shedding or leave the row out (considered = no)"))
+                                  f"contingency {c.id}: {what} the generators left can give {cap:.4g} MW{batteries}, "
+                                  f"the load reaches {peak:.4g} MW and at most {shed:.4g} MW may be shed "
+                                  "(loads.shed_max): no operation covers it; allow more shedding or leave the row out "
+                                  "(considered = no)"))
     if problems:
         raise WorkbookError(problems, path=case.source)
 

@@ -19,8 +19,8 @@ every_running``) and the contingencies of its mode; a trip of a stopped unit is 
   simulated cost per hour; feasible when its LP solves.
 
 Before any LP, the necessary conditions of :func:`capacity_shortfall` (the running units' capacity
-covers the load, and after each trip what is left plus the sheddable load) reject a line-up at once:
-the LP would be infeasible there.
+covers the load, and after each trip what is left plus the batteries' discharge and the sheddable load)
+reject a line-up at once: the LP would be infeasible there.
 """
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ import numpy as np
 from ...data.case import Case
 from ...data.commit_input import CommitBook, period_load_mw
 from ...errors import SolveError, WorkbookError
-from ...opf.security import contingencies, limits_of, security_case, sheddable_mw
+from ...opf.security import contingencies, limits_of, security_case, sheddable_mw, storage_dis_mw
 
 #: A line-up: the running generators, in the generators sheet's order.
 Lineup = tuple[str, ...]
@@ -136,7 +136,8 @@ def lineup_case(case: Case, book: CommitBook, lineup: Lineup, level: Level) -> C
 
 def capacity_shortfall(case: Case, book: CommitBook, lineup: Lineup, level: Level, trips: bool = True) -> str | None:
     """Why the line-up cannot carry the level's load (None: it may): the running units' P_g_max below the
-    load, or (``trips``) after a considered trip below the load less the sheddable load (loads.shed_max)."""
+    load, or (``trips``) after a considered trip below the load less the sheddable load (loads.shed_max)
+    and the batteries' discharge (storage.P_dis_max: the battery as reserve for a set not started)."""
     gens = case.generators
     load = period_load_mw(case, level.load_scale)
     cap = float(gens.loc[list(lineup), "P_g_max"].sum())
@@ -144,13 +145,14 @@ def capacity_shortfall(case: Case, book: CommitBook, lineup: Lineup, level: Leve
         return f"the running units give {cap:.4g} MW, the load is {load:.4g} MW"
     if not trips:
         return None
-    shed = sheddable_mw(case) * level.load_scale
+    shed, dis = sheddable_mw(case) * level.load_scale, storage_dis_mw(case)
     cons = case.contingencies
     for cid in trips_of(book, case, lineup, level):
         g = str(cons.at[cid, "element"]) if cons.at[cid, "kind"] == "gen_trip" else None
-        if g is not None and cap - float(gens.at[g, "P_g_max"]) + shed < load:
-            return (f"after the trip of {g} the units left give {cap - float(gens.at[g, 'P_g_max']):.4g} MW and at most "
-                    f"{shed:.4g} MW may be shed, the load is {load:.4g} MW")
+        if g is not None and cap - float(gens.at[g, "P_g_max"]) + dis + shed < load:
+            return (f"after the trip of {g} the units left give {cap - float(gens.at[g, 'P_g_max']):.4g} MW"
+                    + (f", the batteries at most {dis:.4g} MW" if dis else "")
+                    + f" and at most {shed:.4g} MW may be shed, the load is {load:.4g} MW")
     return None
 
 

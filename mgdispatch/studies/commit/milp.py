@@ -10,7 +10,7 @@ minimises sum_t theta_t + sum start_usd v subject to
   network, its losses and its dynamics, fuel_g the tangents of Table II's a p^2 + b p + c u (below the
   quadratic), sum_g p >= load: a lower bound of what any line-up costs in the judge;
 * (C2) sum_g P_g_max u >= load, and per considered trip of g: sum_k P_g_max,k u_k - P_g_max,g u_g >= load -
-  sheddable load (the judge's capacity_shortfall: necessary for any line-up to be secure);
+  sheddable load - the batteries' discharge (the judge's capacity_shortfall: necessary for any line-up to be secure);
 * (C3) the start-up and minimum up/down rules of schedule.Rules, with the initial status and hours;
 * (C4) for a line-up L judged secure at period t's level with cost C per hour: theta_t >= hours_t x
   (sum_g fuel_g + (C - B_L) (1 - mismatch_t(L))), B_L the least sum of fuel (C1) allows for L
@@ -35,7 +35,7 @@ import numpy as np
 from ...data.case import Case
 from ...data.commit_input import CommitBook, period_load_mw
 from ...errors import SolveError
-from ...opf.security import sheddable_mw
+from ...opf.security import sheddable_mw, storage_dis_mw
 from .lineup import Judgement, Level, Lineup, trips_of
 from .schedule import HOURS_TOL, Plan, Rules, plan_of
 
@@ -104,7 +104,7 @@ class CommitMilp:
         m.cons = pe.ConstraintList()
         m.cuts = pe.ConstraintList()
         add = m.cons.add
-        shed_base = sheddable_mw(case)
+        shed_base, dis = sheddable_mw(case), storage_dis_mw(case)
         cons = case.contingencies
         for t in T:
             lev = levels[t]
@@ -132,7 +132,7 @@ class CommitMilp:
             for cid in trips_of(book, case, tuple(gens), lev) if trips else ():  # the trips of an all-on line-up
                 if cons.at[cid, "kind"] == "gen_trip":
                     g = str(cons.at[cid, "element"])
-                    add(cap - float(G.at[g, "P_g_max"]) * m.u[g, t] >= load - shed_base * lev.load_scale)
+                    add(cap - float(G.at[g, "P_g_max"]) * m.u[g, t] >= load - shed_base * lev.load_scale - dis)
         _min_times(m, rules, durations, add)
         m.obj = pe.Objective(expr=sum(m.theta[t] for t in T)
                              + sum(rules.units[g].start_usd * m.v[g, t] for g in gens for t in T))

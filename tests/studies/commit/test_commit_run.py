@@ -330,3 +330,30 @@ def test_a_battery_must_hold_the_energy_to_bridge_a_trip(tmp_path, E_max, secure
         with pytest.raises(WorkbookError) as err:
             run_commitment(wb)
         assert "battery BESS" in err.value.issues[0].message and "0.8" in err.value.issues[0].message
+
+
+@pytest.mark.parametrize("battery, short", [(None, True), (dict(HAND_BATTERY, E_max=4.0), False),
+                                            (dict(HAND_BATTERY, E_max=4.0, SoC_0=0.1), True)])
+def test_a_battery_counts_in_the_capacity_after_a_trip(tmp_path, battery, short):
+    """Storage as reserve in the necessary conditions: at 22 MW (load_scale 2.2) both 20 MW units carry the
+    load, and after the trip of A the 20 MW of B fall 2 MW short; a battery of P_dis_max = 5 MW covers them
+    (20 + 5 >= 22), one at SoC_min gives nothing.  The same sum decides the commitment's (C2) and the security
+    study's check_coverable (arithmetic of the sheet's values, exact)."""
+    from mgdispatch.data.validate import read_case
+    from mgdispatch.opf.security import check_coverable, contingencies
+    from mgdispatch.studies.commit.lineup import capacity_shortfall
+
+    wb = hand_workbook(tmp_path, [dict(period="p1", duration_h=1.0, load_scale=2.2)],
+                       storage=[battery] if battery else [])
+    book, case = read_commitment(wb)
+    why = capacity_shortfall(case, book, ("A", "B"), level_of(book.periods.iloc[0]))
+    assert (why is not None) == short
+    if short:
+        assert "after the trip of A the units left give 20 MW" in why
+    x = read_case(wb)
+    x.settings["load_scale"] = 2.2
+    if short:
+        with pytest.raises(WorkbookError, match="contingency trip_A"):
+            check_coverable(x, contingencies(x))
+    else:
+        check_coverable(x, contingencies(x))
