@@ -586,9 +586,11 @@ COMMITMENT = Sheet(
                default="every_running", choices=COMMIT_TRIPS),
         Column("battery_bridge_h", "float", "h", "Storage as reserve: how long a battery must keep up what it "
                "gives after a trip above its set-point (its droop share at the end of the judged horizon) until the "
-               "lost set's output is replaced (a standby set started and loaded); a line-up whose batteries hold "
-               "less energy above SoC_min than that takes is insecure.  0 = not checked (the horizon alone); 0.25 h "
-               "is a settings default, not a published value.", default=0.25, ge=0),
+               "running sets left take it back by re-dispatch.  Where they lack the headroom (P_g_max less their "
+               "output), a standby set must start first: the quickest available one's units.startup_time is added, "
+               "and with none (every other unit unavailable) the line-up is insecure.  A line-up whose batteries "
+               "hold less energy above SoC_min than that takes is insecure.  0 = not checked (the horizon alone); "
+               "0.25 h is a settings default, not a published value.", default=0.25, ge=0),
     ),
     required=False,
 )

@@ -13,8 +13,10 @@ every_running``) and the contingencies of its mode; a trip of a stopped unit is 
   the LP held) with the limits as hard rows.  Secure when every scenario holds every limit in
   simulation; the cost is the secured base case's simulated cost (Table II on the simulated P_m, as the
   security study counts it), per hour;
-  Where the case has batteries, they must also hold the energy to keep up, for battery_bridge_h, what
-  they give after each trip above their set-points (:func:`bridge_energy`: storage as reserve);
+  Where the case has batteries, they must also hold the energy to keep up what they give after each trip
+  above their set-points until the sets take it back: for battery_bridge_h, plus the quickest standby
+  set's startup_time where the running sets left lack the headroom (:func:`bridge_energy`: storage as
+  reserve);
 * not ``secured`` (the unsecured commitment): Case 0 (the dynamics-aware OPF without limits) and its
   simulated cost per hour; feasible when its LP solves.
 
@@ -32,7 +34,7 @@ import numpy as np
 
 from ...data.case import Case
 from ...data.commit_input import CommitBook, period_load_mw
-from ...errors import SolveError, WorkbookError
+from ...errors import SimulationError, SolveError, WorkbookError
 from ...opf.security import contingencies, limits_of, security_case, sheddable_mw, storage_dis_mw
 
 #: A line-up: the running generators, in the generators sheet's order.
@@ -48,6 +50,9 @@ class Level:
     contingencies: tuple[str, ...]
     f_min: float | None
     rocof_max: float | None
+    #: the period's unavailable generators where a battery's bridge reads which sets can start (bridge_energy);
+    #: () otherwise, so that periods differing only in them share judgements
+    unavailable: tuple[str, ...] = ()
 
 
 def unsecured_level(level: Level) -> Level:
@@ -55,11 +60,18 @@ def unsecured_level(level: Level) -> Level:
     return Level(level.load_scale, (), None, None)
 
 
-def level_of(row) -> Level:
-    """The Level of a row of CommitBook.periods."""
+def level_of(row, standby: bool = False) -> Level:
+    """The Level of a row of CommitBook.periods; ``standby``: with its unavailable generators (a case whose
+    batteries bridge a trip until a standby set starts)."""
     def opt(v):
         return None if v is None or (isinstance(v, float) and np.isnan(v)) else float(v)
-    return Level(float(row["load_scale"]), tuple(row["contingencies"]), opt(row["f_min"]), opt(row["rocof_max"]))
+    return Level(float(row["load_scale"]), tuple(row["contingencies"]), opt(row["f_min"]), opt(row["rocof_max"]),
+                 tuple(sorted(row["unavailable"])) if standby else ())
+
+
+def bridges(case: Case, book: CommitBook) -> bool:
+    """Whether the commitment checks a battery's bridge (the case has batteries, battery_bridge_h > 0)."""
+    return len(case.storage) > 0 and float(book.settings.get("battery_bridge_h") or 0.0) > 0
 
 
 @dataclass(frozen=True)
@@ -90,7 +102,8 @@ class Judgement:
 
     def to_json(self) -> dict[str, Any]:
         return {"lineup": list(self.lineup), "load_scale": self.level.load_scale,
-                "contingencies": list(self.level.contingencies), "f_min_hz": self.level.f_min,
+                "contingencies": list(self.level.contingencies), "unavailable": list(self.level.unavailable),
+                "f_min_hz": self.level.f_min,
                 "rocof_max_hz_s": self.level.rocof_max, "secured": self.secured,
                 "status": self.status, "cost_usd_h": self.cost_usd_h, "binding": self.binding,
                 "nadir_hz": self.nadir_hz, "shed_mw": self.shed_mw, "bridge_mwh": self.bridge_mwh,
@@ -176,7 +189,7 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
     if not secured:
         try:
             c0 = case0(x, solver=solver)
-        except (SolveError, WorkbookError) as exc:
+        except (SolveError, WorkbookError, SimulationError) as exc:
             return done("infeasible", why=_minimum_load_excess(case, lineup, level) or _first_line(exc))
         return done("secure", cost_usd_h=c0.cost_usd / hours, rounds=1)
     try:
@@ -189,6 +202,8 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
                                     f"ended {_termination(exc)})")
     except WorkbookError as exc:
         return done("infeasible", why=_first_line(exc))
+    except SimulationError as exc:  # e.g. the network cannot carry the load the units left must send after a trip
+        return done("insecure", why=f"the simulation of a scenario fails: {_first_line(exc)}")
     events = [o for o in loop.secured if o.scenario != BASE_ID]
     worst = min(events, key=lambda o: o.nadir_hz) if events else None
     kw = dict(binding=worst.scenario if worst else None, nadir_hz=worst.nadir_hz if worst else None,
@@ -196,34 +211,64 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
     if not loop.secure:
         bad = [o.scenario for o in loop.secured if not o.secure]
         return done("insecure", why="the simulation breaks a limit in " + ", ".join(bad), **kw)
-    need, short = bridge_energy(x, events, float(book.settings.get("battery_bridge_h") or 0.0))
+    need, short = bridge_energy(x, events, float(book.settings.get("battery_bridge_h") or 0.0),
+                                standby_start_h(book, lineup, level))
     if short:
         return done("insecure", why=short, bridge_mwh=need, **kw)
     return done("secure", cost_usd_h=loop.secured[0].cost_usd / hours, bridge_mwh=need, **kw)
 
 
-def bridge_energy(case: Case, events, bridge_h: float) -> tuple[float, str | None]:
-    """Storage as reserve: the largest energy [MWh] a battery must give to keep up, for ``bridge_h``
-    hours, what it delivers above its set-point at the end of a scenario's horizon (its share of a
-    lost set's output), over the scenarios ``events`` (Outcomes of the secured dispatch); and why the
-    line-up is insecure where a battery holds less above SoC_min at that instant (None: it holds
-    enough, or nothing is asked)."""
+def standby_start_h(book: CommitBook, lineup: Lineup, level: Level) -> float | None:
+    """The quickest start among the standby sets (the generators neither running nor unavailable at the
+    level): their least units.startup_time [h]; None where every other set is unavailable."""
+    times = [float(book.units.at[g, "startup_time"]) for g in book.units.index
+             if g not in lineup and g not in level.unavailable]
+    return min(times) if times else None
+
+
+def bridge_energy(case: Case, events, bridge_h: float, standby_h: float | None = 0.0) -> tuple[float, str | None]:
+    """Storage as reserve: the largest energy [MWh] a battery must give, over the scenarios ``events``
+    (Outcomes of the secured dispatch), to keep up what it delivers at the end of a scenario's horizon above
+    its set-point at t0 (its share of a lost set's output) until the sets take it back, and why the line-up
+    is insecure where a battery holds less above SoC_min at that instant (None: enough, or nothing asked).
+
+    How long: ``bridge_h`` where the running sets left have the headroom (P_g_max - P_e at the horizon's end:
+    at nominal frequency again they give their damping's share too) to take the batteries' share back by
+    re-dispatch; else a standby set must start first: ``bridge_h`` plus
+    ``standby_h`` (:func:`standby_start_h`), and with no standby set (None) the line-up is insecure (the
+    batteries would carry the share to the period's end)."""
     B = case.storage
     if not len(B) or bridge_h <= 0:
         return 0.0, None
     S_base = float(case.settings["S_base"])
+    G = case.generators
     worst = 0.0
     for o in events:
         sim = o.sim
+        extra = {b: max(0.0, float(sim.P_b[-1, k] - sim.P_b_r[0, k])) * S_base for k, b in enumerate(sim.storage_ids)}
+        total = sum(extra.values())
+        if total <= 1e-9:
+            continue
+        online = sim.online[-1] if sim.online is not None else np.ones(len(sim.gen_ids))
+        room = sum(max(0.0, float(G.at[g, "P_g_max"]) - float(sim.P_e[-1, i]) * S_base)
+                   for i, g in enumerate(sim.gen_ids) if online[i] > 0.5)
+        hours, until = bridge_h, f"battery_bridge_h = {bridge_h:g} h (the sets left take it back)"
+        if room < total - 1e-6:
+            if standby_h is None:
+                return worst, (f"after {o.scenario} the batteries give {total:.3g} MW above their set-points and the "
+                               f"running sets left have {room:.3g} MW of headroom for it, and no standby set can "
+                               "start (every other unit is unavailable): the batteries would carry it to the "
+                               "period's end")
+            hours = bridge_h + standby_h
+            until = (f"battery_bridge_h + the quickest standby start = {bridge_h:g} + {standby_h:g} h (the sets left "
+                     f"have {room:.3g} MW of headroom for {total:.3g} MW)")
         for k, b in enumerate(sim.storage_ids):
-            extra = max(0.0, float(sim.P_b[-1, k] - sim.P_b_r[-1, k])) * S_base  # MW
-            need = extra * bridge_h / float(B.at[b, "eta_dis"])
+            need = extra[b] * hours / float(B.at[b, "eta_dis"])
             held = max(0.0, float(sim.SoC[-1, k]) - float(B.at[b, "SoC_min"])) * float(B.at[b, "E_max"])
             worst = max(worst, need)
             if need > held + 1e-9:
-                return worst, (f"after {o.scenario} battery {b} gives {extra:.3g} MW above its set-point: keeping it "
-                               f"up for battery_bridge_h = {bridge_h:g} h takes {need:.3g} MWh, it holds {held:.3g} "
-                               "MWh above SoC_min")
+                return worst, (f"after {o.scenario} battery {b} gives {extra[b]:.3g} MW above its set-point: keeping "
+                               f"it up for {until} takes {need:.3g} MWh, it holds {held:.3g} MWh above SoC_min")
     return worst, None
 
 

@@ -27,7 +27,7 @@ from ...data.case import Case
 from ...data.commit_input import CommitBook, read_commitment
 from ...errors import Issue, WorkbookError
 from ...limits import Limits
-from .lineup import Judgement, Level, Lineup, judge, level_of, unsecured_level
+from .lineup import Judgement, Level, Lineup, bridges, judge, level_of, unsecured_level
 from .milp import milp_schedule
 from .schedule import Plan, Rules, dp_schedule
 
@@ -141,7 +141,7 @@ def _run(workbook, method, solver, limits, progress, book_case, client) -> Commi
                                    f"line-ups per load level; at most {ENUMERATE_MAX} generators are enumerated: "
                                    "use milp (or auto)")], path=book.path)
     rules = Rules.of(case, book)
-    levels = [level_of(row) for _, row in book.periods.iterrows()]
+    levels = [level_of(row, standby=bridges(case, book)) for _, row in book.periods.iterrows()]
     allowed = [(set(row["must_run"]), set(row["unavailable"])) for _, row in book.periods.iterrows()]
     cache: dict[tuple[Lineup, Level, bool], Judgement] = {}
     hits = [0]

@@ -22,24 +22,25 @@ HAND_UNITS = {"A": dict(b=20.0, c=50.0, M=6.4, D=20.0, tau=0.1, inv_R=54.0),
 HAND_LOAD_MW = 10.0
 
 
-def hand_records(periods, units=(), commitment=None, f_min=None, storage=()):
-    """A single bus (a copper plate: no losses), two 20 MW units, one 10 MW load, each unit's trip at 0.5 s
-    in a 5 s horizon."""
-    gens = [dict(gen=g, bus="1", P_g_min=0.0, P_g_max=20.0, Q_g_min=-10.0, Q_g_max=10.0, X_g=0.25, a=0.0, **u)
-            for g, u in HAND_UNITS.items()]
+def hand_records(periods, units=(), commitment=None, f_min=None, storage=(), fleet=None):
+    """A single bus (a copper plate: no losses), two 20 MW units (or ``fleet``: name -> HAND_UNITS-like
+    values with P_g_max), one 10 MW load, each unit's trip at 0.5 s in a 5 s horizon."""
+    fleet = fleet or {g: dict(u, P_g_max=20.0) for g, u in HAND_UNITS.items()}
+    gens = [dict(gen=g, bus="1", P_g_min=0.0, Q_g_min=-10.0, Q_g_max=10.0, X_g=0.25, a=0.0, **u)
+            for g, u in fleet.items()]
     case = {"system": dict(S_base=10.0, V_base=13.8, T=5.0, dt_D=0.05, dt_S=2.5, H=4, S=4, kappa=20.0,
                            security_lp="case0", discretization="exact", fast_grid="reduced", f_min=f_min),
             "buses": [dict(bus="1")], "lines": [],
             "loads": [dict(load_id="D1", bus="1", P_d=HAND_LOAD_MW, Q_d=2.0)],
             "generators": gens, "agc": [dict(gen="A", alpha=0.5), dict(gen="B", alpha=0.5)],
-            "contingencies": [dict(contingency=f"trip_{g}", kind="gen_trip", element=g, t=0.5) for g in HAND_UNITS],
+            "contingencies": [dict(contingency=f"trip_{g}", kind="gen_trip", element=g, t=0.5) for g in fleet],
             "storage": list(storage)}
     side = {"periods": periods, "units": list(units), "commitment": commitment or {"method": "enumerate"}}
     return case, side
 
 
-def hand_workbook(tmp_path, periods, units=(), commitment=None, f_min=None, name="hand.xlsx", storage=()):
-    case, side = hand_records(periods, units, commitment, f_min, storage)
+def hand_workbook(tmp_path, periods, units=(), commitment=None, f_min=None, name="hand.xlsx", storage=(), fleet=None):
+    case, side = hand_records(periods, units, commitment, f_min, storage, fleet)
     return write_commitment(side, tmp_path / name, with_case=case)
 
 
@@ -357,3 +358,47 @@ def test_a_battery_counts_in_the_capacity_after_a_trip(tmp_path, battery, short)
             check_coverable(x, contingencies(x))
     else:
         check_coverable(x, contingencies(x))
+
+
+#: The standby case: A (12 MW) and B (8 MW) run; C (a third set of B's dynamics, dearer) may stand by.
+STANDBY_FLEET = {"A": dict(HAND_UNITS["A"], P_g_max=12.0), "B": dict(HAND_UNITS["B"], P_g_max=8.0),
+                 "C": dict(HAND_UNITS["B"], b=40.0, P_g_max=8.0)}
+
+
+@pytest.mark.parametrize("E_max, unavailable, secure, need_h", [
+    (4.0, "", False, 0.75), (8.0, "", True, 0.75), (8.0, "C", False, None)])
+def test_a_battery_bridges_until_a_standby_set_starts(tmp_path, E_max, unavailable, secure, need_h):
+    """After the trip of A (10 MW; A carries the load, B at 0), B and the battery share the loss as in the
+    two-unit case: the battery 3.077 MW, B's electrical output 6.923 MW (its governor's 3.846 and its
+    damping's 3.077, which it must give as P_m once the frequency is restored), so B has 8 - 6.923 = 1.077 MW
+    of headroom, less than the battery's share: the battery must hold it until C is started (startup_time 0.5 h) besides
+    battery_bridge_h = 0.25 h: 3.077 x 0.75 / 0.95 = 2.429 MWh (closed form, 1e-4 relative as above).  4 MWh
+    hold 1.6 MWh above SoC_min: insecure; 8 MWh hold 3.2: secure.  With C unavailable nothing relieves the
+    battery: insecure, whatever it holds."""
+    from mgdispatch.studies.commit.lineup import bridges, judge
+
+    wb = hand_workbook(tmp_path, [dict(period="p1", duration_h=1.0, unavailable=unavailable)],
+                       units=[dict(gen="C", startup_time=0.5, initial_status="off")], fleet=STANDBY_FLEET,
+                       storage=[dict(HAND_BATTERY, E_max=E_max)])
+    book, case = read_commitment(wb)
+    assert bridges(case, book)
+    j = judge(case, book, ("A", "B"), level_of(book.periods.iloc[0], standby=True))
+    assert j.ok == secure, j.why
+    if need_h is not None:
+        assert j.bridge_mwh == pytest.approx(10 * 20 / 65 * need_h / 0.95, rel=1e-4)
+        assert secure or "0.25 + 0.5 h" in j.why
+    else:
+        assert "no standby set can start" in j.why
+
+
+def test_a_trip_the_simulator_cannot_carry_is_insecure(tmp_path):
+    """At 22 MW the battery makes the trip of A coverable (20 + 5 MW), but B alone cannot send it through
+    its reactance: the simulator's network solve fails at the trip.  The line-up is insecure with the
+    simulator's message, and the commitment goes on (it stopped with the error before)."""
+    from mgdispatch.studies.commit.lineup import judge
+
+    wb = hand_workbook(tmp_path, [dict(period="p1", duration_h=1.0, load_scale=2.2)],
+                       storage=[dict(HAND_BATTERY, E_max=4.0)])
+    book, case = read_commitment(wb)
+    j = judge(case, book, ("A", "B"), level_of(book.periods.iloc[0], standby=True))
+    assert j.status == "insecure" and "the simulation of a scenario fails" in j.why, j
