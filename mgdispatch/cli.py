@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from . import __version__, interrupts
+from .report.watch import DEFAULT_PORT as WATCH_PORT
 from .errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_SCENARIOS_FAILED, MgdispatchError
 from .limits import ENV, Limits
 
@@ -248,7 +249,13 @@ def _cmd_report(args) -> int:
     from .stages import Progress
 
     if args.case == "commit":
+        if args.watch:
+            print("error: --watch follows a case report; a commitment runs for minutes (run mgdispatch commit "
+                  "after each edit)", file=sys.stderr)
+            return EXIT_BAD_INPUT
         return _commit(args.workbook, args.out, args.quiet, True, solver=args.solver)
+    if args.watch:
+        return _watch_report(args)
     rep = make_report(args.workbook, args.out, solver=args.solver, method=args.method, tee=args.verbose >= 1,
                       progress=Progress(sys.stderr, enabled=not args.quiet), cases=args.case)
     if "opf" in rep.summary.cases:
@@ -259,6 +266,40 @@ def _cmd_report(args) -> int:
     _print_security(rep.summary)
     figs = ", figures/" if (rep.out / "figures").is_dir() else ""
     print(f"wrote {rep.out / 'report.html'} (and report.md, summary.json, results.xlsx{_traces_written(rep.summary)}{figs})")
+    return EXIT_OK
+
+
+def _watch_report(args) -> int:
+    """``mgdispatch report WB --watch``: the report again at every save (mgdispatch.report.watch)."""
+    from .report.watch import ReportServer, WatchState, watch_report
+    from .report.write import REPORT_ENTRIES, check_target, default_out, make_report
+    from .stages import Progress
+
+    out = Path(args.out) if args.out else default_out(args.workbook)
+    if not Path(args.workbook).is_file():
+        print(f"error: {args.workbook}: no such workbook to watch", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    check_target(out, Path(args.workbook))  # before the server: a folder it must not replace is refused at once
+    state = WatchState()
+    try:
+        server = ReportServer(out, state, Path(args.workbook).name, port=args.port, entries=REPORT_ENTRIES).start()
+    except OSError as exc:
+        print(f"error: cannot serve the report on 127.0.0.1:{args.port} ({exc.strerror or exc}); choose another "
+              "--port (0 = any free port)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+    def write() -> str:
+        rep = make_report(args.workbook, out, solver=args.solver, method=args.method, cases=args.case,
+                          progress=Progress(sys.stderr, enabled=not args.quiet))
+        costs = ", ".join(f"case {k} ${v['cost_usd']:.4f}" for k, v in rep.summary.to_json()["cases"].items()
+                          if isinstance(v, dict) and v.get("cost_usd") is not None)
+        return f"wrote {rep.out / 'report.html'}" + (f" ({costs})" if costs else "")
+
+    print(f"watch: the report follows {args.workbook} at {server.url} (loopback only; Ctrl-C ends)", flush=True)
+    try:
+        watch_report(args.workbook, write, lambda line: print(line, flush=True), state=state)
+    finally:
+        server.close()
     return EXIT_OK
 
 
@@ -621,6 +662,12 @@ def build_parser() -> argparse.ArgumentParser:
                                   "replaced atomically, a folder holding other files is refused")
     sp.add_argument("--solver", help="LP solver (default: the workbook's system.solver)")
     sp.add_argument("--method", choices=("auto", "ipm", "simplex", "pdlp"), help="LP method (default: the workbook's)")
+    sp.add_argument("--watch", action="store_true",
+                    help="write the report, then again every time the workbook is saved (a save that does not "
+                         "validate keeps the last good report and shows its errors), and serve it on a loopback-only "
+                         "page that reloads itself; Ctrl-C ends (docs/watch.md)")
+    sp.add_argument("--port", type=int, default=WATCH_PORT,
+                    help=f"--watch: the port of the page on 127.0.0.1 (default {WATCH_PORT}; 0 = any free port)")
 
     sp = add("mpc", _cmd_mpc,
              "run the dynamics-aware OPF as a receding-horizon controller over a load profile, in closed loop with "
