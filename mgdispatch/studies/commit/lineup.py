@@ -173,6 +173,8 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
           solver: str | None = None) -> Judgement:
     """A line-up's verdict and cost at a level (module docstring).  Nothing raises for a line-up that
     cannot run: its status says why."""
+    from ...opf.problem import loss_gap_tolerance_MW
+    from ...opf.solve import solve_opf
     from ..paper.cases import case0
     from ..security.study import BASE_ID, secured_loop
 
@@ -194,6 +196,10 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
         return done("secure", cost_usd_h=c0.cost_usd / hours, rounds=1)
     try:
         loop = secured_loop(x, security_case(x), limits_of(x), solver=solver, priced=False)
+        if loop.dispatch.report.loss_gap_MW > loss_gap_tolerance_MW(x):
+            # losses used as a dump load: the penalty Case 0's repairs settle on, as the security study passes it
+            penalty = solve_opf(x, solver=solver).report.loss_penalty
+            loop = secured_loop(x, security_case(x), limits_of(x), solver=solver, priced=False, loss_penalty=penalty)
     except SolveError as exc:
         floor = _minimum_load_excess(case, lineup, level)
         if floor:

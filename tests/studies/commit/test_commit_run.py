@@ -402,3 +402,25 @@ def test_a_trip_the_simulator_cannot_carry_is_insecure(tmp_path):
     book, case = read_commitment(wb)
     j = judge(case, book, ("A", "B"), level_of(book.periods.iloc[0], standby=True))
     assert j.status == "insecure" and "the simulation of a scenario fails" in j.why, j
+
+
+def test_a_judge_whose_losses_dump_power_takes_case_0s_loss_penalty(tmp_path):
+    """A falling cost (b = -5 $/MWh for A) behind a lossy line: the security LP at the workbook's blank
+    loss penalty uses its losses as a dump load (5 MW above the angles' loss).  The judge then takes the
+    penalty Case 0's repairs settle on, as the security study does: the same cost per hour as the study's
+    secured base case (1e-9 relative: the same LPs and simulations)."""
+    from mgdispatch.data.validate import read_case
+    from mgdispatch.studies.commit.lineup import judge
+    from mgdispatch.studies.security.study import run_security_study
+
+    case, side = hand_records([dict(period="p1", duration_h=1.0, must_run="A; B")], f_min=59.0)
+    case["buses"] = [dict(bus="1"), dict(bus="2")]
+    case["lines"] = [dict(line="L12", from_bus="1", to_bus="2", r=0.05, x=0.1)]
+    case["loads"][0]["bus"] = "2"
+    case["generators"][0]["b"] = -5.0
+    wb = write_commitment(side, tmp_path / "loss.xlsx", with_case=case)
+    book, c = read_commitment(wb)
+    j = judge(c, book, ("A", "B"), level_of(book.periods.iloc[0]))
+    study = run_security_study(read_case(wb))
+    assert study.dispatch.report.loss_gap_MW < 1e-3
+    assert j.ok and j.cost_usd_h == pytest.approx(study.outcomes["secure"][0].cost_usd * 3600.0 / 5.0, rel=1e-9)
