@@ -151,14 +151,16 @@ def served_page(report_html: str, token: int) -> str:
 
 
 def waiting_page(state: WatchState, workbook: str) -> str:
-    """The page served before any report was written (the first save did not validate)."""
+    """The page served while the folder holds no report (the first save did not validate, or a report is
+    being swapped in): what happened, and the script, which reloads it when a report is written."""
     from .render import CSS
 
     errors = "".join(f"<li>{html.escape(e)}</li>" for e in state.errors)
     return (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
             f'<meta http-equiv="Content-Security-Policy" content="{SERVED_CSP}"><title>mgdispatch --watch</title>'
             f"<style>{CSS}</style></head><body><h1>mgdispatch report --watch: {html.escape(workbook)}</h1>"
-            f"<p>{html.escape(state.status)}</p><ul>{errors}</ul></body></html>")
+            f"<p>{html.escape(state.status)}</p><ul>{errors}</ul>"
+            f'<script src="/_watch.js" data-token="{int(state.token)}"></script></body></html>')
 
 
 class ReportServer:

@@ -147,7 +147,7 @@ def test_the_page_serves_the_report_with_its_reload_script_and_nothing_else(tmp_
         state.failed(['loads!C2: P_d must be a number, got "<script>alert(1)</script>"'], "does not validate")
         status, body = get("/")
         assert status == 200 and b"<script>alert" not in body and b"&lt;script&gt;alert(1)" in body
-        assert b"&lt;ship&gt;.xlsx" in body
+        assert b"&lt;ship&gt;.xlsx" in body and b'<script src="/_watch.js" data-token="0">' in body  # follows too
         folder.mkdir()
         (folder / "report.html").write_text('<html><head><meta http-equiv="Content-Security-Policy" content="'
                                             "default-src 'none'; img-src data:; style-src 'unsafe-inline'\">"
