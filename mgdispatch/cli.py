@@ -303,6 +303,55 @@ def _watch_report(args) -> int:
     return EXIT_OK
 
 
+def _printable(text) -> str:
+    """Workbook text for the terminal: characters that are not printable (escape sequences, line breaks) escaped."""
+    return "".join(ch if ch.isprintable() else ascii(ch)[1:-1] for ch in str(text))
+
+
+def _blank(v) -> str:
+    return "(blank)" if v is None else _printable(v)
+
+
+def _cmd_compare(args) -> int:
+    """``mgdispatch compare A B``: what changed and what it did (mgdispatch.report.compare)."""
+    from .report.compare import SAVINGS_CASE, compare
+    from .stages import Progress
+
+    c = compare(args.a, args.b, args.out, cases=args.case, solver=args.solver,
+                progress=Progress(sys.stderr, enabled=not args.quiet))
+    d, shown = c.inputs, 20
+    if d is None:
+        print("inputs: not compared (see the notes)")
+    elif d.same:
+        print("inputs: the same")
+    else:
+        only = "".join(f"; sheets only in {t}: {', '.join(map(_printable, names))}"
+                       for t, names in (("A", d.only_a), ("B", d.only_b)) if names)
+        print(f"inputs: {len(d.changed)} value(s) changed, {len(d.added)} row(s) added, {len(d.removed)} removed{only}")
+        for x in d.changed[:shown]:
+            where = x.cell or x.cell_a or f"{x.sheet} {x.key}"
+            print(f"  {_printable(where)} {_printable(x.key)} {_printable(x.column)}: "
+                  f"{_blank(x.a)} -> {_blank(x.b)} {_printable(x.unit)}")
+        for r in (d.added + d.removed)[:shown]:
+            print(f"  {r.change} {_printable(r.cell or r.sheet)} {_printable(r.key)}")
+        if len(d.changed) > shown or len(d.added) + len(d.removed) > shown:
+            print(f"  ... (all of them in {c.out / 'report.html'})")
+    for q in c.quantities:
+        if q.quantity == "cost_usd" and q.generator is None and q.difference is not None:
+            print(f"case {q.case}: cost ${q.a:.4f} -> ${q.b:.4f} ({q.difference:+.4f}, {q.difference_pct:+.2f} %)")
+    s = c.quantity(SAVINGS_CASE, "savings_pct")
+    if s is not None and s.difference is not None:
+        print(f"savings of Case 0 against Case 1: {s.a:.2f} % -> {s.b:.2f} %")
+    changed = [v for v in c.verdicts if v.changed]
+    if c.verdicts:
+        print(f"security: {len(changed)} of {len(c.verdicts)} verdicts changed"
+              + "".join(f"; {_printable(v.scenario)} under {v.strategy}" for v in changed[:shown]))
+    for n in c.notes:
+        print(f"note: {_printable(n)}")
+    print(f"wrote {c.out / 'report.html'} (and report.md, summary.json, results.xlsx)")
+    return EXIT_OK
+
+
 def _cmd_sweep(args) -> int:
     from .studies.sweep.definition import check_study
     from .studies.sweep.run import Progress, check_folder, run_sweep
@@ -668,6 +717,20 @@ def build_parser() -> argparse.ArgumentParser:
                          "page that reloads itself; Ctrl-C ends (docs/watch.md)")
     sp.add_argument("--port", type=int, default=WATCH_PORT,
                     help=f"--watch: the port of the page on 127.0.0.1 (default {WATCH_PORT}; 0 = any free port)")
+
+    sp = add("compare", _cmd_compare,
+             "what changed between two workbooks (per sheet, rows by key, each value at its cell) and what it did "
+             "(costs, nadirs, Case 0's dispatch, security verdicts) side by side; a run folder stands in for a "
+             "workbook, read back and not solved again (docs/compare.md)",
+             "mgdispatch compare reports/shipboard18 my_ship.xlsx")
+    sp.add_argument("a", metavar="A", help="workbook (.xlsx) or run folder (of mgdispatch report or run)")
+    sp.add_argument("b", metavar="B", help="workbook (.xlsx) or run folder, compared with A")
+    sp.add_argument("--case", default="all", help="the cases run on a workbook side, as for run: 0, 1, 2, a comma "
+                                                  "list, all, opf or security (default: all); a run folder has "
+                                                  "those it ran")
+    sp.add_argument("--out", help="folder (default: reports/compare_<A>_vs_<B>); a previous comparison there is "
+                                  "replaced atomically, a folder holding other files is refused")
+    sp.add_argument("--solver", help="LP solver of a workbook side (default: the workbook's system.solver)")
 
     sp = add("mpc", _cmd_mpc,
              "run the dynamics-aware OPF as a receding-horizon controller over a load profile, in closed loop with "

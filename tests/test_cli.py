@@ -14,7 +14,7 @@ from mgdispatch.cli import build_parser, main
 from mgdispatch.errors import BackendUnavailable
 from mgdispatch.stages import STAGES
 
-SUBCOMMANDS = ["validate", "info", "template", "run", "report", "solvers", "export", "calibrate", "import", "sweep", "mpc"]
+SUBCOMMANDS = ["validate", "info", "template", "run", "report", "solvers", "export", "calibrate", "import", "sweep", "mpc", "commit", "compare"]
 
 
 def run_cli(argv, capsys):
@@ -269,3 +269,10 @@ def test_mpc_template_is_a_case_workbook_with_the_mpc_sheets(tmp_path, capsys):
     book = write_mpc({"mpc": {}, "profile": []}, tmp_path / "tiny2_mpc.xlsx",
                      with_case=records_of(read_case(TINY)))
     assert read_mpc(book)[0].truth.source == "events sheet"
+
+
+def test_compare_of_a_workbook_with_itself_reports_no_change(tmp_path, capsys):
+    """`mgdispatch compare A A`: the inputs the same, every case's cost difference +0.0000."""
+    code, out, _ = run_cli(["compare", TINY, TINY, "--out", tmp_path / "cmp", "--quiet"], capsys)
+    assert code == 0 and "inputs: the same" in out, out
+    assert out.count("(+0.0000, +0.00 %)") == 3 and (tmp_path / "cmp" / "report.html").is_file()
