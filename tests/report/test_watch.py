@@ -172,7 +172,8 @@ def test_the_page_serves_the_report_with_its_reload_script_and_nothing_else(tmp_
 
 def test_the_command_follows_a_save_and_ends_cleanly_on_ctrl_c(tmp_path):
     """`mgdispatch report WB --case opf --watch --port 0` (the standard OPF alone: a report in seconds):
-    the first report, then one after an edit, the page's token following; Ctrl-C ends with exit 0."""
+    the first report, then one after an edit, the page's token following; an invalid save leaves the
+    report's files as they were and puts its errors in the page's state; Ctrl-C ends with exit 0."""
     wb = copy_of(TINY, tmp_path)
     out = tmp_path / "rep"
     proc = subprocess.Popen([sys.executable, "-m", "mgdispatch", "report", str(wb), "--case", "opf", "--watch",
@@ -196,6 +197,12 @@ def test_the_command_follows_a_save_and_ends_cleanly_on_ctrl_c(tmp_path):
         set_cell(wb, "loads", "D1", "P_d", 1.25)
         until("waiting for", 2)
         assert json.loads(urllib.request.urlopen(url + "_watch", timeout=10).read())["token"] == 2
+        good = (out / "report.html").read_bytes()
+        set_cell(wb, "loads", "D1", "P_d", "lots")  # an invalid save: the report on disk stays as it was
+        until("waiting for", 3)
+        state = json.loads(urllib.request.urlopen(url + "_watch", timeout=10).read())
+        assert state["token"] == 2 and any(e.startswith("loads!") for e in state["errors"]), state
+        assert (out / "report.html").read_bytes() == good
         proc.send_signal(signal.SIGINT)
         assert proc.wait(30) == 0
     finally:
