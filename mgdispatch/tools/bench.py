@@ -321,17 +321,27 @@ def run_config(workbook: str | os.PathLike, cfg: Config, repeat: int, folder: Pa
         path = prepare_workbook(workbook, cfg.case, folder)
     except Exception as exc:  # noqa: BLE001 - a case that cannot be prepared is a failed row, not a lost run
         return Result(cfg, {}, 0, float("nan"), error=f"preparing {cfg.case}: {type(exc).__name__}: {exc}")
-    req = json.dumps(dict(path=path, config=asdict(cfg), repeat=repeat))
+    res = in_fresh_interpreter("mgdispatch.tools.bench", dict(path=path, config=asdict(cfg), repeat=repeat), timeout)
+    if "error" in res:
+        return Result(cfg, {}, 0, float("nan"), error=res["error"])
+    return _medians(res)
+
+
+def in_fresh_interpreter(module: str, request: dict[str, Any], timeout: float | None = None) -> dict[str, Any]:
+    """``python -m <module> --worker`` in a fresh interpreter (its own memory; ``timeout`` seconds at most):
+    ``request`` as JSON on its stdin, its answer the last JSON line of its stdout; a timeout or a failure
+    is ``{"error": why, "wall_s": ...}``."""
+    t0 = time.perf_counter()
     try:
-        proc = subprocess.run([sys.executable, "-m", "mgdispatch.tools.bench", "--worker"], input=req, capture_output=True,
-                              text=True, timeout=timeout)
+        proc = subprocess.run([sys.executable, "-m", module, "--worker"], input=json.dumps(request, default=str),
+                              capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        return Result(cfg, {}, 0, float("nan"), error=f"timed out after {timeout:.0f} s")
-    lines = [ln for ln in proc.stdout.strip().splitlines() if ln.startswith("{")]
+        return {"error": f"timed out after {timeout:g} s", "wall_s": time.perf_counter() - t0}
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
     if proc.returncode != 0 or not lines:
         last = ([ln for ln in proc.stderr.strip().splitlines() if ln.strip()] or ["no output"])[-1]
-        return Result(cfg, {}, 0, float("nan"), error=f"worker failed (exit {proc.returncode}): {last}")
-    return _medians(json.loads(lines[-1]))
+        return {"error": f"worker failed (exit {proc.returncode}): {last}", "wall_s": time.perf_counter() - t0}
+    return json.loads(lines[-1])
 
 
 def environment() -> dict[str, Any]:

@@ -12,7 +12,6 @@ methods' relative difference where both finished."""
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -101,18 +100,10 @@ def _worker_main() -> int:
 
 def run_one(workbook: Path, method: str, workers: int, timeout: float | None) -> dict[str, Any]:
     """One commitment in a fresh interpreter (``timeout`` seconds at most)."""
-    req = json.dumps(dict(workbook=str(workbook), method=method, workers=workers))
-    t0 = time.perf_counter()
-    try:
-        proc = subprocess.run([sys.executable, "-m", "mgdispatch.tools.bench_commit", "--worker"], input=req,
-                              capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired:
-        return {"error": f"not done in {timeout:g} s", "wall_s": time.perf_counter() - t0}
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
-    if proc.returncode != 0 or not lines:
-        last = ([ln for ln in proc.stderr.strip().splitlines() if ln.strip()] or ["no output"])[-1]
-        return {"error": f"worker failed (exit {proc.returncode}): {last}", "wall_s": time.perf_counter() - t0}
-    return json.loads(lines[-1])
+    from .bench import in_fresh_interpreter
+
+    request = dict(workbook=str(workbook), method=method, workers=workers)
+    return in_fresh_interpreter("mgdispatch.tools.bench_commit", request, timeout)
 
 
 def run(units: tuple[int, ...] = UNITS, methods: tuple[str, ...] = METHODS, workers: int = 2,

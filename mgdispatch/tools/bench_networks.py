@@ -24,14 +24,13 @@ OPF optimum).  Not a test: no time is asserted anywhere.
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-from .bench import package_log_quiet
+from .bench import in_fresh_interpreter, package_log_quiet
 
 BEGIN = "<!-- networks bench: begin (mgdispatch bench --suite networks --write-doc docs/performance.md) -->"
 END = "<!-- networks bench: end -->"
@@ -148,18 +147,8 @@ def _worker_main() -> int:
 
 def run_study(path: Path, study: str, solver: str | None = None, timeout: float | None = None) -> dict[str, Any]:
     """One study in a fresh interpreter (its own memory; ``timeout`` seconds at most)."""
-    req = json.dumps(dict(path=str(path), study=study, solver=solver))
-    t0 = time.perf_counter()
-    try:
-        proc = subprocess.run([sys.executable, "-m", "mgdispatch.tools.bench_networks", "--worker"], input=req,
-                              capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired:
-        return {"error": f"timed out after {timeout:g} s", "wall_s": time.perf_counter() - t0}
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
-    if proc.returncode != 0 or not lines:
-        last = ([ln for ln in proc.stderr.strip().splitlines() if ln.strip()] or ["no output"])[-1]
-        return {"error": f"worker failed (exit {proc.returncode}): {last}", "wall_s": time.perf_counter() - t0}
-    return json.loads(lines[-1])
+    request = dict(path=str(path), study=study, solver=solver)
+    return in_fresh_interpreter("mgdispatch.tools.bench_networks", request, timeout)
 
 
 def run(paths: list[str] | None = None, solver: str | None = None, timeout: float | None = None,

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -184,7 +183,7 @@ def prepare(workbook: str, name: str, folder: Path) -> str:
 
 def run(workbook: str, resolves: int = 10, cases=CASES, timeout: float | None = None, report=None) -> dict[str, Any]:
     """Every case in its own process; the top-level keys of the module docstring and ``cases``."""
-    from .bench import environment
+    from .bench import environment, in_fresh_interpreter
 
     out: dict[str, Any] = {"workbook": str(workbook), "resolves": resolves, "environment": environment(), "cases": {}}
     with tempfile.TemporaryDirectory(prefix="mgbench-rt-") as tmp:
@@ -194,15 +193,9 @@ def run(workbook: str, resolves: int = 10, cases=CASES, timeout: float | None = 
             t0 = time.perf_counter()
             try:
                 path = prepare(workbook, name, Path(tmp))
-                req = json.dumps(dict(path=path, resolves=resolves, cold_repeat=3 if name == "x1" else 1,
-                                      engines=list(HIGHS_ALSO.get(name, ("clarabel",)))))
-                proc = subprocess.run([sys.executable, "-m", "mgdispatch.tools.bench_realtime", "--worker"], input=req,
-                                      capture_output=True, text=True, timeout=timeout)
-                lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
-                res = json.loads(lines[-1]) if proc.returncode == 0 and lines else {
-                    "error": (proc.stderr.strip().splitlines() or ["no output"])[-1]}
-            except subprocess.TimeoutExpired:
-                res = {"error": f"timed out after {timeout:.0f} s"}
+                request = dict(path=path, resolves=resolves, cold_repeat=3 if name == "x1" else 1,
+                               engines=list(HIGHS_ALSO.get(name, ("clarabel",))))
+                res = in_fresh_interpreter("mgdispatch.tools.bench_realtime", request, timeout)
             except Exception as exc:  # noqa: BLE001 - a failed case is a row, not a lost run
                 res = {"error": f"{type(exc).__name__}: {exc}"}
             out["cases"][name] = res

@@ -29,8 +29,8 @@ def test_both_methods_agree_on_a_two_unit_fleet(tmp_path):
         assert row[m]["judged"] > 0 and row[m]["lineups"] == [["1", "2"]] * len(bc.DAY)
     assert row["milp"]["secured_usd"] == pytest.approx(row["enumerate"]["secured_usd"], rel=1e-6)
     out["fleets"].append({"units": 12, "enumerate": {"error": "not run: 4,095 line-ups per level"},
-                          "milp": {"error": "not done in 1800 s", "wall_s": 1800.0}})
+                          "milp": {"error": "timed out after 1800 s", "wall_s": 1800.0}})
     text = bc.render_markdown(out)
     assert "| 2 | enumerate | done |" in text and "| 2 | milp | done |" in text
     assert "| 12 | enumerate | not run: 4,095 line-ups per level |" in text
-    assert "| 12 | milp | not done in 1800 s | 1800 |" in text
+    assert "| 12 | milp | timed out after 1800 s | 1800 |" in text
