@@ -288,12 +288,16 @@ def _watch_report(args) -> int:
               "--port (0 = any free port)", file=sys.stderr)
         return EXIT_BAD_INPUT
 
+    last: list = []  # the report written last: its results serve a save that changed what no study reads
+
     def write() -> str:
         rep = make_report(args.workbook, out, solver=args.solver, method=args.method, cases=args.case,
-                          progress=Progress(sys.stderr, enabled=not args.quiet))
+                          progress=Progress(sys.stderr, enabled=not args.quiet), reuse=last[0] if last else None)
+        last[:] = [rep]
         costs = ", ".join(f"case {k} ${v['cost_usd']:.4f}" for k, v in rep.summary.to_json()["cases"].items()
                           if isinstance(v, dict) and v.get("cost_usd") is not None)
-        return f"wrote {rep.out / 'report.html'}" + (f" ({costs})" if costs else "")
+        again = " with the previous results (only provenance, references or notes changed)" if rep.reused else ""
+        return f"wrote {rep.out / 'report.html'}{again}" + (f" ({costs})" if costs else "")
 
     print(f"watch: the report follows {args.workbook} at {server.url} (loopback only; Ctrl-C ends)", flush=True)
     try:

@@ -369,3 +369,21 @@ def diff_inputs(a: Inputs, b: Inputs) -> WorkbookDiff:
 def diff_workbooks(a: str | Path, b: str | Path) -> WorkbookDiff:
     """:func:`diff_inputs` of two workbooks or run folders (each read by :func:`read_inputs`)."""
     return diff_inputs(read_inputs(a), read_inputs(b))
+
+
+#: What no study reads: whole sheets (the values' sources; the published values, which the run compares
+#: with after solving) and columns of any sheet (the engineer's notes).
+NOT_READ_SHEETS = ("provenance", "references")
+NOT_READ_COLUMNS = ("notes",)
+
+
+def studies_read_the_same(d: WorkbookDiff) -> bool:
+    """Whether the two sides differ only in what no study reads (:data:`NOT_READ_SHEETS`,
+    :data:`NOT_READ_COLUMNS`): every solve and simulation of one is then the other's (``report --watch``
+    reuses them)."""
+    for sd in d.sheets:
+        if sd.sheet in NOT_READ_SHEETS:
+            continue
+        if sd.added or sd.removed or any(c.column not in NOT_READ_COLUMNS for c in sd.changed):
+            return False
+    return True

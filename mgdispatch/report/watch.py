@@ -12,7 +12,8 @@ again, until Ctrl-C (or ``stop``).  What a save is (:class:`SaveDetector`):
   (a zip archive whose central directory reads and which holds ``[Content_Types].xml``), so a save that
   is still being written is not read half-way;
 * a save whose bytes are those of the last run (saved without an edit, or touched) writes nothing: the
-  report stands (the reuse this command makes; the LP is built again for a changed workbook).
+  report stands; the command's writer (cli._watch_report) passes the last report to make_report, which
+  takes its results again where only what no study reads changed (provenance, references, notes).
 
 A save that does not validate, or a run that fails, keeps the last good report in place: the errors
 are printed, and the page shows them (:class:`WatchState`).  The page follows without a reload by hand

@@ -38,7 +38,7 @@ from ..data.case import Case
 from ..data.validate import read_case
 from ..errors import OutputError
 from ..stages import Progress, Stages
-from ..studies.run import RunSummary, run_cases, write_run
+from ..studies.run import RunSummary, compare_references, run_cases, write_run
 from ..studies.security.traces import PARQUET
 from .figures import build_figures, figure_png
 from .render import Page, intro_text, run_sections, tag_cell, write_page
@@ -84,6 +84,7 @@ class Report:
     summary: RunSummary
     tables: dict[str, Table] = field(repr=False)
     timings_s: dict[str, float] = field(default_factory=dict)
+    reused: bool = False  # the studies' results are those of the report it followed (make_report's reuse)
 
     @property
     def results(self):
@@ -111,11 +112,14 @@ def write_files(folder: Path, case: Case, workbook: Path, summary: RunSummary, p
 
 def make_report(workbook: str | os.PathLike, out: str | os.PathLike | None = None, *, solver: str | None = None,
                 method: str | None = None, tee: bool = False, progress: Progress | None = None,
-                cases: str = "all") -> Report:
+                cases: str = "all", reuse: Report | None = None) -> Report:
     """Run the case studies ``cases`` (as ``mgdispatch run --case``: ``all`` = Cases 0, 1 and 2, a comma
     list of them, ``opf`` = the standard OPF alone, or ``security`` = Cases 0, 1, 2 and the
     frequency-security study) on ``workbook`` and write the report folder
-    ``out`` (default ``reports/<workbook stem>``), replacing a previous report there atomically."""
+    ``out`` (default ``reports/<workbook stem>``), replacing a previous report there atomically.
+    ``reuse``: a report of the same options this one follows (``report --watch``): where the workbook
+    differs from its case only in what no study reads (:func:`mgdispatch.data.diff.studies_read_the_same`:
+    provenance, references, notes), its results are taken again, not solved and simulated again."""
     stages = Stages(progress)
     workbook = Path(workbook)
     target = Path(out) if out is not None else default_out(workbook)
@@ -130,7 +134,13 @@ def make_report(workbook: str | os.PathLike, out: str | os.PathLike | None = Non
         raise ReportError(f"cannot write the report to {target}: {why_unwritable(target.parent, exc)}") from None
     try:
         case = read_case(workbook, stages=stages)
-        summary = run_cases(workbook, cases=cases, solver=solver, method=method, tee=tee, stages=stages, case=case)
+        reused = reuse is not None and _reads_the_same(reuse.case, case)
+        if reused:  # the same studies of the same data: only the report's text and references move
+            summary = reuse.summary
+            summary.references = compare_references(case, summary)
+        else:
+            summary = run_cases(workbook, cases=cases, solver=solver, method=method, tee=tee, stages=stages,
+                                case=case)
         pngs: dict[str, bytes] = {}
         if summary.results:  # a steady run (the standard OPF alone) has nothing to plot
             what = "Fig. 2a-c, Fig. 3, case comparison" + (
@@ -158,4 +168,11 @@ def make_report(workbook: str | os.PathLike, out: str | os.PathLike | None = Non
                 pass
         raise
     stages.timings_s["total"] = time.perf_counter() - t_start
-    return Report(target, files, case, summary, tables, stages.timings_s)
+    return Report(target, files, case, summary, tables, stages.timings_s, reused)
+
+
+def _reads_the_same(before: Case, after: Case) -> bool:
+    """Whether no study reads what changed from ``before`` to ``after`` (make_report's reuse)."""
+    from ..data.diff import diff_inputs, inputs_of_case, studies_read_the_same
+
+    return studies_read_the_same(diff_inputs(inputs_of_case(before, "before"), inputs_of_case(after, "after")))

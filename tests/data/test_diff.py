@@ -195,3 +195,38 @@ def test_different_cases_differ_everywhere_they_should(tmp_path):
     buses = d.sheet("buses")
     assert buses.rows_a == 2 and buses.rows_b == 18  # tiny2's 2 buses, shipboard18's 18
     assert len(buses.added) == 16 and not buses.removed  # buses 1 and 2 are in both
+
+
+def test_what_no_study_reads_is_told_apart(tmp_path):
+    """studies_read_the_same (report --watch's reuse): a provenance source, a provenance row added, a notes
+    cell and a reference's value leave every study's input as it was; a load's P_d, an AGC row removed
+    and a setting do not."""
+    from mgdispatch.data.diff import studies_read_the_same
+
+    def notes(wb):
+        ws = wb["loads"]
+        ws.cell(row=2, column=header_col(ws, "notes"), value="checked on board")
+
+    def provenance(wb):
+        wb["provenance"]["D2"] = "assumed: the engineer's guess"
+        wb["provenance"].append(["loads", "D1", "Q_d", "assumed: a new row"])
+
+    def reference(wb):
+        ws = wb["references"]
+        ws.cell(row=2, column=header_col(ws, "value"), value=9.99)
+
+    def load(wb):
+        ws = wb["loads"]
+        ws.cell(row=2, column=header_col(ws, "P_d"), value=10.5)
+
+    def agc(wb):
+        wb["agc"].delete_rows(3)
+
+    def setting(wb):
+        ws = wb["system"]
+        ws.cell(row=find_row(ws, "name", "kappa"), column=2, value=21.0)
+
+    for edit, same_input in ((notes, True), (provenance, True), (reference, True), (load, False), (agc, False),
+                             (setting, False)):
+        d = diff_workbooks(SHIP, edited(SHIP, tmp_path, edit, name=f"{edit.__name__}.xlsx"))
+        assert not d.same and studies_read_the_same(d) == same_input, edit.__name__

@@ -638,3 +638,34 @@ def test_the_readme_shows_a_picture_of_the_report():
     text = (ROOT / "README.md").read_text()
     assert "(docs/report_screenshot.png)" in text
     assert (ROOT / "docs" / "report_screenshot.png").read_bytes().startswith(PNG_MAGIC)
+
+
+def test_a_report_that_follows_another_reuses_its_results_where_no_study_reads_the_change(tmp_path, monkeypatch):
+    """make_report(reuse=...) (`report --watch`): a save that changed only a provenance source and a
+    notes cell writes the report again from the previous results (no solve: run_cases may not be called),
+    with the new text; a changed load is solved again."""
+    import openpyxl
+
+    import mgdispatch.report.write as write
+
+    first = write.make_report(TINY, tmp_path / "rep")
+    wb_path = tmp_path / "tiny.xlsx"
+    shutil.copyfile(TINY, wb_path)
+    wb = openpyxl.load_workbook(wb_path)
+    wb["provenance"]["D2"] = "the engineer's <new> source"
+    header = [c.value for c in wb["loads"][1]]
+    wb["loads"].cell(row=2, column=header.index("notes") + 1, value="checked on board")
+    wb.save(wb_path)
+    calls = []
+    real = write.run_cases
+    monkeypatch.setattr(write, "run_cases", lambda *a, **k: calls.append(1) or real(*a, **k))
+    again = write.make_report(wb_path, tmp_path / "rep", reuse=first)
+    assert again.reused and calls == [] and again.summary is first.summary
+    echoed = pd.read_excel(tmp_path / "rep" / "results.xlsx", sheet_name="input_provenance")
+    assert "the engineer's <new> source" in set(echoed["source"])  # the report's inputs are the new ones
+    wb = openpyxl.load_workbook(wb_path)
+    wb["loads"].cell(row=2, column=header.index("P_d") + 1, value=11.0)
+    wb.save(wb_path)
+    third = write.make_report(wb_path, tmp_path / "rep", reuse=again)
+    assert not third.reused and calls == [1]
+    assert third.summary.cases["0"].cost_usd > first.summary.cases["0"].cost_usd  # 10 -> 11 MW of load
