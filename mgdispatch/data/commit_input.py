@@ -155,6 +155,14 @@ def check_commitment(book: CommitBook, case: Case) -> list[Issue]:
                                                                f"generators available in it can give {cap:.4g} MW: no "
                                                                "line-up carries it; lower load_scale or make a "
                                                                "generator available"))
+        elif load + float(row["reserve_MW"]) > cap:
+            out.append(Issue(P, book.cell(P, p, "reserve_MW"), f"period {p}: the load of {load:.4g} MW and "
+                                                               f"reserve_MW = {row['reserve_MW']:g} need "
+                                                               f"{load + float(row['reserve_MW']):.4g} MW, the "
+                                                               f"generators available in it give {cap:.4g} MW"))
+        if int(row["min_units"]) > len(available):
+            out.append(Issue(P, book.cell(P, p, "min_units"), f"period {p}: min_units = {int(row['min_units'])}, "
+                                                              f"{len(available)} generator(s) available in it"))
     if str(book.settings.get("trips")) == "every_running":
         trips = {str(r["element"]) for _, r in considered.iterrows() if r["kind"] == "gen_trip"}
         missing = [g for g in gens if g not in trips]

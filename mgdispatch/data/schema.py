@@ -619,6 +619,10 @@ PERIODS = Sheet(
                default=""),
         Column("unavailable", "str", "-", 'Generators that cannot run in this period (maintenance, no fuel), '
                'separated by ";".', default=""),
+        Column("reserve_MW", "float", "MW", "A reserve rule on top of the frequency security: the running sets' "
+               "P_g_max must exceed the period's load by at least this (spinning reserve).", default=0.0, ge=0),
+        Column("min_units", "int", "-", "A reserve rule on top of the frequency security: at least this many "
+               "sets run (e.g. two in manoeuvring, whatever the trips allow).", default=1, ge=1),
         _notes,
     ),
     key="period",

@@ -53,11 +53,15 @@ class Level:
     #: the period's unavailable generators where a battery's bridge reads which sets can start (bridge_energy);
     #: () otherwise, so that periods differing only in them share judgements
     unavailable: tuple[str, ...] = ()
+    #: the period's reserve rules (periods.reserve_MW, min_units), on top of the frequency security
+    reserve_mw: float = 0.0
+    min_units: int = 1
 
 
 def unsecured_level(level: Level) -> Level:
-    """The level as the unsecured judge (Case 0) sees it: its load alone (no contingencies, no limits)."""
-    return Level(level.load_scale, (), None, None)
+    """The level as the unsecured judge (Case 0) sees it: its load and reserve rules (no contingencies, no
+    limits: the frequency security is what it leaves out)."""
+    return Level(level.load_scale, (), None, None, reserve_mw=level.reserve_mw, min_units=level.min_units)
 
 
 def level_of(row, standby: bool = False) -> Level:
@@ -66,7 +70,7 @@ def level_of(row, standby: bool = False) -> Level:
     def opt(v):
         return None if v is None or (isinstance(v, float) and np.isnan(v)) else float(v)
     return Level(float(row["load_scale"]), tuple(row["contingencies"]), opt(row["f_min"]), opt(row["rocof_max"]),
-                 tuple(sorted(row["unavailable"])) if standby else ())
+                 tuple(sorted(row["unavailable"])) if standby else (), float(row["reserve_MW"]), int(row["min_units"]))
 
 
 def bridges(case: Case, book: CommitBook) -> bool:
@@ -103,6 +107,7 @@ class Judgement:
     def to_json(self) -> dict[str, Any]:
         return {"lineup": list(self.lineup), "load_scale": self.level.load_scale,
                 "contingencies": list(self.level.contingencies), "unavailable": list(self.level.unavailable),
+                "reserve_mw": self.level.reserve_mw, "min_units": self.level.min_units,
                 "f_min_hz": self.level.f_min,
                 "rocof_max_hz_s": self.level.rocof_max, "secured": self.secured,
                 "status": self.status, "cost_usd_h": self.cost_usd_h, "binding": self.binding,
@@ -149,13 +154,19 @@ def lineup_case(case: Case, book: CommitBook, lineup: Lineup, level: Level) -> C
 
 def capacity_shortfall(case: Case, book: CommitBook, lineup: Lineup, level: Level, trips: bool = True) -> str | None:
     """Why the line-up cannot carry the level's load (None: it may): the running units' P_g_max below the
-    load, or (``trips``) after a considered trip below the load less the sheddable load (loads.shed_max)
+    load, fewer of them than the period's min_units or less P_g_max than the load plus its reserve_MW
+    (the reserve rules), or (``trips``) after a considered trip below the load less the sheddable load (loads.shed_max)
     and the batteries' discharge (storage.P_dis_max: the battery as reserve for a set not started)."""
     gens = case.generators
     load = period_load_mw(case, level.load_scale)
     cap = float(gens.loc[list(lineup), "P_g_max"].sum())
     if cap < load:
         return f"the running units give {cap:.4g} MW, the load is {load:.4g} MW"
+    if len(lineup) < level.min_units:
+        return f"{len(lineup)} set(s) run, the period's min_units is {level.min_units}"
+    if cap < load + level.reserve_mw - 1e-9:
+        return (f"the running units give {cap:.4g} MW, the load of {load:.4g} MW and the period's reserve_MW = "
+                f"{level.reserve_mw:g} need {load + level.reserve_mw:.4g} MW")
     if not trips:
         return None
     shed, dis = sheddable_mw(case) * level.load_scale, storage_dis_mw(case)

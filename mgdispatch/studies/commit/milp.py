@@ -9,7 +9,8 @@ minimises sum_t theta_t + sum start_usd v subject to
 * (C1) theta_t >= hours_t x sum_g fuel_g(p, u): the economic dispatch of the period's load without the
   network, its losses and its dynamics, fuel_g the tangents of Table II's a p^2 + b p + c u (below the
   quadratic), sum_g p >= load: a lower bound of what any line-up costs in the judge;
-* (C2) sum_g P_g_max u >= load, and per considered trip of g: sum_k P_g_max,k u_k - P_g_max,g u_g >= load -
+* (C2) sum_g P_g_max u >= load + reserve_MW and sum_g u >= min_units (the period's reserve rules), and
+  per considered trip of g: sum_k P_g_max,k u_k - P_g_max,g u_g >= load -
   sheddable load - the batteries' discharge (the judge's capacity_shortfall: necessary for any line-up to be secure);
 * (C3) the start-up and minimum up/down rules of schedule.Rules, with the initial status and hours;
 * (C4) for a line-up L judged secure at period t's level with cost C per hour: theta_t >= hours_t x
@@ -128,7 +129,9 @@ class CommitMilp:
             add(sum(m.p[g, t] for g in gens) >= load)
             add(m.theta[t] >= (1 - BOUND_SLACK) * durations[t] * sum(m.fuel[g, t] for g in gens))
             cap = sum(float(G.at[g, "P_g_max"]) * m.u[g, t] for g in gens)
-            add(cap >= load)  # (C2)
+            add(cap >= load + lev.reserve_mw)  # (C2), with the period's reserve rules
+            if lev.min_units > 1:
+                add(sum(m.u[g, t] for g in gens) >= lev.min_units)
             for cid in trips_of(book, case, tuple(gens), lev) if trips else ():  # the trips of an all-on line-up
                 if cons.at[cid, "kind"] == "gen_trip":
                     g = str(cons.at[cid, "element"])

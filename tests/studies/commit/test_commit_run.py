@@ -424,3 +424,30 @@ def test_a_judge_whose_losses_dump_power_takes_case_0s_loss_penalty(tmp_path):
     study = run_security_study(read_case(wb))
     assert study.dispatch.report.loss_gap_MW < 1e-3
     assert j.ok and j.cost_usd_h == pytest.approx(study.outcomes["secure"][0].cost_usd * 3600.0 / 5.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("rule", [dict(min_units=2), dict(reserve_MW=15.0)])
+def test_reserve_rules_on_top_keep_two_sets_running(tmp_path, rule):
+    """Without security A alone is the cheapest ($250/h against $270/h for both, the hand case above).
+    A period's min_units = 2, or reserve_MW = 15 (10 MW of load + 15 MW > 20 MW of one set), keeps both
+    running in the unsecured commitment too: $270 for the hour, by both methods (1e-6 relative)."""
+    wb = hand_workbook(tmp_path, [dict(period="p1", duration_h=1.0, **rule)])
+    for method in ("enumerate", "milp"):
+        c = run_commitment(wb, method=method)
+        assert c.plans["unsecured"].lineups == [("A", "B")], method
+        assert c.plans["unsecured"].total_usd == pytest.approx(270.0, rel=1e-6)
+        j = c.judgement(0, ("A",), secured=False)
+        if method == "enumerate":
+            assert j.status == "infeasible" and ("min_units" in j.why or "reserve_MW" in j.why), j.why
+        else:  # (C2) with the rules never proposes it
+            assert j is None
+
+
+def test_reserve_rules_no_line_up_meets_are_named_by_their_cells(tmp_path):
+    wb = hand_workbook(tmp_path, [dict(period="p1", duration_h=1.0, min_units=3),
+                                  dict(period="p2", duration_h=1.0, reserve_MW=31.0)])
+    with pytest.raises(WorkbookError) as err:
+        read_commitment(wb)
+    text = "\n".join(f"{i.where}: {i.message}" for i in err.value.issues)
+    assert "min_units = 3, 2 generator(s) available" in text and "need 41 MW" in text, text
+    assert {i.where.split("!")[0] for i in err.value.issues} == {"periods"}
