@@ -45,18 +45,22 @@ def schedules_table(c: Commitment) -> Table:
     for k, title in SCHEDULES.items():
         p = c.plans.get(k)
         if p is None:
-            rows.append([title, None, None, None, None, "no schedule holds"])
+            rows.append([title, None, None, None, None, None, None, None, "no schedule holds"])
             continue
-        rows.append([title, p.total_usd, float(sum(p.operation_usd)), p.startup_usd, p.starts, ""])
+        b = c.breakdown_usd(k)
+        rows.append([title, p.total_usd, b["fuel_usd"], b["no_load_usd"], b["battery_usd"], p.startup_usd,
+                     float(sum(p.operation_usd)), p.starts, ""])
     sec = c.cost_of_security_usd
     note = ("The cost of security: the secured schedule minus the unsecured one "
             + ("n/a" if sec["vs_unsecured"] is None else f"${sec['vs_unsecured']:,.2f}")
             + "; minus every unit on " + ("n/a" if sec["vs_all_on"] is None else f"${sec['vs_all_on']:,.2f}")
-            + ". Operation is each period's dispatch (Table II on the simulated P_m, no-load cost c included) "
-              "for its hours; the secured and all-on line-ups are each judged by the security LP and the "
-              "simulation of every trip of a running unit and the period's contingencies.")
+            + ". Operation is each period's dispatch (Table II on the simulated P_m, no-load cost c included, "
+              "and the batteries' throughput) for its hours: fuel + no-load + battery; the start-ups include "
+              "each run-up's no-load cost (startup_time x c). The secured and all-on line-ups are each judged by "
+              "the security LP and the simulation of every trip of a running unit and the period's contingencies.")
     return Table("schedules", "Schedules over the day",
-                 [Col("schedule"), Col("total [$]", ",.2f"), Col("operation [$]", ",.2f"), Col("start-ups [$]", ",.2f"),
+                 [Col("schedule"), Col("total [$]", ",.2f"), Col("fuel [$]", ",.2f"), Col("no-load [$]", ",.2f"),
+                  Col("battery [$]", ",.2f"), Col("start-ups [$]", ",.2f"), Col("operation [$]", ",.2f"),
                   Col("starts", ".0f"), Col("note")], rows, note)
 
 

@@ -99,10 +99,19 @@ class Judgement:
     why: str = ""
     seconds: float = 0.0
     bridge_mwh: float = 0.0  # the energy a battery gives to bridge a trip (bridge_energy; 0 without)
+    #: the parts of cost_usd_h (where secure): the running sets' no-load cost (generators.c) and the
+    #: batteries' throughput cost; the rest is fuel (fuel_usd_h)
+    no_load_usd_h: float = 0.0
+    battery_usd_h: float = 0.0
 
     @property
     def ok(self) -> bool:
         return self.status == "secure"
+
+    @property
+    def fuel_usd_h(self) -> float | None:
+        """The cost per hour of the sets' output above their no-load cost (Table II's a P^2 + b P)."""
+        return None if self.cost_usd_h is None else self.cost_usd_h - self.no_load_usd_h - self.battery_usd_h
 
     def to_json(self) -> dict[str, Any]:
         return {"lineup": list(self.lineup), "load_scale": self.level.load_scale,
@@ -111,6 +120,8 @@ class Judgement:
                 "f_min_hz": self.level.f_min,
                 "rocof_max_hz_s": self.level.rocof_max, "secured": self.secured,
                 "status": self.status, "cost_usd_h": self.cost_usd_h, "binding": self.binding,
+                "fuel_usd_h": self.fuel_usd_h, "no_load_usd_h": self.no_load_usd_h,
+                "battery_usd_h": self.battery_usd_h,
                 "nadir_hz": self.nadir_hz, "shed_mw": self.shed_mw, "bridge_mwh": self.bridge_mwh,
                 "rounds": self.rounds, "why": self.why,
                 "seconds": self.seconds}
@@ -184,8 +195,10 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
           solver: str | None = None) -> Judgement:
     """A line-up's verdict and cost at a level (module docstring).  Nothing raises for a line-up that
     cannot run: its status says why."""
+    from ...data.profiles import fast_times
     from ...opf.problem import loss_gap_tolerance_MW
     from ...opf.solve import solve_opf
+    from ..metrics import storage_cost
     from ..paper.cases import case0
     from ..security.study import BASE_ID, secured_loop
 
@@ -199,12 +212,14 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
         return done("infeasible", why=short)
     x = lineup_case(case, book, lineup, level)
     hours = float(x.settings["T"]) / 3600.0
+    no_load = float(case.generators.loc[list(lineup), "c"].sum())  # c per hour of each running set, in cost_usd
     if not secured:
         try:
             c0 = case0(x, solver=solver)
         except (SolveError, WorkbookError, SimulationError) as exc:
             return done("infeasible", why=_minimum_load_excess(case, lineup, level) or _first_line(exc))
-        return done("secure", cost_usd_h=c0.cost_usd / hours, rounds=1)
+        return done("secure", cost_usd_h=c0.cost_usd / hours, rounds=1, no_load_usd_h=no_load,
+                    battery_usd_h=c0.storage_cost_usd / hours)
     try:
         loop = secured_loop(x, security_case(x), limits_of(x), solver=solver, priced=False)
         if loop.dispatch.report.loss_gap_MW > loss_gap_tolerance_MW(x):
@@ -232,7 +247,10 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
                                 standby_start_h(book, lineup, level))
     if short:
         return done("insecure", why=short, bridge_mwh=need, **kw)
-    return done("secure", cost_usd_h=loop.secured[0].cost_usd / hours, bridge_mwh=need, **kw)
+    base = loop.secured[0]
+    battery = storage_cost(x, base.sim.on_grid(fast_times(x))) / hours
+    return done("secure", cost_usd_h=base.cost_usd / hours, bridge_mwh=need, no_load_usd_h=no_load,
+                battery_usd_h=battery, **kw)
 
 
 def standby_start_h(book: CommitBook, lineup: Lineup, level: Level) -> float | None:

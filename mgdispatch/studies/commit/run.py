@@ -57,6 +57,21 @@ class Commitment:
         level = self.levels[t] if secured else unsecured_level(self.levels[t])
         return self.judgements.get((lineup, level, secured))
 
+    def breakdown_usd(self, key: str) -> dict[str, float] | None:
+        """A schedule's cost in parts over the day: fuel, no-load (generators.c of the running sets),
+        battery (throughput) and start-ups (None where the schedule does not hold)."""
+        plan = self.plans.get(key)
+        if plan is None:
+            return None
+        out = {"fuel_usd": 0.0, "no_load_usd": 0.0, "battery_usd": 0.0, "startup_usd": plan.startup_usd}
+        hours = [float(h) for h in self.book.periods["duration_h"]]
+        for t, L in enumerate(plan.lineups):
+            j = self.judgement(t, L, secured=(key != "unsecured"))
+            out["fuel_usd"] += hours[t] * j.fuel_usd_h
+            out["no_load_usd"] += hours[t] * j.no_load_usd_h
+            out["battery_usd"] += hours[t] * j.battery_usd_h
+        return out
+
     @property
     def cost_of_security_usd(self) -> dict[str, float | None]:
         """The secured schedule's cost minus the unsecured one's and minus all-on's (None where either
@@ -86,7 +101,8 @@ class Commitment:
         return {"method": self.method, "generators": list(self.case.generators.index),
                 "schedules": {k: None if p is None else {"total_usd": p.total_usd,
                                                          "operation_usd": float(sum(p.operation_usd)),
-                                                         "startup_usd": p.startup_usd, "starts": p.starts}
+                                                         "startup_usd": p.startup_usd, "starts": p.starts,
+                                                         "breakdown_usd": self.breakdown_usd(k)}
                               for k, p in self.plans.items()},
                 "cost_of_security_usd": self.cost_of_security_usd, "periods": periods,
                 "judged": len(self.judgements), "cache_hits": self.cache_hits, "search": dict(self.search),

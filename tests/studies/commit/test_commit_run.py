@@ -59,6 +59,12 @@ def test_two_units_on_one_bus_follow_by_hand(tmp_path):
         assert c.plans["unsecured"].total_usd == pytest.approx(500.0, rel=1e-6)
         assert c.plans["all_on"].total_usd == pytest.approx(540.0, rel=1e-6)
         assert c.cost_of_security_usd["vs_unsecured"] == pytest.approx(40.0, rel=1e-5)
+        # the parts by hand: both run, A's 10 MW at 20 $/MWh (fuel) and c_A + c_B = 70 $/h (no-load), 2 h;
+        # without security A alone: the same fuel, c_A = 50 $/h; no battery, no start (both on before)
+        for key, no_load in (("secured", 140.0), ("unsecured", 100.0)):
+            b = c.breakdown_usd(key)
+            assert b["fuel_usd"] == pytest.approx(400.0, rel=1e-6) and b["no_load_usd"] == pytest.approx(no_load)
+            assert b["battery_usd"] == 0.0 and b["startup_usd"] == 0.0
         j = c.judgement(0, ("A",))
         if method == "enumerate":
             assert j.status == "infeasible" and "trip of A" in j.why
