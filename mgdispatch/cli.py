@@ -269,6 +269,17 @@ def _cmd_report(args) -> int:
     return EXIT_OK
 
 
+def _port(text: str) -> int:
+    """--port: a TCP port, 0-65535 (0 = any free one)."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{port} is not a port (0-65535; 0 = any free port)")
+    return port
+
+
 def _watch_report(args) -> int:
     """``mgdispatch report WB --watch``: the report again at every save (mgdispatch.report.watch)."""
     from .report.watch import ReportServer, WatchState, watch_report
@@ -719,7 +730,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="write the report, then again every time the workbook is saved (a save that does not "
                          "validate keeps the last good report and shows its errors), and serve it on a loopback-only "
                          "page that reloads itself; Ctrl-C ends (docs/watch.md)")
-    sp.add_argument("--port", type=int, default=WATCH_PORT,
+    sp.add_argument("--port", type=_port, default=WATCH_PORT,
                     help=f"--watch: the port of the page on 127.0.0.1 (default {WATCH_PORT}; 0 = any free port)")
 
     sp = add("compare", _cmd_compare,

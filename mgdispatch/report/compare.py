@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import re
 import shutil
 from dataclasses import dataclass, field
@@ -81,7 +82,14 @@ def default_compare_out(a: str | Path, b: str | Path) -> Path:
 
 
 def _num(v: Any) -> float | None:
-    return float(v) if is_number(v) else None
+    """A finite number of a summary (None otherwise: a run folder is untrusted, its integers may not fit)."""
+    if not is_number(v):
+        return None
+    try:
+        x = float(v)
+    except OverflowError:
+        return None
+    return x if math.isfinite(x) else None
 
 
 @dataclass(frozen=True)

@@ -88,11 +88,15 @@ def complete_xlsx(path: Path) -> bool:
 
 
 def digest(path: Path) -> str | None:
-    """The SHA-256 of the file's bytes (None where it cannot be read)."""
+    """The SHA-256 of the file's bytes, read in 1 MiB blocks (None where it cannot be read)."""
+    h = hashlib.sha256()
     try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
     except OSError:
         return None
+    return h.hexdigest()
 
 
 class SaveDetector:
@@ -176,12 +180,17 @@ class ReportServer:
 
         class Handler(BaseHTTPRequestHandler):
             def do_GET(self):  # noqa: N802 - the http.server interface
-                body, kind = server.respond(self.path.split("?", 1)[0])
-                self.send_response(200 if body is not None else 404)
-                body = body if body is not None else b"not found"
+                if not server.host_ok(self.headers.get("Host")):  # another site's name bound to 127.0.0.1
+                    body, kind, code = b"forbidden", "", 403
+                else:
+                    body, kind = server.respond(self.path.split("?", 1)[0])
+                    code = 200 if body is not None else 404
+                    body = body if body is not None else b"not found"
+                self.send_response(code)
                 self.send_header("Content-Type", kind if kind else "text/plain; charset=utf-8")
                 self.send_header("Content-Length", str(len(body)))
                 self.send_header("Cache-Control", "no-store")
+                self.send_header("X-Content-Type-Options", "nosniff")
                 self.end_headers()
                 self.wfile.write(body)
 
@@ -204,6 +213,12 @@ class ReportServer:
         self.httpd.shutdown()
         self.httpd.server_close()
 
+    def host_ok(self, host: str | None) -> bool:
+        """Only this machine's own names for the server (a page elsewhere whose name was rebound to
+        127.0.0.1 sends its own name and is refused)."""
+        port = self.httpd.server_address[1]
+        return host in (f"127.0.0.1:{port}", f"localhost:{port}")
+
     def respond(self, path: str) -> tuple[bytes | None, str]:
         """The body and content type of a GET of ``path`` (None: not served)."""
         if path == "/_watch":
@@ -211,10 +226,12 @@ class ReportServer:
         if path == "/_watch.js":
             return WATCH_JS.encode(), "text/javascript; charset=utf-8"
         if path in ("/", "/report.html"):
-            report = self.folder / "report.html"
-            if not report.is_file():
+            token = self.state.token  # before the file: a report swapped in meanwhile makes the page reload
+            try:
+                text = (self.folder / "report.html").read_text(encoding="utf-8")
+            except OSError:  # none yet, or a report being swapped in
                 return waiting_page(self.state, self.workbook).encode(), "text/html; charset=utf-8"
-            return served_page(report.read_text(encoding="utf-8"), self.state.token).encode(), "text/html; charset=utf-8"
+            return served_page(text, token).encode(), "text/html; charset=utf-8"
         name = path.lstrip("/")
         parts = name.split("/")
         if name in self.entries and name != "figures" and len(parts) == 1:
@@ -224,10 +241,11 @@ class ReportServer:
             file = self.folder / "figures" / parts[1]
         else:
             return None, ""
-        if not file.is_file():
-            return None, ""
         kinds = {".md": "text/markdown; charset=utf-8", ".json": "application/json", ".png": "image/png"}
-        return file.read_bytes(), kinds.get(file.suffix, "application/octet-stream")
+        try:
+            return file.read_bytes(), kinds.get(file.suffix, "application/octet-stream")
+        except OSError:  # not there (or being swapped): not served
+            return None, ""
 
 
 def watch_report(workbook: str | os.PathLike, write: Callable[[], str], say: Callable[[str], None],
@@ -265,13 +283,14 @@ def watch_report(workbook: str | os.PathLike, write: Callable[[], str], say: Cal
                 errors = [f"{i.where}: {i.message}" if i.where else i.message for i in exc.issues]
                 state.failed(errors, f"{workbook.name} does not validate: the last good report stays")
                 say(f"watch: {workbook.name} does not validate; the last good report stays:\n  " + "\n  ".join(errors))
-            except (MgdispatchError, OSError) as exc:
+                last = now  # the same bytes would not validate again
+            except (MgdispatchError, OSError) as exc:  # a solver's failure, a folder locked: the same bytes retry
                 state.failed([" ".join(str(exc).split())], "the run failed: the last good report stays")
-                say(f"watch: the run failed ({exc}); the last good report stays")
+                say(f"watch: the run failed ({exc}); the last good report stays (save again to retry)")
             else:
                 state.written(line)
                 say(f"watch: {line}")
-            last = now
+                last = now
     except KeyboardInterrupt as exc:
         say("watch: stopped")
         if type(exc) is not KeyboardInterrupt:  # SIGTERM (interrupts.Terminated) ends with its own code

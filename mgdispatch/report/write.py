@@ -172,7 +172,14 @@ def make_report(workbook: str | os.PathLike, out: str | os.PathLike | None = Non
 
 
 def _reads_the_same(before: Case, after: Case) -> bool:
-    """Whether no study reads what changed from ``before`` to ``after`` (make_report's reuse)."""
-    from ..data.diff import diff_inputs, inputs_of_case, studies_read_the_same
+    """Whether no study reads what changed from ``before`` to ``after`` (make_report's reuse): the rows of
+    every sheet in the same order too (the first generator is the reference machine where system.ref_gen
+    is blank, and the order is the tables' and the warnings')."""
+    from ..data.diff import NOT_READ_SHEETS, diff_inputs, inputs_of_case, studies_read_the_same
 
+    for name, table in after.tables.items():
+        if name not in NOT_READ_SHEETS and hasattr(table, "index"):
+            other = before.tables.get(name)
+            if other is None or list(other.index) != list(table.index):
+                return False
     return studies_read_the_same(diff_inputs(inputs_of_case(before, "before"), inputs_of_case(after, "after")))

@@ -322,9 +322,9 @@ def run_config(workbook: str | os.PathLike, cfg: Config, repeat: int, folder: Pa
     except Exception as exc:  # noqa: BLE001 - a case that cannot be prepared is a failed row, not a lost run
         return Result(cfg, {}, 0, float("nan"), error=f"preparing {cfg.case}: {type(exc).__name__}: {exc}")
     res = in_fresh_interpreter("mgdispatch.tools.bench", dict(path=path, config=asdict(cfg), repeat=repeat), timeout)
-    if "error" in res:
+    if "config" not in res:  # no answer of the worker (timed out, crashed): only the reason
         return Result(cfg, {}, 0, float("nan"), error=res["error"])
-    return _medians(res)
+    return _medians(res)  # a failed configuration keeps its peak memory
 
 
 def in_fresh_interpreter(module: str, request: dict[str, Any], timeout: float | None = None) -> dict[str, Any]:

@@ -126,7 +126,7 @@ def run(units: tuple[int, ...] = UNITS, methods: tuple[str, ...] = METHODS, work
                 res = run_one(wb, method, workers, timeout)
                 row[method] = res
                 if report:
-                    report("      " + (res.get("error") or f"${res['secured_usd']:,.2f}, {res['judged']} judged")
+                    report("      " + (res.get("error") or f"${_f(res['secured_usd'], '{:,.2f}')}, {res['judged']} judged")
                            + f"; {res.get('wall_s', 0.0):.0f} s")
             out["fleets"].append(row)
     out["environment"]["load_average_end"] = environment()["load_average"]

@@ -20,6 +20,7 @@ import pytest
 
 from conftest import TINY, find_row, needs_soffice
 from mgdispatch.data.validate import read_case
+from mgdispatch.report.render import CSP
 from mgdispatch.report.watch import (SERVED_CSP, ReportServer, SaveDetector, WatchState, complete_xlsx,
                                      watch_report)
 from mgdispatch.report.write import REPORT_ENTRIES
@@ -126,8 +127,10 @@ def test_a_save_still_being_written_is_not_read(tmp_path):
     det = SaveDetector(wb, POLL, SETTLE)
     wb.write_bytes(whole[: len(whole) // 2 + 10])
     threading.Timer(2 * SETTLE, lambda: wb.write_bytes(whole)).start()
+    threading.Timer(30.0, stop.set).start()  # a detector that never sees the save fails, not hangs
     t0 = time.monotonic()
     assert det.wait(stop) and time.monotonic() - t0 >= 2 * SETTLE and complete_xlsx(wb)
+    stop.set()
 
 
 def test_the_page_serves_the_report_with_its_reload_script_and_nothing_else(tmp_path):
@@ -149,8 +152,7 @@ def test_the_page_serves_the_report_with_its_reload_script_and_nothing_else(tmp_
         assert status == 200 and b"<script>alert" not in body and b"&lt;script&gt;alert(1)" in body
         assert b"&lt;ship&gt;.xlsx" in body and b'<script src="/_watch.js" data-token="0">' in body  # follows too
         folder.mkdir()
-        (folder / "report.html").write_text('<html><head><meta http-equiv="Content-Security-Policy" content="'
-                                            "default-src 'none'; img-src data:; style-src 'unsafe-inline'\">"
+        (folder / "report.html").write_text(f'<html><head><meta http-equiv="Content-Security-Policy" content="{CSP}">'
                                             "</head><body><h1>r</h1></body></html>")
         (folder / "figures").mkdir()
         (folder / "figures" / "fig2a.png").write_bytes(b"\x89PNG")
@@ -163,6 +165,10 @@ def test_the_page_serves_the_report_with_its_reload_script_and_nothing_else(tmp_
         assert json.loads(get("/_watch")[1]) == {"token": 1, "errors": [], "status": "report 1"}
         assert get("/_watch.js")[0] == 200 and get("/figures/fig2a.png") == (200, b"\x89PNG")
         assert get("/summary.json") == (200, b"{}")
+        rebound = urllib.request.Request(server.url, headers={"Host": "evil.example"})
+        with pytest.raises(urllib.error.HTTPError) as refused:  # another site's name bound to 127.0.0.1
+            urllib.request.urlopen(rebound, timeout=10)
+        assert refused.value.code == 403
         for bad in ("/notes.txt", "/figures/../summary.json", "/../rep/summary.json", "/figures", "/figures/",
                     "/%2e%2e/x", "/figures/.hidden.png"):
             assert get(bad)[0] == 404, bad

@@ -669,3 +669,25 @@ def test_a_report_that_follows_another_reuses_its_results_where_no_study_reads_t
     third = write.make_report(wb_path, tmp_path / "rep", reuse=again)
     assert not third.reused and calls == [1]
     assert third.summary.cases["0"].cost_usd > first.summary.cases["0"].cost_usd  # 10 -> 11 MW of load
+
+
+def test_rows_in_another_order_are_not_reused(tmp_path):
+    """Swapping tiny2's two generator rows changes no value, but the first generator is the reference
+    machine where system.ref_gen is blank: the studies run again (make_report's reuse says no)."""
+    import openpyxl
+
+    from mgdispatch.data.validate import read_case
+    from mgdispatch.report.write import _reads_the_same
+
+    path = tmp_path / "swapped.xlsx"
+    shutil.copyfile(TINY, path)
+    wb = openpyxl.load_workbook(path)
+    ws = wb["generators"]
+    first, second = ([c.value for c in ws[r]] for r in (2, 3))
+    for col, (a, b) in enumerate(zip(first, second), start=1):
+        ws.cell(row=2, column=col, value=b)
+        ws.cell(row=3, column=col, value=a)
+    wb.save(path)
+    before, after = read_case(TINY), read_case(path)
+    assert list(after.generators.index) == list(before.generators.index)[::-1]
+    assert not _reads_the_same(before, after) and _reads_the_same(before, read_case(TINY))

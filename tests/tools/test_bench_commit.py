@@ -28,8 +28,11 @@ def test_both_methods_agree_on_a_two_unit_fleet(tmp_path):
         assert "error" not in row[m], row[m]
         assert row[m]["judged"] > 0 and row[m]["lineups"] == [["1", "2"]] * len(bc.DAY)
     assert row["milp"]["secured_usd"] == pytest.approx(row["enumerate"]["secured_usd"], rel=1e-6)
-    out["fleets"].append({"units": 12, "enumerate": {"error": "not run: 4,095 line-ups per level"},
-                          "milp": {"error": "timed out after 1800 s", "wall_s": 1800.0}})
+    big = bc.run(units=(bc.ENUMERATE_UP_TO + 1,), methods=("enumerate",))  # refused before anything runs
+    assert big["fleets"][0]["enumerate"] == {"error": f"not run: {2 ** (bc.ENUMERATE_UP_TO + 1) - 1:,} line-ups "
+                                                      "per level"}
+    out["fleets"] += [{"units": 12, "enumerate": {"error": "not run: 4,095 line-ups per level"},
+                       "milp": {"error": "timed out after 1800 s", "wall_s": 1800.0}}]
     text = bc.render_markdown(out)
     assert "| 2 | enumerate | done |" in text and "| 2 | milp | done |" in text
     assert "| 12 | enumerate | not run: 4,095 line-ups per level |" in text

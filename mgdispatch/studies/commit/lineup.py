@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -69,7 +69,7 @@ def level_of(row, standby: bool = False) -> Level:
     batteries bridge a trip until a standby set starts)."""
     def opt(v):
         return None if v is None or (isinstance(v, float) and np.isnan(v)) else float(v)
-    return Level(float(row["load_scale"]), tuple(row["contingencies"]), opt(row["f_min"]), opt(row["rocof_max"]),
+    return Level(float(row["load_scale"]), tuple(sorted(row["contingencies"])), opt(row["f_min"]), opt(row["rocof_max"]),
                  tuple(sorted(row["unavailable"])) if standby else (), float(row["reserve_MW"]), int(row["min_units"]))
 
 
@@ -223,7 +223,8 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
     try:
         loop = secured_loop(x, security_case(x), limits_of(x), solver=solver, priced=False)
         if loop.dispatch.report.loss_gap_MW > loss_gap_tolerance_MW(x):
-            # losses used as a dump load: the penalty Case 0's repairs settle on, as the security study passes it
+            # losses used as a dump load: the penalty Case 0's repairs settle on (the security study always
+            # passes Case 0's; the judge solves Case 0 only where its own LP needs it)
             penalty = solve_opf(x, solver=solver).report.loss_penalty
             loop = secured_loop(x, security_case(x), limits_of(x), solver=solver, priced=False, loss_penalty=penalty)
     except SolveError as exc:
@@ -244,7 +245,7 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
         bad = [o.scenario for o in loop.secured if not o.secure]
         return done("insecure", why="the simulation breaks a limit in " + ", ".join(bad), **kw)
     need, short = bridge_energy(x, events, float(book.settings.get("battery_bridge_h") or 0.0),
-                                standby_start_h(book, lineup, level))
+                                lambda mw: standby_start_h(case, book, lineup, level, mw))
     if short:
         return done("insecure", why=short, bridge_mwh=need, **kw)
     base = loop.secured[0]
@@ -253,15 +254,18 @@ def judge(case: Case, book: CommitBook, lineup: Lineup, level: Level, secured: b
                 battery_usd_h=battery, **kw)
 
 
-def standby_start_h(book: CommitBook, lineup: Lineup, level: Level) -> float | None:
+def standby_start_h(case: Case, book: CommitBook, lineup: Lineup, level: Level, short_mw: float) -> float | None:
     """The quickest start among the standby sets (the generators neither running nor unavailable at the
-    level): their least units.startup_time [h]; None where every other set is unavailable."""
+    level) that can take ``short_mw`` (P_g_max at least that): their least units.startup_time [h]; None
+    where no such set exists.  A set's min_down after a stop is the schedule's rule, not read here."""
     times = [float(book.units.at[g, "startup_time"]) for g in book.units.index
-             if g not in lineup and g not in level.unavailable]
+             if g not in lineup and g not in level.unavailable
+             and float(case.generators.at[g, "P_g_max"]) >= short_mw - 1e-9]
     return min(times) if times else None
 
 
-def bridge_energy(case: Case, events, bridge_h: float, standby_h: float | None = 0.0) -> tuple[float, str | None]:
+def bridge_energy(case: Case, events, bridge_h: float,
+                  standby_h: Callable[[float], float | None] = lambda _mw: 0.0) -> tuple[float, str | None]:
     """Storage as reserve: the largest energy [MWh] a battery must give, over the scenarios ``events``
     (Outcomes of the secured dispatch), to keep up what it delivers at the end of a scenario's horizon above
     its set-point at t0 (its share of a lost set's output) until the sets take it back, and why the line-up
@@ -269,9 +273,9 @@ def bridge_energy(case: Case, events, bridge_h: float, standby_h: float | None =
 
     How long: ``bridge_h`` where the running sets left have the headroom (P_g_max - P_e at the horizon's end:
     at nominal frequency again they give their damping's share too) to take the batteries' share back by
-    re-dispatch; else a standby set must start first: ``bridge_h`` plus
-    ``standby_h`` (:func:`standby_start_h`), and with no standby set (None) the line-up is insecure (the
-    batteries would carry the share to the period's end)."""
+    re-dispatch; else a standby set that can take the rest must start first: ``bridge_h`` plus
+    ``standby_h(rest_MW)`` (:func:`standby_start_h`), and with no such set (None) the line-up is insecure
+    (the batteries would carry the share to the period's end)."""
     B = case.storage
     if not len(B) or bridge_h <= 0:
         return 0.0, None
@@ -289,13 +293,14 @@ def bridge_energy(case: Case, events, bridge_h: float, standby_h: float | None =
                    for i, g in enumerate(sim.gen_ids) if online[i] > 0.5)
         hours, until = bridge_h, f"battery_bridge_h = {bridge_h:g} h (the sets left take it back)"
         if room < total - 1e-6:
-            if standby_h is None:
+            start_h = standby_h(total - room)
+            if start_h is None:
                 return worst, (f"after {o.scenario} the batteries give {total:.3g} MW above their set-points and the "
-                               f"running sets left have {room:.3g} MW of headroom for it, and no standby set can "
-                               "start (every other unit is unavailable): the batteries would carry it to the "
-                               "period's end")
-            hours = bridge_h + standby_h
-            until = (f"battery_bridge_h + the quickest standby start = {bridge_h:g} + {standby_h:g} h (the sets left "
+                               f"running sets left have {room:.3g} MW of headroom for it, and no standby set that "
+                               f"can take the other {total - room:.3g} MW can start (the others are unavailable or "
+                               "smaller): the batteries would carry it to the period's end")
+            hours = bridge_h + start_h
+            until = (f"battery_bridge_h + the quickest standby start = {bridge_h:g} + {start_h:g} h (the sets left "
                      f"have {room:.3g} MW of headroom for {total:.3g} MW)")
         for k, b in enumerate(sim.storage_ids):
             need = extra[b] * hours / float(B.at[b, "eta_dis"])

@@ -371,20 +371,23 @@ STANDBY_FLEET = {"A": dict(HAND_UNITS["A"], P_g_max=12.0), "B": dict(HAND_UNITS[
                  "C": dict(HAND_UNITS["B"], b=40.0, P_g_max=8.0)}
 
 
-@pytest.mark.parametrize("E_max, unavailable, secure, need_h", [
-    (4.0, "", False, 0.75), (8.0, "", True, 0.75), (8.0, "C", False, None)])
-def test_a_battery_bridges_until_a_standby_set_starts(tmp_path, E_max, unavailable, secure, need_h):
+@pytest.mark.parametrize("E_max, unavailable, c_max, secure, need_h", [
+    (4.0, "", 8.0, False, 0.75), (8.0, "", 8.0, True, 0.75), (8.0, "C", 8.0, False, None),
+    (8.0, "", 1.5, False, None)])
+def test_a_battery_bridges_until_a_standby_set_starts(tmp_path, E_max, unavailable, c_max, secure, need_h):
     """After the trip of A (10 MW; A carries the load, B at 0), B and the battery share the loss as in the
     two-unit case: the battery 3.077 MW, B's electrical output 6.923 MW (its governor's 3.846 and its
     damping's 3.077, which it must give as P_m once the frequency is restored), so B has 8 - 6.923 = 1.077 MW
     of headroom, less than the battery's share: the battery must hold it until C is started (startup_time 0.5 h) besides
     battery_bridge_h = 0.25 h: 3.077 x 0.75 / 0.95 = 2.429 MWh (closed form, 1e-4 relative as above).  4 MWh
-    hold 1.6 MWh above SoC_min: insecure; 8 MWh hold 3.2: secure.  With C unavailable nothing relieves the
-    battery: insecure, whatever it holds."""
+    hold 1.6 MWh above SoC_min: insecure; 8 MWh hold 3.2: secure.  With C unavailable, or too small for the
+    3.077 - 1.077 = 2.0 MW B cannot take (P_g_max 1.5 MW), nothing relieves the battery: insecure, whatever
+    it holds."""
     from mgdispatch.studies.commit.lineup import bridges, judge
 
     wb = hand_workbook(tmp_path, [dict(period="p1", duration_h=1.0, unavailable=unavailable)],
-                       units=[dict(gen="C", startup_time=0.5, initial_status="off")], fleet=STANDBY_FLEET,
+                       units=[dict(gen="C", startup_time=0.5, initial_status="off")],
+                       fleet={**STANDBY_FLEET, "C": dict(STANDBY_FLEET["C"], P_g_max=c_max)},
                        storage=[dict(HAND_BATTERY, E_max=E_max)])
     book, case = read_commitment(wb)
     assert bridges(case, book)
@@ -394,13 +397,13 @@ def test_a_battery_bridges_until_a_standby_set_starts(tmp_path, E_max, unavailab
         assert j.bridge_mwh == pytest.approx(10 * 20 / 65 * need_h / 0.95, rel=1e-4)
         assert secure or "0.25 + 0.5 h" in j.why
     else:
-        assert "no standby set can start" in j.why
+        assert "no standby set that can take the other 2 MW can start" in j.why, j.why
 
 
 def test_a_trip_the_simulator_cannot_carry_is_insecure(tmp_path):
     """At 22 MW the battery makes the trip of A coverable (20 + 5 MW), but B alone cannot send it through
-    its reactance: the simulator's network solve fails at the trip.  The line-up is insecure with the
-    simulator's message, and the commitment goes on (it stopped with the error before)."""
+    its reactance: the simulator's network solve fails at the trip.  The judgement is insecure with the
+    simulator's message (before, the error left judge and stopped the whole commitment)."""
     from mgdispatch.studies.commit.lineup import judge
 
     wb = hand_workbook(tmp_path, [dict(period="p1", duration_h=1.0, load_scale=2.2)],
@@ -457,3 +460,30 @@ def test_reserve_rules_no_line_up_meets_are_named_by_their_cells(tmp_path):
     text = "\n".join(f"{i.where}: {i.message}" for i in err.value.issues)
     assert "min_units = 3, 2 generator(s) available" in text and "need 41 MW" in text, text
     assert {i.where.split("!")[0] for i in err.value.issues} == {"periods"}
+
+
+def test_enumeration_and_milp_agree_on_the_bundled_days_judgements():
+    """The bundled day (data_xlsx/shipboard18_day.xlsx, 4 sets, 24 periods) searched by both methods over
+    the judgements its example report stored (docs/examples/shipboard18_day_commit/summary.json: every
+    line-up the enumeration judged, each by the security LP and the simulation; judging them again takes
+    two minutes, a benchmark).  The dynamic programme and the MILP give the same schedule and cost within
+    1e-6 relative (the issue's agreement), and that cost is the example's secured total."""
+    import json
+
+    from conftest import ROOT
+
+    stored = json.loads((ROOT / "docs" / "examples" / "shipboard18_day_commit" / "summary.json").read_text())
+    stored = stored["commitment"]
+    judged = {(tuple(j["lineup"]), j["load_scale"], tuple(j["contingencies"])): j
+              for j in stored["judgements"] if j["secured"]}
+    book, case = read_commitment(ROOT / "data_xlsx" / "shipboard18_day.xlsx")
+
+    def cost_of(L, lev):
+        j = judged[(L, lev.load_scale, lev.contingencies)]
+        return j["cost_usd_h"] if j["status"] == "secure" else None
+
+    dp, milp, record, asked = stub_search(book, case, cost_of)
+    assert milp.lineups == dp.lineups
+    assert milp.total_usd == pytest.approx(dp.total_usd, rel=1e-6)
+    assert dp.total_usd == pytest.approx(stored["schedules"]["secured"]["total_usd"], rel=1e-12)
+    assert len(set(asked)) < len(judged)  # the MILP judged fewer line-ups than the enumeration
