@@ -6,6 +6,7 @@ solved by :func:`mgdispatch.opf.problem.solve` into a :class:`~mgdispatch.opf.pr
 """
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 from ..data.case import Case
@@ -65,13 +66,81 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     try:
         return solve(problem, stages=stages, tee=tee, keep_instance=keep_instance)
     except SolveError as exc:
-        if not (dynamics and measured is None and infeasible(exc)):
+        if not (measured is None and infeasible(exc)):
             raise
         err = exc.with_traceback(None)  # its frames held the failed LP: released before the checks solve
-    verdict = infeasible_load_step(case, solver, method, native)
+    verdict = (infeasible_load_step if dynamics else voltage_limits_bind)(case, solver, method, native)
     if verdict is None:
         raise err
     raise SolveError(verdict, err.status) from None
+
+
+#: The most the voltage limits [pu] are widened to tell whether they are what no dispatch meets, and
+#: the bisection steps that find the least widening that solves (0.5 / 2^6 = 0.008 pu).
+WIDEN_MAX_PU, WIDEN_STEPS = 0.5, 6
+
+
+def voltage_limits_bind(case: Case, solver: str | None = None, method: str | None = None,
+                        native: dict[str, Any] | None = None) -> str | None:
+    """Why the standard OPF is infeasible when its voltage limits are what no dispatch meets: every bus's
+    V_min and V_max widened by w, the least w that solves is found by bisection (up to WIDEN_MAX_PU), and
+    the buses whose voltage then lies beyond their own limits are named, the largest excess first, at
+    their cells.  None when the widest LP has no solution either (the conflict is elsewhere) or a solve
+    fails otherwise.  docs/decisions.md, "Why PGLib's case179_goc has no standard OPF"."""
+    from ..data.records import case_from_records, records_of
+    from ..errors import MgdispatchError
+
+    base = records_of(case)
+
+    def widened(w: float):
+        r = {**base, "buses": [{**b, "V_min": max(float(b["V_min"]) - w, 1e-3), "V_max": float(b["V_max"]) + w}
+                               for b in base["buses"]]}
+        try:  # the problem itself, not solve_opf: no diagnosis of the diagnosis
+            return solve(opf_problem(case_from_records(r, name="voltage limits widened"), False, solver, method,
+                                     native=native))
+        except SolveError as exc:
+            if infeasible(exc):
+                return None
+            raise
+
+    log = logging.getLogger("mgdispatch")  # the widened LPs' own warnings are not the user's LP's
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        lo, hi, best = 0.0, WIDEN_MAX_PU, widened(WIDEN_MAX_PU)
+        if best is None:
+            return None
+        for _ in range(WIDEN_STEPS):
+            mid = 0.5 * (lo + hi)
+            d = widened(mid)
+            lo, hi, best = (lo, mid, d) if d is not None else (mid, hi, best)
+    except MgdispatchError:
+        return None
+    finally:
+        log.setLevel(level)
+    dV = best.results.bus["dV"]
+    t0 = dV.index.get_level_values(1)[0]
+    out = []
+    for b in case.buses.index:
+        v = 1.0 + float(dV.loc[(b, t0)])
+        v_lo, v_hi = float(case.buses.at[b, "V_min"]), float(case.buses.at[b, "V_max"])
+        if v > v_hi + 1e-6:
+            out.append((v - v_hi, str(b), "V_max", v, v_hi))
+        elif v < v_lo - 1e-6:
+            out.append((v_lo - v, str(b), "V_min", v, v_lo))
+    if not out:
+        return None
+    out.sort(key=lambda o: -o[0])
+    named = "; ".join(f"bus {b} at {v:.4f} pu ({col} = {lim:g}, buses!{case.locator.cell('buses', b, col) or col})"
+                      for _, b, col, v, lim in out[:10]) + (f"; and {len(out) - 10} more" if len(out) > 10 else "")
+    return (f"the standard OPF is infeasible through its voltage limits: it solves with every bus's V_min and "
+            f"V_max widened by {hi:.3g} pu ({f'not by {lo:.3g}' if lo > 0 else 'the least widening tried'}), and "
+            f"then {len(out)} bus(es) lie beyond their own: "
+            f"{named}. The reactive balance cannot be met inside the limits there: check the reactive range "
+            "near those buses (units' Q_g_min and Q_g_max, shunts B_s) and the lines' charging b_sh. The "
+            "linearized reactive flow (Eq. 4) carries each line's charging but not the reactive power a "
+            "loaded line consumes (x I^2), which in the AC network absorbs much of it (docs/decisions.md, "
+            "\"Why PGLib's case179_goc has no standard OPF\")")
 
 
 def infeasible_load_step(case: Case, solver: str | None = None, method: str | None = None,

@@ -90,3 +90,32 @@ def test_a_lossless_line_has_no_loss_domain_to_cap_its_flow(formulation):
     assert b.report.solve_status.objective == pytest.approx(a.report.solve_status.objective, rel=1e-7)
     assert run_cases(TINY, cases="opf", case=tight).cases["opf"].cost_usd_per_h == pytest.approx(
         run_cases(TINY, cases="opf", case=base).cases["opf"].cost_usd_per_h, rel=1e-7)
+
+
+def test_an_opf_infeasible_through_its_voltage_limits_names_the_buses():
+    """tiny2 with 5 pu of charging on its line and no reactive absorption in its units (Q_g_min = 0): no
+    dispatch meets the reactive balance inside 0.95-1.05 pu.  The error says the voltage limits are why,
+    the least widening that solves (bisection to 0.5 / 2^6 pu), and the buses beyond their limits then,
+    at their cells; a load beyond the units (infeasible for another reason) keeps the solver's message."""
+    from conftest import TINY
+    from mgdispatch.data.records import case_from_records, records_of
+    from mgdispatch.data.validate import read_case
+    from mgdispatch.errors import SolveError
+    from mgdispatch.opf.solve import WIDEN_MAX_PU, WIDEN_STEPS, solve_opf
+
+    r = records_of(read_case(TINY))
+    charged = {**r, "lines": [{**ln, "b_sh": 5.0} for ln in r["lines"]],
+               "generators": [{**g, "Q_g_min": 0.0} for g in r["generators"]]}
+    with pytest.raises(SolveError) as exc:
+        solve_opf(case_from_records(charged), dynamics=False, solver="highs")
+    text = str(exc.value)
+    assert text.startswith("the standard OPF is infeasible through its voltage limits"), text
+    assert "bus 1 at" in text and "bus 2 at" in text and "buses!B2" in text and "buses!B3" in text
+    widening = float(text.split("widened by ")[1].split(" pu")[0])
+    assert 0 < widening <= WIDEN_MAX_PU and "infeasible" in str(exc.value.status).lower()
+    below = float(text.split("(not by ")[1].split(")")[0])
+    assert 0 < widening - below <= WIDEN_MAX_PU / 2 ** WIDEN_STEPS * 1.001  # the bisection's resolution
+    heavy = {**r, "loads": [{**ld, "P_d": 1000.0} for ld in r["loads"]]}
+    with pytest.raises(SolveError) as exc:
+        solve_opf(case_from_records(heavy), dynamics=False, solver="highs")
+    assert not str(exc.value).startswith("the standard OPF is infeasible through its voltage limits")
