@@ -75,6 +75,8 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     raise SolveError(verdict, err.status) from None
 
 
+#: How voltage_limits_bind's verdict begins.
+VOLTAGE_VERDICT = "the standard OPF is infeasible through its voltage limits"
 #: The most the voltage limits [pu] are widened to tell whether they are what no dispatch meets, and
 #: the bisection steps that find the least widening that solves (0.5 / 2^6 = 0.008 pu).
 WIDEN_MAX_PU, WIDEN_STEPS = 0.5, 6
@@ -133,7 +135,7 @@ def voltage_limits_bind(case: Case, solver: str | None = None, method: str | Non
     out.sort(key=lambda o: -o[0])
     named = "; ".join(f"bus {b} at {v:.4f} pu ({col} = {lim:g}, buses!{case.locator.cell('buses', b, col) or col})"
                       for _, b, col, v, lim in out[:10]) + (f"; and {len(out) - 10} more" if len(out) > 10 else "")
-    return (f"the standard OPF is infeasible through its voltage limits: it solves with every bus's V_min and "
+    return (f"{VOLTAGE_VERDICT}: it solves with every bus's V_min and "
             f"V_max widened by {hi:.3g} pu ({f'not by {lo:.3g}' if lo > 0 else 'the least widening tried'}), and "
             f"then {len(out)} bus(es) lie beyond their own: "
             f"{named}. The reactive balance cannot be met inside the limits there: check the reactive range "
@@ -175,6 +177,8 @@ def infeasible_load_step(case: Case, solver: str | None = None, method: str | No
             load = float(P[k].sum())
             short = (f"{load:.6g} MW of load above the generation limits, {units:.6g} MW of P_g_max" if load > units else
                      f"{load:.6g} MW of load, within the units' {units:.6g} MW of P_g_max: the network's limits")
+            if str(std).startswith(VOLTAGE_VERDICT):  # the standard OPF's own diagnosis (voltage_limits_bind)
+                short += "; " + str(std)
             ends = f"the standard OPF at those loads ends '{getattr(std.status, 'termination', std.status)}'"
             if t == 0.0:
                 return (f"infeasible load: the loads at t0 are infeasible in the standard OPF itself (the same "

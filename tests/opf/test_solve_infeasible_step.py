@@ -42,3 +42,18 @@ def test_a_load_the_units_cannot_carry_before_any_event_is_named_so():
         solve_opf(case_from_records(r, name="tiny2 x4.2"), solver="highs")
     assert str(exc.value).startswith("infeasible load: the loads at t0 are infeasible in the standard OPF itself")
     assert "42 MW of load above the generation limits, 40 MW of P_g_max" in str(exc.value)
+
+
+def test_an_infeasible_load_through_the_voltage_limits_carries_the_standard_opfs_diagnosis():
+    """tiny2 with 5 pu of line charging and units that absorb no reactive power (tests/opf/
+    test_solve_standard.py): Case 0's verdict names the loads at t0 and gives the standard OPF's own
+    diagnosis, the voltage limits and the buses beyond them."""
+    from mgdispatch.opf.solve import VOLTAGE_VERDICT
+
+    r = records_of(read_case(TINY))
+    charged = {**r, "lines": [{**ln, "b_sh": 5.0} for ln in r["lines"]],
+               "generators": [{**g, "Q_g_min": 0.0} for g in r["generators"]]}
+    with pytest.raises(SolveError) as exc:
+        solve_opf(case_from_records(charged), solver="highs")
+    text = str(exc.value)
+    assert text.startswith("infeasible load: the loads at t0") and VOLTAGE_VERDICT in text and "buses!B2" in text
