@@ -451,7 +451,8 @@ def md_cell(text: str) -> str:
     return " ".join(str(text).split()).replace("|", "\\|")
 
 
-def _f(v, fmt="{:.2f}") -> str:
+def number_cell(v, fmt: str = "{:.2f}") -> str:
+    """A number of a bench table formatted by ``fmt``, "-" for a missing one (None or NaN)."""
     if v is None or (isinstance(v, float) and v != v):
         return "-"
     return fmt.format(v)
@@ -482,21 +483,21 @@ def render_markdown(out: dict[str, Any]) -> str:
         form = c.formulation if c.scope == "case0" else f"{r.extra.get('formulation_used') or '-'} (solver's)"
         if r.error:
             lines.append(f"| {c.case} | {c.scope} | {form} | {c.solver} / {c.method}{opts} | 0 | - | - | - | - | "
-                         f"failed: {md_cell(r.error)[:160]} | - | - | - | - | - | - | - | {_f(r.peak_rss_mib, '{:.0f}')} |")
+                         f"failed: {md_cell(r.error)[:160]} | - | - | - | - | - | - | - | {number_cell(r.peak_rss_mib, '{:.0f}')} |")
             continue
         t = r.times
-        solve = _f(t.get("solve"))
+        solve = number_cell(t.get("solve"))
         if "solve_compile" in t or "solve_solver" in t:
-            solve += f" ({_f(t.get('solve_compile'))} / {_f(t.get('solve_solver'))})"
-        sim = " / ".join(_f(t.get(f"case{k}_simulate")) for k in "012") if c.scope == "all" else "-"
+            solve += f" ({number_cell(t.get('solve_compile'))} / {number_cell(t.get('solve_solver'))})"
+        sim = " / ".join(number_cell(t.get(f"case{k}_simulate")) for k in "012") if c.scope == "all" else "-"
         its = ", ".join(f"{k} {v}" for k, v in r.iterations.items()) or "-"
         term = "" if r.termination in (None, "optimal") else f" ({r.termination})"
         lines.append(
             f"| {c.case} | {c.scope} | {form} | {c.solver} / {c.method}{opts} | {r.runs} | {r.constraints} x {r.variables} | "
-            f"{_f(t.get('read'))} | {_f(t.get('validate'))} | {_f(t.get('build'))} | {solve} | "
-            f"{_f(t.get('extract'))} | {sim} | {_f(t.get('report'))} | {_f(t.get('build_solve'))} | "
-            f"{_f(t.get('total'))} | {its} | "
-            f"{_f(r.objective, '{:.9f}')}{term} | {_f(r.peak_rss_mib, '{:.0f}')} |")
+            f"{number_cell(t.get('read'))} | {number_cell(t.get('validate'))} | {number_cell(t.get('build'))} | {solve} | "
+            f"{number_cell(t.get('extract'))} | {sim} | {number_cell(t.get('report'))} | {number_cell(t.get('build_solve'))} | "
+            f"{number_cell(t.get('total'))} | {its} | "
+            f"{number_cell(r.objective, '{:.9f}')}{term} | {number_cell(r.peak_rss_mib, '{:.0f}')} |")
     lines += ["", "Times in seconds. *total* is read to extract for `case0`; for `all` it is the whole "
                   "`mgdispatch report` (read, validate, standard OPF, Case 0 LP, three simulations, then *report*: "
                   "the figures and files).", "",
@@ -505,12 +506,12 @@ def render_markdown(out: dict[str, Any]) -> str:
     for tg in out["targets"]:
         unit = tg["unit"]
         fmt = "{:.2f} x" if unit == "x" else ("{:.0f} MiB" if unit == "MiB" else "{:.2f} s")
-        meas = _f(tg["measured"], fmt)
+        meas = number_cell(tg["measured"], fmt)
         if tg.get("seconds") is not None:
             meas += f" ({tg['seconds']:.2f} s)"
         if tg["config"]:
             meas += f", {tg['config']}"
-        pap = _f(tg["paper_exact"], fmt)
+        pap = number_cell(tg["paper_exact"], fmt)
         if tg.get("paper_seconds") is not None:
             pap += f" ({tg['paper_seconds']:.2f} s)"
         if tg["paper_config"]:

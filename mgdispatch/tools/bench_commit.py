@@ -18,6 +18,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .bench import number_cell
+
 BEGIN = "<!-- commit bench: begin (mgdispatch bench --suite commit --write-doc docs/performance.md) -->"
 END = "<!-- commit bench: end -->"
 
@@ -126,15 +128,11 @@ def run(units: tuple[int, ...] = UNITS, methods: tuple[str, ...] = METHODS, work
                 res = run_one(wb, method, workers, timeout)
                 row[method] = res
                 if report:
-                    report("      " + (res.get("error") or f"${_f(res['secured_usd'], '{:,.2f}')}, {res['judged']} judged")
+                    report("      " + (res.get("error") or f"${number_cell(res['secured_usd'], '{:,.2f}')}, {res['judged']} judged")
                            + f"; {res.get('wall_s', 0.0):.0f} s")
             out["fleets"].append(row)
     out["environment"]["load_average_end"] = environment()["load_average"]
     return out
-
-
-def _f(v, fmt: str = "{:.1f}") -> str:
-    return "-" if v is None else fmt.format(v)
 
 
 def render_markdown(out: dict[str, Any]) -> str:
@@ -159,15 +157,15 @@ def render_markdown(out: dict[str, Any]) -> str:
                 continue
             r = row[m]
             if "error" in r:
-                lines.append(f"| {row['units']} | {m} | {md_cell(r['error'])} | {_f(r.get('wall_s'), '{:.0f}')} "
+                lines.append(f"| {row['units']} | {m} | {md_cell(r['error'])} | {number_cell(r.get('wall_s'), '{:.0f}')} "
                              "| - | - | - | - | - | - |")
                 continue
             other = [o for k, o in done.items() if k != m]
             diff = ("-" if not other or r["secured_usd"] is None or other[0]["secured_usd"] is None else
                     f"{(r['secured_usd'] - other[0]['secured_usd']) / other[0]['secured_usd']:.1e}")
-            lines.append(f"| {row['units']} | {m} | done | {_f(r['wall_s'], '{:.0f}')} | {_f(r['secured_s'], '{:.0f}')} "
-                         f"| {r['judged']} | {r['cache_hits']} | {_f(r.get('rounds'), '{}')} "
-                         f"| {_f(r['secured_usd'], '{:,.2f}')} | {diff} |")
+            lines.append(f"| {row['units']} | {m} | done | {number_cell(r['wall_s'], '{:.0f}')} | {number_cell(r['secured_s'], '{:.0f}')} "
+                         f"| {r['judged']} | {r['cache_hits']} | {number_cell(r.get('rounds'), '{}')} "
+                         f"| {number_cell(r['secured_usd'], '{:,.2f}')} | {diff} |")
     return "\n".join(lines) + "\n\n"
 
 

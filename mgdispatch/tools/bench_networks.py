@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .bench import in_fresh_interpreter, package_log_quiet
+from .bench import in_fresh_interpreter, number_cell, package_log_quiet
 
 BEGIN = "<!-- networks bench: begin (mgdispatch bench --suite networks --write-doc docs/performance.md) -->"
 END = "<!-- networks bench: end -->"
@@ -175,12 +175,6 @@ def run(paths: list[str] | None = None, solver: str | None = None, timeout: floa
     return out
 
 
-def _f(v, fmt: str = "{:.2f}") -> str:
-    if v is None or (isinstance(v, float) and v != v):
-        return "-"
-    return fmt.format(v)
-
-
 def render_markdown(out: dict[str, Any]) -> str:
     """The table of docs/performance.md's networks section (write_doc puts it between BEGIN and END)."""
     from .bench import md_cell
@@ -201,15 +195,15 @@ def render_markdown(out: dict[str, Any]) -> str:
             r = row.get(study, {})
             buses = r.get("buses") or next((o["buses"] for o in map(row.get, STUDIES) if o and o.get("buses")), None)
             if "error" in r:
-                lines.append(f"| {row['case']} | {_f(buses, '{}')} | {study} | failed: {md_cell(r['error'])[:200]} | "
+                lines.append(f"| {row['case']} | {number_cell(buses, '{}')} | {study} | failed: {md_cell(r['error'])[:200]} | "
                              f"- | - | - | - | - | - | - | - | - |")
                 continue
             rpb = r["constraints"] / buses if buses else None
             its = f" ({r['iterations']})" if r.get("iterations") is not None else ""
             lines.append(f"| {row['case']} | {buses} | {study} | {r['status']} | {r['constraints']} | {r['variables']} | "
-                         f"{_f(rpb, '{:.0f}')} | {_f(r['build_s'])} | {_f(r['solve_s'])} | "
-                         f"{_f(r['objective'], '{:.6g}')} | {_f(r.get('cost_usd_per_h'), '{:.2f}')} | "
-                         f"{_f(r['loss_gap_MW'], '{:.3g}')} | {r['solver']}{its} |")
+                         f"{number_cell(rpb, '{:.0f}')} | {number_cell(r['build_s'])} | {number_cell(r['solve_s'])} | "
+                         f"{number_cell(r['objective'], '{:.6g}')} | {number_cell(r.get('cost_usd_per_h'), '{:.2f}')} | "
+                         f"{number_cell(r['loss_gap_MW'], '{:.3g}')} | {r['solver']}{its} |")
     return "\n".join(lines) + "\n\n"
 
 
