@@ -102,21 +102,28 @@ def digest(path: Path) -> str | None:
 class SaveDetector:
     """The saves of a workbook (module docstring), looked for every ``poll_s`` seconds."""
 
-    def __init__(self, path: Path, poll_s: float = POLL_S, settle_s: float = SETTLE_S):
-        self.path, self.poll_s, self.settle_s = Path(path), poll_s, settle_s
+    def __init__(self, path: Path, poll_s: float = POLL_S, settle_s: float = SETTLE_S,
+                 say: Callable[[str], None] | None = None):
+        self.path, self.poll_s, self.settle_s, self.say = Path(path), poll_s, settle_s, say
         self.seen = signature(self.path)
 
     def wait(self, stop: threading.Event) -> bool:
-        """Block until the workbook has been saved and has settled (True) or ``stop`` is set (False)."""
-        changed_at, last = None, self.seen
+        """Block until the workbook has been saved and has settled (True) or ``stop`` is set (False);
+        a settled file that is no whole xlsx is said once (``say``) and waited on."""
+        changed_at, last, told = None, self.seen, None
         while not stop.is_set():
             now = signature(self.path)
             if now is not None and now != self.seen:
                 if now != last:
                     changed_at = time.monotonic()  # still moving: the settle time starts again
-                elif time.monotonic() - changed_at >= self.settle_s and complete_xlsx(self.path):
-                    self.seen = now
-                    return True
+                elif time.monotonic() - changed_at >= self.settle_s:
+                    if complete_xlsx(self.path):
+                        self.seen = now
+                        return True
+                    if told != now and self.say:
+                        self.say(f"watch: {self.path.name} changed but is not a whole xlsx workbook; waiting for "
+                                 "the next save")
+                    told = now
             last = now
             stop.wait(self.poll_s)
         return False
@@ -260,7 +267,7 @@ def watch_report(workbook: str | os.PathLike, write: Callable[[], str], say: Cal
     workbook = Path(workbook)
     stop = stop or threading.Event()
     state = state or WatchState()
-    detector = detector or SaveDetector(workbook)
+    detector = detector or SaveDetector(workbook, say=say)
     last: str | None = None
     first = True
     try:

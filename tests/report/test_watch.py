@@ -123,14 +123,15 @@ def test_a_save_still_being_written_is_not_read(tmp_path):
     wb = tmp_path / "half.xlsx"
     wb.write_bytes(whole[: len(whole) // 2])
     assert not complete_xlsx(wb)
-    stop = threading.Event()
-    det = SaveDetector(wb, POLL, SETTLE)
+    stop, said = threading.Event(), []
+    det = SaveDetector(wb, POLL, SETTLE, say=said.append)
     wb.write_bytes(whole[: len(whole) // 2 + 10])
-    threading.Timer(2 * SETTLE, lambda: wb.write_bytes(whole)).start()
+    threading.Timer(5 * SETTLE, lambda: wb.write_bytes(whole)).start()  # the half settles first, for SETTLE
     threading.Timer(30.0, stop.set).start()  # a detector that never sees the save fails, not hangs
     t0 = time.monotonic()
-    assert det.wait(stop) and time.monotonic() - t0 >= 2 * SETTLE and complete_xlsx(wb)
+    assert det.wait(stop) and time.monotonic() - t0 >= 5 * SETTLE and complete_xlsx(wb)
     stop.set()
+    assert len(said) == 1 and "half.xlsx changed but is not a whole xlsx workbook" in said[0], said
 
 
 def test_the_page_serves_the_report_with_its_reload_script_and_nothing_else(tmp_path):
