@@ -291,9 +291,10 @@ def watch_report(workbook: str | os.PathLike, write: Callable[[], str], say: Cal
                 state.failed(errors, f"{workbook.name} does not validate: the last good report stays")
                 say(f"watch: {workbook.name} does not validate; the last good report stays:\n  " + "\n  ".join(errors))
                 last = now  # the same bytes would not validate again
-            except (MgdispatchError, OSError) as exc:  # a solver's failure, a folder locked: the same bytes retry
-                state.failed([" ".join(str(exc).split())], "the run failed: the last good report stays")
-                say(f"watch: the run failed ({exc}); the last good report stays (save again to retry)")
+            except Exception as exc:  # a solver's failure, a folder locked, a defect: the same bytes retry
+                why = str(exc) if isinstance(exc, (MgdispatchError, OSError)) else f"{type(exc).__name__}: {exc}"
+                state.failed([" ".join(why.split())], "the run failed: the last good report stays")
+                say(f"watch: the run failed ({why}); the last good report stays (save again to retry)")
             else:
                 state.written(line)
                 say(f"watch: {line}")
