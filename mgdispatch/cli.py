@@ -550,7 +550,7 @@ def _bench_suite(args, suite: str) -> int:
         if args.workbook != str(BUNDLED):
             print("error: --suite commit builds its own fleets (mgdispatch synth): it takes no workbook", file=sys.stderr)
             return EXIT_BAD_INPUT
-        out = mod.run(timeout=args.timeout or 1800.0, report=say)
+        out = mod.run(timeout=args.timeout or 3600.0, report=say)  # the 8-unit enumeration takes 36 min
     elif suite == "realtime":
         mod = bench_realtime
         out = mod.run(args.workbook, resolves=max(args.repeat, 10), timeout=args.timeout, report=say)
@@ -841,7 +841,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "the bundled 10-minute example), mgdispatch/tools/bench_mpc.py; networks: the standard OPF "
                          "and Case 0 (+10 %% load step) on imported MATPOWER cases, mgdispatch/tools/bench_networks.py; "
                          "commit: mgdispatch commit by both methods on synthetic fleets of 4, 8 and 12 units, "
-                         "mgdispatch/tools/bench_commit.py (--timeout per run, default 1800 s)")
+                         "mgdispatch/tools/bench_commit.py (--timeout per run, default 3600 s)")
     sp.add_argument("--solver", help="--suite networks: solve with this backend instead of each imported workbook's")
     sp.add_argument("--config", action="append", metavar="SPEC",
                     help="instead of a suite: case:scope:formulation:solver:method[:key=value;...], e.g. "

@@ -109,7 +109,7 @@ def run_one(workbook: Path, method: str, workers: int, timeout: float | None) ->
 
 
 def run(units: tuple[int, ...] = UNITS, methods: tuple[str, ...] = METHODS, workers: int = 2,
-        timeout: float | None = 1800.0, report=None) -> dict[str, Any]:
+        timeout: float | None = 3600.0, report=None) -> dict[str, Any]:
     """Every method on every fleet: ``{"fleets": [{"units": n, "<method>": {...}}], "environment", ...}``."""
     from .bench import environment
 
