@@ -550,7 +550,7 @@ def _bench_suite(args, suite: str) -> int:
         if args.workbook != str(BUNDLED):
             print("error: --suite commit builds its own fleets (mgdispatch synth): it takes no workbook", file=sys.stderr)
             return EXIT_BAD_INPUT
-        out = mod.run(timeout=args.timeout or 3600.0, report=say)  # the 8-unit enumeration takes 36 min
+        out = mod.run(timeout=args.timeout or mod.TIMEOUT_S, report=say)
     elif suite == "realtime":
         mod = bench_realtime
         out = mod.run(args.workbook, resolves=max(args.repeat, 10), timeout=args.timeout, report=say)

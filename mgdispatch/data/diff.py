@@ -387,3 +387,16 @@ def studies_read_the_same(d: WorkbookDiff) -> bool:
         if sd.added or sd.removed or any(c.column not in NOT_READ_COLUMNS for c in sd.changed):
             return False
     return True
+
+
+def cases_read_the_same(before: Case, after: Case) -> bool:
+    """Whether every study of ``before`` is ``after``'s (make_report's reuse, ``report --watch``): the rows
+    of each sheet a study reads in the same order (where system.ref_gen is blank the first generator is
+    the reference machine; the order is also the tables' and the warnings'), and the values different
+    only where no study reads them (:func:`studies_read_the_same`)."""
+    for name, table in after.tables.items():
+        if name not in NOT_READ_SHEETS and hasattr(table, "index"):
+            other = before.tables.get(name)
+            if other is None or list(other.index) != list(table.index):
+                return False
+    return studies_read_the_same(diff_inputs(inputs_of_case(before, "before"), inputs_of_case(after, "after")))

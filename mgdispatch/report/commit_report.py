@@ -11,18 +11,14 @@ then swapped in; a target holding anything but these entries is refused, never r
 """
 from __future__ import annotations
 
-import io
 import shutil
 from pathlib import Path
 
-import pandas as pd
-
 from .. import __version__
 from .._fs import make_staging, ordinary_permissions, swap_in, why_unwritable, write_json
-from ..data.xlsx_write import strings_as_text, write_xlsx
 from ..studies.commit.run import SCHEDULES, Commitment
 from .figures import figure_png
-from .render import Figure, Page, Section, write_page
+from .render import Figure, Page, Section, write_page, write_tables_xlsx
 from .tables import Col, Table
 from .write import ReportError, check_target
 
@@ -157,10 +153,7 @@ def write_commit_report(c: Commitment, workbook: str | Path, out: str | Path | N
         files = write_page(tmp, page, pngs, prefix="commit_")
         files.append(write_json(tmp / "summary.json", {"workbook": workbook.name, "mgdispatch": __version__,
                                                        "commitment": c.to_json()}))
-        xw = pd.ExcelWriter(io.BytesIO(), engine="openpyxl")
-        for t in tables:
-            t.frame().to_excel(xw, sheet_name=f"commit_{t.key}", index=False)
-        files.append(write_xlsx(tmp / "results.xlsx", strings_as_text(xw.book), suffix=".xlsx"))
+        files.append(write_tables_xlsx(tmp / "results.xlsx", tables, prefix="commit_"))
         ordinary_permissions(files)
         check_target(target, workbook, COMMIT_ENTRIES)
         swap_in(tmp, target)

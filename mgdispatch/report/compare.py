@@ -23,7 +23,6 @@ either side, is refused.
 """
 from __future__ import annotations
 
-import io
 import json
 import math
 import re
@@ -40,12 +39,11 @@ from ..data.diff import (RESULTS, RUN_FOLDER, SUMMARY, WORKBOOK, Inputs, Workboo
                          inputs_of_results, is_number, no_echo, side_kind)
 from ..data.validate import read_case
 from ..data.xlsx import read_raw, sheet_names
-from ..data.xlsx_write import strings_as_text, write_xlsx
 from ..errors import Issue, WorkbookError
 from ..stages import Progress, Stages
 from ..studies.paper.names import CASE_NAMES
 from ..studies.run import RunSummary, run_cases, trajectory_sheets
-from .render import Page, Section, write_page
+from .render import Page, Section, write_page, write_tables_xlsx
 from .tables import Col, Table
 from .write import ReportError, check_target
 
@@ -541,10 +539,7 @@ def write_compare(c: Comparison, folder: Path) -> list[Path]:
     page, tables = build_page(c)
     files = write_page(folder, page, {}, prefix="compare_")
     files.append(write_json(folder / "summary.json", {"mgdispatch": __version__, "compare": c.to_json()}))
-    xw = pd.ExcelWriter(io.BytesIO(), engine="openpyxl")
-    for t in tables:
-        t.frame().to_excel(xw, sheet_name=f"compare_{t.key}", index=False)
-    files.append(write_xlsx(folder / "results.xlsx", strings_as_text(xw.book), suffix=".xlsx"))
+    files.append(write_tables_xlsx(folder / "results.xlsx", tables, prefix="compare_"))
     ordinary_permissions(files)
     return files
 

@@ -304,3 +304,18 @@ def write_page(folder: Path, page: Page, pngs: dict[str, bytes], prefix: str) ->
     write_figures(folder, pngs, prefix)
     md = write_text(folder / "report.md", page_markdown(page))
     return [folder / FIGURES_DIR / n for n in pngs] + [md, write_text(folder / "report.html", page_html(page, pngs))]
+
+
+def write_tables_xlsx(path: Path, tables, prefix: str) -> Path:
+    """``path`` (a study's results.xlsx): one sheet ``<prefix><key>`` per Table, strings stored as text
+    (never a formula), written atomically."""
+    import io
+
+    import pandas as pd
+
+    from ..data.xlsx_write import strings_as_text, write_xlsx
+
+    xw = pd.ExcelWriter(io.BytesIO(), engine="openpyxl")  # only fills the book; write_xlsx serialises it
+    for t in tables:
+        t.frame().to_excel(xw, sheet_name=f"{prefix}{t.key}", index=False)
+    return write_xlsx(path, strings_as_text(xw.book), suffix=".xlsx")

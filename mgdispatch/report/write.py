@@ -35,6 +35,7 @@ from pathlib import Path
 
 from .._fs import make_staging, ordinary_permissions, swap_in, why_unwritable
 from ..data.case import Case
+from ..data.diff import cases_read_the_same
 from ..data.validate import read_case
 from ..errors import OutputError
 from ..stages import Progress, Stages
@@ -118,7 +119,7 @@ def make_report(workbook: str | os.PathLike, out: str | os.PathLike | None = Non
     frequency-security study) on ``workbook`` and write the report folder
     ``out`` (default ``reports/<workbook stem>``), replacing a previous report there atomically.
     ``reuse``: a report of the same options this one follows (``report --watch``): where the workbook
-    differs from its case only in what no study reads (:func:`mgdispatch.data.diff.studies_read_the_same`:
+    differs from its case only in what no study reads (:func:`mgdispatch.data.diff.cases_read_the_same`:
     provenance, references, notes), its results are taken again, not solved and simulated again."""
     stages = Stages(progress)
     workbook = Path(workbook)
@@ -134,7 +135,7 @@ def make_report(workbook: str | os.PathLike, out: str | os.PathLike | None = Non
         raise ReportError(f"cannot write the report to {target}: {why_unwritable(target.parent, exc)}") from None
     try:
         case = read_case(workbook, stages=stages)
-        reused = reuse is not None and _reads_the_same(reuse.case, case)
+        reused = reuse is not None and cases_read_the_same(reuse.case, case)
         if reused:  # the same studies of the same data: only the report's text and references move
             summary = reuse.summary
             summary.references = compare_references(case, summary)
@@ -170,16 +171,3 @@ def make_report(workbook: str | os.PathLike, out: str | os.PathLike | None = Non
     stages.timings_s["total"] = time.perf_counter() - t_start
     return Report(target, files, case, summary, tables, stages.timings_s, reused)
 
-
-def _reads_the_same(before: Case, after: Case) -> bool:
-    """Whether no study reads what changed from ``before`` to ``after`` (make_report's reuse): the rows of
-    every sheet in the same order too (the first generator is the reference machine where system.ref_gen
-    is blank, and the order is the tables' and the warnings')."""
-    from ..data.diff import NOT_READ_SHEETS, diff_inputs, inputs_of_case, studies_read_the_same
-
-    for name, table in after.tables.items():
-        if name not in NOT_READ_SHEETS and hasattr(table, "index"):
-            other = before.tables.get(name)
-            if other is None or list(other.index) != list(table.index):
-                return False
-    return studies_read_the_same(diff_inputs(inputs_of_case(before, "before"), inputs_of_case(after, "after")))

@@ -36,6 +36,8 @@ UNIT = dict(startup_cost=25.0, startup_time=0.0, min_up=2.0, min_down=2.0, initi
 NO_LOAD, MIN_LOAD = 0.2, 0.15
 #: Enumeration is timed up to this many units (12 would judge 4,095 line-ups per level).
 ENUMERATE_UP_TO = 8
+#: The most one (fleet, method) may take [s]: the 8-unit enumeration took 36 min (docs/performance.md).
+TIMEOUT_S = 3600.0
 SOURCE = "reconstructed: synthetic benchmark"
 
 
@@ -109,7 +111,7 @@ def run_one(workbook: Path, method: str, workers: int, timeout: float | None) ->
 
 
 def run(units: tuple[int, ...] = UNITS, methods: tuple[str, ...] = METHODS, workers: int = 2,
-        timeout: float | None = 3600.0, report=None) -> dict[str, Any]:
+        timeout: float | None = TIMEOUT_S, report=None) -> dict[str, Any]:
     """Every method on every fleet: ``{"fleets": [{"units": n, "<method>": {...}}], "environment", ...}``."""
     from .bench import environment
 

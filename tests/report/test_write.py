@@ -677,7 +677,7 @@ def test_rows_in_another_order_are_not_reused(tmp_path):
     import openpyxl
 
     from mgdispatch.data.validate import read_case
-    from mgdispatch.report.write import _reads_the_same
+    from mgdispatch.data.diff import cases_read_the_same
 
     path = tmp_path / "swapped.xlsx"
     shutil.copyfile(TINY, path)
@@ -690,4 +690,4 @@ def test_rows_in_another_order_are_not_reused(tmp_path):
     wb.save(path)
     before, after = read_case(TINY), read_case(path)
     assert list(after.generators.index) == list(before.generators.index)[::-1]
-    assert not _reads_the_same(before, after) and _reads_the_same(before, read_case(TINY))
+    assert not cases_read_the_same(before, after) and cases_read_the_same(before, read_case(TINY))
