@@ -743,13 +743,20 @@ def add_reduced_network(m):
         shed = _shed_at(m, i, k, active=False)
         return -m.Q_d[i, k] if shed is None else -m.Q_d[i, k] + shed
 
+    def terms(m, g):  # (R1)'s nonzero sensitivities of machine g, read once per instance
+        cache = m.__dict__.setdefault("_r1_terms", {})
+        if g not in cache:
+            cache[g] = ([(h, m.K_fg[g, h]) for h in m.G if m.K_fg[g, h] != 0],
+                        [(i, m.LP_fg[g, i]) for i in m.N_P if m.LP_fg[g, i] != 0],
+                        [(i, m.LQ_fg[g, i]) for i in m.N_Q if m.LQ_fg[g, i] != 0])
+        return cache[g]
+
     def rule(m, g, k):
         a = m.anchor[k]
-        rhs = m.P_e[g, a]
-        rhs = rhs + sum(m.K_fg[g, h] * (m.delta[h, k] - m.delta[h, a]) for h in m.G if m.K_fg[g, h] != 0)
-        rhs = rhs + sum(m.LP_fg[g, i] * (p_inj(m, i, k) - p_inj(m, i, a)) for i in m.N_P if m.LP_fg[g, i] != 0)
-        rhs = rhs + sum(m.LQ_fg[g, i] * (q_inj(m, i, k) - q_inj(m, i, a)) for i in m.N_Q if m.LQ_fg[g, i] != 0)
-        return m.P_e[g, k] == rhs
+        K, LP, LQ = terms(m, g)
+        return m.P_e[g, k] == (m.P_e[g, a] + sum(c * (m.delta[h, k] - m.delta[h, a]) for h, c in K)
+                               + sum(c * (p_inj(m, i, k) - p_inj(m, i, a)) for i, c in LP)
+                               + sum(c * (q_inj(m, i, k) - q_inj(m, i, a)) for i, c in LQ))
 
     m.eq_P_e_reduced = pyo.Constraint(m.G, m.TR, rule=rule,
                                       doc="Eq. (R1) P^e between network steps: the network's linear response")
