@@ -198,17 +198,18 @@ def test_clarabel_reports_an_infeasible_case_as_a_status(tiny):
 
 
 class _StallFirst:
-    """clarabel.DefaultSolver whose first ``n`` solves report InsufficientProgress (the status of
-    a line search that ends at step 0, seen once on tiny2 with a 75 s horizon and Clarabel's default
-    gap of 1e-8) with the real point; the settings of every attempt are recorded."""
+    """clarabel.DefaultSolver whose first ``n`` solves report ``status`` (default InsufficientProgress, the
+    status of a line search that ends at step 0, seen once on tiny2 with a 75 s horizon and Clarabel's
+    default gap of 1e-8) with the real point; the settings of every attempt are recorded."""
 
-    def __init__(self, real, n=1):
-        self.real, self.n, self.settings = real, n, []
+    def __init__(self, real, n=1, status="InsufficientProgress"):
+        self.real, self.n, self.settings, self.status = real, n, [], status
 
     def __call__(self, P, q, A, b, cones, settings):
         self.settings.append(settings)
         engine = self.real(P, q, A, b, cones, settings)
         stall = len(self.settings) <= self.n
+        stub = self
 
         class Engine:
             def solve(_):
@@ -216,7 +217,7 @@ class _StallFirst:
                 if not stall:
                     return sol
                 from types import SimpleNamespace
-                return SimpleNamespace(status="InsufficientProgress", x=sol.x, iterations=sol.iterations,
+                return SimpleNamespace(status=stub.status, x=sol.x, iterations=sol.iterations,
                                        solve_time=sol.solve_time, obj_val=sol.obj_val)
 
         return Engine()
@@ -405,3 +406,57 @@ def test_bench_all_scope_times_the_whole_report():
             "write", "report", "run_total", "total"} <= set(t)
     assert t["total"] >= t["run_total"] + t["report"] > t["run_total"] > t["build_solve"] > 0
     assert raw["runs"][0]["formulation_used"] == "paper" and set(raw["runs"][0]["costs"]) == {"0", "1", "2"}
+
+
+def test_clarabel_takes_faer_where_rows_couple_many_columns():
+    """kkt_method: the sum over the rows of nonzeros^2 (each row's clique in the factor) against
+    FAER_MIN_CLIQUES = 5e6: 2,000 rows of 50 nonzeros (exactly 5e6) take faer, 1,999 of them QDLDL."""
+    import numpy as np
+    import scipy.sparse as sp
+
+    from mgdispatch.opf.clarabel import FAER_MIN_CLIQUES, attempt_options, kkt_method
+
+    assert FAER_MIN_CLIQUES == 5e6
+
+    def rows(n):
+        return sp.csr_array((np.ones(n * 50), (np.repeat(np.arange(n), 50), np.tile(np.arange(50), n))), shape=(n, 50))
+
+    assert kkt_method(rows(2000)) == "faer" and kkt_method(rows(1999)) == "qdldl"
+    first, retry = attempt_options({}, rows(2000))
+    assert first["direct_solve_method"] == "faer" and retry["direct_solve_method"] == "qdldl"
+    first, retry = attempt_options({"direct_solve_method": "faer"}, rows(1))  # the workbook's choice stays
+    assert first["direct_solve_method"] == retry["direct_solve_method"] == "faer"
+    assert attempt_options({"max_step_fraction": 0.9}, rows(1))[1] is None
+
+
+def test_a_stalled_faer_solve_is_solved_again_with_qdldl(tiny, ship, monkeypatch):
+    """faer chosen by the LP's structure (here forced: FAER_MIN_CLIQUES = 0) that stalls is solved again
+    with QDLDL and the retry's shorter steps; the optimum equals the QDLDL solve's to 1e-6.  The bundled
+    ship's Case 0 LP keeps QDLDL (its rows: at most 18 nonzeros)."""
+    import clarabel
+
+    from mgdispatch.opf import clarabel as cl
+
+    assert solve_opf(ship, solver="clarabel").report.solver_stats["kkt_method"] == "qdldl"
+    ref = solve_opf(tiny, solver="clarabel").summary.objective
+    monkeypatch.setattr(cl, "FAER_MIN_CLIQUES", 0.0)
+    stub = _StallFirst(clarabel.DefaultSolver)
+    monkeypatch.setattr(clarabel, "DefaultSolver", stub)
+    d = solve_opf(tiny, solver="clarabel")
+    assert d.report.solve_status.ok and d.report.solver_stats["attempts"] == 2
+    assert d.report.solver_stats["kkt_method"] == "faer"
+    assert [s.direct_solve_method for s in stub.settings] == ["faer", "qdldl"]
+    assert d.summary.objective == pytest.approx(ref, rel=1e-6)
+
+
+def test_an_almost_infeasible_verdict_is_solved_again_before_it_counts(tiny, monkeypatch):
+    """Clarabel's AlmostPrimalInfeasible (its reduced tolerances only) on a feasible LP is solved again
+    with the retry's settings, which solve it: optimal, the QDLDL solve's objective to 1e-6."""
+    import clarabel
+
+    ref = solve_opf(tiny, solver="clarabel").summary.objective
+    stub = _StallFirst(clarabel.DefaultSolver, status="AlmostPrimalInfeasible")
+    monkeypatch.setattr(clarabel, "DefaultSolver", stub)
+    d = solve_opf(tiny, solver="clarabel")
+    assert d.report.solve_status.ok and d.report.solver_stats["attempts"] == 2
+    assert d.summary.objective == pytest.approx(ref, rel=1e-6)

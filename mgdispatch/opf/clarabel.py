@@ -171,7 +171,10 @@ class ClarabelSolver:
         n, Acl, b, cones = pb.n, pb.A, pb.b, pb.cones
         stats.update(rows=int(Acl.shape[0]), columns=n, nonzeros=int(Acl.nnz))
         stats["setup_s"] = time.perf_counter() - t0 - stats["compile_s"]
-        attempts = [{}] if "max_step_fraction" in self.options else [{}, CLARABEL_RETRY]
+        first, retry = attempt_options(self.options, lp.A)
+        attempts = [first] if retry is None else [first, retry]
+        changed = {k: v for k, v in (retry or {}).items() if first.get(k) != v}  # what the retry changes
+        stats["kkt_method"] = first["direct_solve_method"]
         its, solver_time, engine_time = 0, 0.0, 0.0
         limit, ran = self.options.get("time_limit"), 0
         for extra in attempts:
@@ -180,7 +183,7 @@ class ClarabelSolver:
                 if left <= 0:
                     break
                 extra = {**extra, "time_limit": left}
-            settings = clarabel_settings({**self.options, **extra}, tee)
+            settings = clarabel_settings(extra, tee)
             ran += 1
             t1 = time.perf_counter()
             engine = clarabel.DefaultSolver(sp.csc_matrix((n, n)), lp.c, Acl, b, cones, settings)
@@ -191,10 +194,10 @@ class ClarabelSolver:
             term, note, x = self.solution_status(lp, sol, stats)
             if term == TC.optimal or str(sol.status) not in CLARABEL_RETRY_ON:
                 break
-            log.info("clarabel stopped with %s; solving again with %s", sol.status, CLARABEL_RETRY)
+            log.info("clarabel stopped with %s; solving again with %s", sol.status, changed)
         stats.update(iterations={"ipm": its}, solver_time_s=solver_time, engine_s=engine_time, attempts=ran)
         if ran > 1:
-            note += f" (second attempt, {CLARABEL_RETRY})"
+            note += f" (second attempt, {changed})"
         self._x, self._columns, self._eliminated = (x if term == TC.optimal else None), lp.columns, lp.eliminated
         return term, note
 
@@ -245,12 +248,50 @@ class ClarabelSolver:
 #: from HiGHS's simplex vertex (docs/performance.md).  A workbook ``tolerance`` overrides the gap.
 CLARABEL_DEFAULTS: dict[str, Any] = {"direct_solve_method": "qdldl", "tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7,
                                      "iterative_refinement_enable": False}
+#: The KKT solver by the LP's structure (:func:`kkt_method`): QDLDL (Clarabel's own, one thread) where
+#: the KKT matrix factors with little fill, the supernodal faer (multithreaded, BLAS-like kernels) where
+#: rows couple many columns.  A row with n nonzeros makes a clique of n^2 entries in the factor; above
+#: FAER_MIN_CLIQUES of them in all, faer is the faster.  Measured on the reduced fast grid (Eq. (R1)'s rows
+#: couple every machine: 2 |G| + 2 nonzeros) of synthetic 100-bus cases and case118, whole Case 0 solves on
+#: 2 cores, QDLDL against faer: 15 machines (2.7e6) 2.8 s against 9.8 s, 25 machines (1.1e7) 16.6 s against
+#: 14.6 s, 35 (2.7e7) 180 s against 33 s, case118's 54 machines (9.6e7) 45-65 s against 3 s per iteration;
+#: the bundled workbooks' LPs (at most 7.7e5) 3-8 % faster with QDLDL, and faer stopped at a numerical
+#: error on the shipboard Case 0 with the reduced grid (docs/performance.md, "The KKT solver").
+FAER_MIN_CLIQUES = 5e6
+
+
+def kkt_method(A) -> str:
+    """Clarabel's ``direct_solve_method`` for the constraint matrix ``A`` (rows x columns): "faer" when
+    the sum over its rows of nonzeros^2 reaches FAER_MIN_CLIQUES, else "qdldl"."""
+    import numpy as np
+    import scipy.sparse as sp
+
+    counts = np.diff(sp.csr_array(A).indptr).astype(float)
+    return "faer" if float((counts ** 2).sum()) >= FAER_MIN_CLIQUES else "qdldl"
+
+
+def attempt_options(options: dict[str, Any], A) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The options of a first solve (``options`` with the KKT solver of :func:`kkt_method` where they name
+    none) and of its retry (None where the caller sets max_step_fraction; QDLDL after faer)."""
+    first = {**options, "direct_solve_method": options.get("direct_solve_method") or kkt_method(A)}
+    if "max_step_fraction" in options:
+        return first, None
+    retry = {**first, **CLARABEL_RETRY}
+    if first["direct_solve_method"] == "faer" and "direct_solve_method" not in options:
+        retry["direct_solve_method"] = "qdldl"
+    return first, retry
+
+
 #: When Clarabel stalls short of its tolerances (a line search that ends at step 0: measured on
 #: tiny2 with a 75 s horizon, relative gap 9e-6), it solves again with shorter steps and iterative
 #: refinement back on, which converged there in 24 iterations; not done when the caller sets
-#: max_step_fraction.
+#: max_step_fraction.  After faer chosen by :func:`kkt_method` the retry is with QDLDL.
 CLARABEL_RETRY: dict[str, Any] = {"max_step_fraction": 0.95, "iterative_refinement_enable": True}
-CLARABEL_RETRY_ON = ("AlmostSolved", "InsufficientProgress", "NumericalError")
+#: Clarabel's Almost...Infeasible (a certificate to its reduced tolerances only) is solved again too before it
+#: counts as infeasible: an infeasible verdict starts the loss-domain widening and the load-step and voltage
+#: diagnoses, each of them more solves.
+CLARABEL_RETRY_ON = ("AlmostSolved", "InsufficientProgress", "NumericalError", "AlmostPrimalInfeasible",
+                     "AlmostDualInfeasible")
 
 #: Clarabel's AlmostSolved is accepted as optimal when the primal point violates no row or bound by
 #: more than this (absolute, pu) and the relative primal-dual gap is below it.

@@ -33,7 +33,7 @@ from ..data.profiles import bus_loads, fast_times
 from ..errors import SolveError
 from ..stages import Stages
 from .backends import SolveStatus
-from .clarabel import (CLARABEL_RETRY, CLARABEL_RETRY_ON, ClarabelProblem, ClarabelSolver, clarabel_settings,
+from .clarabel import (CLARABEL_RETRY_ON, ClarabelProblem, ClarabelSolver, attempt_options, clarabel_settings,
                        standard_form)
 from .model import ModelOptions
 from .params import MeasuredState, loss_penalty_of
@@ -240,7 +240,8 @@ class Dispatcher:
 
         t = time.perf_counter()
         b, q = self.clarabel_problem.b_of(lp), np.asarray(lp.c, dtype=float)
-        settings = clarabel_settings(self._clarabel_options, tee)
+        first, again = attempt_options(self._clarabel_options, self.clarabel_problem.A)
+        settings = clarabel_settings(first, tee)
         if self._engine is None or not self._engine.is_data_update_allowed():
             self._engine = clarabel.DefaultSolver(_empty_P(self.clarabel_problem.n), q, self.clarabel_problem.A, b,
                                                   self.clarabel_problem.cones, settings)
@@ -252,10 +253,9 @@ class Dispatcher:
         stats: dict[str, Any] = {}
         term, note, x = ClarabelSolver.solution_status(lp, sol, stats)
         iterations = int(sol.iterations)
-        if term != TC.optimal and str(sol.status) in CLARABEL_RETRY_ON:  # as ClarabelSolver: shorter steps
+        if term != TC.optimal and again is not None and str(sol.status) in CLARABEL_RETRY_ON:  # as ClarabelSolver
             cp = self.clarabel_problem
-            retry = clarabel.DefaultSolver(_empty_P(cp.n), q, cp.A, b, cp.cones,
-                                           clarabel_settings({**self._clarabel_options, **CLARABEL_RETRY}, tee))
+            retry = clarabel.DefaultSolver(_empty_P(cp.n), q, cp.A, b, cp.cones, clarabel_settings(again, tee))
             sol = retry.solve()
             term, note, x = ClarabelSolver.solution_status(lp, sol, stats)
             iterations += int(sol.iterations)
