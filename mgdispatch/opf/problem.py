@@ -261,6 +261,7 @@ class SolveReport:
     loss_gap_MW: float = 0.0  # modelled losses above the loss of the angles
     soft_limits: bool = False  # an extension's limits priced (the fallback attempt)
     solve_status: Any = field(default=None, repr=False)  # backends.SolveStatus of a cold solve
+    loss: Any = field(default=None, repr=False)  # the LossSettings the solution was built with (after the repairs)
 
     def total_s(self) -> float:
         return float(sum(self.timings_s.values()))
@@ -514,7 +515,7 @@ def solve(problem: Problem, engine=None, stages: Stages | None = None, tee: bool
         constraints=int(run.model.nconstraints()), timings_s=spent, iterations=iterations,
         solver_stats=run.stats, repairs=repairs, rebuilds=list(engine.rebuilds), warnings=warnings,
         loss_penalty=penalty, loss_gap_MW=res.summary.loss_relaxation_gap_MW or 0.0, soft_limits=attempt.soft,
-        solve_status=status)
+        solve_status=status, loss=loss)
     return Solution(res, report, readings, run.model if keep_instance else None)
 
 

@@ -7,6 +7,9 @@ solved by :func:`mgdispatch.opf.problem.solve` into a :class:`~mgdispatch.opf.pr
 from __future__ import annotations
 
 import logging
+import time
+from contextlib import contextmanager
+from dataclasses import replace
 from typing import Any
 
 from ..data.case import Case
@@ -63,8 +66,19 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     :func:`opf_problem` of the arguments, solved cold.  ``stages`` (see :mod:`mgdispatch.stages`) times
     and announces the build, solve and extract stages, whose sums are the report's ``timings_s``."""
     problem = opf_problem(case, dynamics, solver, method, discretization, formulation, native, measured)
+    presize_s = None
+    if dynamics and measured is None and problem.repairs.resize_from_angles:
+        t0 = time.perf_counter()
+        problem = replace(problem, loss=standard_opf_domains(case, solver, method, native))
+        presize_s = time.perf_counter() - t0
     try:
-        return solve(problem, stages=stages, tee=tee, keep_instance=keep_instance)
+        d = solve(problem, stages=stages, tee=tee, keep_instance=keep_instance)
+        if presize_s is not None:  # the standard OPFs that sized the loss domains are part of the build
+            d.report.timings_s["build"] = d.report.timings_s.get("build", 0.0) + presize_s
+            if stages is not None:
+                key = stages.prefix + "build"
+                stages.timings_s[key] = stages.timings_s.get(key, 0.0) + presize_s
+        return d
     except SolveError as exc:
         if not (measured is None and infeasible(exc)):
             raise
@@ -73,6 +87,67 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     if verdict is None:
         raise err
     raise SolveError(verdict, err.status) from None
+
+
+@contextmanager
+def quiet_log():
+    """The package's warnings silenced (errors still logged): for the LPs a check solves on the side."""
+    log = logging.getLogger("mgdispatch")
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
+def load_instants(case: Case) -> list[tuple[float, Case]]:
+    """The standard OPF's cases of Case 0's load instants: t0's loads and the loads just after each
+    event time inside the horizon (no events or contingencies, load_scale folded in), each with its time."""
+    from ..data.profiles import event_times, profile_from_events
+    from ..data.records import case_from_records, records_of
+
+    T = float(case.settings["T"])
+    eps = 1e-9 * max(T, 1.0)
+    times = [0.0] + [t for t in event_times(case) if 0.0 < t < T]
+    P, Q = profile_from_events(case).loads(case, [t + eps if t > 0 else 0.0 for t in times])
+    base = records_of(case)
+    base["system"] = {**base["system"], "load_scale": 1.0}
+    base["events"] = base["contingencies"] = []  # nothing the standard OPF reads (a trip may leave no unit)
+    return [(t, case_from_records({**base, "loads": [{**load, "P_d": float(p), "Q_d": float(q)}
+                                                     for load, p, q in zip(base["loads"], P[k], Q[k])]},
+                                  name=f"loads at t = {t:g} s"))
+            for k, t in enumerate(times)]
+
+
+def standard_opf_domains(case: Case, solver: str | None = None, method: str | None = None,
+                         native: dict[str, Any] | None = None) -> LossSettings:
+    """The loss domains a cold Case 0 starts from where the workbook leaves theta_bar blank: the floors
+    the standard OPF's own repairs settle on at each of Case 0's load instants (:func:`load_instants`),
+    the largest of each line's.  Where no standard OPF needs a domain repair (every bundled workbook)
+    there are no floors and Case 0 starts, as before, from the DC estimate (params.theta_bar_of).  Each
+    repair of Case 0 solves its LP again, 50-100 standard OPFs' time on an imported network
+    (docs/decisions.md, "The loss-linearization domain theta_bar").  A standard OPF that fails leaves
+    its instant out: Case 0's own solve, and its diagnosis, say why.  Their warnings are not the user's
+    LP's and are silenced."""
+    from ..errors import MgdispatchError
+
+    theta: dict[Any, float] = {}
+    u: dict[Any, float] = {}
+    try:
+        instants = load_instants(case)
+    except MgdispatchError:  # a case whose loads cannot stand alone: Case 0 starts from the DC estimate
+        return LossSettings()
+    for _, at in instants:
+        try:  # the problem itself, not solve_opf: no diagnosis of a failure here
+            with quiet_log():
+                loss = solve(opf_problem(at, False, solver, method, native=native)).report.loss
+        except MgdispatchError:
+            continue
+        for out, floors in ((theta, loss.theta_floor), (u, loss.u_floor)):
+            for e, v in floors.items():
+                out[e] = max(out.get(e, 0.0), float(v))
+    return LossSettings(theta_floor=theta, u_floor=u)
 
 
 #: How voltage_limits_bind's verdict begins.
@@ -105,21 +180,17 @@ def voltage_limits_bind(case: Case, solver: str | None = None, method: str | Non
                 return None
             raise
 
-    log = logging.getLogger("mgdispatch")  # the widened LPs' own warnings are not the user's LP's
-    level = log.level
-    log.setLevel(logging.ERROR)
     try:
-        lo, hi, best = 0.0, WIDEN_MAX_PU, widened(WIDEN_MAX_PU)
-        if best is None:
-            return None
-        for _ in range(WIDEN_STEPS):
-            mid = 0.5 * (lo + hi)
-            d = widened(mid)
-            lo, hi, best = (lo, mid, d) if d is not None else (mid, hi, best)
+        with quiet_log():  # the widened LPs' own warnings are not the user's LP's
+            lo, hi, best = 0.0, WIDEN_MAX_PU, widened(WIDEN_MAX_PU)
+            if best is None:
+                return None
+            for _ in range(WIDEN_STEPS):
+                mid = 0.5 * (lo + hi)
+                d = widened(mid)
+                lo, hi, best = (lo, mid, d) if d is not None else (mid, hi, best)
     except MgdispatchError:
         return None
-    finally:
-        log.setLevel(level)
     dV = best.results.bus["dV"]
     t0 = dV.index.get_level_values(1)[0]
     out = []
@@ -152,29 +223,19 @@ def infeasible_load_step(case: Case, solver: str | None = None, method: str | No
     after each event time; the first infeasible one is named, an event by its events rows.  None when
     every one is feasible (the dynamics, then, are what cannot be met), when the case has batteries
     (the standard OPF leaves them out, so it proves nothing) or when a check itself fails otherwise."""
-    from ..data.profiles import event_times, profile_from_events
-    from ..data.records import case_from_records, records_of
     from ..errors import MgdispatchError
 
     if len(case.storage):
         return None
-    T = float(case.settings["T"])
-    eps = 1e-9 * max(T, 1.0)
-    times = [0.0] + [t for t in event_times(case) if 0.0 < t < T]
-    P, Q = profile_from_events(case).loads(case, [t + eps if t > 0 else 0.0 for t in times])
-    base = records_of(case)
-    base["system"] = {**base["system"], "load_scale": 1.0}
-    base["events"] = []
     units = float(case.generators["P_g_max"].sum())
-    for k, t in enumerate(times):
-        r = {**base, "loads": [{**load, "P_d": float(p), "Q_d": float(q)} for load, p, q in zip(base["loads"], P[k], Q[k])]}
+    eps = 1e-9 * max(float(case.settings["T"]), 1.0)
+    for t, at in load_instants(case):
         try:
-            solve_opf(case_from_records(r, name=f"loads at t = {t:g} s"), dynamics=False, solver=solver,
-                      method=method, native=native)
+            solve_opf(at, dynamics=False, solver=solver, method=method, native=native)
         except SolveError as std:
             if not infeasible(std):
                 return None
-            load = float(P[k].sum())
+            load = float(at.loads["P_d"].sum())
             short = (f"{load:.6g} MW of load above the generation limits, {units:.6g} MW of P_g_max" if load > units else
                      f"{load:.6g} MW of load, within the units' {units:.6g} MW of P_g_max: the network's limits")
             if str(std).startswith(VOLTAGE_VERDICT):  # the standard OPF's own diagnosis (voltage_limits_bind)

@@ -156,6 +156,27 @@ def test_a_domain_that_binds_is_resized_and_the_lp_solved_again():
     assert gen.loc["A", "P_e"] == pytest.approx(0.8 + line.loc["T1", "P_loss"], abs=1e-7)
 
 
+def test_case0_starts_from_the_domains_the_standard_opf_settled_on(monkeypatch):
+    """The case above in Case 0 (no event: one load instant, t0): the standard OPF at t0's loads
+    resizes T1's domain; Case 0 is built with that domain (its theta_bar is the standard OPF's floor)
+    and needs no domain repair of its own, where without the standard OPF's floors it repairs."""
+    from mgdispatch.opf import solve as solve_module
+    from mgdispatch.opf.problem import LossSettings
+
+    gens = [dict(gen="A", bus="1", P_g_max=20.0, a=0.1, b=10.0, **GEN),
+            dict(gen="B", bus="2", P_g_max=180.0, a=0.1, b=40.0, **GEN)]
+    case = two_bus(line=dict(r=0.01), gens=gens)
+    std = solve_opf(case, dynamics=False, solver="highs")
+    floor = std.report.loss.theta_floor["T1"]
+    assert any("resized" in r for r in std.report.repairs)
+    d = solve_opf(case, solver="highs", keep_instance=True)
+    assert not any("domain" in r for r in d.report.repairs)
+    assert d.instance.theta_bar["T1"] == pytest.approx(floor, rel=1e-12)
+    assert d.record()["loss_domain_max_used"] < 0.999
+    monkeypatch.setattr(solve_module, "standard_opf_domains", lambda *a, **k: LossSettings())
+    assert any("resized" in r for r in solve_opf(case, solver="highs").report.repairs)
+
+
 @pytest.mark.parametrize("formulation", ["paper", "compact"])
 def test_a_domain_that_makes_the_lp_infeasible_is_widened(formulation):
     """loss_terms = theta+dV, 6 MVAr of load at bus 2 that only the line can bring (B's Q pinned at 0):

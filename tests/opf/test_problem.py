@@ -28,8 +28,9 @@ def test_a_penalty_repair_sets_the_penalty_in_the_built_lp_and_solves_the_same_l
     builds = []
     real = problem_module.Problem.build
 
-    def counted(self, *a, **k):
-        builds.append(self.what)
+    def counted(self, *a, **k):  # Case 0's builds (not those of the standard OPFs that size its loss domains)
+        if self.options.dynamics:
+            builds.append(self.what)
         return real(self, *a, **k)
 
     monkeypatch.setattr(problem_module.Problem, "build", counted)
