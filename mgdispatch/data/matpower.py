@@ -522,7 +522,7 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
             notes.append(f"reactive-power costs (mpc.gencost rows {ng + 1}-{2 * ng}) not imported: mgdispatch "
                          "prices active power only")
     gen_rows, prov_rows = [], []
-    out_of_service, at_isolated, raised, condensers, small_base, startup = [], [], [], [], [], []
+    out_of_service, at_isolated, absorbing, condensers, small_base, startup = [], [], [], [], [], []
     ignored_cols = set()
     refs = [b for b, t in bus_type.items() if t == 3]
     ref_gen = ""
@@ -552,12 +552,8 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
                 (g, "X_g", f"{ASSUMED}: x'_d = {XD_PRIME_CONDENSER:g} pu on the machine base (a synchronous condenser, "
                            "Grainger & Stevenson 1994 Table A.1) x S_base / S_rated"),
             ]
-        elif pmin < 0:
-            raised.append(g)
-            prov_rows.append((g, "P_g_min", f"{ASSUMED}: a negative PMIN raised to 0 (the schema has P_g_min >= 0: a "
-                                            "generator does not absorb active power)"))
-            extra.append(f"PMIN {pmin:g} MW in the file")
-            pmin = 0.0
+        elif pmin < 0:  # a unit that can absorb active power (pumped storage): kept as it is
+            absorbing.append(g)
         mbase = float(gen["MBASE"][i])
         s_rated = mbase if mbase > 0 else base_mva
         if s_rated < pmax:  # MBASE is then only the base of per-unit machine data, not a rating
@@ -592,8 +588,8 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
                      f"{_ids(out_of_service, 10)}")
     if at_isolated:
         notes.append(f"{len(at_isolated)} generator(s) at isolated buses dropped: {_ids(at_isolated, 10)}")
-    if raised:
-        notes.append(f"negative PMIN raised to 0 MW (the schema has P_g_min >= 0): {_ids(raised, 10)}")
+    if absorbing:
+        notes.append(f"units that can absorb active power (PMIN < 0) kept with their negative P_g_min: {_ids(absorbing, 10)}")
     if condensers:
         notes.append(f"synchronous condensers (PMAX = PMIN = 0) kept, with their inertia and reactive range, without "
                      f"active range or governor (P_g_max = 0, inv_R = 0): {_ids(condensers, 10)}")

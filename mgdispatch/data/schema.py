@@ -218,7 +218,7 @@ GENERATORS = Sheet(
     (
         Column("gen", "str", "-", "Generator identifier (key)."),
         Column("bus", "str", "-", "Bus the generator is connected to (G_i).", fk="buses"),
-        Column("P_g_min", "float", "MW", "Minimum active output; lower end of the cost segments (Eqs. 17, 23).", default=0.0, ge=0),
+        Column("P_g_min", "float", "MW", "Minimum active output; lower end of the cost segments (Eqs. 17, 23). Below 0 for a unit that can absorb active power (a pumped-storage set pumping, MATPOWER's negative PMIN).", default=0.0),
         Column("P_g_max", "float", "MW", "Maximum active output; upper end of the cost segments (Eqs. 17, 23). Equal to P_g_min (0 for a synchronous condenser): a unit without active range, P_m = P_g_min and no cost segment, its P^e free on the fast grid (its inertia answers an event; docs/model.md).", ge=0),
         Column("Q_g_min", "float", "MVAr", "Minimum reactive output (Eq. 17)."),
         Column("Q_g_max", "float", "MVAr", "Maximum reactive output (Eq. 17)."),

@@ -226,10 +226,10 @@ def test_condenser_negative_pmin_and_a_linear_pwl_cost(tmp_path):
     assert g.loc["G1", "inv_R"] == 0.0 and g.loc["G1", "M"] > 0
     assert g.loc["G1", "X_g"] == pytest.approx(0.40 * 100 / 60)
     assert (g.loc["G2", "a"], g.loc["G2", "b"], g.loc["G2", "c"]) == (0.0, 20.0, 100.0)  # MODEL 1, collinear
-    assert g.loc["G3", "P_g_min"] == 0.0  # PMIN -20 raised
-    assert provenance_kind(case.source_of("generators", "G3", "P_g_min")) == "assumed"
+    assert g.loc["G3", "P_g_min"] == -20.0  # PMIN -20 kept: a unit that can absorb active power (issue 26)
+    assert provenance_kind(case.source_of("generators", "G3", "P_g_min")) == "imported"
     assert provenance_kind(case.source_of("generators", "G2", "a")) == "imported"
-    assert "synchronous condensers" in " ".join(found.notes) and "negative PMIN" in " ".join(found.notes)
+    assert "synchronous condensers" in " ".join(found.notes) and "PMIN < 0" in " ".join(found.notes)
 
 
 # ----------------------------------------------------------------------------- refusals

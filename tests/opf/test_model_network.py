@@ -156,6 +156,21 @@ def test_a_domain_that_binds_is_resized_and_the_lp_solved_again():
     assert gen.loc["A", "P_e"] == pytest.approx(0.8 + line.loc["T1", "P_loss"], abs=1e-7)
 
 
+def test_a_unit_with_a_negative_p_g_min_absorbs_power_where_that_pays():
+    """A dear unit A (50 $/MWh) at bus 1 that can absorb down to -5 MW (pumped storage; MATPOWER's negative
+    PMIN, kept by the importer since issue 26), a cheap unit B (10 $/MWh) at bus 2 with the 8 MW load, a
+    lossless line: A absorbs its 5 MW (it earns 50 $/MWh) and B makes 8 + 5 = 13 MW, so the cost rate is
+    50 (-5) + 10 x 13 = -120 $/h and the line carries 5 MW from bus 2 to bus 1 (P_ij = -0.5 pu)."""
+    gens = [dict(gen="A", bus="1", P_g_max=20.0, a=0.0, b=50.0, **{**GEN, "P_g_min": -5.0}),
+            dict(gen="B", bus="2", P_g_max=20.0, a=0.0, b=10.0, **GEN)]
+    case = two_bus(gens=gens)
+    d = solve_opf(case, dynamics=False, solver="highs")
+    _, gen, line = at_t0(d)
+    assert gen.loc["A", "P_e"] == pytest.approx(-0.5, abs=1e-7) and gen.loc["B", "P_e"] == pytest.approx(1.3, abs=1e-7)
+    assert line.loc["T1", "P_ij"] == pytest.approx(-0.5, abs=1e-7)
+    assert d.summary.cost_usd * 3600.0 / case.settings["dt_D"] == pytest.approx(-120.0, abs=1e-5)
+
+
 def test_case0_starts_from_the_domains_the_standard_opf_settled_on(monkeypatch):
     """The case above in Case 0 (no event: one load instant, t0): the standard OPF at t0's loads
     resizes T1's domain; Case 0 is built with that domain (its theta_bar is the standard OPF's floor)
