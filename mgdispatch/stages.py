@@ -19,6 +19,7 @@ Output, one line per event, so it reads the same in a terminal and in a CI log::
 """
 from __future__ import annotations
 
+import logging
 import sys
 import time
 from contextlib import contextmanager
@@ -120,3 +121,16 @@ class Stages:
         st.seconds = time.perf_counter() - t0
         self.timings_s[self.prefix + name] = st.seconds
         self.progress.done(name, st.seconds, st.detail)
+
+
+@contextmanager
+def quiet_log() -> Iterator[None]:
+    """The package's log at ERROR, restored after (also as a decorator): the warnings of LPs a check solves
+    on the side are not the user's LP's, and a bench's would interleave with its table."""
+    log = logging.getLogger("mgdispatch")
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        log.setLevel(level)

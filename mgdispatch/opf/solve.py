@@ -6,15 +6,13 @@ solved by :func:`mgdispatch.opf.problem.solve` into a :class:`~mgdispatch.opf.pr
 """
 from __future__ import annotations
 
-import logging
 import time
-from contextlib import contextmanager
 from dataclasses import replace
 from typing import Any
 
 from ..data.case import Case
 from ..errors import SolveError
-from ..stages import Stages
+from ..stages import Stages, quiet_log
 from .backends import BACKENDS, check_native, preferred_formulation
 from .model import ModelOptions
 from .params import MeasuredState
@@ -87,18 +85,6 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     if verdict is None:
         raise err
     raise SolveError(verdict, err.status) from None
-
-
-@contextmanager
-def quiet_log():
-    """The package's warnings silenced (errors still logged): for the LPs a check solves on the side."""
-    log = logging.getLogger("mgdispatch")
-    level = log.level
-    log.setLevel(logging.ERROR)
-    try:
-        yield
-    finally:
-        log.setLevel(level)
 
 
 def load_instants(case: Case) -> list[tuple[float, Case]]:

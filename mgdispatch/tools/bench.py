@@ -26,7 +26,6 @@ are noisy: compare ratios within one run.
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import os
@@ -40,6 +39,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+from ..stages import quiet_log
 
 log = logging.getLogger(__name__)
 
@@ -160,18 +161,6 @@ def suite(name: str, available: set[str]) -> list[Config]:
 # ----------------------------------------------------------------------------- the worker
 
 
-@contextlib.contextmanager
-def package_log_quiet():
-    """The package's log at ERROR while a bench runs (its warnings would interleave with the table),
-    restored after: a bench run in a test's process must not silence the next test's log."""
-    log = logging.getLogger("mgdispatch")
-    before = log.level
-    log.setLevel(logging.ERROR)
-    try:
-        yield
-    finally:
-        log.setLevel(before)
-
 
 def peak_mib() -> float:
     kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux, bytes on macOS
@@ -226,7 +215,7 @@ def _one_all(path: str, cfg: Config) -> dict[str, Any]:
                 costs={k: c.cost_usd for k, c in cases.items()})
 
 
-@package_log_quiet()
+@quiet_log()
 def run_worker(path: str, cfg: Config, repeat: int) -> dict[str, Any]:
     """Run one configuration ``repeat`` times in this process; every run's numbers and the peak RSS.
 

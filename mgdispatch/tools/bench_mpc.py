@@ -9,13 +9,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .bench import package_log_quiet
+from .bench import quiet_log
 
 BEGIN = "<!-- mpc bench: begin (mgdispatch bench --suite mpc --write-doc docs/performance.md) -->"
 END = "<!-- mpc bench: end -->"
 
 
-@package_log_quiet()
+@quiet_log()
 def run(workbook, duration: float | None = None, report=None) -> dict[str, Any]:
     """One run of the loop (no report): the summary's numbers and the solve-time distribution."""
     import numpy as np

@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .bench import in_fresh_interpreter, number_cell, package_log_quiet
+from .bench import in_fresh_interpreter, number_cell, quiet_log
 
 BEGIN = "<!-- networks bench: begin (mgdispatch bench --suite networks --write-doc docs/performance.md) -->"
 END = "<!-- networks bench: end -->"
@@ -92,7 +92,7 @@ def with_load_step(case):
     return case_from_records(r, name="+10 % load step")
 
 
-@package_log_quiet()
+@quiet_log()
 def measure(path: str, study: str, solver: str | None = None) -> dict[str, Any]:
     """One study of one case file, in this process: its numbers, or ``error`` with the message."""
     from ..data.matpower import import_matpower

@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .bench import package_log_quiet
+from .bench import quiet_log
 
 #: The suite's cases: horizon multiples of the workbook, and the synthetic case of docs/performance.md.
 CASES = ("x1", "x2", "x4", "x10", "synth-100x20")
@@ -68,7 +68,7 @@ ENGINE_KEYS = ("dispatcher_cold_s", "dispatcher_build_s", "dispatcher_first_solv
                "resolve_iterations", "resolve_failed")
 
 
-@package_log_quiet()
+@quiet_log()
 def _measure(path: str, resolves: int, cold_repeat: int, engine: str) -> dict[str, Any]:
     import gc
 
