@@ -56,6 +56,15 @@ def build_instance(case: Case, dynamics: bool = True, discretization: str | None
     return Problem(case, opts, measured=measured, loss=loss).build()
 
 
+#: Case 0 sizes its loss domains from the standard OPF's (standard_opf_domains) on networks of more buses than
+#: this, where a re-solve of Case 0 is what costs.  On the bundled 18-bus ship the standard OPFs would add
+#: 0.2-0.3 s to a 0.6-0.8 s Case 0 (the reduced grid), and no bundled workbook's Case 0 repairs a domain;
+#: PGLib's case3-case14 repair none either, case30_as one (4.2 s in all with it); on MATPOWER's case118 they
+#: take 2.4 s and save 3 whole re-solves (509 s -> 170 s) (docs/decisions.md, "The loss-linearization
+#: domain theta_bar").
+PRESIZE_MIN_BUSES = 30
+
+
 def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, method: str | None = None,
               discretization: str | None = None, tee: bool = False, keep_instance: bool = False,
               formulation: str | None = None, native: dict[str, Any] | None = None,
@@ -65,7 +74,7 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     and announces the build, solve and extract stages, whose sums are the report's ``timings_s``."""
     problem = opf_problem(case, dynamics, solver, method, discretization, formulation, native, measured)
     presize_s = None
-    if dynamics and measured is None and problem.repairs.resize_from_angles:
+    if dynamics and measured is None and problem.repairs.resize_from_angles and len(case.buses) > PRESIZE_MIN_BUSES:
         t0 = time.perf_counter()
         problem = replace(problem, loss=standard_opf_domains(case, solver, method, native))
         presize_s = time.perf_counter() - t0
@@ -89,21 +98,24 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
 
 def load_instants(case: Case) -> list[tuple[float, Case]]:
     """The standard OPF's cases of Case 0's load instants: t0's loads and the loads just after each
-    event time inside the horizon (no events or contingencies, load_scale folded in), each with its time."""
+    event time inside the horizon (copies of the validated case with those loads, load_scale folded in,
+    without the events and contingencies, which the standard OPF does not read), each with its time."""
     from ..data.profiles import event_times, profile_from_events
-    from ..data.records import case_from_records, records_of
 
     T = float(case.settings["T"])
     eps = 1e-9 * max(T, 1.0)
     times = [0.0] + [t for t in event_times(case) if 0.0 < t < T]
     P, Q = profile_from_events(case).loads(case, [t + eps if t > 0 else 0.0 for t in times])
-    base = records_of(case)
-    base["system"] = {**base["system"], "load_scale": 1.0}
-    base["events"] = base["contingencies"] = []  # nothing the standard OPF reads (a trip may leave no unit)
-    return [(t, case_from_records({**base, "loads": [{**load, "P_d": float(p), "Q_d": float(q)}
-                                                     for load, p, q in zip(base["loads"], P[k], Q[k])]},
-                                  name=f"loads at t = {t:g} s"))
-            for k, t in enumerate(times)]
+    out = []
+    for k, t in enumerate(times):
+        at = case.copy()
+        at.tables["loads"]["P_d"], at.tables["loads"]["Q_d"] = P[k], Q[k]
+        at.settings["load_scale"] = 1.0
+        for name in ("events", "contingencies"):
+            if name in at.tables:
+                at.tables[name] = at.tables[name].iloc[0:0]
+        out.append((t, at))
+    return out
 
 
 def standard_opf_domains(case: Case, solver: str | None = None, method: str | None = None,

@@ -172,11 +172,14 @@ def test_a_unit_with_a_negative_p_g_min_absorbs_power_where_that_pays():
 
 
 def test_case0_starts_from_the_domains_the_standard_opf_settled_on(monkeypatch):
-    """The case above in Case 0 (no event: one load instant, t0): the standard OPF at t0's loads
-    resizes T1's domain; Case 0 is built with that domain (its theta_bar is the standard OPF's floor)
-    and needs no domain repair of its own, where without the standard OPF's floors it repairs."""
+    """The case above in Case 0 (no event: one load instant, t0), with the standard OPFs asked for on any
+    network (PRESIZE_MIN_BUSES = 0; by default from 31 buses): the standard OPF at t0's loads resizes T1's
+    domain; Case 0 is built with that domain (its theta_bar is the standard OPF's floor) and needs no
+    domain repair of its own, where without the standard OPF's floors it repairs."""
     from mgdispatch.opf import solve as solve_module
     from mgdispatch.opf.problem import LossSettings
+
+    monkeypatch.setattr(solve_module, "PRESIZE_MIN_BUSES", 0)
 
     gens = [dict(gen="A", bus="1", P_g_max=20.0, a=0.1, b=10.0, **GEN),
             dict(gen="B", bus="2", P_g_max=180.0, a=0.1, b=40.0, **GEN)]
