@@ -422,6 +422,7 @@ def test_clarabel_takes_faer_where_rows_couple_many_columns():
         return sp.csr_array((np.ones(n * 50), (np.repeat(np.arange(n), 50), np.tile(np.arange(50), n))), shape=(n, 50))
 
     assert kkt_method(rows(2000)) == "faer" and kkt_method(rows(1999)) == "qdldl"
+    assert kkt_method(rows(2000).tocsc()) == "faer" and kkt_method(rows(1999).tocsc()) == "qdldl"  # Clarabel's layout
     first, retry = attempt_options({}, rows(2000))
     assert first["direct_solve_method"] == "faer" and retry["direct_solve_method"] == "qdldl"
     first, retry = attempt_options({"direct_solve_method": "faer"}, rows(1))  # the workbook's choice stays

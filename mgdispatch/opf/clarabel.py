@@ -266,7 +266,8 @@ def kkt_method(A) -> str:
     import numpy as np
     import scipy.sparse as sp
 
-    counts = np.diff(sp.csr_array(A).indptr).astype(float)
+    counts = (np.bincount(A.indices, minlength=A.shape[0]) if A.format == "csc"
+              else np.diff(sp.csr_array(A).indptr)).astype(float)
     return "faer" if float((counts ** 2).sum()) >= FAER_MIN_CLIQUES else "qdldl"
 
 

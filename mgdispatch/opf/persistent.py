@@ -132,6 +132,7 @@ class Dispatcher:
         self._expr = self._expression_maps()
         t3 = time.perf_counter()
         self.clarabel_problem = ClarabelProblem(self.lp)
+        self._clarabel_attempts = attempt_options(self._clarabel_options, self.lp.A)  # the KKT solver once per build
         self._engine = None
         self._highs = None
         self._loss = replace(loss, penalty=None)
@@ -240,7 +241,7 @@ class Dispatcher:
 
         t = time.perf_counter()
         b, q = self.clarabel_problem.b_of(lp), np.asarray(lp.c, dtype=float)
-        first, again = attempt_options(self._clarabel_options, self.clarabel_problem.A)
+        first, again = self._clarabel_attempts
         settings = clarabel_settings(first, tee)
         if self._engine is None or not self._engine.is_data_update_allowed():
             self._engine = clarabel.DefaultSolver(_empty_P(self.clarabel_problem.n), q, self.clarabel_problem.A, b,
