@@ -76,7 +76,12 @@ def solve_opf(case: Case, dynamics: bool = True, solver: str | None = None, meth
     presize_s = None
     if dynamics and measured is None and problem.repairs.resize_from_angles and len(case.buses) > PRESIZE_MIN_BUSES:
         t0 = time.perf_counter()
-        problem = replace(problem, loss=standard_opf_domains(case, solver, method, native))
+        loss, failed = standard_opf_domains(case, solver, method, native)
+        if failed is not None:  # a load instant no dispatch carries: Case 0 cannot either, so it is not built
+            verdict = infeasible_load_step(case, solver, method, native)
+            if verdict is not None:
+                raise SolveError(verdict, failed.status) from None
+        problem = replace(problem, loss=loss)
         presize_s = time.perf_counter() - t0
     try:
         d = solve(problem, stages=stages, tee=tee, keep_instance=keep_instance)
@@ -119,33 +124,39 @@ def load_instants(case: Case) -> list[tuple[float, Case]]:
 
 
 def standard_opf_domains(case: Case, solver: str | None = None, method: str | None = None,
-                         native: dict[str, Any] | None = None) -> LossSettings:
+                         native: dict[str, Any] | None = None) -> tuple[LossSettings, SolveError | None]:
     """The loss domains a cold Case 0 starts from where the workbook leaves theta_bar blank: the floors
     the standard OPF's own repairs settle on at each of Case 0's load instants (:func:`load_instants`),
     the largest of each line's.  Where no standard OPF needs a domain repair (every bundled workbook)
     there are no floors and Case 0 starts, as before, from the DC estimate (params.theta_bar_of).  Each
     repair of Case 0 solves its LP again, 50-100 standard OPFs' time on an imported network
     (docs/decisions.md, "The loss-linearization domain theta_bar").  A standard OPF that fails leaves
-    its instant out: Case 0's own solve, and its diagnosis, say why.  Their warnings are not the user's
-    LP's and are silenced."""
+    its instant out; the first that ends infeasible comes back with the floors (the caller gives the
+    "infeasible load step" verdict without building Case 0: the same network, units and limits hold at
+    Case 0's network steps at those loads).  Their warnings are not the user's LP's and are silenced."""
     from ..errors import MgdispatchError
 
     theta: dict[Any, float] = {}
     u: dict[Any, float] = {}
+    failed = None
     try:
         instants = load_instants(case)
     except MgdispatchError:  # a case whose loads cannot stand alone: Case 0 starts from the DC estimate
-        return LossSettings()
+        return LossSettings(), None
     for _, at in instants:
         try:  # the problem itself, not solve_opf: no diagnosis of a failure here
             with quiet_log():
                 loss = solve(opf_problem(at, False, solver, method, native=native)).report.loss
+        except SolveError as exc:
+            if failed is None and infeasible(exc):
+                failed = exc.with_traceback(None)
+            continue
         except MgdispatchError:
             continue
         for out, floors in ((theta, loss.theta_floor), (u, loss.u_floor)):
             for e, v in floors.items():
                 out[e] = max(out.get(e, 0.0), float(v))
-    return LossSettings(theta_floor=theta, u_floor=u)
+    return LossSettings(theta_floor=theta, u_floor=u), failed
 
 
 #: How voltage_limits_bind's verdict begins.

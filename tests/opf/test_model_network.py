@@ -191,7 +191,7 @@ def test_case0_starts_from_the_domains_the_standard_opf_settled_on(monkeypatch):
     assert not any("domain" in r for r in d.report.repairs)
     assert d.instance.theta_bar["T1"] == pytest.approx(floor, rel=1e-12)
     assert d.record()["loss_domain_max_used"] < 0.999
-    monkeypatch.setattr(solve_module, "standard_opf_domains", lambda *a, **k: LossSettings())
+    monkeypatch.setattr(solve_module, "standard_opf_domains", lambda *a, **k: (LossSettings(), None))
     assert any("resized" in r for r in solve_opf(case, solver="highs").report.repairs)
 
 

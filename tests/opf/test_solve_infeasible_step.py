@@ -57,3 +57,31 @@ def test_an_infeasible_load_through_the_voltage_limits_carries_the_standard_opfs
         solve_opf(case_from_records(charged), solver="highs")
     text = str(exc.value)
     assert text.startswith("infeasible load: the loads at t0") and VOLTAGE_VERDICT in text and "buses!B2" in text
+
+
+def test_where_the_standard_opfs_size_the_domains_an_infeasible_step_is_named_before_case0_is_built(monkeypatch):
+    """With the standard OPFs of the load instants asked for on any network (PRESIZE_MIN_BUSES = 0; by
+    default from 31 buses) and theta_bar blank, the x4.5 step above is found infeasible by them: the same verdict, and Case 0's
+    LP is never built (PGLib's case179_goc ran Case 0 out to the bench's 240 s before)."""
+    from mgdispatch.opf import problem as problem_module
+    from mgdispatch.opf import solve as solve_module
+
+    monkeypatch.setattr(solve_module, "PRESIZE_MIN_BUSES", 0)
+    builds = []
+    real = problem_module.Problem.build
+
+    def counted(self, *a, **k):
+        builds.append(self.options.dynamics)
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(problem_module.Problem, "build", counted)
+    def blank(case):  # the standard OPFs size the domains of a blank theta_bar only (tiny2 sets one)
+        r = records_of(case)
+        r["system"] = {**r["system"], "theta_bar": None}
+        return case_from_records(r, name="tiny2, theta_bar blank")
+
+    with pytest.raises(SolveError) as exc:
+        solve_opf(blank(stepped(4.5)), solver="highs")
+    assert str(exc.value).startswith("infeasible load step: the loads from the event at t = 2.5 s (events!B2)")
+    assert builds and True not in builds  # standard OPFs only
+    assert solve_opf(blank(stepped(1.4)), solver="highs").report.status == "optimal" and True in builds
