@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .bench import quiet_log
+from ..stages import quiet_log
 
 BEGIN = "<!-- mpc bench: begin (mgdispatch bench --suite mpc --write-doc docs/performance.md) -->"
 END = "<!-- mpc bench: end -->"

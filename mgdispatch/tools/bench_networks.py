@@ -30,7 +30,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .bench import in_fresh_interpreter, number_cell, quiet_log
+from ..stages import quiet_log
+from .bench import in_fresh_interpreter, number_cell
 
 BEGIN = "<!-- networks bench: begin (mgdispatch bench --suite networks --write-doc docs/performance.md) -->"
 END = "<!-- networks bench: end -->"

@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .bench import quiet_log
+from ..stages import quiet_log
 
 #: The suite's cases: horizon multiples of the workbook, and the synthetic case of docs/performance.md.
 CASES = ("x1", "x2", "x4", "x10", "synth-100x20")

@@ -75,7 +75,7 @@ def test_a_bench_in_this_process_leaves_the_package_log_as_it_was():
     for good, and every later test that reads a warning from the log (caplog) failed."""
     import logging
 
-    from mgdispatch.tools.bench import quiet_log
+    from mgdispatch.stages import quiet_log
 
     log = logging.getLogger("mgdispatch")
     before = log.level
