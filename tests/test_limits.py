@@ -300,3 +300,85 @@ def test_a_loop_at_its_stable_bound_is_accepted():
     _set(BESS, "storage", "K_b", 3.3e6)
     with pytest.raises(WorkbookError, match="storage!L2"):
         _set(BESS, "storage", "K_b", 3.4e6)
+
+
+# ----------------------------------------------------------------------------- Case 0's estimated solve time
+
+#: Measured Clarabel (faer) solves of Case 0 on 2 cores (docs/performance.md, "Case 0's work from its machines"):
+#: (fast steps, machines, whole solve [s]).
+MEASURED_CASE0_SOLVES = ((150, 54, 175.7), (150, 35, 47.6))
+
+
+@pytest.mark.parametrize("steps,machines,measured", MEASURED_CASE0_SOLVES)
+def test_the_case0_solve_estimate_is_within_its_stated_error_of_the_measured_solves(steps, machines, measured):
+    """The estimate's constants (data.size) against the solves they were fitted on: an order of magnitude
+    for a warning, within a factor 2.5 either way from 35 machines up (docs/performance.md: 0.76 and 0.50 of
+    the measured); at 110 machines at most the mean of the first 3 iterations measured (83.9 s; a whole
+    solve's mean is lower), times the iterations."""
+    from mgdispatch.data.size import SOLVE_ITERATIONS, Counts, case0_solve_s
+
+    est = case0_solve_s({"T": steps * 0.05, "dt_D": 0.05}, Counts(buses=100, lines=150, generators=machines))
+    assert measured / 2.5 <= est <= 2.5 * measured
+    assert case0_solve_s({"T": 7.5, "dt_D": 0.05}, Counts(220, 230, 110)) <= 83.9 * SOLVE_ITERATIONS
+
+
+def test_a_case0_estimated_at_hours_is_a_warning_at_the_fast_step_cells():
+    """case1354_pegase's counts (260 machines; PGLib-OPF) at the schema's 150 fast steps: estimated in hours,
+    warned at dt_D's cell (its default here) with what to change; not an error: the standard OPF runs.
+    MATPOWER's case118 (54 machines, 176 s measured) stays below the warning."""
+    from mgdispatch.data.schema import SHEETS
+    from mgdispatch.data.size import SLOW_CASE0_S, Counts, case0_solve_s, check_sizes
+
+    settings = {c.name: c.default for c in SHEETS["system"].columns}
+    big = Counts(buses=1354, lines=1991, generators=260)
+    issues = check_sizes(settings, big)
+    slow = [i for i in issues if "Case 0 couples its 260 machines" in i.message]
+    assert [i.severity for i in slow] == ["warning"]
+    assert case0_solve_s(settings, big) > 3600  # 45 iterations x 3.0 s x (260 / 54)^4: about 20 h
+    assert "at each of its 150 fast steps" in slow[0].message and "system.dt_D (default)" in slow[0].message
+    assert "coarsen dt_D, shorten T, or model fewer machines" in slow[0].message
+    assert case0_solve_s(settings, Counts(buses=118, lines=186, generators=54)) < SLOW_CASE0_S
+    assert not any("Case 0 couples" in i.message for i in check_sizes(settings, Counts(118, 186, 54)))
+
+
+def test_a_slow_case0_is_logged_before_the_solve_and_kept_with_the_report(monkeypatch, caplog):
+    """With the threshold lowered below the shipboard Case 0's estimate the warning comes before the solve
+    (logged) and stays in the report's warnings, at the workbook's dt_D cell."""
+    import logging
+
+    import mgdispatch.data.size as size
+    from mgdispatch.opf.solve import solve_opf
+
+    case = read_case(SHIP)
+    monkeypatch.setattr(size, "SLOW_CASE0_S", 0.0)
+    with caplog.at_level(logging.WARNING, logger="mgdispatch.opf.problem"):
+        d = solve_opf(case)
+    where = f"system!{case.locator.cell('system', 'dt_D', 'value')}"
+    logged = [r.getMessage() for r in caplog.records if "Case 0 couples" in r.getMessage()]
+    assert logged and logged[0].startswith(where)
+    assert any(w.startswith(where) and "Case 0 couples" in w for w in d.report.warnings)
+    assert not any("Case 0 couples" in w for w in solve_opf(case, dynamics=False).report.warnings)
+
+
+def test_case0s_factorization_is_counted_in_its_memory_where_the_machines_make_it_big():
+    """case1354_pegase's Case 0 (260 machines, 150 fast steps) was killed by the kernel at 24 GiB in
+    Clarabel's factorization, its built LP holding 6.3 GiB (measured, docs/performance.md), where the
+    rows-and-columns estimate said about 5.4 GiB: the estimate now holds the factorization, more than 18 GiB
+    of it, so Case 0 is refused when it is built (a warning at validate) at dt_D's cell, with what to change."""
+    from mgdispatch.data.schema import SHEETS
+    from mgdispatch.data.size import Counts, check_sizes, estimate_from, lp_size_issue
+
+    settings = {**{c.name: c.default for c in SHEETS["system"].columns}, "fast_grid": "reduced"}  # as imported
+    big = Counts(buses=1354, lines=1991, generators=260)
+    est = estimate_from(settings, big)
+    assert est.lp_factor_bytes > 18 * 1024**3 and est.lp_memory_bytes > 24 * 1024**3
+    assert estimate_from(settings, big, "standard").lp_factor_bytes == 0.0
+    issue = lp_size_issue(settings, big, "case0")
+    assert issue.severity == "error" and "system.dt_D (default)" in issue.message
+    assert "of it the interior point's factorization, which couples the 260 machines" in issue.message
+    assert "model fewer machines" in issue.message
+    assert lp_size_issue(settings, big, "standard") is None
+    warned = [i for i in check_sizes(settings, big) if "the Case 0 LP would have about" in i.message]
+    assert [i.severity for i in warned] == ["warning"]
+    # MATPOWER's case118 (54 machines): 591 MiB measured above its built LP, within the default 8 GiB
+    assert estimate_from(settings, Counts(118, 186, 54)).lp_factor_bytes == pytest.approx(591 * 1024**2)

@@ -817,8 +817,10 @@ def render_markdown() -> str:
         "- the solver is known and `solver_options` holds only options of its allow-list (no file or path);",
         "- the LP and the simulations this case makes, estimated before anything is built, are within the",
         "  memory limits (`lp_memory_gib`, `sim_memory_gib`; raised with `--limit`; the LP per study: the standard "
-        "OPF's here, Case 0's a warning here and refused when Case 0 is built), and the results fit",
-        "  a spreadsheet's 1,048,576 rows.",
+        "OPF's here, Case 0's a warning here and refused when Case 0 is built; Case 0's memory holds the interior "
+        "point's factorization, which grows with the machines coupled at each fast step), and the results fit",
+        "  a spreadsheet's 1,048,576 rows; a Case 0 whose solve is estimated beyond 10 minutes (its machines and",
+        "  fast steps: docs/performance.md) is a warning at `dt_D`.",
         "",
     ]
     out += ["## Scenario studies (`mgdispatch sweep`)", "",

@@ -27,6 +27,18 @@ BASE_BYTES = 300 * 1024**2
 SIM_STEP_S = 0.01
 #: Simulations kept per run (Cases 0, 1, 2), and a factor 2 for the integrator's and the resampled copies.
 SIM_CASES, SIM_COPIES = 3, 2
+#: The interior point's work on Case 0, estimated before anything is built (issue 26).  Each iteration factors
+#: the fast grid's time chain, whose every separator holds every machine's state (the network couples them at
+#: each fast step: docs/decisions.md, "Why case118's Case 0 does not finish"), so the factor grows with the fast
+#: steps and a power of the machines.  Measured with Clarabel and faer on 2 cores (docs/performance.md, "Case 0's
+#: work from its machines"): at SOLVE_REF_STEPS fast steps and SOLVE_REF_MACHINES machines (MATPOWER's case118)
+#: SOLVE_REF_S per iteration (176 s for 58) and FACTOR_REF_BYTES of factorization above the built LP; from 54 to
+#: 110 machines the time grew as about machines^SOLVE_MACHINE_EXPONENT (machines^3.3 to 80, machines^5.1 from 80
+#: to 110) and the memory as machines^FACTOR_MACHINE_EXPONENT (2.56 fitted); SOLVE_ITERATIONS iterations (35-58).
+SOLVE_REF_S, SOLVE_REF_STEPS, SOLVE_REF_MACHINES = 3.0, 150, 54
+SOLVE_MACHINE_EXPONENT, SOLVE_ITERATIONS = 4.0, 45
+FACTOR_REF_BYTES, FACTOR_MACHINE_EXPONENT = 591 * 1024**2, 2.5
+SLOW_CASE0_S = 600.0
 
 
 @dataclass(frozen=True)
@@ -37,7 +49,8 @@ class SizeEstimate:
     setpoint_intervals: int  # |T^S| = T / dt_S
     lp_rows: int
     lp_columns: int
-    lp_memory_bytes: float
+    lp_memory_bytes: float  # building the LP and the interior point's factorization (lp_factor_bytes)
+    lp_factor_bytes: float  # the interior point's factorization of Case 0's fast grid (0 for the standard OPF)
     sim_points: int  # instants kept per simulation
     sim_restarts: int  # integrator restarts per simulation (each costs ~5 ms: 20,000 events took 115 s)
     sim_memory_bytes: float
@@ -100,11 +113,60 @@ def estimate_from(s: dict, counts: Counts, study: str = "case0") -> SizeEstimate
     points = _count(T / SIM_STEP_S) + n_sim + 2 * restarts
     per_point = 7 * G + 2 * N + 3 + 3 * B  # dw, f_hz, P_m, P_e, Q_e, delta, P_r per generator; V, theta per bus; t, z,
     # dw_coi; P_b, P_b_r, SoC per battery
+    factor = factor_bytes(n, G) if study == "case0" else 0.0
     return SizeEstimate(
         fast_steps=n_sim, setpoint_intervals=_count(T / dS), lp_rows=rows, lp_columns=cols,
-        lp_memory_bytes=float(LP_BYTES_PER_ENTRY) * (rows + cols) + BASE_BYTES,
+        lp_memory_bytes=float(LP_BYTES_PER_ENTRY) * (rows + cols) + BASE_BYTES + factor, lp_factor_bytes=factor,
         sim_points=points, sim_restarts=restarts, sim_memory_bytes=float(SIM_CASES * SIM_COPIES * 8) * points * per_point,
         result_rows=max(N, E, G, B, 1) * n_sim)
+
+
+def factor_bytes(steps: float, machines: int) -> float:
+    """The interior point's factorization of a fast grid of ``steps`` steps coupling ``machines`` machines [bytes]:
+    FACTOR_REF_BYTES x (steps / SOLVE_REF_STEPS) x (machines / SOLVE_REF_MACHINES)^FACTOR_MACHINE_EXPONENT."""
+    return FACTOR_REF_BYTES * (steps / SOLVE_REF_STEPS) * (machines / SOLVE_REF_MACHINES) ** FACTOR_MACHINE_EXPONENT
+
+
+def case0_solve_s(s: dict, counts: Counts) -> float | None:
+    """Case 0's estimated interior-point time [s] on a 2-core machine (the constants above): SOLVE_ITERATIONS
+    x SOLVE_REF_S x (fast steps / SOLVE_REF_STEPS) x (machines / SOLVE_REF_MACHINES)^SOLVE_MACHINE_EXPONENT;
+    None while a needed setting is missing.  An order of magnitude where it matters (35 machines and more,
+    minutes to hours; below, the solver's fixed costs dominate and it is low), for a warning before a long
+    wait, never a refusal: docs/performance.md has its error."""
+    T, dD = s.get("T"), s.get("dt_D")
+    if T is None or dD is None or not (T > 0 and dD > 0) or counts.generators == 0:
+        return None
+    return (SOLVE_ITERATIONS * SOLVE_REF_S * (T / dD / SOLVE_REF_STEPS)
+            * (counts.generators / SOLVE_REF_MACHINES) ** SOLVE_MACHINE_EXPONENT)
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.0f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
+
+
+def slow_case0_issue(s: dict, counts: Counts, cell_of=lambda k: None) -> Issue | None:
+    """A warning when Case 0's estimated solve (:func:`case0_solve_s`) exceeds SLOW_CASE0_S, naming the cells
+    of the fast steps and what to change; None otherwise.  Validation reports it and the build logs it."""
+    est = case0_solve_s(s, counts)
+    if est is None or est <= SLOW_CASE0_S:
+        return None
+    cell = {k: cell_of(k) for k in ("T", "dt_D")}
+
+    def at(k):
+        return f"system!{cell[k]}" if cell[k] else f"system.{k} (default)"
+
+    G, steps = counts.generators, _count(s["T"] / s["dt_D"])
+    ref = SOLVE_ITERATIONS * SOLVE_REF_S
+    return Issue("system", cell["dt_D"],
+                 f"Case 0 couples its {G} machines at each of its {steps} fast steps (T = {s['T']:g} s ({at('T')}) / "
+                 f"dt_D = {s['dt_D']:g} s ({at('dt_D')})): its interior point is estimated at about {_duration(est)} "
+                 f"on 2 cores, where {SOLVE_REF_MACHINES} machines over {SOLVE_REF_STEPS} steps take about "
+                 f"{_duration(ref)} (each iteration factors that coupling: time ~ fast steps x machines^"
+                 f"{SOLVE_MACHINE_EXPONENT:g}, docs/performance.md); the standard OPF is not affected. To shorten it: "
+                 f"coarsen dt_D, shorten T, or model fewer machines (the units of one plant at one bus as one "
+                 f"equivalent machine)", "warning")
 
 
 def _gib(b: float) -> str:
@@ -141,9 +203,16 @@ def lp_size_issue(s: dict, counts: Counts, study: str, cell_of=lambda k: None, l
     grid = (f"T = {s['T']:g} s / dt_D = {s['dt_D']:g} s = {est.fast_steps:g} fast steps ({at('T')}, {at('dt_D')}), "
             if study == "case0" else "one step, ")
     fix = "shorten T, coarsen dt_D or use fewer segments" if study == "case0" else "use fewer segments"
+    factor = ""
+    if est.lp_factor_bytes > 0.5 * est.lp_memory_bytes:  # the machines' coupling, not the rows, makes it big
+        cause, fix = "dt_D", ("coarsen dt_D, shorten T, or model fewer machines (the units of one plant at one bus "
+                              "as one equivalent machine)")
+        factor = (f" ({_gib(est.lp_factor_bytes)} of it the interior point's factorization, which couples the {G} "
+                  "machines at each fast step: it grows as fast steps x machines^"
+                  f"{FACTOR_MACHINE_EXPONENT:g}, docs/performance.md)")
     return Issue("system", cell[cause] if cause != "T" or study == "case0" else None,
                  f"{STUDIES[study]} would have about {est.lp_rows:.3g} rows x {est.lp_columns:.3g} columns and "
-                 f"need about {_gib(est.lp_memory_bytes)}, more than the limit of {_gib(lp_cap)}: {grid}"
+                 f"need about {_gib(est.lp_memory_bytes)}{factor}, more than the limit of {_gib(lp_cap)}: {grid}"
                  f"S = {s['S']} ({at('S')}), H = {s['H']} ({at('H')}), {N} buses, {E} lines, {G} generators; {fix}, "
                  f"or {how_to_raise('lp_memory_gib')}", severity)
 
@@ -174,6 +243,9 @@ def check_sizes(s: dict, counts: Counts, cell_of=lambda k: None, limits: Limits 
                                                      "runs)", "warning")
     if lp is not None:
         out.append(lp)
+    slow = slow_case0_issue(s, counts, cell_of)
+    if slow is not None and not any(i.severity == "error" for i in out):
+        out.append(slow)
     sim_cap = limits.sim_memory_gib * 1024**3
     if est.sim_memory_bytes > sim_cap:
         sample = s.get("agc_T_sample") or 0.0
@@ -315,7 +387,7 @@ def check_security_size(case: Case, event_steps: list[int], limits: Limits | Non
     limits = limits or Limits.current()
     n = est.fast_steps
     share = 1.0 + sum(max(n - k, 0) / n for k in event_steps)
-    need = float(LP_BYTES_PER_ENTRY) * (est.lp_rows + est.lp_columns) * share + BASE_BYTES
+    need = (float(LP_BYTES_PER_ENTRY) * (est.lp_rows + est.lp_columns) + est.lp_factor_bytes) * share + BASE_BYTES
     cap = limits.lp_memory_gib * 1024**3
     if need <= cap:
         return []

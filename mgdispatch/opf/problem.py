@@ -234,6 +234,19 @@ def check_lp_size(problem: Problem, limits=None) -> None:
         raise WorkbookError([issue], path=case.source)
 
 
+def slow_case0(problem: Problem) -> str | None:
+    """The warning of a Case 0 whose interior point is estimated at more than
+    :data:`mgdispatch.data.size.SLOW_CASE0_S` (:func:`mgdispatch.data.size.slow_case0_issue`, at its
+    cell), or None (not Case 0, an extension's LP, or quick enough)."""
+    from ..data.size import Counts, slow_case0_issue
+
+    if not problem.options.dynamics or problem.extension is not None:
+        return None
+    case = problem.case
+    issue = slow_case0_issue(case.settings, Counts.of(case), lambda k: case.locator.cell("system", k, "value"))
+    return None if issue is None else str(issue)
+
+
 # ----------------------------------------------------------------------------- the result
 
 
@@ -410,6 +423,9 @@ def what_to_change(problem: Problem, status) -> list[str]:
                        f"\"max_iter={max(4 * limit, 1000)}\"")
     if term == "maxTimeLimit":
         out.append(f"raise system.time_limit (now {case.settings.get('time_limit')} s) or remove it")
+    slow = slow_case0(problem)
+    if slow is not None:
+        out.append(slow)
     return out
 
 
@@ -457,6 +473,10 @@ def solve(problem: Problem, engine=None, stages: Stages | None = None, tee: bool
     run = res = None
     iterations: int | None = None
     failed: dict[str, str] = {}
+    slow = slow_case0(problem)
+    if slow is not None:  # before the wait, and kept with the report
+        log.warning(slow)
+        notes.append(slow)
     for n, attempt in enumerate(attempts):
         last = n == len(attempts) - 1
         if failed:

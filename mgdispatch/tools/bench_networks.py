@@ -94,9 +94,12 @@ def with_load_step(case):
 
 
 @quiet_log()
-def measure(path: str, study: str, solver: str | None = None) -> dict[str, Any]:
-    """One study of one case file, in this process: its numbers, or ``error`` with the message."""
+def measure(path: str, study: str, solver: str | None = None, timeout: float | None = None) -> dict[str, Any]:
+    """One study of one case file, in this process: its numbers, or ``error`` with the message.  A Case 0
+    whose solve is estimated beyond ``timeout`` (:func:`mgdispatch.data.size.case0_solve_s`) is not run:
+    its row says so, with the estimate."""
     from ..data.matpower import import_matpower
+    from ..data.size import Counts, case0_solve_s
     from ..data.validate import read_case
     from ..opf.solve import solve_opf
     from ..stages import Stages
@@ -112,6 +115,12 @@ def measure(path: str, study: str, solver: str | None = None) -> dict[str, Any]:
                    fast_grid=case.settings["fast_grid"])
         if study == "case0":
             case = with_load_step(case)
+            out["estimated_solve_s"] = est = case0_solve_s(case.settings, Counts.of(case))
+            if timeout is not None and est is not None and est > timeout:
+                out["error"] = (f"not run: its solve is estimated at {est:.0f} s ({len(case.generators)} machines), "
+                                f"beyond the bench's {timeout:g} s")
+                out["wall_s"] = time.perf_counter() - t0
+                return out
         stages = Stages()
         d = solve_opf(case, dynamics=study == "case0", solver=solver, stages=stages)
     except Exception as exc:  # noqa: BLE001 - a failed study is a row with its message, not a crash
@@ -139,7 +148,8 @@ def _iterations(report) -> str | None:
 def _worker_main() -> int:
     """``python -m mgdispatch.tools.bench_networks --worker``: a JSON request on stdin, the result on stdout."""
     req = json.loads(sys.stdin.read())
-    sys.stdout.write(json.dumps(measure(req["path"], req["study"], req.get("solver")), default=float) + "\n")
+    sys.stdout.write(json.dumps(measure(req["path"], req["study"], req.get("solver"), req.get("timeout")),
+                                default=float) + "\n")
     return 0
 
 
@@ -148,7 +158,7 @@ def _worker_main() -> int:
 
 def run_study(path: Path, study: str, solver: str | None = None, timeout: float | None = None) -> dict[str, Any]:
     """One study in a fresh interpreter (its own memory; ``timeout`` seconds at most)."""
-    request = dict(path=str(path), study=study, solver=solver)
+    request = dict(path=str(path), study=study, solver=solver, timeout=timeout)
     return in_fresh_interpreter("mgdispatch.tools.bench_networks", request, timeout)
 
 
@@ -196,7 +206,8 @@ def render_markdown(out: dict[str, Any]) -> str:
             r = row.get(study, {})
             buses = r.get("buses") or next((o["buses"] for o in map(row.get, STUDIES) if o and o.get("buses")), None)
             if "error" in r:
-                lines.append(f"| {row['case']} | {number_cell(buses, '{}')} | {study} | failed: {md_cell(r['error'])[:200]} | "
+                what = "" if r["error"].startswith("not run") else "failed: "
+                lines.append(f"| {row['case']} | {number_cell(buses, '{}')} | {study} | {what}{md_cell(r['error'])[:200]} | "
                              f"- | - | - | - | - | - | - | - | - |")
                 continue
             rpb = r["constraints"] / buses if buses else None

@@ -365,7 +365,8 @@ def test_a_case_too_big_for_the_lp_is_refused_from_its_table_sizes_before_it_is_
     # size.estimate_from with N = 300, E = 299, G = 1, S = H = 10, 150 fast steps, 3 intervals, no event:
     # rows 5 x (2N + 7E + G) + 150 x 6G + 1; columns 5 x (2N + 7E + E S + G) + 150 x (6G + G H) + 3G + G
     assert (est.lp_rows, est.lp_columns) == (14_371, 30_824)
-    assert est.lp_memory_bytes / 1024**3 == pytest.approx(0.46537, abs=1e-4)  # (14,371 + 30,824) x 4096 B + 300 MiB
+    # (14,371 + 30,824) x 4096 B + 300 MiB + the factorization of one machine over 150 steps, 591 MiB x (1 / 54)^2.5
+    assert est.lp_memory_bytes / 1024**3 == pytest.approx((45_195 * 4096 / 1024**2 + 300 + 591 * (1 / 54) ** 2.5) / 1024, rel=1e-9)
     from mgdispatch.opf.problem import check_lp_size
 
     check_lp_size(opf_problem(case, dynamics=False))  # the standard OPF is not refused
