@@ -679,8 +679,11 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
         f_val, f_src = float(f_nom), f"{ASSUMED}: MATPOWER files hold no frequency: {f_nom:g} Hz given with --f-nom"
     # an imported network is a transmission-scale one: the network on the fast grid's few network steps
     # (opf.fast_grid; the paper's every-step network grows ~10,000 rows per bus), the paper's one cell away
-    # and Clarabel: on Case 0 of an imported network it is 10-20 times faster than HiGHS (docs/performance.md)
-    system = dict(S_base=base_mva, V_base=v_base, f_nom=f_val, ref_gen=ref_gen, fast_grid="reduced", solver="clarabel")
+    # and Clarabel: on Case 0 of an imported network it is 10-20 times faster than HiGHS (docs/performance.md);
+    # the exact step (Eq. (X1)): on imported networks its Case 0 trajectory follows the simulation 2-12 times
+    # closer than backward Euler's (docs/matpower_import.md)
+    system = dict(S_base=base_mva, V_base=v_base, f_nom=f_val, ref_gen=ref_gen, fast_grid="reduced", solver="clarabel",
+                  discretization="exact")
 
     # ------------------------------------------------------------------ provenance
     dyn = "of the machine rating S_rated"
@@ -690,6 +693,9 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
             dict(sheet="system", key="f_nom", column="value", source=f_src),
             dict(sheet="system", key="fast_grid", column="value",
                  source=f"{ASSUMED}: reduced for an imported network (docs/matpower_import.md; network = the paper's)"),
+            dict(sheet="system", key="discretization", column="value",
+                 source=f"{ASSUMED}: exact for an imported network (its Case 0 centre-of-inertia frequency follows "
+                        "the simulation 2-12 times closer than with implicit; docs/matpower_import.md)"),
             dict(sheet="system", key="solver", column="value",
                  source=f"{ASSUMED}: clarabel for an imported network (its Case 0 solves 10-20 times faster than with "
                         "HiGHS; docs/matpower_import.md)"),

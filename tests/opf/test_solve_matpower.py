@@ -117,3 +117,32 @@ def test_import_then_run_opf_compares_with_the_reference(tmp_path):
     assert ours == pytest.approx(5296.69, rel=0.01)
     ref = summary["references"]["opf_cost_usd_per_h"]
     assert ref["value"] == 5296.69 and ref["source"] == "MATPOWER case9 AC OPF"
+
+
+def test_the_imported_exact_step_follows_the_simulation_closer_than_backward_euler():
+    """The importer's discretization = exact (docs/matpower_import.md): Case 0 on MATPOWER's case14 with
+    every load +10 % at 2.5 s, its centre-of-inertia frequency against the simulation of its own dispatch
+    (mgdispatch.sim, the nonlinear network) at every fast step.  Measured 2026-12-24: 4.19 mHz with exact,
+    10.25 mHz with implicit (backward Euler); asserted within 5 mHz, and implicit at least twice as far."""
+    import numpy as np
+
+    from mgdispatch.data.records import records_of
+    from mgdispatch.studies.paper.cases import run_case_studies
+    from mgdispatch.tools.bench_networks import with_load_step
+
+    base = with_load_step(imported("case14"))
+    assert base.settings["discretization"] == "exact"
+    assert base.source_of("system", "discretization", "value").startswith("assumed: exact for an imported network")
+    gap = {}
+    for disc in ("exact", "implicit"):
+        r = records_of(base)
+        r["system"] = {**r["system"], "discretization": disc}
+        case = case_from_records(r)
+        res = run_case_studies(case, ["0"])["0"]
+        gens = list(case.generators.index)
+        M = case.generators.loc[gens, "M"].to_numpy(float)
+        lp = res.dispatch.results.gen["dw"].unstack("gen")[gens].to_numpy()
+        assert lp.shape == res.grid.dw.shape  # both on the fast grid
+        coi = (lp - res.grid.dw) @ M / M.sum() * case.settings["f_nom"] * 1e3  # mHz
+        gap[disc] = float(np.abs(coi).max())
+    assert gap["exact"] <= 5.0 and gap["implicit"] >= 2 * gap["exact"], gap
