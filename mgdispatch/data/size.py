@@ -38,6 +38,7 @@ SIM_CASES, SIM_COPIES = 3, 2
 SOLVE_REF_S, SOLVE_REF_STEPS, SOLVE_REF_MACHINES = 3.0, 150, 54
 SOLVE_MACHINE_EXPONENT, SOLVE_ITERATIONS = 4.0, 45
 FACTOR_REF_BYTES, FACTOR_MACHINE_EXPONENT = 591 * 1024**2, 2.5
+#: Above this estimated solve [s] validation warns and the solve logs it before it starts (never a refusal).
 SLOW_CASE0_S = 600.0
 
 
@@ -146,10 +147,13 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 60:.0f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
 
 
-def slow_case0_issue(s: dict, counts: Counts, cell_of=lambda k: None) -> Issue | None:
-    """A warning when Case 0's estimated solve (:func:`case0_solve_s`) exceeds SLOW_CASE0_S, naming the cells
-    of the fast steps and what to change; None otherwise.  Validation reports it and the build logs it."""
+def slow_case0_issue(s: dict, counts: Counts, cell_of=lambda k: None, share: float = 1.0,
+                     what: str = "Case 0") -> Issue | None:
+    """A warning when Case 0's estimated solve (:func:`case0_solve_s`) x ``share`` exceeds SLOW_CASE0_S, naming
+    the cells of the fast steps and what to change; None otherwise.  Validation reports it and the solve logs
+    it; ``share`` and ``what`` are an extension's (the security LP: its scenarios' copies of the fast grid)."""
     est = case0_solve_s(s, counts)
+    est = None if est is None else est * share
     if est is None or est <= SLOW_CASE0_S:
         return None
     cell = {k: cell_of(k) for k in ("T", "dt_D")}
@@ -160,7 +164,7 @@ def slow_case0_issue(s: dict, counts: Counts, cell_of=lambda k: None) -> Issue |
     G, steps = counts.generators, _count(s["T"] / s["dt_D"])
     ref = SOLVE_ITERATIONS * SOLVE_REF_S
     return Issue("system", cell["dt_D"],
-                 f"Case 0 couples its {G} machines at each of its {steps} fast steps (T = {s['T']:g} s ({at('T')}) / "
+                 f"{what} couples its {G} machines at each of its {steps} fast steps (T = {s['T']:g} s ({at('T')}) / "
                  f"dt_D = {s['dt_D']:g} s ({at('dt_D')})): its interior point is estimated at about {_duration(est)} "
                  f"on 2 cores, where {SOLVE_REF_MACHINES} machines over {SOLVE_REF_STEPS} steps take about "
                  f"{_duration(ref)} (each iteration factors that coupling: time ~ fast steps x machines^"

@@ -237,13 +237,21 @@ def check_lp_size(problem: Problem, limits=None) -> None:
 def slow_case0(problem: Problem) -> str | None:
     """The warning of a Case 0 whose interior point is estimated at more than
     :data:`mgdispatch.data.size.SLOW_CASE0_S` (:func:`mgdispatch.data.size.slow_case0_issue`, at its
-    cell), or None (not Case 0, an extension's LP, or quick enough)."""
+    cell), or None (not Case 0, or quick enough).  An extension with a ``work_share(fast steps)`` (the
+    security LP's scenarios) scales the estimate by it; one without is not estimated."""
     from ..data.size import Counts, slow_case0_issue
 
-    if not problem.options.dynamics or problem.extension is not None:
+    if not problem.options.dynamics:
         return None
     case = problem.case
-    issue = slow_case0_issue(case.settings, Counts.of(case), lambda k: case.locator.cell("system", k, "value"))
+    share, what = 1.0, "Case 0"
+    if problem.extension is not None:
+        work_share = getattr(problem.extension, "work_share", None)
+        if work_share is None:
+            return None
+        share, what = work_share(int(round(case.settings["T"] / case.settings["dt_D"]))), f"the {problem.what}"
+    issue = slow_case0_issue(case.settings, Counts.of(case), lambda k: case.locator.cell("system", k, "value"),
+                             share, what)
     return None if issue is None else str(issue)
 
 

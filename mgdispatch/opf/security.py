@@ -452,6 +452,11 @@ class Scenarios:
     qss_margin: Mapping[int, float] | None = None
     kind: str = "security-constrained"
 
+    def work_share(self, steps: int) -> float:
+        """The LP's fast-grid work as a multiple of Case 0's (mgdispatch.opf.problem.slow_case0): each scenario
+        repeats the fast grid from its event's step on, (|T^D| - k_c) / |T^D| of it (as check_security_size)."""
+        return 1.0 + sum(max(steps - c.k, 0) / steps for c in self.contingencies)
+
     def build(self, problem: Problem, base, data: dict, soft: bool):
         case, cons = problem.case, list(self.contingencies)
         limits = limits_of(case)

@@ -243,6 +243,26 @@ def test_a_security_lp_beyond_the_memory_limit_is_refused_before_it_is_built():
     assert len(issues) == 1 and "3 x the Case 0 LP" in issues[0].message
 
 
+def test_a_slow_security_lp_is_warned_with_its_scenarios_share_of_the_work(monkeypatch):
+    """The solve-time warning (data.size.slow_case0_issue) for the security LP: its fast grid is Case 0's
+    plus each scenario's copy from its event on, so the shipboard list (six events at 5.0 s of 7.5 s) is
+    1 + 6 x 1/3 = 3 x Case 0's work on its own grid (the fine grid: k = 200 of 300 steps); with the
+    threshold lowered below it the warning names the security LP and stays in its report."""
+    import mgdispatch.data.size as size
+
+    case = sec.security_case(read_case(SHIP))
+    problem = sec.security_problem(case)
+    steps = int(round(case.settings["T"] / case.settings["dt_D"]))
+    assert steps == 300 and problem.extension.work_share(steps) == pytest.approx(3.0)
+    est = size.case0_solve_s(case.settings, size.Counts.of(case))
+    monkeypatch.setattr(size, "SLOW_CASE0_S", 2.9 * est)  # above Case 0's own estimate, below the LP's
+    d = sec.solve_security(case)
+    assert any("the security LP (Case 0 and 6 contingencies) couples its 4 machines at each of its 300 fast steps"
+               in w for w in d.report.warnings), d.report.warnings
+    monkeypatch.setattr(size, "SLOW_CASE0_S", 3.1 * est)
+    assert not any("couples its" in w for w in sec.solve_security(case).report.warnings)
+
+
 def test_the_security_bench_cycles_the_workbooks_contingencies_and_names_no_path():
     """bench --suite security: n contingencies from the workbook's own, cycled and moved 0.5 s earlier per
     round (new scenarios, never a duplicate id); the doc table names the workbook by file name only."""
