@@ -814,6 +814,7 @@ def render_markdown() -> str:
         "- provenance rows name existing sheets, keys and columns; a value whose provenance is `assumed: ...`",
         "  (filled by a documented rule where the source held nothing, as `mgdispatch import` does for the",
         "  machine dynamics: docs/matpower_import.md) is a warning per sheet and column;",
+        "- a negative `P_g_min` (a unit that absorbs power) that no provenance row gives a source is a warning;",
         "- the solver is known and `solver_options` holds only options of its allow-list (no file or path);",
         "- the LP and the simulations this case makes, estimated before anything is built, are within the",
         "  memory limits (`lp_memory_gib`, `sim_memory_gib`; raised with `--limit`; the LP per study: the standard "

@@ -210,6 +210,28 @@ def check_active_range(case: Case) -> list[Issue]:
     return out
 
 
+def check_absorbing_units(case: Case) -> list[Issue]:
+    """A negative P_g_min (a unit that absorbs active power at its minimum: a pumped-storage set pumping,
+    MATPOWER's negative PMIN) is allowed; where no provenance row gives it a source (a value typed by
+    hand, where a minus sign may be a slip) it is one warning naming the units and the first cell."""
+    gens = case.tables["generators"]
+    if not len(gens):
+        return []
+    unsourced = []
+    for g, lo in gens["P_g_min"].items():
+        if is_given(lo) and lo < 0:
+            src = case.source_of("generators", g, "P_g_min")
+            if not src or src.startswith("assumed"):
+                unsourced.append(g)
+    if not unsourced:
+        return []
+    names = ", ".join(repr(g) for g in unsourced[:5]) + (f" and {len(unsourced) - 5} more" if len(unsourced) > 5 else "")
+    return [Issue("generators", case.locator.cell("generators", unsourced[0], "P_g_min"),
+                  f"P_g_min < 0 for generator(s) {names}: each absorbs active power at its minimum (a pumped-storage "
+                  "set pumping, a dispatchable load), and no provenance row gives the value a source; check the sign "
+                  "if that is not meant", "warning")]
+
+
 def is_multiple(a: float, b: float) -> bool:
     n = a / b
     return abs(n - round(n)) < 1e-9 * max(1.0, abs(n)) and round(n) >= 1
@@ -635,6 +657,7 @@ CHECKS: tuple[Callable[[Case], list[Issue]], ...] = (
     check_foreign_keys,
     check_limits,
     check_active_range,
+    check_absorbing_units,
     check_avr,
     check_lines,
     check_connected,

@@ -171,6 +171,23 @@ def test_a_unit_with_a_negative_p_g_min_absorbs_power_where_that_pays():
     assert d.summary.cost_usd * 3600.0 / case.settings["dt_D"] == pytest.approx(-120.0, abs=1e-5)
 
 
+def test_a_negative_p_g_min_typed_without_a_source_is_a_warning_and_a_sourced_one_is_not():
+    """The case above: A's -5 MW with no provenance row is one warning at its P_g_min cell (a minus sign may
+    be a slip); with a provenance row naming its source (as the importer writes "gen.PMIN") there is none."""
+    from mgdispatch.data.records import case_from_records, records_of
+
+    gens = [dict(gen="A", bus="1", P_g_max=20.0, a=0.0, b=50.0, **{**GEN, "P_g_min": -5.0}),
+            dict(gen="B", bus="2", P_g_max=20.0, a=0.0, b=10.0, **GEN)]
+    case = two_bus(gens=gens)
+    warned = [w for w in case.warnings if "P_g_min < 0" in w.message]
+    assert len(warned) == 1 and "generator(s) 'A'" in warned[0].message and "'B'" not in warned[0].message
+    assert warned[0].cell == case.locator.cell("generators", "A", "P_g_min")
+    r = records_of(case)
+    r["provenance"] = list(r.get("provenance", [])) + [dict(sheet="generators", key="A", column="P_g_min",
+                                                            source="pump mode of the plant's data sheet")]
+    assert not any("P_g_min < 0" in w.message for w in case_from_records(r).warnings)
+
+
 def test_case0_starts_from_the_domains_the_standard_opf_settled_on(monkeypatch):
     """The case above in Case 0 (no event: one load instant, t0), with the standard OPFs asked for on any
     network (PRESIZE_MIN_BUSES = 0; by default from 31 buses): the standard OPF at t0's loads resizes T1's
