@@ -141,7 +141,8 @@ def case0_solve_s(s: dict, counts: Counts) -> float | None:
             * (counts.generators / SOLVE_REF_MACHINES) ** SOLVE_MACHINE_EXPONENT)
 
 
-def _duration(seconds: float) -> str:
+def duration_text(seconds: float) -> str:
+    """A duration for a message: seconds below 2 min, minutes below 2 h, hours above."""
     if seconds < 120:
         return f"{seconds:.0f} s"
     return f"{seconds / 60:.0f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
@@ -165,9 +166,9 @@ def slow_case0_issue(s: dict, counts: Counts, cell_of=lambda k: None, share: flo
     ref = SOLVE_ITERATIONS * SOLVE_REF_S
     return Issue("system", cell["dt_D"],
                  f"{what} couples its {G} machines at each of its {steps} fast steps (T = {s['T']:g} s ({at('T')}) / "
-                 f"dt_D = {s['dt_D']:g} s ({at('dt_D')})): its interior point is estimated at about {_duration(est)} "
+                 f"dt_D = {s['dt_D']:g} s ({at('dt_D')})): its interior point is estimated at about {duration_text(est)} "
                  f"on 2 cores, where {SOLVE_REF_MACHINES} machines over {SOLVE_REF_STEPS} steps take about "
-                 f"{_duration(ref)} (each iteration factors that coupling: time ~ fast steps x machines^"
+                 f"{duration_text(ref)} (each iteration factors that coupling: time ~ fast steps x machines^"
                  f"{SOLVE_MACHINE_EXPONENT:g}, docs/performance.md); the standard OPF is not affected. To shorten it: "
                  f"coarsen dt_D, shorten T, or model fewer machines (the units of one plant at one bus as one "
                  f"equivalent machine)", "warning")

@@ -99,7 +99,7 @@ def measure(path: str, study: str, solver: str | None = None, timeout: float | N
     whose solve is estimated beyond ``timeout`` (:func:`mgdispatch.data.size.case0_solve_s`) is not run:
     its row says so, with the estimate."""
     from ..data.matpower import import_matpower
-    from ..data.size import Counts, case0_solve_s
+    from ..data.size import Counts, case0_solve_s, duration_text
     from ..data.validate import read_case
     from ..opf.solve import solve_opf
     from ..stages import Stages
@@ -117,7 +117,7 @@ def measure(path: str, study: str, solver: str | None = None, timeout: float | N
             case = with_load_step(case)
             out["estimated_solve_s"] = est = case0_solve_s(case.settings, Counts.of(case))
             if timeout is not None and est is not None and est > timeout:
-                out["error"] = (f"not run: its solve is estimated at {est:.0f} s ({len(case.generators)} machines), "
+                out["error"] = (f"not run: its solve is estimated at {duration_text(est)} ({len(case.generators)} machines), "
                                 f"beyond the bench's {timeout:g} s")
                 out["wall_s"] = time.perf_counter() - t0
                 return out
