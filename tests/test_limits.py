@@ -312,7 +312,7 @@ MEASURED_CASE0_SOLVES = ((150, 54, 175.7), (150, 35, 47.6))
 @pytest.mark.parametrize("steps,machines,measured", MEASURED_CASE0_SOLVES)
 def test_the_case0_solve_estimate_is_within_its_stated_error_of_the_measured_solves(steps, machines, measured):
     """The estimate's constants (data.size) against the solves they were fitted on: an order of magnitude
-    for a warning, within a factor 2.5 either way from 35 machines up (docs/performance.md: 0.76 and 0.50 of
+    for a warning, within a factor 2.5 either way from 35 machines up (docs/performance.md: 0.77 and 0.50 of
     the measured); at 110 machines at most the mean of the first 3 iterations measured (83.9 s; a whole
     solve's mean is lower), times the iterations."""
     from mgdispatch.data.size import SOLVE_ITERATIONS, Counts, case0_solve_s
