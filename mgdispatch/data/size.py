@@ -40,6 +40,9 @@ SOLVE_MACHINE_EXPONENT, SOLVE_ITERATIONS = 4.0, 45
 FACTOR_REF_BYTES, FACTOR_MACHINE_EXPONENT = 591 * 1024**2, 2.5
 #: Above this estimated solve [s] validation warns and the solve logs it before it starts (never a refusal).
 SLOW_CASE0_S = 600.0
+#: What to change where the machines coupled at each fast step make Case 0 big or slow (both messages).
+FEWER_STEPS_OR_MACHINES = ("coarsen dt_D, shorten T, or model fewer machines (the units of one plant at one bus as one "
+                           "equivalent machine)")
 
 
 @dataclass(frozen=True)
@@ -170,8 +173,7 @@ def slow_case0_issue(s: dict, counts: Counts, cell_of=lambda k: None, share: flo
                  f"on 2 cores, where {SOLVE_REF_MACHINES} machines over {SOLVE_REF_STEPS} steps take about "
                  f"{duration_text(ref)} (each iteration factors that coupling: time ~ fast steps x machines^"
                  f"{SOLVE_MACHINE_EXPONENT:g}, docs/performance.md); the standard OPF is not affected. To shorten it: "
-                 f"coarsen dt_D, shorten T, or model fewer machines (the units of one plant at one bus as one "
-                 f"equivalent machine)", "warning")
+                 f"{FEWER_STEPS_OR_MACHINES}", "warning")
 
 
 def _gib(b: float) -> str:
@@ -210,8 +212,7 @@ def lp_size_issue(s: dict, counts: Counts, study: str, cell_of=lambda k: None, l
     fix = "shorten T, coarsen dt_D or use fewer segments" if study == "case0" else "use fewer segments"
     factor = ""
     if est.lp_factor_bytes > 0.5 * est.lp_memory_bytes:  # the machines' coupling, not the rows, makes it big
-        cause, fix = "dt_D", ("coarsen dt_D, shorten T, or model fewer machines (the units of one plant at one bus "
-                              "as one equivalent machine)")
+        cause, fix = "dt_D", FEWER_STEPS_OR_MACHINES
         factor = (f" ({_gib(est.lp_factor_bytes)} of it the interior point's factorization, which couples the {G} "
                   "machines at each fast step: it grows as fast steps x machines^"
                   f"{FACTOR_MACHINE_EXPONENT:g}, docs/performance.md)")

@@ -161,7 +161,6 @@ def suite(name: str, available: set[str]) -> list[Config]:
 # ----------------------------------------------------------------------------- the worker
 
 
-
 def peak_mib() -> float:
     kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux, bytes on macOS
     return kib / (1024.0 * 1024.0) if sys.platform == "darwin" else kib / 1024.0
