@@ -15,6 +15,14 @@ EXIT_MISSING_BACKEND = 3
 EXIT_SCENARIOS_FAILED = 4  # mgdispatch sweep: it ran, and some (scenario, study) rows failed or were invalid
 
 
+def listed(items, n: int = 10, sep: str = ", ") -> str:
+    """The first ``n`` of ``items`` joined by ``sep`` (each as str), with " and k more" where there are more:
+    the one way a message names many buses, units or rows."""
+    items = list(items)
+    shown = sep.join(str(v) for v in items[:n])
+    return shown + (f" and {len(items) - n} more" if len(items) > n else "")
+
+
 class MgdispatchError(Exception):
     """Base class of every error mgdispatch raises on purpose."""
 

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import MgdispatchError
+from ..errors import MgdispatchError, listed
 from ..limits import Limits, how_to_raise
 
 MIB = 1024 * 1024
@@ -373,11 +373,6 @@ def _integer(v: float) -> bool:
     return float(v).is_integer()
 
 
-def _ids(values, n: int) -> str:
-    shown = ", ".join(str(v) for v in values[:n])
-    return shown + (f" and {len(values) - n} more" if len(values) > n else "")
-
-
 def _cost(gc: dict, row: int, name: str, ncols: int, raw) -> tuple[float, float, float, str | None]:
     """(a, b, c) of gencost row ``row`` (0-based) and a per-row provenance note (None: the column's)."""
     model, n = gc["MODEL"][row], gc["NCOST"][row]
@@ -469,7 +464,7 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
                   if "BR_STATUS" in dcline else np.ones(len(dcline)))
         live = [i + 1 for i in np.flatnonzero(status > 0)]
         if live:
-            raise _fail(name, f"mpc.dcline row(s) {_ids(live, 10)} in service: mgdispatch has no DC lines")
+            raise _fail(name, f"mpc.dcline row(s) {listed(live, 10)} in service: mgdispatch has no DC lines")
 
     # ------------------------------------------------------------------ buses
     ids: dict[int, str] = {}
@@ -509,7 +504,7 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
                                   notes=f"the demand of MATPOWER bus {b}"))
     if isolated:
         notes.append(f"{len(isolated)} isolated bus(es) (BUS_TYPE 4) dropped with every element at them: "
-                     f"{_ids(sorted(isolated, key=int), 10)}")
+                     f"{listed(sorted(isolated, key=int), 10)}")
 
     # ------------------------------------------------------------------ generators
     if ngc < ng:
@@ -585,24 +580,24 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
         raise _fail(name, "no generator in service (GEN_STATUS > 0) at a connected bus")
     if out_of_service:
         notes.append(f"{len(out_of_service)} generator(s) out of service (GEN_STATUS 0) not imported: "
-                     f"{_ids(out_of_service, 10)}")
+                     f"{listed(out_of_service, 10)}")
     if at_isolated:
-        notes.append(f"{len(at_isolated)} generator(s) at isolated buses dropped: {_ids(at_isolated, 10)}")
+        notes.append(f"{len(at_isolated)} generator(s) at isolated buses dropped: {listed(at_isolated, 10)}")
     if absorbing:
-        notes.append(f"units that can absorb active power (PMIN < 0) kept with their negative P_g_min: {_ids(absorbing, 10)}")
+        notes.append(f"units that can absorb active power (PMIN < 0) kept with their negative P_g_min: {listed(absorbing, 10)}")
     if condensers:
         notes.append(f"synchronous condensers (PMAX = PMIN = 0) kept, with their inertia and reactive range, without "
-                     f"active range or governor (P_g_max = 0, inv_R = 0): {_ids(condensers, 10)}")
+                     f"active range or governor (P_g_max = 0, inv_R = 0): {listed(condensers, 10)}")
     if small_base:
-        notes.append(f"MBASE below PMAX, so not a rating: S_rated = PMAX for the dynamics rules: {_ids(small_base, 10)}")
+        notes.append(f"MBASE below PMAX, so not a rating: S_rated = PMAX for the dynamics rules: {listed(small_base, 10)}")
     if startup:
         notes.append(f"start-up and shut-down costs (gencost STARTUP, SHUTDOWN) not imported, mgdispatch commits "
-                     f"no units: {_ids(startup, 10)}")
+                     f"no units: {listed(startup, 10)}")
     if ignored_cols:
         notes.append(f"generator columns not imported (no capability curve, ramp or AGC limits in mgdispatch): "
                      f"{', '.join(c for c in GEN_OPTIONAL if c in ignored_cols)}")
     if len(refs) > 1:
-        notes.append(f"{len(refs)} reference buses (BUS_TYPE 3): {_ids(refs, 10)}; ref_gen is at the first")
+        notes.append(f"{len(refs)} reference buses (BUS_TYPE 3): {listed(refs, 10)}; ref_gen is at the first")
     if refs and not ref_gen:
         notes.append(f"no generator in service at the reference bus {refs[0]}: ref_gen left blank (the first "
                      "generator)")
@@ -647,12 +642,12 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
                               notes=f"MATPOWER branch row {i + 1}" + (" (transformer)" if tap not in (0.0, 1.0) or shift
                                                                       else "")))
     if br_out:
-        notes.append(f"{len(br_out)} branch(es) out of service (BR_STATUS 0) not imported: {_ids(br_out, 10)}")
+        notes.append(f"{len(br_out)} branch(es) out of service (BR_STATUS 0) not imported: {listed(br_out, 10)}")
     if br_isolated:
-        notes.append(f"{len(br_isolated)} branch(es) at isolated buses dropped: {_ids(br_isolated, 10)}")
+        notes.append(f"{len(br_isolated)} branch(es) at isolated buses dropped: {listed(br_isolated, 10)}")
     if angle_limited:
         notes.append(f"angle-difference limits (ANGMIN, ANGMAX) not imported, mgdispatch has none: "
-                     f"{_ids(angle_limited, 10)}")
+                     f"{listed(angle_limited, 10)}")
 
     # ------------------------------------------------------------------ system
     ref_rows = [i for i in range(nb) if bus["BUS_TYPE"][i] == 3]
@@ -668,7 +663,7 @@ def read_matpower(path: str | os.PathLike, reference: float | None = None,
                  "nothing from V_base; impedances are per-unit already)")
         notes.append(f"no bus has a BASE_KV: V_base = {v_base:g} kV is a placeholder (per-unit data are unaffected)")
     if len(kv_levels) > 1:
-        notes.append(f"buses at {len(kv_levels)} voltage levels ({_ids([f'{k:g}' for k in kv_levels], 6)} kV): "
+        notes.append(f"buses at {len(kv_levels)} voltage levels ({listed([f'{k:g}' for k in kv_levels], 6)} kV): "
                      f"V_base = {v_base:g} kV (per-unit data are unaffected)")
     if f_nom is None:
         f_val, f_src = F_NOM_DEFAULT, (f"{ASSUMED}: MATPOWER files hold no frequency: 60 Hz (its IEEE test cases are "

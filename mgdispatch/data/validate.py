@@ -13,7 +13,7 @@ import os
 from collections import defaultdict
 from typing import Callable
 
-from ..errors import Issue, WorkbookError
+from ..errors import Issue, WorkbookError, listed
 from ..limits import Limits
 from ..stages import Stages
 from .case import NON_DATA_SETTINGS, Case, provenance_kind
@@ -225,7 +225,7 @@ def check_absorbing_units(case: Case) -> list[Issue]:
                 unsourced.append(g)
     if not unsourced:
         return []
-    names = ", ".join(repr(g) for g in unsourced[:5]) + (f" and {len(unsourced) - 5} more" if len(unsourced) > 5 else "")
+    names = listed(map(repr, unsourced), 5)
     return [Issue("generators", case.locator.cell("generators", unsourced[0], "P_g_min"),
                   f"P_g_min < 0 for generator(s) {names}: each absorbs active power at its minimum (a pumped-storage "
                   "set pumping, a dispatchable load), and no provenance row gives the value a source; check the sign "
@@ -633,8 +633,8 @@ def check_ufls(case: Case) -> list[Issue]:
     unpriced = sorted(n for n in shares if n in loads.index and not is_given(loads.at[n, "voll"]))
     if unpriced:
         out.append(Issue("ufls", case.locator.cell("ufls", None, "loads"),
-                         "the stages in service may shed load(s) " + ", ".join(map(repr, unpriced[:10]))
-                         + (" and more" if len(unpriced) > 10 else "") + " whose value of lost load (loads.voll) "
+                         "the stages in service may shed load(s) " + listed(map(repr, unpriced))
+                         + " whose value of lost load (loads.voll) "
                          "is blank: their shed energy is not priced in the cases' costs", "warning"))
     f_min = case.settings.get("f_min")
     live = case.ufls["f_threshold"].dropna()

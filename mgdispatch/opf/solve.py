@@ -11,7 +11,7 @@ from dataclasses import replace
 from typing import Any
 
 from ..data.case import Case
-from ..errors import SolveError
+from ..errors import SolveError, listed
 from ..stages import Stages, quiet_log
 from .backends import BACKENDS, check_native, preferred_formulation
 from .model import ModelOptions
@@ -213,8 +213,8 @@ def voltage_limits_bind(case: Case, solver: str | None = None, method: str | Non
     if not out:
         return None
     out.sort(key=lambda o: -o[0])
-    named = "; ".join(f"bus {b} at {v:.4f} pu ({col} = {lim:g}, buses!{case.locator.cell('buses', b, col) or col})"
-                      for _, b, col, v, lim in out[:10]) + (f"; and {len(out) - 10} more" if len(out) > 10 else "")
+    named = listed((f"bus {b} at {v:.4f} pu ({col} = {lim:g}, buses!{case.locator.cell('buses', b, col) or col})"
+                    for _, b, col, v, lim in out), sep="; ")
     return (f"{VOLTAGE_VERDICT}: it solves with every bus's V_min and "
             f"V_max widened by {hi:.3g} pu ({f'not by {lo:.3g}' if lo > 0 else 'the least widening tried'}), and "
             f"then {len(out)} bus(es) lie beyond their own: "
