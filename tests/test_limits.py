@@ -306,20 +306,41 @@ def test_a_loop_at_its_stable_bound_is_accepted():
 
 #: Measured Clarabel (faer) solves of Case 0 on 2 cores (docs/performance.md, "Case 0's work from its machines"):
 #: (fast steps, machines, whole solve [s]).
-MEASURED_CASE0_SOLVES = ((150, 54, 175.7), (150, 35, 47.6))
+#: case118's second figure is the networks bench's later run (docs/performance.md's MATPOWER table: 249.8 s).
+MEASURED_CASE0_SOLVES = ((150, 54, 175.7), (150, 54, 249.8), (150, 35, 47.6))
 
 
 @pytest.mark.parametrize("steps,machines,measured", MEASURED_CASE0_SOLVES)
 def test_the_case0_solve_estimate_is_within_its_stated_error_of_the_measured_solves(steps, machines, measured):
     """The estimate's constants (data.size) against the solves they were fitted on: an order of magnitude
-    for a warning, within a factor 2.5 either way from 35 machines up (docs/performance.md: 0.77 and 0.50 of
-    the measured); at 110 machines at most the mean of the first 3 iterations measured (83.9 s; a whole
+    for a warning, within a factor 2.5 either way from 35 machines up (docs/performance.md, "The time
+    estimate": 0.77, 0.54 and 0.50 of the measured); at 110 machines at most the mean of the first 3 iterations measured (83.9 s; a whole
     solve's mean is lower), times the iterations."""
     from mgdispatch.data.size import SOLVE_ITERATIONS, Counts, case0_solve_s
 
     est = case0_solve_s({"T": steps * 0.05, "dt_D": 0.05}, Counts(buses=100, lines=150, generators=machines))
     assert measured / 2.5 <= est <= 2.5 * measured
     assert case0_solve_s({"T": 7.5, "dt_D": 0.05}, Counts(220, 230, 110)) <= 83.9 * SOLVE_ITERATIONS
+
+
+def test_both_case0_estimates_are_linear_in_the_fast_steps():
+    """Time and factorization memory go as the fast steps (the chain of the fast grid, docs/performance.md:
+    half the steps took 0.58 of the time per iteration on case118): doubling T doubles the time estimate,
+    and the factorization at 75 steps is half the 591 MiB measured at case118's 150 (analytic, the formula)."""
+    from mgdispatch.data.size import Counts, case0_solve_s, factor_bytes
+
+    counts = Counts(buses=118, lines=186, generators=54)
+    t150 = case0_solve_s({"T": 7.5, "dt_D": 0.05}, counts)
+    assert case0_solve_s({"T": 15.0, "dt_D": 0.05}, counts) == pytest.approx(2 * t150)
+    assert case0_solve_s({"T": 7.5, "dt_D": 0.1}, counts) == pytest.approx(t150 / 2)
+    assert factor_bytes(75, 54) == pytest.approx(591 * 1024**2 / 2)
+
+
+def test_durations_are_rounded_before_their_unit_is_chosen():
+    from mgdispatch.data.size import duration_text
+
+    assert [duration_text(s) for s in (0.2, 42.4, 119.6, 600, 7199, 72552)] == [
+        "< 1 s", "42 s", "2 min", "10 min", "2.0 h", "20.2 h"]
 
 
 def test_a_case0_estimated_at_hours_is_a_warning_at_the_fast_step_cells():
@@ -355,8 +376,9 @@ def test_a_slow_case0_is_logged_before_the_solve_and_kept_with_the_report(monkey
         d = solve_opf(case)
     where = f"system!{case.locator.cell('system', 'dt_D', 'value')}"
     logged = [r.getMessage() for r in caplog.records if "Case 0 couples" in r.getMessage()]
-    assert logged and logged[0].startswith(where)
-    assert any(w.startswith(where) and "Case 0 couples" in w for w in d.report.warnings)
+    # the message names its cells itself (no "system!B6: warning:" in front of it)
+    assert logged and logged[0].startswith("Case 0 couples") and f"dt_D = 0.05 s ({where})" in logged[0]
+    assert any(w.startswith("Case 0 couples") and where in w for w in d.report.warnings)
     assert not any("Case 0 couples" in w for w in solve_opf(case, dynamics=False).report.warnings)
 
 

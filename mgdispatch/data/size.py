@@ -145,17 +145,22 @@ def case0_solve_s(s: dict, counts: Counts) -> float | None:
 
 
 def duration_text(seconds: float) -> str:
-    """A duration for a message: seconds below 2 min, minutes below 2 h, hours above."""
-    if seconds < 120:
-        return f"{seconds:.0f} s"
-    return f"{seconds / 60:.0f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
+    """A duration for a message: seconds below 2 min, minutes below 2 h, hours above (each unit chosen after
+    rounding to it, so 119.6 s is "2 min", not "120 s"); "< 1 s" below half a second."""
+    if seconds < 0.5:
+        return "< 1 s"
+    if round(seconds) < 120:
+        return f"{round(seconds)} s"
+    return f"{round(seconds / 60)} min" if round(seconds / 60) < 120 else f"{seconds / 3600:.1f} h"
 
 
 def slow_case0_issue(s: dict, counts: Counts, cell_of=lambda k: None, share: float = 1.0,
-                     what: str = "Case 0") -> Issue | None:
+                     what: str = "Case 0", dt_source: str | None = None, also: str | None = None) -> Issue | None:
     """A warning when Case 0's estimated solve (:func:`case0_solve_s`) x ``share`` exceeds SLOW_CASE0_S, naming
     the cells of the fast steps and what to change; None otherwise.  Validation reports it and the solve logs
-    it; ``share`` and ``what`` are an extension's (the security LP: its scenarios' copies of the fast grid)."""
+    it; ``share``, ``what``, ``dt_source`` (where an LP's own dt_D comes from, in place of dt_D's cell) and
+    ``also`` (one more way to shorten it) are an extension's (the security LP: its scenarios' copies of the
+    fast grid, and its grid of security_lp)."""
     est = case0_solve_s(s, counts)
     est = None if est is None else est * share
     if est is None or est <= SLOW_CASE0_S:
@@ -169,11 +174,11 @@ def slow_case0_issue(s: dict, counts: Counts, cell_of=lambda k: None, share: flo
     ref = SOLVE_ITERATIONS * SOLVE_REF_S
     return Issue("system", cell["dt_D"],
                  f"{what} couples its {G} machines at each of its {steps} fast steps (T = {s['T']:g} s ({at('T')}) / "
-                 f"dt_D = {s['dt_D']:g} s ({at('dt_D')})): its interior point is estimated at about {duration_text(est)} "
+                 f"dt_D = {s['dt_D']:g} s ({dt_source or at('dt_D')})): its interior point is estimated at about {duration_text(est)} "
                  f"on 2 cores, where {SOLVE_REF_MACHINES} machines over {SOLVE_REF_STEPS} steps take about "
                  f"{duration_text(ref)} (each iteration factors that coupling: time ~ fast steps x machines^"
                  f"{SOLVE_MACHINE_EXPONENT:g}, docs/performance.md); the standard OPF is not affected. To shorten it: "
-                 f"{FEWER_STEPS_OR_MACHINES}", "warning")
+                 f"{FEWER_STEPS_OR_MACHINES}" + (f"; {also}" if also else ""), "warning")
 
 
 def _gib(b: float) -> str:

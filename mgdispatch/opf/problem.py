@@ -238,21 +238,26 @@ def slow_case0(problem: Problem) -> str | None:
     """The warning of a Case 0 whose interior point is estimated at more than
     :data:`mgdispatch.data.size.SLOW_CASE0_S` (:func:`mgdispatch.data.size.slow_case0_issue`, at its
     cell), or None (not Case 0, or quick enough).  An extension with a ``work_share(fast steps)`` (the
-    security LP's scenarios) scales the estimate by it; one without is not estimated."""
+    security LP's scenarios) scales the estimate by it, and its ``fast_grid_source()`` (where its dt_D comes
+    from, one more way to shorten it) goes into the text; one without ``work_share`` is not estimated.  The
+    message names its cells itself, so it is given without the Issue's location prefix."""
     from ..data.size import Counts, slow_case0_issue
 
     if not problem.options.dynamics:
         return None
     case = problem.case
-    share, what = 1.0, "Case 0"
+    share, what, source, also = 1.0, "Case 0", None, None
     if problem.extension is not None:
         work_share = getattr(problem.extension, "work_share", None)
         if work_share is None:
             return None
         share, what = work_share(int(round(case.settings["T"] / case.settings["dt_D"]))), f"the {problem.what}"
+        grid = getattr(problem.extension, "fast_grid_source", None)
+        if grid is not None:
+            source, also = grid(case)
     issue = slow_case0_issue(case.settings, Counts.of(case), lambda k: case.locator.cell("system", k, "value"),
-                             share, what)
-    return None if issue is None else str(issue)
+                             share, what, source, also)
+    return None if issue is None else issue.message
 
 
 # ----------------------------------------------------------------------------- the result

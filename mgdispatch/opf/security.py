@@ -452,6 +452,20 @@ class Scenarios:
     qss_margin: Mapping[int, float] | None = None
     kind: str = "security-constrained"
 
+    @staticmethod
+    def fast_grid_source(case: Case) -> tuple[str | None, str | None]:
+        """Where the LP's dt_D comes from (None: the workbook's dt_D itself) and one more way to shorten its
+        solve (None: no other), for mgdispatch.opf.problem.slow_case0: ``security_lp = fine`` solves on
+        dt_D / FINE_STEP_DIVISOR (security_case), ``case0`` on the workbook's dt_D."""
+        if str(case.settings.get("security_lp", "fine")) != "fine":
+            return None, None
+        cell = lambda k: case.locator.cell("system", k, "value")  # noqa: E731
+        at = lambda k: f"system!{cell(k)}" if cell(k) else f"system.{k} (default)"  # noqa: E731
+        dt = float(case.settings["dt_D"]) * FINE_STEP_DIVISOR
+        return (f"{at('dt_D')}'s {dt:g} s / {FINE_STEP_DIVISOR}: security_lp = fine, {at('security_lp')}",
+                f"or set security_lp = case0 ({at('security_lp')}): the workbook's dt_D, 1/{FINE_STEP_DIVISOR} of "
+                "the fast steps")
+
     def work_share(self, steps: int) -> float:
         """The LP's fast-grid work as a multiple of Case 0's (mgdispatch.opf.problem.slow_case0): each scenario
         repeats the fast grid from its event's step on, (|T^D| - k_c) / |T^D| of it (as check_security_size)."""

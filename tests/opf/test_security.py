@@ -247,7 +247,9 @@ def test_a_slow_security_lp_is_warned_with_its_scenarios_share_of_the_work(monke
     """The solve-time warning (data.size.slow_case0_issue) for the security LP: its fast grid is Case 0's
     plus each scenario's copy from its event on, so the shipboard list (six events at 5.0 s of 7.5 s) is
     1 + 6 x 1/3 = 3 x Case 0's work on its own grid (the fine grid: k = 200 of 300 steps); with the
-    threshold lowered below it the warning names the security LP and stays in its report."""
+    threshold lowered below it the warning names the security LP and stays in its report, with its dt_D
+    told as the workbook's cell halved by security_lp = fine (the cell holds 0.05 s, the LP solves on
+    0.025 s) and security_lp = case0 as one more way to shorten it."""
     import mgdispatch.data.size as size
 
     case = sec.security_case(read_case(SHIP))
@@ -257,8 +259,12 @@ def test_a_slow_security_lp_is_warned_with_its_scenarios_share_of_the_work(monke
     est = size.case0_solve_s(case.settings, size.Counts.of(case))
     monkeypatch.setattr(size, "SLOW_CASE0_S", 2.9 * est)  # above Case 0's own estimate, below the LP's
     d = sec.solve_security(case)
-    assert any("the security LP (Case 0 and 6 contingencies) couples its 4 machines at each of its 300 fast steps"
-               in w for w in d.report.warnings), d.report.warnings
+    warned = [w for w in d.report.warnings if "the security LP (Case 0 and 6 contingencies) couples its 4 machines "
+              "at each of its 300 fast steps" in w]
+    assert warned, d.report.warnings
+    cell = lambda k: read_case(SHIP).locator.cell("system", k, "value")  # noqa: E731
+    assert f"dt_D = 0.025 s (system!{cell('dt_D')}'s 0.05 s / 2: security_lp = fine" in warned[0]
+    assert f"or set security_lp = case0 (system!{cell('security_lp')})" in warned[0]
     monkeypatch.setattr(size, "SLOW_CASE0_S", 3.1 * est)
     assert not any("couples its" in w for w in sec.solve_security(case).report.warnings)
 

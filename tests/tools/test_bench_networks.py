@@ -53,7 +53,7 @@ def test_a_case_that_cannot_be_imported_is_a_row_with_its_message(tmp_path):
 
 def test_a_case0_estimated_beyond_the_timeout_is_not_run_and_says_so():
     """Case 0 on case9 (3 machines) with a timeout below its estimated solve (data.size.case0_solve_s, about
-    0.02 s): the row says "not run" with the estimate instead of waiting out the timeout; the table shows it
+    0.001 s: 135 s x (3 / 54)^4): the row says "not run" with the estimate instead of waiting out the timeout; the table shows it
     without "failed"."""
     from mgdispatch.data.size import Counts, case0_solve_s
 
