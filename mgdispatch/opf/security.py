@@ -456,7 +456,8 @@ class Scenarios:
     def fast_grid_source(case: Case) -> tuple[str | None, str | None]:
         """Where the LP's dt_D comes from (None: the workbook's dt_D itself) and one more way to shorten its
         solve (None: no other), for mgdispatch.opf.problem.slow_case0: ``security_lp = fine`` solves on
-        dt_D / FINE_STEP_DIVISOR (security_case), ``case0`` on the workbook's dt_D."""
+        dt_D / FINE_STEP_DIVISOR, ``case0`` on the workbook's dt_D.  ``case`` is the LP's own case, as
+        :func:`security_case` made it (every caller builds the LP on that): its dt_D is already divided."""
         if str(case.settings.get("security_lp", "fine")) != "fine":
             return None, None
         cell = lambda k: case.locator.cell("system", k, "value")  # noqa: E731
