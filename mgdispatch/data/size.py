@@ -125,6 +125,17 @@ def estimate_from(s: dict, counts: Counts, study: str = "case0") -> SizeEstimate
         result_rows=max(N, E, G, B, 1) * n_sim)
 
 
+def system_place(key: str, cell: str | None) -> str:
+    """Where a system setting is, for a message: its cell (``system!B6``), or that the schema's default holds."""
+    return f"system!{cell}" if cell else f"system.{key} (default)"
+
+
+def fast_grid_share(steps: int, event_steps) -> float:
+    """The security LP's fast grid as a multiple of Case 0's: each contingency repeats it from its event's
+    step k on, (|T^D| - k) / |T^D| of it."""
+    return 1.0 + sum(max(steps - k, 0) / steps for k in event_steps)
+
+
 def factor_bytes(steps: float, machines: int) -> float:
     """The interior point's factorization of a fast grid of ``steps`` steps coupling ``machines`` machines [bytes]:
     FACTOR_REF_BYTES x (steps / SOLVE_REF_STEPS) x (machines / SOLVE_REF_MACHINES)^FACTOR_MACHINE_EXPONENT."""
@@ -168,7 +179,7 @@ def slow_case0_issue(s: dict, counts: Counts, cell_of=lambda k: None, share: flo
     cell = {k: cell_of(k) for k in ("T", "dt_D")}
 
     def at(k):
-        return f"system!{cell[k]}" if cell[k] else f"system.{k} (default)"
+        return system_place(k, cell[k])
 
     G, steps = counts.generators, _count(s["T"] / s["dt_D"])
     ref = SOLVE_ITERATIONS * SOLVE_REF_S
@@ -207,7 +218,7 @@ def lp_size_issue(s: dict, counts: Counts, study: str, cell_of=lambda k: None, l
     cell = {k: cell_of(k) for k in ("T", "dt_D", "S", "H")}
 
     def at(k):
-        return f"system!{cell[k]}" if cell[k] else f"system.{k} (default)"
+        return system_place(k, cell[k])
 
     n = est.fast_steps if study == "case0" else 1
     terms = {"S": n * E * s["S"], "H": n * G * s["H"], "T": n * (4 * N + 14 * E + 14 * G)}
@@ -241,7 +252,7 @@ def check_sizes(s: dict, counts: Counts, cell_of=lambda k: None, limits: Limits 
     cell = {k: cell_of(k) for k in ("T", "dt_D", "S", "H", "agc_T_sample")}
 
     def at(k):
-        return f"system!{cell[k]}" if cell[k] else f"system.{k} (default)"
+        return system_place(k, cell[k])
 
     grid = (f"T = {s['T']:g} s / dt_D = {s['dt_D']:g} s = {est.fast_steps:g} fast steps ({at('T')}, {at('dt_D')})")
     tables = f"{N} buses, {E} lines, {G} generators"
@@ -397,7 +408,7 @@ def check_security_size(case: Case, event_steps: list[int], limits: Limits | Non
         return []
     limits = limits or Limits.current()
     n = est.fast_steps
-    share = 1.0 + sum(max(n - k, 0) / n for k in event_steps)
+    share = fast_grid_share(n, event_steps)
     need = (float(LP_BYTES_PER_ENTRY) * (est.lp_rows + est.lp_columns) + est.lp_factor_bytes) * share + BASE_BYTES
     cap = limits.lp_memory_gib * 1024**3
     if need <= cap:

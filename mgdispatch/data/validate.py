@@ -220,8 +220,7 @@ def check_absorbing_units(case: Case) -> list[Issue]:
     unsourced = []
     for g, lo in gens["P_g_min"].items():
         if is_given(lo) and lo < 0:
-            src = case.source_of("generators", g, "P_g_min")
-            if not src or src.startswith("assumed"):
+            if provenance_kind(case.source_of("generators", g, "P_g_min")) in ("undocumented", "assumed"):
                 unsourced.append(g)
     if not unsourced:
         return []

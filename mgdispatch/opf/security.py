@@ -35,7 +35,7 @@ import pyomo.environ as pyo
 
 from ..data.case import Case
 from ..data.profiles import contingency_loads, contingency_scales, event_times, fast_times, given
-from ..data.size import check_security_size
+from ..data.size import check_security_size, fast_grid_share, system_place
 from ..errors import Issue, WorkbookError
 from ..stages import Stages
 from .backends import preferred_formulation
@@ -460,8 +460,7 @@ class Scenarios:
         :func:`security_case` made it (every caller builds the LP on that): its dt_D is already divided."""
         if str(case.settings.get("security_lp", "fine")) != "fine":
             return None, None
-        cell = lambda k: case.locator.cell("system", k, "value")  # noqa: E731
-        at = lambda k: f"system!{cell(k)}" if cell(k) else f"system.{k} (default)"  # noqa: E731
+        at = lambda k: system_place(k, case.locator.cell("system", k, "value"))  # noqa: E731
         dt = float(case.settings["dt_D"]) * FINE_STEP_DIVISOR
         return (f"{at('dt_D')}'s {dt:g} s / {FINE_STEP_DIVISOR}: security_lp = fine, {at('security_lp')}",
                 f"or set security_lp = case0 ({at('security_lp')}): the workbook's dt_D, 1/{FINE_STEP_DIVISOR} of "
@@ -469,8 +468,8 @@ class Scenarios:
 
     def work_share(self, steps: int) -> float:
         """The LP's fast-grid work as a multiple of Case 0's (mgdispatch.opf.problem.slow_case0): each scenario
-        repeats the fast grid from its event's step on, (|T^D| - k_c) / |T^D| of it (as check_security_size)."""
-        return 1.0 + sum(max(steps - c.k, 0) / steps for c in self.contingencies)
+        repeats the fast grid from its event's step on (data.size.fast_grid_share, as check_security_size)."""
+        return fast_grid_share(steps, [c.k for c in self.contingencies])
 
     def build(self, problem: Problem, base, data: dict, soft: bool):
         case, cons = problem.case, list(self.contingencies)
